@@ -1,0 +1,7 @@
+"""`python -m chaincatch` is the `chaincatch` command."""
+
+import sys
+
+from chaincatch.cli import main
+
+sys.exit(main())

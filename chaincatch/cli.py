@@ -1,0 +1,76 @@
+"""The `chaincatch` command line: one sub-command per part of the system.
+
+Each sub-command lives in the module that owns it; this file only knows their names, so
+that `chaincatch --help` stays fast (no Zenoh or numpy import until a command runs) and
+each part adds its options in its own module through `register(subparsers)`.
+A command module provides::
+
+    def register(sub: argparse._SubParsersAction) -> None  # adds its parser, sets func=run
+    def run(args: argparse.Namespace) -> int               # returns the exit code
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from chaincatch.errors import ChainCatchError
+
+# command name -> module that registers it (order = order in --help)
+COMMANDS: dict[str, str] = {
+    "simulate": "chaincatch.coordinator.simulate_cli",
+    "play": "chaincatch.coordinator.play_cli",
+    "coordinator": "chaincatch.coordinator.node_cli",
+    "agent": "chaincatch.agent.node_cli",
+    "router": "chaincatch.protocol.router_cli",
+    "launch": "chaincatch.deploy.launch_cli",
+    "gateway": "chaincatch.gateway.cli",
+    "emulate-radio": "chaincatch.gateway.emulator_cli",
+    "monitor": "chaincatch.monitor.cli",
+    "replay": "chaincatch.monitor.replay_cli",
+    "experiment": "chaincatch.experiment.cli",
+}
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The full parser; with `only`, just that command's module is imported."""
+    parser = argparse.ArgumentParser(
+        prog="chaincatch",
+        description="Chain Catch: simulate, play over Zenoh, drive robots, monitor, evaluate.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="<command>")
+    for name, module_name in COMMANDS.items():
+        if only is not None and name != only:
+            continue
+        try:
+            module = importlib.import_module(module_name)
+        except ModuleNotFoundError as exc:
+            if exc.name is not None and exc.name.startswith("chaincatch"):
+                continue  # a part not built yet: leave it out of --help
+            raise
+        module.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    wanted = argv[0] if argv and argv[0] in COMMANDS else None
+    parser = build_parser(wanted)
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except ChainCatchError as exc:
+        print(f"chaincatch {args.command}: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print(f"chaincatch {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,37 @@
+"""One error hierarchy for the whole project; every message says how to fix the problem.
+
+The command line prints `chaincatch <command>: error: <message>` and exits with
+`exit_code` (2 for bad input, as argparse does), never with a traceback.
+"""
+
+from __future__ import annotations
+
+
+class ChainCatchError(Exception):
+    """Base of every error this project raises on purpose."""
+
+    exit_code = 2
+
+
+class ConfigError(ChainCatchError):
+    """Options, a scenario, a robot or deployment file that cannot be used as given."""
+
+
+class ScenarioError(ConfigError):
+    """A scenario file that is malformed or breaks a rule (an agent in a wall, two in a cell)."""
+
+
+class ProtocolError(ChainCatchError):
+    """A message or frame that fails validation on decode."""
+
+
+class GameError(ChainCatchError):
+    """The game cannot start or go on (e.g. robots that never joined)."""
+
+    exit_code = 1
+
+
+class TransportError(ChainCatchError):
+    """A Zenoh session, serial port or socket that cannot be opened."""
+
+    exit_code = 1

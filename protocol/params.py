@@ -1,0 +1,137 @@
+"""Every rule and strategy parameter of a game, with its default and its `--literal` value.
+
+A `Params` is resolved: every derived default (r1, r2, K, NSD, ends_apart, ...) is a plain
+number once the game is made, so that "the parameters in force" can be written to a trace
+and sent to every agent. SPEC section 1 (decisions D1–D11) gives the reasons; the docs page
+`docs/decisions.md` lists them all.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields, replace
+from typing import Any
+
+from chaincatch.errors import ConfigError
+
+ESCAPEE_STRATEGIES = ("random", "naive", "k-circle", "k-circle-rotation", "sliding-slope")
+CHAIN_STRATEGIES = ("random", "tagging", "variance")
+CATCH_BY = ("ends", "any")
+
+
+@dataclass(frozen=True)
+class Params:
+    """The parameters in force for one game (all resolved to numbers)."""
+
+    agents: int = 10
+    width: int = 75
+    height: int = 75
+    diameter: int = 3  # D2: D = 3 cells
+    escapee: str = "k-circle"
+    chain: str = "tagging"
+    catch_by: str = "ends"
+    max_steps: int = 3000
+    seed: int = 0
+    allow_stay: bool = False  # D3
+    link_slack: float = math.sqrt(2)  # D5: one move
+    ends_apart: float = 3.0  # D5: default D ("the ends do not touch")
+    join_grace: bool = True  # D5
+    leader_distance: float = 0.0  # D10: the leader minimises its distance to the target
+    leader_hysteresis: float = 1.0  # D10
+    r_safe: float = 4.5  # tagging: 1.5 D (3 x radius)
+    k: float = 18.75  # K = height / 4
+    k2: float = 1.0  # K2 = one cell
+    nsd: float = 11.81  # D7: 4D at 3 agents to 2D at 100 agents
+    dtheta: float = 10.0  # D8: degrees, counter-clockwise
+    slope_leg: int = 9  # D9
+    maxconstant: float = 150.0  # naive: more than any distance in the arena
+    literal: bool = False
+
+    @property
+    def r1(self) -> float:
+        return float(self.diameter)
+
+    @property
+    def r2(self) -> float:
+        return 2.0 * self.diameter
+
+    def to_dict(self) -> dict[str, Any]:
+        """Every parameter in force, D, r1 and r2 included (the trace's `params`)."""
+        out = asdict(self)
+        out["r1"] = self.r1
+        out["r2"] = self.r2
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Params:
+        names = {f.name for f in fields(cls)}
+        return validate(cls(**{k: v for k, v in data.items() if k in names}))
+
+
+def default_nsd(agents: int, diameter: int) -> float:
+    """D7: NSD goes linearly from 4D at 3 agents to 2D at 100 agents, clipped."""
+    frac = min(max((agents - 3) / 97.0, 0.0), 1.0)
+    return diameter * (4.0 - 2.0 * frac)
+
+
+# Options that depend on others: None means "derive from the rest" (see `make_params`).
+DERIVED = ("ends_apart", "leader_distance", "r_safe", "k", "nsd", "link_slack",
+           "join_grace", "leader_hysteresis", "maxconstant")
+
+
+def make_params(literal: bool = False, **given: Any) -> Params:
+    """Resolve a game's parameters: given values win, then `--literal`, then SPEC defaults.
+
+    `given` may hold None for "not set". Derived defaults follow the resolved diameter,
+    height and agent count.
+    """
+    known = {f.name for f in fields(Params)}
+    unknown = sorted(set(given) - known)
+    if unknown:
+        raise ConfigError(f"unknown parameter(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
+    base = {k: v for k, v in given.items() if v is not None and k not in DERIVED}
+    p = replace(Params(), **base, literal=literal)
+    d = p.diameter
+    derived: dict[str, Any] = {
+        "link_slack": 0.0 if literal else math.sqrt(2),
+        "ends_apart": 2.0 * d if literal else float(d),
+        "join_grace": not literal,
+        "leader_distance": float(d) if literal else 0.0,
+        "leader_hysteresis": 0.0 if literal else 1.0,
+        "r_safe": 1.5 * d,
+        "k": p.height / 4.0,
+        "nsd": default_nsd(p.agents, d),
+        "maxconstant": float(p.width + p.height),
+    }
+    for name in DERIVED:
+        if given.get(name) is not None:
+            derived[name] = given[name]
+    return validate(replace(p, **derived))
+
+
+def validate(p: Params) -> Params:
+    """Check a Params; raise ConfigError with a message that says what to change."""
+    if p.escapee not in ESCAPEE_STRATEGIES:
+        raise ConfigError(f"unknown escapee strategy {p.escapee!r}; choose one of {', '.join(ESCAPEE_STRATEGIES)}")
+    if p.chain not in CHAIN_STRATEGIES:
+        raise ConfigError(f"unknown chain strategy {p.chain!r}; choose one of {', '.join(CHAIN_STRATEGIES)}")
+    if p.catch_by not in CATCH_BY:
+        raise ConfigError(f"unknown catch-by {p.catch_by!r}; choose 'ends' or 'any'")
+    if p.diameter < 1:
+        raise ConfigError(f"--diameter must be at least 1 cell (got {p.diameter})")
+    if p.width < 3 or p.height < 3:
+        raise ConfigError(f"the arena must be at least 3 x 3 cells (got {p.width} x {p.height}); the outer ring is wall")
+    if p.agents < 2:
+        raise ConfigError(f"--agents must be at least 2: one catcher and one escapee (got {p.agents})")
+    free = (p.width - 2) * (p.height - 2)
+    if p.agents > free:
+        raise ConfigError(f"{p.agents} agents do not fit in the {free} free cells of a {p.width} x {p.height} arena; "
+                          "use fewer --agents or a larger --width/--height")
+    if p.max_steps < 1:
+        raise ConfigError(f"--max-steps must be at least 1 (got {p.max_steps})")
+    for name in ("link_slack", "ends_apart", "leader_distance", "leader_hysteresis", "r_safe", "k", "k2", "nsd"):
+        if getattr(p, name) < 0:
+            raise ConfigError(f"--{name.replace('_', '-')} must not be negative (got {getattr(p, name)})")
+    if p.slope_leg < 1:
+        raise ConfigError(f"--slope-leg must be at least 1 cell (got {p.slope_leg})")
+    return p

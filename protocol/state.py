@@ -1,0 +1,136 @@
+"""The state of a game, shared by the coordinator and every agent.
+
+A `GameState` is the snapshot every agent decides from (SPEC D4): the arena and the
+parameters, every agent's cell and role, the chain in order from one end to the other,
+and the leader and its target escapee (D10), which the rules compute so that every agent
+agrees on them. Agent ids are 0..n-1 and index every array. States are values: the
+arrays are read-only and a cycle makes a new state.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from chaincatch.protocol.params import Params
+
+CATCHER, ESCAPEE, CHAIN = 0, 1, 2
+ROLE_NAMES = ("catcher", "escapee", "chain")
+ROLE_CODES = {name: code for code, name in enumerate(ROLE_NAMES)}
+NO_AGENT = -1
+
+# The 8 neighbour moves, then "stay" (index 8), in a fixed order every part relies on.
+MOVES = np.array(
+    [(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1), (0, 0)],
+    dtype=np.int64,
+)
+STAY = 8
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.ascontiguousarray(a)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class GameState:
+    """One snapshot of the game, after the moves and catches of cycle `step`.
+
+    step 0 is the start. `positions` is (n, 2) int64 (x, y); `roles` is (n,) int8 of
+    CATCHER/ESCAPEE/CHAIN; `chain` lists member ids from one end to the other ([] before
+    the first catch); `grace` holds the links (as sorted id pairs) still under join grace.
+    """
+
+    params: Params
+    step: int
+    positions: np.ndarray
+    roles: np.ndarray
+    chain: tuple[int, ...] = ()
+    leader: int = NO_AGENT
+    target: int = NO_AGENT
+    grace: frozenset[tuple[int, int]] = field(default_factory=frozenset)
+    names: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "positions", _frozen(np.asarray(self.positions, dtype=np.int64)))
+        object.__setattr__(self, "roles", _frozen(np.asarray(self.roles, dtype=np.int8)))
+        if not self.names:
+            object.__setattr__(self, "names", default_names(len(self.roles)))
+
+    @property
+    def n(self) -> int:
+        return int(self.roles.shape[0])
+
+    def ids_with(self, role: int) -> np.ndarray:
+        return np.flatnonzero(self.roles == role)
+
+    @property
+    def escapees(self) -> np.ndarray:
+        return self.ids_with(ESCAPEE)
+
+    @property
+    def pursuers(self) -> np.ndarray:
+        """The catcher before the first catch, the chain's members after it."""
+        if self.chain:
+            return np.asarray(self.chain, dtype=np.int64)
+        return self.ids_with(CATCHER)
+
+    @property
+    def over(self) -> bool:
+        return self.escapees.size == 0 or self.step >= self.params.max_steps
+
+    def occupancy(self) -> np.ndarray:
+        """(width, height) int32 grid: the id in each cell, -1 where free."""
+        grid = np.full((self.params.width, self.params.height), NO_AGENT, dtype=np.int32)
+        grid[self.positions[:, 0], self.positions[:, 1]] = np.arange(self.n, dtype=np.int32)
+        return grid
+
+    def same_as(self, other: GameState) -> bool:
+        return (
+            self.step == other.step
+            and np.array_equal(self.positions, other.positions)
+            and np.array_equal(self.roles, other.roles)
+            and self.chain == other.chain
+            and self.leader == other.leader
+            and self.target == other.target
+            and self.grace == other.grace
+        )
+
+    def to_wire(self) -> dict[str, Any]:
+        """Plain values (for msgpack): what an agent needs to decide, nothing more."""
+        return {
+            "step": self.step,
+            "positions": self.positions.ravel().tolist(),
+            "roles": self.roles.tolist(),
+            "chain": list(self.chain),
+            "leader": self.leader,
+            "target": self.target,
+            "grace": sorted([list(link) for link in self.grace]),
+        }
+
+    @classmethod
+    def from_wire(cls, params: Params, data: dict[str, Any], names: tuple[str, ...] = ()) -> GameState:
+        n = len(data["roles"])
+        return cls(
+            params=params,
+            step=int(data["step"]),
+            positions=np.asarray(data["positions"], dtype=np.int64).reshape(n, 2),
+            roles=np.asarray(data["roles"], dtype=np.int8),
+            chain=tuple(int(i) for i in data["chain"]),
+            leader=int(data["leader"]),
+            target=int(data["target"]),
+            grace=frozenset((int(a), int(b)) for a, b in data.get("grace", [])),
+            names=names,
+        )
+
+
+def default_names(n: int) -> tuple[str, ...]:
+    return tuple(f"robot-{i}" for i in range(n))
+
+
+def is_wall(params: Params, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """D1: the outer ring of cells (and anything beyond it) is wall."""
+    return (x <= 0) | (y <= 0) | (x >= params.width - 1) | (y >= params.height - 1)
