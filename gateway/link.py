@@ -1,0 +1,476 @@
+"""The radio link core: moves to frames and frames to "move done", with no I/O and no clock.
+
+`RadioLink` is fed plain calls (`start_game`, `send_moves`), the frames the base-station
+radio delivers (`receive`) and the time (`tick(now)`); it answers with frames to write
+(`take_outgoing`) and events (`take_events`). The serial port around it is
+`gateway.gateway.Gateway`; the emulator's tests drive both.
+
+Per robot it keeps one bounded queue of jobs (the start, then one job per cycle's move)
+and one job in flight. A job is a list of radio transmissions (one for a grid robot, the
+timed bytes of a Fire Bird move) and, for a grid robot, the reply that ends it.
+Each transmission is retried with backoff on a failed or missing transmit status (and a
+grid MOVE on a missing DONE: its sequence number makes the retry harmless) until
+`max_attempts`; then the job fails and the robot is reported unreachable until a
+transmission to it succeeds again. A radio reset (modem status 0/1) or a port that comes
+back re-sends what was in flight, as its status or reply may have been lost.
+
+Every job ends in exactly one event: `MoveDone` or `MoveFailed` (cycle 0 is the start).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Iterable
+from dataclasses import dataclass, field, replace
+
+from chaincatch.gateway.config import FrameFlavour, RadioConfig, RetryPolicy, RobotConfig
+from chaincatch.gateway.drivers import (
+    STOP,
+    GridDone,
+    GridMove,
+    GridStart,
+    GridStarted,
+    GridStreamDecoder,
+    encode_grid,
+    firebird_move,
+)
+from chaincatch.protocol.xbee import (
+    TX_SUCCESS,
+    UNKNOWN_16,
+    AnyFrame,
+    ModemStatus,
+    ReceivePacket,
+    RX16Packet,
+    RX64Packet,
+    TransmitRequest,
+    TransmitStatus,
+    TX16Request,
+    TX64Request,
+    TXStatus,
+    tx_status_name,
+)
+
+from chaincatch.errors import ConfigError, GameError
+
+START_CYCLE = 0  # the job that carries the start packet
+
+
+# --- events --------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class MoveDone:
+    """The robot finished the move of `cycle` (0: took its start) and stands at `cell`."""
+
+    robot: str
+    cycle: int
+    cell: tuple[int, int]
+
+
+@dataclass(frozen=True)
+class MoveFailed:
+    """The move of `cycle` (0: the start) was not delivered; `reason` says why."""
+
+    robot: str
+    cycle: int
+    reason: str
+
+
+@dataclass(frozen=True)
+class LinkHealth:
+    """One robot's link counters, as the monitor shows them."""
+
+    robot: str
+    sent: int = 0  # transmissions written to the port
+    acked: int = 0  # transmit status "success"
+    retries: int = 0
+    failures: int = 0  # attempts that failed: a bad status or none in time
+    moves_done: int = 0
+    moves_failed: int = 0
+    replies: int = 0  # robot bytes received: echoes or grid replies
+    last_status: str = ""
+    unreachable: bool = False
+    queued: int = 0
+
+
+@dataclass(frozen=True)
+class RadioReset:
+    """The base-station module reported a reset (modem status 0 or 1)."""
+
+    status: int
+
+
+Event = MoveDone | MoveFailed | LinkHealth | RadioReset
+
+
+# --- jobs ----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Transmission:
+    """Bytes for one robot, sent `delay_s` after the previous one was acknowledged."""
+
+    payload: bytes
+    delay_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class Job:
+    """A start or a move: its transmissions, the cell it ends in, the grid reply that ends it."""
+
+    cycle: int
+    transmissions: tuple[Transmission, ...]
+    cell: tuple[int, int]
+    reply: GridStarted | GridDone | None = None
+
+
+WAIT_SEND, WAIT_STATUS, WAIT_REPLY = "send", "status", "reply"
+
+
+@dataclass
+class InFlight:
+    """Where the job in flight stands."""
+
+    job: Job
+    started_at: float
+    step: int = 0
+    phase: str = WAIT_SEND
+    due_at: float = 0.0  # WAIT_SEND: when to send; WAIT_STATUS/WAIT_REPLY: deadline
+    attempts: int = 0
+    frame_id: int = 0
+    reply_cell: tuple[int, int] | None = None  # where a grid robot says it stands
+
+    @property
+    def complete(self) -> bool:
+        """A grid reply ends the job (it proves delivery); otherwise the last status does."""
+        if self.job.reply is not None:
+            return self.reply_cell is not None
+        return self.step >= len(self.job.transmissions)
+
+
+class FrameIds:
+    """Frame ids 1..255, handed out round robin, never two in use at once (0: no status)."""
+
+    def __init__(self) -> None:
+        self._next = 1
+        self._owners: dict[int, str] = {}
+
+    def allocate(self, owner: str) -> int:
+        for _ in range(255):
+            frame_id, self._next = self._next, self._next % 255 + 1
+            if frame_id not in self._owners:
+                self._owners[frame_id] = owner
+                return frame_id
+        raise GameError("all 255 frame ids are waiting for a status: too many robots")
+
+    def release(self, frame_id: int) -> str | None:
+        return self._owners.pop(frame_id, None)
+
+
+# --- one robot -----------------------------------------------------------------------------
+
+
+@dataclass
+class RobotLink:
+    """One robot's queue, job in flight, driver state and counters."""
+
+    config: RobotConfig
+    robot_id: int = 0
+    cell: tuple[int, int] = (0, 0)  # where the robot will be after its queued jobs
+    heading: int = 0
+    seq: int = 0
+    queue: deque[Job] = field(default_factory=deque)
+    in_flight: InFlight | None = None
+    start: GridStart | None = None
+    health: LinkHealth = field(default_factory=lambda: LinkHealth(""))
+    replies: GridStreamDecoder = field(default_factory=GridStreamDecoder)
+
+    def count(self, **changes: int | str | bool) -> None:
+        values = {k: getattr(self.health, k) + v if isinstance(v, int) and not isinstance(v, bool)
+                  else v for k, v in changes.items()}
+        self.health = replace(self.health, **values)  # type: ignore[arg-type]
+
+    def start_job(self, robot_id: int, x: int, y: int, role: str) -> Job:
+        self.robot_id, self.cell, self.heading = robot_id, (x, y), self.config.heading
+        self.seq = 0
+        if self.config.driver == "grid":
+            self.start = GridStart(robot_id, x, y, role, self.config.heading)
+            reply = GridStarted(robot_id, x, y)
+            return Job(START_CYCLE, (Transmission(encode_grid(self.start)),), (x, y), reply)
+        # The stock firmware has no start packet: a stop proves the link and halts the robot.
+        return Job(START_CYCLE, (Transmission(STOP),), (x, y))
+
+    def move_job(self, cycle: int, dx: int, dy: int) -> Job:
+        cell = (self.cell[0] + dx, self.cell[1] + dy)
+        self.cell = cell
+        if (dx, dy) == (0, 0):
+            return Job(cycle, (), cell)
+        if self.config.driver == "grid":
+            self.seq = self.seq % 0xFFFF + 1
+            move = GridMove(self.robot_id, self.seq, dx, dy)
+            reply = GridDone(self.robot_id, self.seq, *cell)
+            return Job(cycle, (Transmission(encode_grid(move)),), cell, reply)
+        plan = firebird_move(dx, dy, self.heading, self.config.calibration)
+        self.heading = plan.heading
+        times = [c.at_s for c in plan.commands]
+        gaps = [t - prev for prev, t in zip([0.0, *times], times, strict=False)]
+        return Job(cycle, tuple(Transmission(c.command, gap)
+                                for c, gap in zip(plan.commands, gaps, strict=True)), cell)
+
+
+# --- the link ------------------------------------------------------------------------------
+
+
+class RadioLink:
+    """Every robot's link over one base-station radio; see the module docstring."""
+
+    def __init__(self, config: RadioConfig) -> None:
+        self.config = config
+        self.policy: RetryPolicy = config.policy
+        self.frames: FrameFlavour = config.frames
+        self.robots = {r.name: RobotLink(r, health=LinkHealth(r.name), heading=r.heading)
+                       for r in config.robots}
+        self.frame_ids = FrameIds()
+        self.port_up = True
+        self.stray_frames = 0  # statuses for no transmission, RX from unknown senders
+        self._outgoing: list[AnyFrame] = []
+        self._events: list[Event] = []
+        self._by64 = {r.address64: r.name for r in config.robots if r.address64 is not None}
+        self._by16 = {r.address16: r.name for r in config.robots if r.address16 is not None}
+
+    # inputs --------------------------------------------------------------------------------
+
+    def start_game(self, robots: Iterable[tuple[str, int, int, int, str]], now: float) -> None:
+        """Queue each robot's start: (name, id, x, y, role)."""
+        for name, robot_id, x, y, role in robots:
+            link = self._robot(name)
+            self._abandon(link, "a new game started")
+            self._enqueue(link, link.start_job(robot_id, x, y, role), now)
+        self.tick(now)
+
+    def send_moves(self, cycle: int, moves: dict[str, tuple[int, int]], now: float) -> None:
+        """Queue one cycle's moves, {robot name: (dx, dy)}."""
+        for name, (dx, dy) in moves.items():
+            link = self.robots.get(name)
+            if link is None:
+                self._events.append(MoveFailed(name, cycle, "unknown-robot"))
+                continue
+            self._enqueue(link, link.move_job(cycle, dx, dy), now)
+        self.tick(now)
+
+    def receive(self, frame: AnyFrame, now: float) -> None:
+        """A frame the base-station radio delivered."""
+        if isinstance(frame, TransmitStatus | TXStatus):
+            self._on_status(frame.frame_id, frame.status, now)
+        elif isinstance(frame, ReceivePacket | RX64Packet):
+            self._on_data(self._by64.get(frame.source64), frame.data, now)
+        elif isinstance(frame, RX16Packet):
+            self._on_data(self._by16.get(frame.source16), frame.data, now)
+        elif isinstance(frame, ModemStatus) and frame.is_reset:
+            self._events.append(RadioReset(frame.status))
+            self._resend_in_flight(now)
+        self.tick(now)
+
+    def set_port_up(self, up: bool, now: float) -> None:
+        """The serial port went away or came back; what was in flight is sent again."""
+        if up == self.port_up:
+            return
+        self.port_up = up
+        self._resend_in_flight(now)
+        self.tick(now)
+
+    def tick(self, now: float) -> None:
+        """Let time pass: send what is due, time out what waited too long."""
+        for link in self.robots.values():
+            self._advance(link, now)
+
+    # outputs -------------------------------------------------------------------------------
+
+    def take_outgoing(self) -> list[AnyFrame]:
+        out, self._outgoing = self._outgoing, []
+        return out
+
+    def take_events(self) -> list[Event]:
+        out, self._events = self._events, []
+        return out
+
+    def health(self) -> dict[str, LinkHealth]:
+        return {name: replace(link.health, queued=len(link.queue)) for name, link in
+                self.robots.items()}
+
+    def next_deadline(self) -> float | None:
+        """The earliest time `tick` has something to do, None when every robot is idle."""
+        times = [link.in_flight.due_at for link in self.robots.values() if link.in_flight]
+        return min(times, default=None)
+
+    def idle(self) -> bool:
+        return all(link.in_flight is None and not link.queue for link in self.robots.values())
+
+    # the job state machine -----------------------------------------------------------------
+
+    def _robot(self, name: str) -> RobotLink:
+        link = self.robots.get(name)
+        if link is None:
+            raise ConfigError(f"robot {name!r} is not in the robot config file: add it there")
+        return link
+
+    def _enqueue(self, link: RobotLink, job: Job, now: float) -> None:
+        if len(link.queue) >= self.policy.queue_limit:
+            self._finish(link, job, f"queue-full ({self.policy.queue_limit} moves waiting)")
+            return
+        link.queue.append(job)
+
+    def _advance(self, link: RobotLink, now: float) -> None:
+        for _ in range(len(link.queue) + 2):  # bounded: each pass finishes a job or waits
+            if link.in_flight is None:
+                if not link.queue:
+                    return
+                link.in_flight = InFlight(link.queue.popleft(), started_at=now, due_at=now)
+            flight = link.in_flight
+            if now - flight.started_at > self.policy.job_timeout_s:
+                self._fail(link, f"timeout after {self.policy.job_timeout_s:g} s")
+                continue
+            if flight.complete:
+                self._finish(link, flight.job, None, flight.reply_cell)
+                continue
+            if now < flight.due_at:
+                return
+            if flight.phase == WAIT_SEND:
+                self._transmit(link, flight, now)
+                return
+            self._attempt_failed(link, flight, "no status" if flight.phase == WAIT_STATUS
+                                 else "no reply", now)
+            if link.in_flight is flight:
+                return
+
+    def _transmit(self, link: RobotLink, flight: InFlight, now: float) -> None:
+        if not self.port_up:
+            return  # stays due: sent at the first tick after the port is back
+        flight.frame_id = self.frame_ids.allocate(link.config.name)
+        payload = flight.job.transmissions[flight.step].payload
+        self._outgoing.append(self._frame_for(link.config, flight.frame_id, payload))
+        flight.phase, flight.due_at = WAIT_STATUS, now + self.policy.status_timeout_s
+        link.count(sent=1)
+
+    def _frame_for(self, robot: RobotConfig, frame_id: int, payload: bytes) -> AnyFrame:
+        if self.frames == "zigbee":
+            dest64 = robot.address64 if robot.address64 is not None else 0xFFFF
+            dest16 = robot.address16 if robot.address16 is not None else UNKNOWN_16
+            return TransmitRequest(frame_id, dest64, payload, dest16)
+        if robot.address16 is not None and robot.address16 != UNKNOWN_16:
+            return TX16Request(frame_id, robot.address16, payload)
+        assert robot.address64 is not None  # RobotConfig requires one of the two
+        return TX64Request(frame_id, robot.address64, payload)
+
+    def _on_status(self, frame_id: int, status: int, now: float) -> None:
+        owner = self.frame_ids.release(frame_id)
+        link = self.robots.get(owner) if owner else None
+        flight = link.in_flight if link else None
+        if link is None or flight is None or flight.phase != WAIT_STATUS or (
+            flight.frame_id != frame_id
+        ):
+            self.stray_frames += 1
+            return
+        link.count(last_status=tx_status_name(status))
+        if status != TX_SUCCESS:
+            link.count(failures=1)
+            self._attempt_failed(link, flight, tx_status_name(status), now, counted=True)
+            return
+        link.count(acked=1, unreachable=False)
+        flight.step, flight.attempts = flight.step + 1, 0
+        if flight.step < len(flight.job.transmissions):
+            flight.phase = WAIT_SEND
+            flight.due_at = now + flight.job.transmissions[flight.step].delay_s
+        else:
+            flight.phase, flight.due_at = WAIT_REPLY, now + self.policy.reply_timeout_s
+
+    def _attempt_failed(self, link: RobotLink, flight: InFlight, reason: str, now: float,
+                        counted: bool = False) -> None:
+        if flight.phase == WAIT_STATUS:
+            self.frame_ids.release(flight.frame_id)
+        if not counted:
+            link.count(failures=1, last_status=reason)
+        flight.attempts += 1
+        if flight.attempts >= self.policy.max_attempts:
+            link.count(unreachable=True)
+            self._fail(link, f"unreachable: {reason} after {flight.attempts} attempts")
+            return
+        if flight.phase == WAIT_REPLY:
+            flight.step -= 1  # a grid move without DONE is sent again, same seq
+        link.count(retries=1)
+        flight.phase, flight.due_at = WAIT_SEND, now + self.policy.backoff(flight.attempts)
+
+    def _on_data(self, name: str | None, data: bytes, now: float) -> None:
+        link = self.robots.get(name) if name else None
+        if link is None:
+            self.stray_frames += 1
+            return
+        link.count(replies=1)
+        if link.config.driver == "firebird":
+            return  # echoes: counted; the transmit status already said the byte arrived
+        flight = link.in_flight
+        for message in link.replies.feed(data):
+            if flight is not None and _answers(message, flight.job.reply):
+                assert isinstance(message, GridStarted | GridDone)
+                flight.reply_cell = (message.x, message.y)
+
+    def _resend_in_flight(self, now: float) -> None:
+        for link in self.robots.values():
+            flight = link.in_flight
+            if flight is None or flight.phase == WAIT_SEND:
+                continue  # not sent yet: goes out as soon as the port is up
+            if flight.phase == WAIT_STATUS:
+                self.frame_ids.release(flight.frame_id)
+            else:
+                flight.step -= 1
+            link.count(retries=1)
+            flight.phase, flight.due_at = WAIT_SEND, now
+
+    def _abandon(self, link: RobotLink, reason: str) -> None:
+        if link.in_flight is not None:
+            self._finish(link, link.in_flight.job, reason)
+        while link.queue:
+            self._finish(link, link.queue.popleft(), reason)
+
+    def _fail(self, link: RobotLink, reason: str) -> None:
+        flight = link.in_flight
+        assert flight is not None
+        if link.config.driver == "firebird" and self.port_up:
+            # A stock robot keeps driving until told otherwise: one status-less stop.
+            self._outgoing.append(self._frame_for(link.config, 0, STOP))
+        self._finish(link, flight.job, reason)
+
+    def _finish(self, link: RobotLink, job: Job, failure: str | None,
+                cell: tuple[int, int] | None = None) -> None:
+        flight = link.in_flight
+        if flight is not None and flight.job is job:
+            if flight.phase == WAIT_STATUS:
+                self.frame_ids.release(flight.frame_id)  # a late status is then a stray
+            link.in_flight = None
+        if failure is None:
+            link.count(moves_done=1)
+            self._events.append(MoveDone(link.config.name, job.cycle, cell or job.cell))
+        else:
+            link.count(moves_failed=1)
+            self._events.append(MoveFailed(link.config.name, job.cycle, failure))
+        self._events.append(replace(link.health, queued=len(link.queue)))
+
+
+def _answers(message: object, expected: GridStarted | GridDone | None) -> bool:
+    """Whether a grid reply is the one the job waits for (same robot, same move seq)."""
+    if isinstance(message, GridStarted) and isinstance(expected, GridStarted):
+        return message.robot_id == expected.robot_id
+    if isinstance(message, GridDone) and isinstance(expected, GridDone):
+        return (message.robot_id, message.seq) == (expected.robot_id, expected.seq)
+    return False
+
+
+__all__ = [
+    "START_CYCLE",
+    "Event",
+    "LinkHealth",
+    "MoveDone",
+    "MoveFailed",
+    "RadioLink",
+    "RadioReset",
+]
