@@ -75,8 +75,17 @@ def default_nsd(agents: int, diameter: int) -> float:
 
 
 # Options that depend on others: None means "derive from the rest" (see `make_params`).
-DERIVED = ("ends_apart", "leader_distance", "r_safe", "k", "nsd", "link_slack",
-           "join_grace", "leader_hysteresis", "maxconstant")
+DERIVED = (
+    "ends_apart",
+    "leader_distance",
+    "r_safe",
+    "k",
+    "nsd",
+    "link_slack",
+    "join_grace",
+    "leader_hysteresis",
+    "maxconstant",
+)
 
 
 def make_params(literal: bool = False, **given: Any) -> Params:
@@ -88,8 +97,11 @@ def make_params(literal: bool = False, **given: Any) -> Params:
     known = {f.name for f in fields(Params)}
     unknown = sorted(set(given) - known)
     if unknown:
-        raise ConfigError(f"unknown parameter(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
-    base = {k: v for k, v in given.items() if v is not None and k not in DERIVED}
+        raise ConfigError(
+            f"unknown parameter(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}"
+        )
+    given = {k: _coerce(k, v) for k, v in given.items() if v is not None and k != "literal"}
+    base = {k: v for k, v in given.items() if k not in DERIVED}
     p = replace(Params(), **base, literal=literal)
     d = p.diameter
     derived: dict[str, Any] = {
@@ -109,29 +121,68 @@ def make_params(literal: bool = False, **given: Any) -> Params:
     return validate(replace(p, **derived))
 
 
+_DEFAULTS = Params()
+
+
+def _coerce(name: str, value: Any) -> Any:
+    """A value of the parameter's own type, or a ConfigError that names it."""
+    kind = type(getattr(_DEFAULTS, name))
+    if kind is bool:
+        if isinstance(value, bool):
+            return value
+        raise ConfigError(f"parameter {name} must be true or false (got {value!r})")
+    try:
+        if kind is int and isinstance(value, float) and not value.is_integer():
+            raise ValueError
+        return kind(value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"parameter {name} must be a {kind.__name__} (got {value!r})") from None
+
+
 def validate(p: Params) -> Params:
     """Check a Params; raise ConfigError with a message that says what to change."""
     if p.escapee not in ESCAPEE_STRATEGIES:
-        raise ConfigError(f"unknown escapee strategy {p.escapee!r}; choose one of {', '.join(ESCAPEE_STRATEGIES)}")
+        raise ConfigError(
+            f"unknown escapee strategy {p.escapee!r}; choose one of {', '.join(ESCAPEE_STRATEGIES)}"
+        )
     if p.chain not in CHAIN_STRATEGIES:
-        raise ConfigError(f"unknown chain strategy {p.chain!r}; choose one of {', '.join(CHAIN_STRATEGIES)}")
+        raise ConfigError(
+            f"unknown chain strategy {p.chain!r}; choose one of {', '.join(CHAIN_STRATEGIES)}"
+        )
     if p.catch_by not in CATCH_BY:
         raise ConfigError(f"unknown catch-by {p.catch_by!r}; choose 'ends' or 'any'")
     if p.diameter < 1:
         raise ConfigError(f"--diameter must be at least 1 cell (got {p.diameter})")
     if p.width < 3 or p.height < 3:
-        raise ConfigError(f"the arena must be at least 3 x 3 cells (got {p.width} x {p.height}); the outer ring is wall")
+        raise ConfigError(
+            f"the arena must be at least 3 x 3 cells (got {p.width} x {p.height}); the outer ring is wall"
+        )
     if p.agents < 2:
-        raise ConfigError(f"--agents must be at least 2: one catcher and one escapee (got {p.agents})")
+        raise ConfigError(
+            f"--agents must be at least 2: one catcher and one escapee (got {p.agents})"
+        )
     free = (p.width - 2) * (p.height - 2)
     if p.agents > free:
-        raise ConfigError(f"{p.agents} agents do not fit in the {free} free cells of a {p.width} x {p.height} arena; "
-                          "use fewer --agents or a larger --width/--height")
+        raise ConfigError(
+            f"{p.agents} agents do not fit in the {free} free cells of a {p.width} x {p.height} arena; "
+            "use fewer --agents or a larger --width/--height"
+        )
     if p.max_steps < 1:
         raise ConfigError(f"--max-steps must be at least 1 (got {p.max_steps})")
-    for name in ("link_slack", "ends_apart", "leader_distance", "leader_hysteresis", "r_safe", "k", "k2", "nsd"):
+    for name in (
+        "link_slack",
+        "ends_apart",
+        "leader_distance",
+        "leader_hysteresis",
+        "r_safe",
+        "k",
+        "k2",
+        "nsd",
+    ):
         if getattr(p, name) < 0:
-            raise ConfigError(f"--{name.replace('_', '-')} must not be negative (got {getattr(p, name)})")
+            raise ConfigError(
+                f"--{name.replace('_', '-')} must not be negative (got {getattr(p, name)})"
+            )
     if p.slope_leg < 1:
         raise ConfigError(f"--slope-leg must be at least 1 cell (got {p.slope_leg})")
     return p

@@ -13,7 +13,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-
 from chaincatch.protocol.params import Params
 
 CATCHER, ESCAPEE, CHAIN = 0, 1, 2
@@ -112,7 +111,9 @@ class GameState:
         }
 
     @classmethod
-    def from_wire(cls, params: Params, data: dict[str, Any], names: tuple[str, ...] = ()) -> GameState:
+    def from_wire(
+        cls, params: Params, data: dict[str, Any], names: tuple[str, ...] = ()
+    ) -> GameState:
         n = len(data["roles"])
         return cls(
             params=params,

@@ -1,0 +1,312 @@
+"""The paper's cost-model strategies: a cost per candidate cell, the agent takes the cheapest.
+
+Every strategy is a pure function of a `GameState` snapshot and the ids it is asked
+about, vectorised with numpy: the simulator asks for every agent at once, an agent
+process for its own robot alone, and both get the same move (the tie rule draws from a
+hash of seed, cycle and agent id, never from a shared generator).
+
+`decide(state, ids)` returns the cell each agent moves to. Costs follow the paper's
+equations (numbers in the docstrings); SPEC section 2 and decisions D7–D11 fill its gaps.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from chaincatch.protocol.geometry import mix, nearest, pairs_within, sqdist
+from chaincatch.protocol.params import CHAIN_STRATEGIES, ESCAPEE_STRATEGIES, Params
+from chaincatch.protocol.state import CATCHER, CHAIN, ESCAPEE, MOVES, NO_AGENT, GameState, is_wall
+
+TIE_SALT = 0x71E5  # the hash stream of cost ties and random moves
+TIE_EPS = 1e-9  # costs closer than this are a tie
+
+
+class Candidates:
+    """The cells a group of agents may move to: (k, M, 2) cells and a (k, M) blocked mask."""
+
+    def __init__(self, state: GameState, ids: np.ndarray) -> None:
+        self.state = state
+        self.ids = ids
+        n_moves = 9 if state.params.allow_stay else 8
+        self.here = state.positions[ids]
+        self.cells = self.here[:, None, :] + MOVES[None, :n_moves, :]
+        x, y = self.cells[..., 0], self.cells[..., 1]
+        wall = is_wall(state.params, x, y)
+        grid = state.occupancy()
+        occupied = (
+            grid[np.clip(x, 0, state.params.width - 1), np.clip(y, 0, state.params.height - 1)] >= 0
+        )
+        self.blocked = wall | occupied  # D3: walls and occupied cells have infinite cost
+        if n_moves == 9:
+            self.blocked[:, 8] = False  # staying in one's own cell is never blocked
+
+    def subset(self, rows: np.ndarray) -> Candidates:
+        sub = object.__new__(Candidates)
+        sub.state, sub.ids = self.state, self.ids[rows]
+        sub.here, sub.cells, sub.blocked = self.here[rows], self.cells[rows], self.blocked[rows]
+        return sub
+
+    def dist(self, points: np.ndarray) -> np.ndarray:
+        """(k, M) distances from each candidate cell to one point per agent ((k, 2))."""
+        return np.sqrt(sqdist(self.cells, points[:, None, :]))
+
+
+CostFn = Callable[[Candidates], np.ndarray]
+
+
+# --- the catcher (eq 1-2) -------------------------------------------------------------
+
+
+def catcher_nearest(c: Candidates) -> np.ndarray:
+    """Eq 1: distance to the escapee nearest to the catcher (eq 2; ties: lowest id)."""
+    s = c.state
+    esc = s.escapees
+    if esc.size == 0:
+        return np.zeros(c.cells.shape[:2])
+    target, _ = nearest(c.here, s.positions[esc], esc)
+    return c.dist(s.positions[target])
+
+
+def random_move(c: Candidates) -> np.ndarray:
+    """Uniform among the unblocked neighbours: all costs equal, the seeded tie rule picks."""
+    return np.zeros(c.cells.shape[:2])
+
+
+# --- the escapees (eq 3-11) -------------------------------------------------------------
+
+
+def representation_points(s: GameState, here: np.ndarray) -> np.ndarray:
+    """Eq 3: the chain member nearest to each escapee (the catcher before the first catch)."""
+    pursuers = s.pursuers
+    rep, _ = nearest(here, s.positions[pursuers], pursuers)
+    return s.positions[rep]
+
+
+def catcher_distance(c: Candidates) -> np.ndarray:
+    """Eq 5: CD, the distance of each candidate cell to the agent's representation point."""
+    return c.dist(representation_points(c.state, c.here))
+
+
+def naive(c: Candidates) -> np.ndarray:
+    """Eq 4: MAXCONSTANT - CD."""
+    return c.state.params.maxconstant - catcher_distance(c)
+
+
+def nearest_neighbour_distance(c: Candidates, limit: float) -> np.ndarray:
+    """Eq 8: NND, the distance of each candidate cell to the nearest fellow escapee.
+
+    Only distances below `limit` matter to eq 7, so farther ones are reported as inf
+    (this is what lets a 1000-agent cycle use a bucket index instead of all pairs).
+    """
+    s = c.state
+    esc = s.escapees
+    k, m = c.cells.shape[:2]
+    nnd2 = np.full(k * m, np.inf)
+    i, j = pairs_within(c.here, s.positions[esc], limit + 1.5)
+    fellow = esc[j] != c.ids[i]
+    i, j = i[fellow], j[fellow]
+    if i.size:
+        d2 = sqdist(c.cells[i], s.positions[esc[j]][:, None, :]).astype(np.float64)
+        flat = (i[:, None] * m + np.arange(m)[None, :]).ravel()
+        np.minimum.at(nnd2, flat, d2.ravel())
+    return np.sqrt(nnd2).reshape(k, m)
+
+
+def k_circle(c: Candidates) -> np.ndarray:
+    """Eq 7: |K - CD|, plus NSD - NND where NND < NSD."""
+    p = c.state.params
+    nnd = nearest_neighbour_distance(c, p.nsd)
+    crowd = np.where(nnd < p.nsd, p.nsd - nnd, 0.0)
+    return np.abs(p.k - catcher_distance(c)) + crowd
+
+
+def k_circle_rotation(c: Candidates) -> np.ndarray:
+    """Eq 9-11: on the K band (tested at the current cell), go to the rotation point.
+
+    The rotation point is on the K circle at angle theta + dtheta (D8: counter-clockwise),
+    clipped into the arena when it falls beyond a wall; off the band, eq 7.
+    """
+    p = c.state.params
+    rep = representation_points(c.state, c.here)
+    offset = (c.here - rep).astype(np.float64)
+    cd_here = np.hypot(offset[:, 0], offset[:, 1])
+    on_band = (p.k - p.k2 <= cd_here) & (cd_here < p.k + p.k2)
+    cost = k_circle(c)
+    if on_band.any():
+        theta = np.arctan2(offset[:, 1], offset[:, 0]) + np.radians(p.dtheta)
+        rx = np.clip(rep[:, 0] + p.k * np.cos(theta), 1, p.width - 2)
+        ry = np.clip(rep[:, 1] + p.k * np.sin(theta), 1, p.height - 2)
+        rot = np.sqrt((c.cells[..., 0] - rx[:, None]) ** 2 + (c.cells[..., 1] - ry[:, None]) ** 2)
+        cost = np.where(on_band[:, None], rot, cost)
+    return cost
+
+
+def slope_corners(p: Params) -> list[tuple[int, int, int, int]]:
+    """D9: the four slopes as (corner x, corner y, sx, sy), the inner corner cell and the
+    directions of its two legs along the walls."""
+    w, h = p.width - 2, p.height - 2
+    return [(1, 1, 1, 1), (w, 1, -1, 1), (1, h, 1, -1), (w, h, -1, -1)]
+
+
+def slope_moves(c: Candidates) -> tuple[np.ndarray, np.ndarray]:
+    """For each agent: whether it stands on a slope, and the one move it may make there.
+
+    A slope is the triangle of cells within `slope_leg` cells of an inner corner
+    (u + v <= leg - 1, u and v the steps along its legs). On it the escapee moves along
+    the diagonal towards the slope end farther from its representation point.
+    """
+    p = c.state.params
+    rep = representation_points(c.state, c.here)
+    on = np.zeros(c.ids.shape[0], dtype=bool)
+    step = np.zeros((c.ids.shape[0], 2), dtype=np.int64)
+    leg = p.slope_leg - 1
+    for cx, cy, sx, sy in slope_corners(p):
+        u = (c.here[:, 0] - cx) * sx
+        v = (c.here[:, 1] - cy) * sy
+        here = (u >= 0) & (v >= 0) & (u + v <= leg) & ~on
+        if not here.any():
+            continue
+        end_a = np.array([cx + sx * leg, cy])  # the end on the leg along x
+        end_b = np.array([cx, cy + sy * leg])  # the end on the leg along y
+        to_a = sqdist(rep, end_a[None, :]) >= sqdist(rep, end_b[None, :])  # a is farther (tie: a)
+        dirn = np.where(to_a[:, None], np.array([sx, -sy]), np.array([-sx, sy]))
+        on |= here
+        step = np.where(here[:, None], dirn, step)
+    return on, step
+
+
+def sliding_slope(c: Candidates) -> np.ndarray:
+    """K circle (eq 7) plus the virtual slopes of D9: on a slope, only the slide is legal,
+    unless the slide's cell is blocked, which lifts the restriction for this cycle."""
+    cost = k_circle(c)
+    on, step = slope_moves(c)
+    if on.any():
+        slide = c.here + step
+        is_slide = np.all(c.cells == slide[:, None, :], axis=2)
+        free_slide = (is_slide & ~c.blocked).any(axis=1)
+        restricted = on & free_slide
+        cost = np.where(restricted[:, None] & ~is_slide, np.inf, cost)
+    return cost
+
+
+# --- the chain (eq 12-18) -------------------------------------------------------------
+
+
+class ChainView:
+    """Each asked member's place in the chain: index, neighbour towards the leader."""
+
+    def __init__(self, s: GameState, ids: np.ndarray) -> None:
+        chain = np.asarray(s.chain, dtype=np.int64)
+        index_of = np.full(s.n, -1, dtype=np.int64)
+        index_of[chain] = np.arange(chain.size)
+        self.m = chain.size
+        self.index = index_of[ids]
+        self.lead_index = int(index_of[s.leader]) if s.leader != NO_AGENT else -1
+        towards = np.where(self.index < self.lead_index, self.index + 1, self.index - 1)
+        self.is_leader = self.index == self.lead_index
+        self.neighbour = chain[np.clip(towards, 0, self.m - 1)]
+
+
+def _chain_ready(c: Candidates) -> bool:
+    s = c.state
+    return s.leader != NO_AGENT and s.target != NO_AGENT and len(s.chain) >= 2
+
+
+def tagging(c: Candidates) -> np.ndarray:
+    """Eq 12-14: the leader keeps `leader_distance` from its target; every other member
+    keeps R_safe = 1.5 D from its neighbour towards the leader (the member it is tagged to)."""
+    if not _chain_ready(c):
+        return random_move(c)
+    s, p = c.state, c.state.params
+    view = ChainView(s, c.ids)
+    to_target = c.dist(np.broadcast_to(s.positions[s.target], c.here.shape))
+    to_tag = c.dist(s.positions[view.neighbour])
+    return np.where(
+        view.is_leader[:, None], np.abs(p.leader_distance - to_target), np.abs(p.r_safe - to_tag)
+    )
+
+
+def variance_distance(view: ChainView, p: Params) -> np.ndarray:
+    """D11: Variance[i] for members i = 1..m (eq 15 made symmetric; eq 18 for catch by any)."""
+    radius = p.diameter / 2.0
+    i = view.index + 1
+    if p.catch_by == "ends":
+        steps = np.minimum(i - 1, view.m - i)
+    else:
+        steps = np.abs(view.lead_index - view.index)
+    return p.leader_distance + radius * steps
+
+
+def variance(c: Candidates) -> np.ndarray:
+    """Eq 16-17: |Variance[i] - D_e| to the target, plus |R_c - D_c| when the cell is
+    outside (r1, r2) from the neighbour towards the leader (the leader has no link term)."""
+    if not _chain_ready(c):
+        return random_move(c)
+    s, p = c.state, c.state.params
+    view = ChainView(s, c.ids)
+    to_target = c.dist(np.broadcast_to(s.positions[s.target], c.here.shape))
+    cost = np.abs(variance_distance(view, p)[:, None] - to_target)
+    d_c = c.dist(s.positions[view.neighbour])
+    r_c = (p.r1 + p.r2) / 2.0
+    outside = ~((p.r1 < d_c) & (d_c < p.r2)) & ~view.is_leader[:, None]
+    return cost + np.where(outside, np.abs(r_c - d_c), 0.0)
+
+
+ESCAPEE_COSTS: dict[str, CostFn] = {
+    "random": random_move,
+    "naive": naive,
+    "k-circle": k_circle,
+    "k-circle-rotation": k_circle_rotation,
+    "sliding-slope": sliding_slope,
+}
+CHAIN_COSTS: dict[str, CostFn] = {"random": random_move, "tagging": tagging, "variance": variance}
+assert tuple(ESCAPEE_COSTS) == ESCAPEE_STRATEGIES and tuple(CHAIN_COSTS) == CHAIN_STRATEGIES
+
+
+def cost_function(role: int, escapee: str, chain: str) -> CostFn:
+    """The cost an agent of `role` uses; the catcher moves at random with a random chain."""
+    if role == ESCAPEE:
+        return ESCAPEE_COSTS[escapee]
+    if role == CHAIN:
+        return CHAIN_COSTS[chain]
+    return random_move if chain == "random" else catcher_nearest
+
+
+# --- the choice ----------------------------------------------------------------------
+
+
+def choose(c: Candidates, cost: np.ndarray) -> np.ndarray:
+    """The cheapest unblocked cell per agent; ties by the seeded hash; stay when all blocked."""
+    s = c.state
+    cost = np.where(c.blocked, np.inf, cost)
+    best = cost.min(axis=1, keepdims=True)
+    tied = (cost <= best + TIE_EPS) & np.isfinite(cost)
+    draw = mix(s.params.seed, s.step + 1, c.ids, TIE_SALT, cost.shape[1])
+    pick = np.argmin(np.where(tied, draw, np.iinfo(np.uint64).max), axis=1)
+    stuck = ~tied.any(axis=1)
+    cells = c.cells[np.arange(cost.shape[0]), pick]
+    return np.where(stuck[:, None], c.here, cells)
+
+
+def decide(
+    state: GameState,
+    ids: np.ndarray | list[int],
+    escapee: str | None = None,
+    chain: str | None = None,
+) -> np.ndarray:
+    """The cell each of `ids` moves to this cycle, shape (len(ids), 2).
+
+    `escapee` and `chain` override the game's strategies (a robot may choose its own).
+    """
+    ids = np.asarray(ids, dtype=np.int64)
+    esc_name = escapee or state.params.escapee
+    chain_name = chain or state.params.chain
+    cands = Candidates(state, ids)
+    cost = np.zeros(cands.cells.shape[:2])
+    roles = state.roles[ids]
+    for role in (CATCHER, ESCAPEE, CHAIN):
+        rows = np.flatnonzero(roles == role)
+        if rows.size:
+            cost[rows] = cost_function(role, esc_name, chain_name)(cands.subset(rows))
+    return choose(cands, cost)

@@ -1,0 +1,230 @@
+"""The rules of Chain Catch (SPEC section 1, D1–D6 and D10): one cycle, from one snapshot.
+
+`apply_cycle(state, targets)` takes the cell every agent chose from `state` and returns
+the next state with the cycle's events: conflicts resolved by a seeded priority (D4),
+catches by the ends or by any member, chain validity with its slack, the ends rule and
+join grace (D5), rejected catches, where a caught escapee joins (D6), and the leader and
+its target for the next cycle (D10). Pure: no clock, no I/O, no global random.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+from chaincatch.protocol.geometry import mix, nearest, pairs_within, sqdist
+from chaincatch.protocol.params import Params
+from chaincatch.protocol.state import CATCHER, CHAIN, ESCAPEE, NO_AGENT, GameState, is_wall
+
+CONFLICT_SALT = 0xC0F1  # the hash stream of the per-cycle conflict priority (D4)
+BROKEN_LINK, ENDS_MEET = "broken-link", "ends-meet"
+
+
+@dataclass(frozen=True)
+class Catch:
+    step: int
+    by: int
+    caught: int
+
+    def to_dict(self) -> dict[str, int]:
+        return {"step": self.step, "by": self.by, "caught": self.caught}
+
+
+@dataclass(frozen=True)
+class RejectedCatch:
+    step: int
+    by: int
+    caught: int
+    reason: str
+
+    def to_dict(self) -> dict[str, int | str]:
+        return {"step": self.step, "by": self.by, "caught": self.caught, "reason": self.reason}
+
+
+@dataclass(frozen=True)
+class Cycle:
+    """What one cycle did: the state after it and its events."""
+
+    state: GameState
+    catches: tuple[Catch, ...] = ()
+    rejected: tuple[RejectedCatch, ...] = ()
+    missed: tuple[int, ...] = ()
+    refused: tuple[int, ...] = ()  # agents whose chosen cell was illegal (they stayed)
+
+
+# --- moves (D3, D4) ----------------------------------------------------------------
+
+
+def legal_targets(state: GameState, targets: np.ndarray) -> np.ndarray:
+    """Which targets are legal: one cell away (or staying), no wall, free at the snapshot."""
+    here = state.positions
+    step = np.abs(targets - here).max(axis=1)
+    stay = step == 0
+    x, y = targets[:, 0], targets[:, 1]
+    inside = ~is_wall(state.params, x, y)
+    grid = state.occupancy()
+    free = np.zeros(state.n, dtype=bool)
+    free[inside] = grid[x[inside], y[inside]] < 0
+    return stay | ((step == 1) & free)
+
+
+def resolve_conflicts(state: GameState, targets: np.ndarray) -> np.ndarray:
+    """D4: where several agents chose one cell, the one with the lowest priority draw wins.
+
+    The priority of every agent is a hash of (game seed, cycle, id): a fresh, seeded
+    permutation each cycle. The others stay; no one can choose a cell occupied at the
+    snapshot, so the winners never collide with those who stay.
+    """
+    here = state.positions
+    movers = np.flatnonzero(np.any(targets != here, axis=1))
+    final = here.copy()
+    if movers.size == 0:
+        return final
+    p = state.params
+    priority = mix(p.seed, state.step + 1, movers, CONFLICT_SALT, 1)[:, 0]
+    key = targets[movers, 0] * p.height + targets[movers, 1]
+    order = np.lexsort((priority, key))
+    first = np.ones(order.size, dtype=bool)
+    first[1:] = key[order][1:] != key[order][:-1]
+    winners = movers[order[first]]
+    final[winners] = targets[winners]
+    return final
+
+
+# --- the chain (D5) ----------------------------------------------------------------
+
+
+def link_band(p: Params) -> tuple[float, float]:
+    """The squared bounds of a valid link: [r1 - s, r2 + s], inclusive."""
+    lo = max(p.r1 - p.link_slack, 0.0)
+    return lo * lo, (p.r2 + p.link_slack) ** 2
+
+
+def links_of(chain: tuple[int, ...]) -> list[tuple[int, int]]:
+    return [link_key(a, b) for a, b in itertools.pairwise(chain)]
+
+
+def link_key(a: int, b: int) -> tuple[int, int]:
+    return (a, b) if a < b else (b, a)
+
+
+def judge_chain(
+    p: Params, positions: np.ndarray, chain: tuple[int, ...], grace: frozenset[tuple[int, int]]
+) -> tuple[str | None, frozenset[tuple[int, int]]]:
+    """The chain's fault (None, "broken-link" or "ends-meet") and the links still in grace.
+
+    A link in grace is not judged until it first lies within the band; then its grace ends.
+    """
+    if len(chain) < 2:
+        return None, grace
+    ids = np.asarray(chain, dtype=np.int64)
+    d2 = sqdist(positions[ids[:-1]], positions[ids[1:]])
+    lo, hi = link_band(p)
+    in_band = (d2 >= lo) & (d2 <= hi)
+    links = links_of(chain)
+    still = frozenset(
+        link for link, ok in zip(links, in_band, strict=True) if link in grace and not ok
+    )
+    broken = any(not ok and link not in grace for link, ok in zip(links, in_band, strict=True))
+    if broken:
+        return BROKEN_LINK, still
+    if len(chain) >= 3 and sqdist(positions[ids[0]], positions[ids[-1]]) <= p.ends_apart**2:
+        return ENDS_MEET, still
+    return None, still
+
+
+# --- catches (D5, D6) ----------------------------------------------------------------
+
+
+def catching_members(p: Params, roles: np.ndarray, chain: tuple[int, ...]) -> np.ndarray:
+    """Who may catch: the lone catcher, then the two ends (case 1) or every member (case 2)."""
+    if not chain:
+        return np.flatnonzero(roles == CATCHER)
+    if p.catch_by == "ends":
+        return np.unique(np.asarray([chain[0], chain[-1]], dtype=np.int64))
+    return np.sort(np.asarray(chain, dtype=np.int64))
+
+
+def find_catches(
+    p: Params, positions: np.ndarray, roles: np.ndarray, chain: tuple[int, ...]
+) -> list[tuple[int, int]]:
+    """(by, caught) for every escapee within D of a catching member, in caught-id order.
+
+    By the nearest catching member (ties: lowest id), compared in squared integers.
+    """
+    escapees = np.flatnonzero(roles == ESCAPEE)
+    hunters = catching_members(p, roles, chain)
+    i, _ = pairs_within(positions[escapees], positions[hunters], float(p.diameter))
+    caught = np.unique(escapees[i])
+    if caught.size == 0:
+        return []
+    by, _ = nearest(positions[caught], positions[hunters], hunters)
+    return [(int(b), int(c)) for b, c in zip(by, caught, strict=True)]
+
+
+def join(
+    positions: np.ndarray, chain: tuple[int, ...], catcher: int, caught: int
+) -> tuple[int, ...]:
+    """D6: the first catch makes [catcher, caught]; later ones join the nearer end (tie: last)."""
+    if not chain:
+        return (catcher, caught)
+    to_first = sqdist(positions[caught], positions[chain[0]])
+    to_last = sqdist(positions[caught], positions[chain[-1]])
+    return (caught, *chain) if to_first < to_last else (*chain, caught)
+
+
+# --- the leader (D10) ----------------------------------------------------------------
+
+
+def choose_leader(
+    p: Params, positions: np.ndarray, roles: np.ndarray, chain: tuple[int, ...], previous: int
+) -> tuple[int, int]:
+    """The leader and its target escapee, with hysteresis on the previous leader."""
+    escapees = np.flatnonzero(roles == ESCAPEE)
+    if escapees.size == 0:
+        return NO_AGENT, NO_AGENT
+    candidates = catching_members(p, roles, chain)
+    _, d2 = nearest(positions[candidates], positions[escapees], escapees)
+    best = int(np.argmin(d2))  # candidates are sorted by id: ties go to the lowest id
+    leader = int(candidates[best])
+    if previous in candidates and previous != leader:
+        prev_d = np.sqrt(d2[np.flatnonzero(candidates == previous)[0]])
+        if prev_d - np.sqrt(d2[best]) <= p.leader_hysteresis:
+            leader = previous
+    target, _ = nearest(positions[leader][None, :], positions[escapees], escapees)
+    return leader, int(target[0])
+
+
+# --- one cycle ----------------------------------------------------------------------
+
+
+def apply_cycle(state: GameState, targets: np.ndarray, missed: tuple[int, ...] = ()) -> Cycle:
+    """Apply every agent's chosen cell (`targets`, (n, 2)) to `state`: one cycle."""
+    p = state.params
+    step = state.step + 1
+    targets = np.asarray(targets, dtype=np.int64).reshape(state.n, 2)
+    legal = legal_targets(state, targets)
+    targets = np.where(legal[:, None], targets, state.positions)
+    positions = resolve_conflicts(state, targets)
+    fault, grace = judge_chain(p, positions, state.chain, state.grace)
+    roles = state.roles.copy()
+    chain = state.chain
+    catches: list[Catch] = []
+    rejected: list[RejectedCatch] = []
+    for by, caught in find_catches(p, positions, roles, state.chain):
+        if fault is not None:
+            rejected.append(RejectedCatch(step, by, caught, fault))
+            continue
+        new_chain = join(positions, chain, by, caught)
+        if p.join_grace:
+            grace = grace | {link_key(*pair) for pair in links_of(new_chain)} - set(links_of(chain))
+        chain = new_chain
+        roles[list(chain)] = CHAIN
+        catches.append(Catch(step, by, caught))
+    leader, target = choose_leader(p, positions, roles, chain, state.leader)
+    after = GameState(
+        p, step, positions, roles, chain, leader, target, frozenset(grace), state.names
+    )
+    refused = tuple(int(i) for i in np.flatnonzero(~legal) if int(i) not in missed)
+    return Cycle(after, tuple(catches), tuple(rejected), tuple(missed), refused)

@@ -1,0 +1,91 @@
+"""`chaincatch simulate`: one game in one process, with `--json` and `--trace`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from contextlib import ExitStack
+from typing import Any
+
+from chaincatch.coordinator.engine import simulate
+from chaincatch.coordinator.rules import Cycle
+from chaincatch.coordinator.trace import TraceWriter
+
+from chaincatch.options import add_game_options, game_from_args
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser(
+        "simulate",
+        help="one game in one process",
+        description="Play one game of Chain Catch in this process and print its result.",
+    )
+    add_game_options(parser)
+    add_output_options(parser)
+    parser.set_defaults(func=run)
+
+
+def add_output_options(parser: argparse.ArgumentParser) -> None:
+    out = parser.add_argument_group("output")
+    out.add_argument(
+        "--json",
+        action="store_true",
+        help="print the result object as JSON on stdout, nothing else",
+    )
+    out.add_argument("--trace", metavar="FILE", help="write the game's trace (JSON Lines) to FILE")
+    out.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    params, placement = game_from_args(args)
+    with ExitStack() as stack:
+        trace = stack.enter_context(TraceWriter(args.trace)) if args.trace else None
+        bar = stack.enter_context(progress_bar(params.max_steps, args))
+
+        def on_cycle(cycle: Cycle) -> None:
+            if trace:
+                trace.step(cycle)
+            bar.update(1)
+
+        result = simulate(
+            params, placement, on_cycle=on_cycle, on_start=trace.header if trace else None
+        )
+        if trace:
+            trace.result(result)
+    print_result(result, args.json)
+    return 0
+
+
+def progress_bar(total: int, args: argparse.Namespace) -> Any:
+    from tqdm import tqdm
+
+    disable = args.quiet or not sys.stderr.isatty()
+    return tqdm(total=total, unit="cycle", desc="game", disable=disable, leave=False)
+
+
+def print_result(result: dict[str, Any], as_json: bool) -> None:
+    if as_json:
+        print(json.dumps(result))
+        return
+    print(summary(result))
+
+
+def summary(result: dict[str, Any]) -> str:
+    """A short human summary: Tc and a timeline of catches."""
+    tc = (
+        result["steps"]
+        if result["finished"]
+        else f">{result['params']['max_steps']} (not finished)"
+    )
+    lines = [
+        f"{result['agents']} agents, escapees {result['escapee']}, chain {result['chain']} "
+        f"(catch by {result['catch_by']}), seed {result['seed']}",
+        f"Tc = {tc}; {len(result['catches'])} catches, {len(result['rejected_catches'])} rejected",
+    ]
+    for c in result["catches"]:
+        lines.append(f"  cycle {c['step']:>5}: {c['by']:>3} caught {c['caught']}")
+    if result["missed_moves"]:
+        lines.append(f"missed moves: {result['missed_moves']}")
+    lines.append(f"chain: {result['chain_order']}")
+    return "\n".join(lines)

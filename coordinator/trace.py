@@ -1,0 +1,94 @@
+"""The trace of a game (SPEC section 4): JSON Lines, a header, one line per cycle, a result.
+
+Written by `simulate`, `play` and the coordinator; read by `replay` and by checks that
+replay a game against the rules. Keys are SPEC's, to the letter; step lines also carry
+"leader" and "target" (for the monitor). Same game, same bytes.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from types import TracebackType
+from typing import IO, Any
+
+from chaincatch.coordinator.rules import Cycle
+from chaincatch.protocol.state import ROLE_NAMES, GameState
+
+TRACE_VERSION = 1
+
+
+def header_line(state: GameState) -> dict[str, Any]:
+    p = state.params
+    return {
+        "type": "header",
+        "version": TRACE_VERSION,
+        "seed": p.seed,
+        "width": p.width,
+        "height": p.height,
+        "diameter": p.diameter,
+        "r1": p.r1,
+        "r2": p.r2,
+        "max_steps": p.max_steps,
+        "params": p.to_dict(),
+        "agents": [
+            {"id": i, "name": state.names[i], "x": int(x), "y": int(y), "role": ROLE_NAMES[r]}
+            for i, ((x, y), r) in enumerate(
+                zip(state.positions.tolist(), state.roles.tolist(), strict=True)
+            )
+        ],
+    }
+
+
+def step_line(cycle: Cycle) -> dict[str, Any]:
+    s = cycle.state
+    return {
+        "type": "step",
+        "step": s.step,
+        "positions": s.positions.tolist(),
+        "roles": [ROLE_NAMES[r] for r in s.roles.tolist()],
+        "chain": list(s.chain),
+        "catches": [c.to_dict() for c in cycle.catches],
+        "rejected": [r.to_dict() for r in cycle.rejected],
+        "missed": sorted(cycle.missed),
+        "leader": s.leader,
+        "target": s.target,
+    }
+
+
+def dumps(obj: dict[str, Any]) -> str:
+    return json.dumps(obj, separators=(",", ":"))
+
+
+class TraceWriter:
+    """Writes a trace line by line; a context manager (the file is closed on any exit)."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self._file: IO[str] | None = None
+
+    def __enter__(self) -> TraceWriter:
+        self._file = self.path.open("w", encoding="utf-8")
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        if self._file:
+            self._file.close()
+
+    def write(self, obj: dict[str, Any]) -> None:
+        assert self._file is not None, "use TraceWriter as a context manager"
+        self._file.write(dumps(obj) + "\n")
+
+    def header(self, state: GameState) -> None:
+        self.write(header_line(state))
+
+    def step(self, cycle: Cycle) -> None:
+        self.write(step_line(cycle))
+
+    def result(self, result: dict[str, Any]) -> None:
+        self.write({"type": "result", **result})

@@ -1,0 +1,112 @@
+"""Grid geometry shared by the rules and the strategies: distances, neighbours, hashing.
+
+Everything here is exact where the game needs it to be (SPEC "Exact comparisons"):
+distances that decide catches and nearest agents are squared integers, and the
+"random" numbers are a counter-based hash of (seed, cycle, agent, candidate), so the
+same agent gets the same draw whether it decides alone (in its own process) or with
+every other agent at once (in the simulator).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+_M64 = np.uint64(0xFFFFFFFFFFFFFFFF)
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_MUL1 = np.uint64(0xBF58476D1CE4E5B9)
+_MUL2 = np.uint64(0x94D049BB133111EB)
+_K = (
+    np.uint64(0xD6E8FEB86659FD93),
+    np.uint64(0xA0761D6478BD642F),
+    np.uint64(0xE7037ED1A0B428DB),
+    np.uint64(0x8EBC6AF09C88C6E3),
+)
+
+# Below this many pairs, all-pairs distances beat the bucket index (same answers either way).
+BRUTE_FORCE_PAIRS = 40_000
+
+
+def _finalize(z: np.ndarray) -> np.ndarray:
+    """splitmix64's finaliser: a bijective mix of 64-bit words."""
+    z = (z ^ (z >> np.uint64(30))) * _MUL1
+    z = (z ^ (z >> np.uint64(27))) * _MUL2
+    return z ^ (z >> np.uint64(31))
+
+
+def mix(seed: int, step: int, agents: np.ndarray, salt: int, width: int) -> np.ndarray:
+    """(len(agents), width) uint64 draws, a pure function of every argument."""
+    base = np.array(
+        [(seed & 0xFFFFFFFFFFFFFFFF), step & 0xFFFFFFFF, salt & 0xFFFFFFFF], dtype=np.uint64
+    )
+    head = _finalize(base[0:1] * _K[0] ^ base[1:2] * _K[1] ^ base[2:3] * _K[2] + _GOLDEN)
+    ids = np.asarray(agents, dtype=np.uint64)[:, None]
+    cols = np.arange(width, dtype=np.uint64)[None, :]
+    return _finalize(_finalize(head ^ ids * _K[3] + _GOLDEN) + cols * _GOLDEN)
+
+
+def sqdist(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Squared Euclidean distances of broadcast (..., 2) integer points."""
+    d = a - b
+    return d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1]
+
+
+def nearest(
+    points: np.ndarray, refs: np.ndarray, ref_ids: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """For each point, the id of the nearest ref and the squared distance to it.
+
+    Ties go to the lowest id (SPEC D6, D10): refs are scanned in increasing id order and
+    argmin keeps the first minimum.
+    """
+    order = np.argsort(ref_ids, kind="stable")
+    refs, ref_ids = refs[order], ref_ids[order]
+    d2 = sqdist(points[:, None, :], refs[None, :, :])
+    j = np.argmin(d2, axis=1)
+    return ref_ids[j], d2[np.arange(points.shape[0]), j]
+
+
+def pairs_within(
+    points: np.ndarray, refs: np.ndarray, radius: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """All (i, j) with |points[i] - refs[j]| <= radius, in (i, j) order.
+
+    Uses all-pairs distances for small inputs and a bucket grid (cell = radius) for large
+    ones; both return exactly the same pairs.
+    """
+    if points.shape[0] == 0 or refs.shape[0] == 0:
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, empty
+    r2 = radius * radius
+    if points.shape[0] * refs.shape[0] <= BRUTE_FORCE_PAIRS:
+        i, j = np.nonzero(sqdist(points[:, None, :], refs[None, :, :]) <= r2)
+        return i.astype(np.int64), j.astype(np.int64)
+    return _pairs_by_buckets(points, refs, radius)
+
+
+def _pairs_by_buckets(
+    points: np.ndarray, refs: np.ndarray, radius: float
+) -> tuple[np.ndarray, np.ndarray]:
+    size = max(int(np.ceil(radius)), 1)
+    lo = np.minimum(points.min(axis=0), refs.min(axis=0))
+    rb = (refs - lo) // size
+    pb = (points - lo) // size
+    cols = int(max(rb[:, 1].max(), pb[:, 1].max())) + 3
+    ref_key = (rb[:, 0] + 1) * cols + (rb[:, 1] + 1)
+    order = np.argsort(ref_key, kind="stable")
+    sorted_keys = ref_key[order]
+    starts, ends = [], []
+    qkey = (pb[:, 0] + 1) * cols + (pb[:, 1] + 1)
+    for dx in (-1, 0, 1):
+        for dy in (-1, 0, 1):
+            k = qkey + dx * cols + dy
+            starts.append(np.searchsorted(sorted_keys, k, "left"))
+            ends.append(np.searchsorted(sorted_keys, k, "right"))
+    start = np.stack(starts, axis=1).ravel()
+    count = np.stack(ends, axis=1).ravel() - start
+    qi = np.repeat(np.repeat(np.arange(points.shape[0]), 9), count)
+    offs = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
+    rj = order[np.repeat(start, count) + offs]
+    keep = sqdist(points[qi], refs[rj]) <= radius * radius
+    qi, rj = qi[keep], rj[keep]
+    sort = np.lexsort((rj, qi))
+    return qi[sort].astype(np.int64), rj[sort].astype(np.int64)
