@@ -81,13 +81,15 @@ class Calibration:
     turn_deg_s: float = 90.0  # spin rate on the spot
     settle_s: float = 0.05  # stop between turning and driving
     reverse: bool = True  # drive backwards instead of turning round
+    tolerance_s: float = 0.05  # a timed byte later than this: the move is reported failed
 
     def __post_init__(self) -> None:
         for name in ("cell_cm", "speed_cm_s", "turn_deg_s"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"calibration {name} must be > 0, got {getattr(self, name)}")
-        if self.settle_s < 0:
-            raise ConfigError(f"calibration settle_s must be >= 0, got {self.settle_s}")
+        for name in ("settle_s", "tolerance_s"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"calibration {name} must be >= 0, got {getattr(self, name)}")
 
     def drive_s(self, dx: int, dy: int) -> float:
         return math.hypot(dx, dy) * self.cell_cm / self.speed_cm_s
@@ -335,7 +337,8 @@ class GridRobot:
     moves_executed: int = 0
 
     def handle(self, message: GridMessage) -> tuple[list[GridMessage], bool]:
-        if isinstance(message, GridStart) and message.robot_id == self.robot_id:
+        if isinstance(message, GridStart):  # the start gives the robot its id
+            self.robot_id = message.robot_id
             self.x, self.y, self.role = message.x, message.y, message.role
             self.heading, self.started, self.last_seq = message.heading, True, None
             return [GridStarted(self.robot_id, self.x, self.y)], False

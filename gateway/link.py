@@ -138,6 +138,10 @@ class InFlight:
     due_at: float = 0.0  # WAIT_SEND: when to send; WAIT_STATUS/WAIT_REPLY: deadline
     attempts: int = 0
     frame_id: int = 0
+    sent_at: float = 0.0
+    first_due: float = 0.0  # when the current transmission was first due
+    late_s: float = 0.0  # the most a timed command went out after its time
+    uncertain: bool = False  # a command may have arrived earlier than its status says
     reply_cell: tuple[int, int] | None = None  # where a grid robot says it stands
 
     @property
@@ -149,22 +153,39 @@ class InFlight:
 
 
 class FrameIds:
-    """Frame ids 1..255, handed out round robin, never two in use at once (0: no status)."""
+    """Frame ids 1..255 handed out round robin, never two in use at once (0: no status).
+
+    An id whose status did not come (or is no longer wanted) is retired for a while
+    instead of reused, so that a late status is never taken for another transmission's.
+    """
 
     def __init__(self) -> None:
         self._next = 1
         self._owners: dict[int, str] = {}
+        self._retired: dict[int, float] = {}  # frame id -> retired until
 
-    def allocate(self, owner: str) -> int:
+    def allocate(self, owner: str, now: float) -> int:
         for _ in range(255):
             frame_id, self._next = self._next, self._next % 255 + 1
-            if frame_id not in self._owners:
-                self._owners[frame_id] = owner
-                return frame_id
+            if frame_id in self._owners or self._retired.get(frame_id, now) > now:
+                continue
+            self._retired.pop(frame_id, None)
+            self._owners[frame_id] = owner
+            return frame_id
         raise GameError("all 255 frame ids are waiting for a status: too many robots")
 
-    def release(self, frame_id: int) -> str | None:
-        return self._owners.pop(frame_id, None)
+    def owner(self, frame_id: int) -> str | None:
+        return self._owners.get(frame_id)
+
+    def release(self, frame_id: int) -> None:
+        self._owners.pop(frame_id, None)
+
+    def retire(self, frame_id: int, until: float) -> None:
+        if self._owners.pop(frame_id, None) is not None:
+            self._retired[frame_id] = until
+
+    def is_retired(self, frame_id: int, now: float) -> bool:
+        return self._retired.get(frame_id, now) > now
 
 
 # --- one robot -----------------------------------------------------------------------------
@@ -233,8 +254,10 @@ class RadioLink:
         self.frame_ids = FrameIds()
         self.port_up = True
         self.stray_frames = 0  # statuses for no transmission, RX from unknown senders
+        self.late_statuses = 0  # statuses that came after their transmission was given up
         self._outgoing: list[AnyFrame] = []
         self._events: list[Event] = []
+        self._now = 0.0
         self._by64 = {r.address64: r.name for r in config.robots if r.address64 is not None}
         self._by16 = {r.address16: r.name for r in config.robots if r.address16 is not None}
 
@@ -242,6 +265,7 @@ class RadioLink:
 
     def start_game(self, robots: Iterable[tuple[str, int, int, int, str]], now: float) -> None:
         """Queue each robot's start: (name, id, x, y, role)."""
+        self._now = now
         for name, robot_id, x, y, role in robots:
             link = self._robot(name)
             self._abandon(link, "a new game started")
@@ -250,6 +274,7 @@ class RadioLink:
 
     def send_moves(self, cycle: int, moves: dict[str, tuple[int, int]], now: float) -> None:
         """Queue one cycle's moves, {robot name: (dx, dy)}."""
+        self._now = now
         for name, (dx, dy) in moves.items():
             link = self.robots.get(name)
             if link is None:
@@ -260,6 +285,7 @@ class RadioLink:
 
     def receive(self, frame: AnyFrame, now: float) -> None:
         """A frame the base-station radio delivered."""
+        self._now = now
         if isinstance(frame, TransmitStatus | TXStatus):
             self._on_status(frame.frame_id, frame.status, now)
         elif isinstance(frame, ReceivePacket | RX64Packet):
@@ -273,6 +299,7 @@ class RadioLink:
 
     def set_port_up(self, up: bool, now: float) -> None:
         """The serial port went away or came back; what was in flight is sent again."""
+        self._now = now
         if up == self.port_up:
             return
         self.port_up = up
@@ -281,6 +308,7 @@ class RadioLink:
 
     def tick(self, now: float) -> None:
         """Let time pass: send what is due, time out what waited too long."""
+        self._now = now
         for link in self.robots.values():
             self._advance(link, now)
 
@@ -338,6 +366,9 @@ class RadioLink:
             if flight.phase == WAIT_SEND:
                 self._transmit(link, flight, now)
                 return
+            if flight.phase == WAIT_STATUS:
+                self._retire(flight, now)
+                flight.uncertain = True  # it may have arrived, with its status lost
             self._attempt_failed(link, flight, "no status" if flight.phase == WAIT_STATUS
                                  else "no reply", now)
             if link.in_flight is flight:
@@ -346,10 +377,13 @@ class RadioLink:
     def _transmit(self, link: RobotLink, flight: InFlight, now: float) -> None:
         if not self.port_up:
             return  # stays due: sent at the first tick after the port is back
-        flight.frame_id = self.frame_ids.allocate(link.config.name)
+        flight.frame_id = self.frame_ids.allocate(link.config.name, now)
+        if flight.step > 0:
+            flight.late_s = max(flight.late_s, now - flight.first_due)
         payload = flight.job.transmissions[flight.step].payload
         self._outgoing.append(self._frame_for(link.config, flight.frame_id, payload))
         flight.phase, flight.due_at = WAIT_STATUS, now + self.policy.status_timeout_s
+        flight.sent_at = now
         link.count(sent=1)
 
     def _frame_for(self, robot: RobotConfig, frame_id: int, payload: bytes) -> AnyFrame:
@@ -363,31 +397,42 @@ class RadioLink:
         return TX64Request(frame_id, robot.address64, payload)
 
     def _on_status(self, frame_id: int, status: int, now: float) -> None:
-        owner = self.frame_ids.release(frame_id)
+        owner = self.frame_ids.owner(frame_id)
         link = self.robots.get(owner) if owner else None
         flight = link.in_flight if link else None
         if link is None or flight is None or flight.phase != WAIT_STATUS or (
             flight.frame_id != frame_id
         ):
-            self.stray_frames += 1
+            if self.frame_ids.is_retired(frame_id, now):
+                self.late_statuses += 1
+            else:
+                self.stray_frames += 1
             return
+        self.frame_ids.release(frame_id)
         link.count(last_status=tx_status_name(status))
         if status != TX_SUCCESS:
             link.count(failures=1)
             self._attempt_failed(link, flight, tx_status_name(status), now, counted=True)
             return
+        self._delivered(link, flight, now)
+
+    def _delivered(self, link: RobotLink, flight: InFlight, now: float) -> None:
+        """The transmission in flight arrived: on to the next one, or wait for the reply."""
         link.count(acked=1, unreachable=False)
         flight.step, flight.attempts = flight.step + 1, 0
         if flight.step < len(flight.job.transmissions):
-            flight.phase = WAIT_SEND
-            flight.due_at = now + flight.job.transmissions[flight.step].delay_s
+            # Timed from send to send: both bytes take the same way to the robot.
+            delay = flight.job.transmissions[flight.step].delay_s
+            flight.phase, flight.due_at = WAIT_SEND, max(now, flight.sent_at + delay)
+            flight.first_due = flight.due_at
         else:
             flight.phase, flight.due_at = WAIT_REPLY, now + self.policy.reply_timeout_s
 
+    def _retire(self, flight: InFlight, now: float) -> None:
+        self.frame_ids.retire(flight.frame_id, now + 2 * self.policy.status_timeout_s)
+
     def _attempt_failed(self, link: RobotLink, flight: InFlight, reason: str, now: float,
                         counted: bool = False) -> None:
-        if flight.phase == WAIT_STATUS:
-            self.frame_ids.release(flight.frame_id)
         if not counted:
             link.count(failures=1, last_status=reason)
         flight.attempts += 1
@@ -406,9 +451,15 @@ class RadioLink:
             self.stray_frames += 1
             return
         link.count(replies=1)
-        if link.config.driver == "firebird":
-            return  # echoes: counted; the transmit status already said the byte arrived
         flight = link.in_flight
+        if link.config.driver == "firebird":
+            # The stock firmware echoes every byte: an echo is as good as a lost status.
+            if flight is not None and flight.phase == WAIT_STATUS and (
+                flight.job.transmissions[flight.step].payload in data
+            ):
+                self._retire(flight, now)
+                self._delivered(link, flight, now)
+            return
         for message in link.replies.feed(data):
             if flight is not None and _answers(message, flight.job.reply):
                 assert isinstance(message, GridStarted | GridDone)
@@ -420,7 +471,8 @@ class RadioLink:
             if flight is None or flight.phase == WAIT_SEND:
                 continue  # not sent yet: goes out as soon as the port is up
             if flight.phase == WAIT_STATUS:
-                self.frame_ids.release(flight.frame_id)
+                self._retire(flight, now)
+                flight.uncertain = True
             else:
                 flight.step -= 1
             link.count(retries=1)
@@ -431,6 +483,17 @@ class RadioLink:
             self._finish(link, link.in_flight.job, reason)
         while link.queue:
             self._finish(link, link.queue.popleft(), reason)
+
+    def _timing_failure(self, link: RobotLink, flight: InFlight) -> str | None:
+        """A Fire Bird move whose timed bytes went out late has moved too far or too little."""
+        if link.config.driver != "firebird" or not flight.job.transmissions:
+            return None
+        tolerance = link.config.calibration.tolerance_s
+        if flight.uncertain:
+            return "timing uncertain: a command's status was lost, the robot may be off its cell"
+        if flight.late_s > tolerance:
+            return f"timing: a command went out {flight.late_s:.3f} s late (> {tolerance:g} s)"
+        return None
 
     def _fail(self, link: RobotLink, reason: str) -> None:
         flight = link.in_flight
@@ -445,8 +508,10 @@ class RadioLink:
         flight = link.in_flight
         if flight is not None and flight.job is job:
             if flight.phase == WAIT_STATUS:
-                self.frame_ids.release(flight.frame_id)  # a late status is then a stray
+                self._retire(flight, self._now)  # a grid reply beat the status: delivered
+                link.count(acked=1, unreachable=False)
             link.in_flight = None
+            failure = failure or self._timing_failure(link, flight)
         if failure is None:
             link.count(moves_done=1)
             self._events.append(MoveDone(link.config.name, job.cycle, cell or job.cell))

@@ -1,0 +1,599 @@
+"""The emulated radio network: a base-station XBee in API mode 2 with virtual robots.
+
+`RadioNetwork` is the pure part: bytes from the host in, bytes to the host out, at the
+times a real serial line and radio would take (10 bits a byte at the baud rate, plus the
+air latency), with the faults of `Faults` drawn from a seeded generator. Behind it sit
+virtual robots of both drivers: `VirtualFirebird` (the stock firmware: echoes every byte,
+drives until the next one) and `VirtualGrid` (our firmware, `drivers.GridRobot`).
+
+`Endpoint`s put it on a real pty pair (with a stable symlink, so an unplugged and replugged
+port comes back under the same path, as udev's /dev/serial/by-id links do) or on a
+loopback TCP socket (127.0.0.1 only); `serve` is the one loop, bounded and stoppable.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import heapq
+import math
+import os
+import random
+import select
+import socket
+import tempfile
+import threading
+import time
+import tty
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import TracebackType
+from typing import Protocol
+
+from chaincatch.gateway.config import RadioConfig, RobotConfig
+from chaincatch.gateway.drivers import (
+    BACK,
+    FORWARD,
+    LEFT,
+    RIGHT,
+    STOP,
+    GridRobot,
+    GridStreamDecoder,
+    encode_grid,
+)
+from chaincatch.protocol.xbee import (
+    MODEM_HARDWARE_RESET,
+    TX_NO_ACK,
+    TX_SUCCESS,
+    AnyFrame,
+    ATCommand,
+    ATResponse,
+    ModemStatus,
+    ReceivePacket,
+    RX16Packet,
+    RX64Packet,
+    StreamDecoder,
+    TransmitRequest,
+    TransmitStatus,
+    TX16Request,
+    TX64Request,
+    TXStatus,
+    encode,
+)
+
+BITS_PER_BYTE = 10  # 8N1: start bit, 8 data bits, stop bit
+RESET_TIME_S = 0.05  # a module is deaf this long after a reset, then sends modem status
+BASE_ADDRESS64 = 0x0013A20000000001
+BASE_ADDRESS16 = 0x0000
+
+
+@dataclass(frozen=True)
+class Faults:
+    """What goes wrong, and how often; every probability is per frame."""
+
+    latency_s: float = 0.0  # air time of one RF packet
+    loss: float = 0.0  # a frame to the host (status, RX) is lost
+    tx_fail: float = 0.0  # a transmission is not delivered: status NO_ACK
+    noise: float = 0.0  # random bytes before a frame to the host
+    corrupt: float = 0.0  # a frame to the host arrives with a bad checksum
+    split: bool = False  # bytes to the host are written in small random pieces
+    split_replies: float = 0.5  # a robot's reply is split over two RF packets
+    grid_move_s: float = 0.0  # how long a grid robot takes for one move
+    dead: frozenset[str] = frozenset()  # robots that never answer
+    seed: int = 0
+
+
+# --- virtual robots ----------------------------------------------------------------------
+
+
+class VirtualRobot(Protocol):
+    config: RobotConfig
+
+    def receive(self, data: bytes, at: float) -> list[tuple[float, bytes]]:
+        """Bytes from the radio at time `at`: the replies, each with the time it is sent."""
+        ...
+
+
+@dataclass
+class VirtualFirebird:
+    """The stock Fire Bird V firmware: echoes each byte and keeps moving until the next."""
+
+    config: RobotConfig
+    x: float = 0.0
+    y: float = 0.0
+    heading_deg: float = 0.0
+    motion: bytes = STOP
+    since: float = 0.0
+    commands: list[bytes] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.heading_deg = 45.0 * self.config.heading
+
+    def place(self, x: int, y: int) -> None:
+        self.x, self.y = float(x), float(y)
+
+    def receive(self, data: bytes, at: float) -> list[tuple[float, bytes]]:
+        for byte in data:
+            self.advance(at)
+            command = bytes((byte,))
+            self.commands.append(command)
+            if command in (FORWARD, BACK, LEFT, RIGHT, STOP):
+                self.motion = command
+        return [(at, data)]  # the echo
+
+    def advance(self, now: float) -> None:
+        """Integrate the motion from `since` to `now`, in cells and degrees."""
+        dt, cal = max(0.0, now - self.since), self.config.calibration
+        self.since = max(self.since, now)
+        if self.motion in (FORWARD, BACK):
+            sign = 1.0 if self.motion == FORWARD else -1.0
+            step = sign * dt * cal.speed_cm_s / cal.cell_cm
+            self.x += step * math.cos(math.radians(self.heading_deg))
+            self.y += step * math.sin(math.radians(self.heading_deg))
+        elif self.motion in (LEFT, RIGHT):
+            sign = 1.0 if self.motion == LEFT else -1.0
+            self.heading_deg = (self.heading_deg + sign * dt * cal.turn_deg_s) % 360.0
+
+    def cell(self) -> tuple[int, int]:
+        return round(self.x), round(self.y)
+
+    def heading(self) -> int:
+        return round(self.heading_deg / 45.0) % 8
+
+
+@dataclass
+class VirtualGrid:
+    """A robot running our firmware: one move per MOVE, DONE when finished."""
+
+    config: RobotConfig
+    move_s: float = 0.0
+    split: Callable[[bytes], list[bytes]] = field(default=lambda b: [b])
+    model: GridRobot = field(default_factory=lambda: GridRobot(0))
+    decoder: GridStreamDecoder = field(default_factory=GridStreamDecoder)
+
+    def receive(self, data: bytes, at: float) -> list[tuple[float, bytes]]:
+        replies: list[tuple[float, bytes]] = []
+        for message in self.decoder.feed(data):
+            answers, moved = self.model.handle(message)
+            ready = at + (self.move_s if moved else 0.0)
+            for answer in answers:
+                replies += [(ready, piece) for piece in self.split(encode_grid(answer))]
+        return replies
+
+    def cell(self) -> tuple[int, int]:
+        return self.model.x, self.model.y
+
+
+def make_robot(config: RobotConfig, faults: Faults,
+               split: Callable[[bytes], list[bytes]]) -> VirtualFirebird | VirtualGrid:
+    if config.driver == "firebird":
+        return VirtualFirebird(config)
+    return VirtualGrid(config, faults.grid_move_s, split)
+
+
+# --- the base-station radio --------------------------------------------------------------
+
+
+@dataclass
+class NetworkStats:
+    frames_from_host: int = 0
+    delivered: int = 0  # transmissions that reached a robot
+    no_ack: int = 0
+    lost_to_host: int = 0  # frames to the host dropped by `loss`
+    corrupted: int = 0
+    noise_bytes: int = 0
+    resets: int = 0
+
+
+class RadioNetwork:
+    """The base-station XBee (API mode 2) and the robots behind it, without I/O."""
+
+    def __init__(self, config: RadioConfig, faults: Faults = Faults(), baud: int = 9600,
+                 escaped: bool = True) -> None:
+        self.config, self.faults, self.escaped = config, faults, escaped
+        self.byte_time_s = BITS_PER_BYTE / baud
+        self.rng = random.Random(faults.seed)
+        self.decoder = StreamDecoder(escaped)
+        self.stats = NetworkStats()
+        self.robots = {r.name: make_robot(r, faults, self._split_reply) for r in config.robots}
+        self._by64 = {r.address64: r.name for r in config.robots if r.address64 is not None}
+        self._by16 = {r.address16: r.name for r in config.robots if r.address16 is not None}
+        self._to_host: list[tuple[float, int, bytes]] = []  # (ready time, order, bytes)
+        self._order = 0
+        self._line_in_free = 0.0
+        self._line_out_free = 0.0
+        self._deaf_until = -1.0
+
+    # the host side -----------------------------------------------------------------------
+
+    def from_host(self, data: bytes, now: float) -> None:
+        """Bytes the gateway wrote; they are in the module once the line has carried them."""
+        arrived = max(now, self._line_in_free) + len(data) * self.byte_time_s
+        self._line_in_free = arrived
+        if arrived < self._deaf_until:
+            return  # the module is rebooting: what it is sent is lost
+        for frame in self.decoder.feed(data):
+            self.stats.frames_from_host += 1
+            self._handle(frame, arrived)
+
+    def to_host(self, now: float) -> bytes:
+        """Bytes whose time on the serial line has passed by `now`."""
+        out = bytearray()
+        while self._to_host:
+            ready, _, data = self._to_host[0]
+            done = max(ready, self._line_out_free) + len(data) * self.byte_time_s
+            if done > now:
+                break
+            heapq.heappop(self._to_host)
+            self._line_out_free = done
+            out += data
+        return bytes(out)
+
+    def next_output_at(self) -> float | None:
+        if not self._to_host:
+            return None
+        ready, _, data = self._to_host[0]
+        return max(ready, self._line_out_free) + len(data) * self.byte_time_s
+
+    def reset(self, now: float) -> None:
+        """A radio reset: buffers lost, deaf for a moment, then modem status 0."""
+        self.stats.resets += 1
+        self._to_host.clear()
+        self._deaf_until = now + RESET_TIME_S
+        self.decoder = StreamDecoder(self.escaped)
+        self._send_to_host(ModemStatus(MODEM_HARDWARE_RESET), now + RESET_TIME_S, faults=False)
+
+    def unplugged(self) -> None:
+        """The port is gone: what was on its way to the host is lost."""
+        self._to_host.clear()
+        self.decoder = StreamDecoder(self.escaped)
+
+    # frames from the host ----------------------------------------------------------------
+
+    def _handle(self, frame: AnyFrame, at: float) -> None:
+        if isinstance(frame, ATCommand):
+            self._answer_at(frame, at)
+        elif isinstance(frame, TransmitRequest):
+            self._transmit(self._by64.get(frame.dest64) or self._by16.get(frame.dest16),
+                           frame.frame_id, frame.data, at, zigbee=True)
+        elif isinstance(frame, TX64Request):
+            self._transmit(self._by64.get(frame.dest64), frame.frame_id, frame.data, at)
+        elif isinstance(frame, TX16Request):
+            self._transmit(self._by16.get(frame.dest16), frame.frame_id, frame.data, at)
+
+    def _answer_at(self, frame: ATCommand, at: float) -> None:
+        values = {"AP": b"\x02" if self.escaped else b"\x01", "MY": BASE_ADDRESS16.to_bytes(2),
+                  "SH": (BASE_ADDRESS64 >> 32).to_bytes(4), "SL": (BASE_ADDRESS64 & 0xFFFFFFFF)
+                  .to_bytes(4), "VR": b"\x10\xef"}
+        value = values.get(frame.command) if not frame.parameter else b""
+        status = 0 if value is not None else 2  # 2: invalid command
+        if frame.frame_id:
+            self._send_to_host(ATResponse(frame.frame_id, frame.command, status, value or b""),
+                               at)
+
+    def _transmit(self, name: str | None, frame_id: int, data: bytes, at: float,
+                  zigbee: bool = False) -> None:
+        robot = self.robots.get(name) if name else None
+        arrive = at + self.faults.latency_s
+        delivered = robot is not None and robot.config.name not in self.faults.dead and (
+            self.rng.random() >= self.faults.tx_fail)
+        if delivered and robot is not None:
+            self.stats.delivered += 1
+            for sent_at, answer in robot.receive(data, arrive):
+                self._from_robot(robot.config, answer, sent_at + self.faults.latency_s)
+        else:
+            self.stats.no_ack += 1
+        if frame_id:
+            status = TX_SUCCESS if delivered else TX_NO_ACK
+            ack_at = arrive + self.faults.latency_s
+            ack: AnyFrame = (TransmitStatus(frame_id, status, 0xFFFE) if zigbee
+                             else TXStatus(frame_id, status))
+            self._send_to_host(ack, ack_at)
+
+    def _from_robot(self, robot: RobotConfig, data: bytes, at: float) -> None:
+        frame: AnyFrame
+        if self.config.frames == "zigbee":
+            frame = ReceivePacket(robot.address64 or 0, data, robot.address16 or 0xFFFE)
+        elif robot.address16 is not None:
+            frame = RX16Packet(robot.address16, data, rssi=40)
+        else:
+            frame = RX64Packet(robot.address64 or 0, data, rssi=40)
+        self._send_to_host(frame, at)
+
+    def _split_reply(self, data: bytes) -> list[bytes]:
+        if len(data) < 2 or self.rng.random() >= self.faults.split_replies:
+            return [data]
+        cut = self.rng.randrange(1, len(data))
+        return [data[:cut], data[cut:]]
+
+    # frames to the host ------------------------------------------------------------------
+
+    def _send_to_host(self, frame: AnyFrame, at: float, faults: bool = True) -> None:
+        raw = encode(frame, self.escaped)
+        if faults and self.rng.random() < self.faults.loss:
+            self.stats.lost_to_host += 1
+            return
+        if faults and self.rng.random() < self.faults.corrupt:
+            self.stats.corrupted += 1
+            raw = _corrupt(raw, self.escaped)
+        if faults and self.rng.random() < self.faults.noise:
+            noise = bytes(self.rng.randrange(256) for _ in range(self.rng.randrange(1, 8)))
+            self.stats.noise_bytes += len(noise)
+            raw = noise + raw
+        self._order += 1
+        heapq.heappush(self._to_host, (at, self._order, raw))
+
+
+def _corrupt(raw: bytes, escaped: bool) -> bytes:
+    """The same frame with its checksum off by one (kept a legal byte in mode 2)."""
+    body = bytearray(raw)
+    last = len(body) - 1
+    if escaped and len(body) > 2 and body[-2] == 0x7D:
+        body[last] ^= 0x01  # 5E<->5F, 5D<->5C, 31<->30, 33<->32: still escaped, now wrong
+        return bytes(body)
+    body[last] = body[last] ^ 0x01 if body[last] ^ 0x01 not in (0x7E, 0x7D, 0x11, 0x13) else (
+        body[last] ^ 0x04)
+    return bytes(body)
+
+
+# --- endpoints: where the host plugs in --------------------------------------------------
+
+
+class Endpoint(Protocol):
+    url: str
+
+    def fds(self) -> list[int]: ...
+
+    def read(self) -> bytes: ...
+
+    def write(self, data: bytes) -> None: ...
+
+    def unplug(self) -> None: ...
+
+    def replug(self) -> None: ...
+
+    def close(self) -> None: ...
+
+
+class PtyEndpoint:
+    """A pty pair; the host opens `url`, a symlink to the slave that survives a replug."""
+
+    def __init__(self, directory: str | None = None) -> None:
+        self._dir = tempfile.mkdtemp(prefix="chaincatch-radio-", dir=directory)
+        self.url = str(Path(self._dir) / "xbee")
+        self._master: int | None = None
+        self._slave: int | None = None
+        self.replug()
+
+    def replug(self) -> None:
+        self.unplug()
+        master, slave = os.openpty()
+        tty.setraw(slave)  # no echo, no line editing: a serial line carries bytes
+        os.set_blocking(master, False)
+        self._master, self._slave = master, slave
+        tmp = self.url + ".new"
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        os.symlink(os.ttyname(slave), tmp)
+        os.replace(tmp, self.url)
+
+    def unplug(self) -> None:
+        for fd in (self._master, self._slave):
+            if fd is not None:
+                os.close(fd)
+        self._master = self._slave = None
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(self.url)
+
+    def fds(self) -> list[int]:
+        return [self._master] if self._master is not None else []
+
+    def read(self) -> bytes:
+        if self._master is None:
+            return b""
+        try:
+            return os.read(self._master, 4096)
+        except (BlockingIOError, InterruptedError):
+            return b""
+        except OSError:
+            return b""  # EIO while no one has the slave open
+
+    def write(self, data: bytes) -> None:
+        if self._master is None:
+            return
+        with contextlib.suppress(BlockingIOError, InterruptedError):
+            os.write(self._master, data)  # a full pty buffer drops, like a serial overrun
+
+    def close(self) -> None:
+        self.unplug()
+        with contextlib.suppress(OSError):
+            os.rmdir(self._dir)
+
+
+class TcpEndpoint:
+    """A loopback TCP port (127.0.0.1 only) that takes one host at a time."""
+
+    def __init__(self, port: int = 0) -> None:
+        self._port = port
+        self._listener: socket.socket | None = None
+        self._client: socket.socket | None = None
+        self.replug()
+        self.url = f"socket://127.0.0.1:{self._port}"
+
+    def replug(self) -> None:
+        self.unplug()
+        listener = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        listener.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        listener.bind(("127.0.0.1", self._port))
+        listener.listen(1)
+        listener.setblocking(False)
+        self._port = listener.getsockname()[1]
+        self._listener = listener
+
+    def unplug(self) -> None:
+        for sock in (self._client, self._listener):
+            if sock is not None:
+                sock.close()
+        self._client = self._listener = None
+
+    def fds(self) -> list[int]:
+        return [s.fileno() for s in (self._listener, self._client) if s is not None]
+
+    def read(self) -> bytes:
+        self._accept()
+        if self._client is None:
+            return b""
+        try:
+            data = self._client.recv(4096)
+        except (BlockingIOError, InterruptedError):
+            return b""
+        except OSError:
+            data = b""
+        if not data:
+            self._client.close()
+            self._client = None
+        return data
+
+    def _accept(self) -> None:
+        if self._listener is None:
+            return
+        try:
+            client, _ = self._listener.accept()
+        except (BlockingIOError, InterruptedError):
+            return
+        if self._client is not None:
+            self._client.close()  # a new host replaces the old one
+        client.setblocking(False)
+        self._client = client
+
+    def write(self, data: bytes) -> None:
+        if self._client is None:
+            return
+        try:
+            self._client.sendall(data)
+        except OSError:
+            self._client.close()
+            self._client = None
+
+    def close(self) -> None:
+        self.unplug()
+
+
+# --- the loop ----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """Scripted events, in seconds from the start of `serve`."""
+
+    reset_at_s: tuple[float, ...] = ()
+    unplug_at_s: tuple[float, ...] = ()
+    unplug_for_s: float = 0.3
+
+
+class Emulator:
+    """A `RadioNetwork` on an `Endpoint`; a context manager. `serve` runs its loop."""
+
+    def __init__(self, network: RadioNetwork, endpoint: Endpoint,
+                 schedule: Schedule = Schedule(), clock: Callable[[], float] | None = None) -> None:
+        self.network, self.endpoint, self.schedule = network, endpoint, schedule
+        self.clock = clock or time.monotonic
+        self.stop = threading.Event()
+        self._rng = random.Random(network.faults.seed + 1)
+        self._thread: threading.Thread | None = None
+
+    @property
+    def url(self) -> str:
+        return self.endpoint.url
+
+    def __enter__(self) -> Emulator:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5)
+        self.endpoint.close()
+
+    def serve(self, max_s: float | None = None) -> None:
+        """The loop: until `stop` is set or `max_s` has passed."""
+        t0 = self.clock()
+        script = sorted([(t0 + t, "reset") for t in self.schedule.reset_at_s]
+                        + [(t0 + t, "unplug") for t in self.schedule.unplug_at_s])
+        while not self.stop.is_set() and (max_s is None or self.clock() - t0 < max_s):
+            now = self.clock()
+            while script and script[0][0] <= now:
+                _, what = script.pop(0)
+                script = self._scripted(what, now, script)
+            self._pump(now, self._wait_s(now, script))
+
+    def _scripted(self, what: str, now: float,
+                  script: list[tuple[float, str]]) -> list[tuple[float, str]]:
+        if what == "reset":
+            self.network.reset(now)
+        elif what == "unplug":
+            self.endpoint.unplug()
+            self.network.unplugged()
+            script = sorted([*script, (now + self.schedule.unplug_for_s, "replug")])
+        elif what == "replug":
+            self.endpoint.replug()
+        return script
+
+    def _wait_s(self, now: float, script: list[tuple[float, str]]) -> float:
+        times = [t for t in (self.network.next_output_at(),
+                             script[0][0] if script else None) if t is not None]
+        return min([0.01, *[max(0.0, t - now) for t in times]])
+
+    def _pump(self, now: float, wait_s: float) -> None:
+        fds = self.endpoint.fds()
+        if fds:
+            readable, _, _ = select.select(fds, [], [], wait_s)
+        else:
+            self.stop.wait(wait_s)
+            readable = []
+        if readable:
+            data = self.endpoint.read()
+            if data:
+                self.network.from_host(data, self.clock())
+        out = self.network.to_host(self.clock())
+        if out:
+            self._write(out)
+
+    def _write(self, data: bytes) -> None:
+        if not self.network.faults.split:
+            self.endpoint.write(data)
+            return
+        pos = 0
+        while pos < len(data):
+            size = self._rng.randrange(1, 6)
+            self.endpoint.write(data[pos:pos + size])
+            pos += size
+
+    def start_thread(self, max_s: float = 120.0) -> threading.Thread:
+        """Serve in a daemon thread (for tests and benchmarks); `stop.set()` ends it."""
+        thread = threading.Thread(target=self.serve, args=(max_s,), daemon=True,
+                                  name="emulated-radio")
+        thread.start()
+        self._thread = thread
+        return thread
+
+
+def place_robots(network: RadioNetwork, starts: list[tuple[str, int, int]]) -> None:
+    """Put the firebird robots on their start cells (they have no start packet)."""
+    for name, x, y in starts:
+        robot = network.robots.get(name)
+        if isinstance(robot, VirtualFirebird):
+            robot.place(x, y)
+
+
+__all__ = [
+    "Emulator",
+    "Faults",
+    "PtyEndpoint",
+    "RadioNetwork",
+    "Schedule",
+    "TcpEndpoint",
+    "VirtualFirebird",
+    "VirtualGrid",
+]
