@@ -1,0 +1,119 @@
+"""`chaincatch emulate-radio`: the emulated base-station XBee with virtual robots behind it.
+
+It prints the URL the gateway should open (a pty path or ``socket://127.0.0.1:PORT``) on the
+first line of stdout, then serves until SIGINT/SIGTERM or ``--duration``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from types import FrameType
+
+from chaincatch.gateway.config import load_radio_config
+from chaincatch.gateway.emulator import (
+    Emulator,
+    Endpoint,
+    Faults,
+    PtyEndpoint,
+    RadioNetwork,
+    Schedule,
+    TcpEndpoint,
+)
+
+from chaincatch.errors import ConfigError
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("emulate-radio", help="an emulated XBee radio with virtual robots",
+                       description=__doc__)
+    p.add_argument("--robots", required=True, metavar="FILE", help="robot config file (TOML)")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--pty", action="store_true", help="serve on a pty pair (default)")
+    where.add_argument("--tcp", type=int, metavar="PORT",
+                       help="serve on 127.0.0.1:PORT instead (0: any free port)")
+    p.add_argument("--baud", type=int, default=None, help="serial speed (default: the file's)")
+    p.add_argument("--api-mode", type=int, choices=(1, 2), default=2, help="XBee API mode")
+    p.add_argument("--latency", type=float, default=0.0, metavar="S", help="air time per packet")
+    p.add_argument("--loss", type=float, default=0.0, metavar="P",
+                   help="probability that a frame to the gateway is lost")
+    p.add_argument("--tx-fail", type=float, default=0.0, metavar="P",
+                   help="probability that a transmission fails (status NO_ACK)")
+    p.add_argument("--noise", type=float, default=0.0, metavar="P",
+                   help="probability of noise bytes before a frame")
+    p.add_argument("--corrupt", type=float, default=0.0, metavar="P",
+                   help="probability that a frame has a bad checksum")
+    p.add_argument("--split", action="store_true", help="write in small random pieces")
+    p.add_argument("--grid-move", type=float, default=0.0, metavar="S",
+                   help="time a grid robot takes for one move")
+    p.add_argument("--dead", action="append", default=[], metavar="NAME",
+                   help="a robot that never answers (repeatable)")
+    p.add_argument("--reset-at", type=float, action="append", default=[], metavar="S",
+                   help="radio reset (modem status) this many seconds in (repeatable)")
+    p.add_argument("--unplug-at", type=float, action="append", default=[], metavar="S",
+                   help="unplug the port this many seconds in (repeatable)")
+    p.add_argument("--unplug-for", type=float, default=0.5, metavar="S")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="stop after this many seconds (default: until SIGINT/SIGTERM)")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=run)
+
+
+def _probability(name: str, value: float) -> float:
+    if not 0.0 <= value <= 1.0:
+        raise ConfigError(f"--{name} {value} is not a probability: use 0..1")
+    return value
+
+
+def faults_from_args(args: argparse.Namespace) -> Faults:
+    return Faults(
+        latency_s=max(0.0, args.latency),
+        loss=_probability("loss", args.loss),
+        tx_fail=_probability("tx-fail", args.tx_fail),
+        noise=_probability("noise", args.noise),
+        corrupt=_probability("corrupt", args.corrupt),
+        split=args.split,
+        grid_move_s=max(0.0, args.grid_move),
+        dead=frozenset(args.dead),
+        seed=args.seed,
+    )
+
+
+@contextmanager
+def _stop_on_signals(emulator: Emulator) -> Iterator[None]:
+    def stop(signum: int, frame: FrameType | None) -> None:
+        emulator.stop.set()
+
+    previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def main(robots: str, *, tcp: int | None = None, baud: int | None = None, escaped: bool = True,
+         faults: Faults | None = None, schedule: Schedule | None = None,
+         duration_s: float | None = None) -> int:
+    """Serve an emulated radio for the robots of `robots` (a config file path)."""
+    faults, schedule = faults or Faults(), schedule or Schedule()
+    config = load_radio_config(robots)
+    unknown = sorted(faults.dead - {r.name for r in config.robots})
+    if unknown:
+        raise ConfigError(f"--dead {', '.join(unknown)}: no such robot in {robots}")
+    network = RadioNetwork(config, faults, baud or config.baud, escaped)
+    endpoint: Endpoint = TcpEndpoint(tcp) if tcp is not None else PtyEndpoint()
+    with Emulator(network, endpoint, schedule) as emulator, _stop_on_signals(emulator):
+        print(emulator.url, flush=True)
+        emulator.serve(duration_s)
+    print(f"emulated radio stopped: {network.stats}", file=sys.stderr)
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    schedule = Schedule(tuple(args.reset_at), tuple(args.unplug_at), args.unplug_for)
+    return main(args.robots, tcp=args.tcp, baud=args.baud, escaped=args.api_mode == 2,
+                faults=faults_from_args(args), schedule=schedule, duration_s=args.duration)
