@@ -16,40 +16,44 @@ from collections.abc import Callable
 import numpy as np
 from chaincatch.protocol.geometry import mix, nearest, pairs_within, sqdist
 from chaincatch.protocol.params import CHAIN_STRATEGIES, ESCAPEE_STRATEGIES, Params
-from chaincatch.protocol.state import CATCHER, CHAIN, ESCAPEE, MOVES, NO_AGENT, GameState, is_wall
+from chaincatch.protocol.state import CATCHER, CHAIN, ESCAPEE, MOVES, NO_AGENT, GameState
 
 TIE_SALT = 0x71E5  # the hash stream of cost ties and random moves
 TIE_EPS = 1e-9  # costs closer than this are a tie
 
 
 class Candidates:
-    """The cells a group of agents may move to: (k, M, 2) cells and a (k, M) blocked mask."""
+    """The cells a group of agents may move to: (k, M) cell coordinates `cx`, `cy` and a
+    (k, M) `blocked` mask (M = 8 neighbours, 9 with staying allowed)."""
 
     def __init__(self, state: GameState, ids: np.ndarray) -> None:
         self.state = state
         self.ids = ids
         n_moves = 9 if state.params.allow_stay else 8
         self.here = state.positions[ids]
-        self.cells = self.here[:, None, :] + MOVES[None, :n_moves, :]
-        x, y = self.cells[..., 0], self.cells[..., 1]
-        wall = is_wall(state.params, x, y)
-        grid = state.occupancy()
-        occupied = (
-            grid[np.clip(x, 0, state.params.width - 1), np.clip(y, 0, state.params.height - 1)] >= 0
-        )
-        self.blocked = wall | occupied  # D3: walls and occupied cells have infinite cost
+        self.cx = self.here[:, 0:1] + MOVES[None, :n_moves, 0]
+        self.cy = self.here[:, 1:2] + MOVES[None, :n_moves, 1]
+        # D3: walls and occupied cells have infinite cost; agents are never in a wall, so
+        # every candidate lies inside the grid.
+        self.blocked = state.blocked_grid[self.cx, self.cy]
         if n_moves == 9:
             self.blocked[:, 8] = False  # staying in one's own cell is never blocked
 
     def subset(self, rows: np.ndarray) -> Candidates:
         sub = object.__new__(Candidates)
-        sub.state, sub.ids = self.state, self.ids[rows]
-        sub.here, sub.cells, sub.blocked = self.here[rows], self.cells[rows], self.blocked[rows]
+        sub.state, sub.ids, sub.here = self.state, self.ids[rows], self.here[rows]
+        sub.cx, sub.cy, sub.blocked = self.cx[rows], self.cy[rows], self.blocked[rows]
         return sub
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.cx.shape  # type: ignore[return-value]
 
     def dist(self, points: np.ndarray) -> np.ndarray:
         """(k, M) distances from each candidate cell to one point per agent ((k, 2))."""
-        return np.sqrt(sqdist(self.cells, points[:, None, :]))
+        dx = self.cx - points[:, 0:1]
+        dy = self.cy - points[:, 1:2]
+        return np.sqrt(dx * dx + dy * dy)
 
 
 CostFn = Callable[[Candidates], np.ndarray]
@@ -63,14 +67,14 @@ def catcher_nearest(c: Candidates) -> np.ndarray:
     s = c.state
     esc = s.escapees
     if esc.size == 0:
-        return np.zeros(c.cells.shape[:2])
+        return np.zeros(c.shape)
     target, _ = nearest(c.here, s.positions[esc], esc)
     return c.dist(s.positions[target])
 
 
 def random_move(c: Candidates) -> np.ndarray:
     """Uniform among the unblocked neighbours: all costs equal, the seeded tie rule picks."""
-    return np.zeros(c.cells.shape[:2])
+    return np.zeros(c.shape)
 
 
 # --- the escapees (eq 3-11) -------------------------------------------------------------
@@ -101,16 +105,18 @@ def nearest_neighbour_distance(c: Candidates, limit: float) -> np.ndarray:
     """
     s = c.state
     esc = s.escapees
-    k, m = c.cells.shape[:2]
-    nnd2 = np.full(k * m, np.inf)
-    i, j = pairs_within(c.here, s.positions[esc], limit + 1.5)
+    nnd = np.full(c.shape, np.inf)
+    i, j = pairs_within(c.here, s.positions[esc], limit + 1.5)  # sorted by i
     fellow = esc[j] != c.ids[i]
     i, j = i[fellow], j[fellow]
     if i.size:
-        d2 = sqdist(c.cells[i], s.positions[esc[j]][:, None, :]).astype(np.float64)
-        flat = (i[:, None] * m + np.arange(m)[None, :]).ravel()
-        np.minimum.at(nnd2, flat, d2.ravel())
-    return np.sqrt(nnd2).reshape(k, m)
+        fellows = s.positions[esc[j]]
+        dx = c.cx[i] - fellows[:, 0:1]
+        dy = c.cy[i] - fellows[:, 1:2]
+        d2 = dx * dx + dy * dy
+        starts = np.flatnonzero(np.concatenate(([True], i[1:] != i[:-1])))
+        nnd[i[starts]] = np.sqrt(np.minimum.reduceat(d2, starts, axis=0))
+    return nnd
 
 
 def k_circle(c: Candidates) -> np.ndarray:
@@ -137,7 +143,7 @@ def k_circle_rotation(c: Candidates) -> np.ndarray:
         theta = np.arctan2(offset[:, 1], offset[:, 0]) + np.radians(p.dtheta)
         rx = np.clip(rep[:, 0] + p.k * np.cos(theta), 1, p.width - 2)
         ry = np.clip(rep[:, 1] + p.k * np.sin(theta), 1, p.height - 2)
-        rot = np.sqrt((c.cells[..., 0] - rx[:, None]) ** 2 + (c.cells[..., 1] - ry[:, None]) ** 2)
+        rot = np.sqrt((c.cx - rx[:, None]) ** 2 + (c.cy - ry[:, None]) ** 2)
         cost = np.where(on_band[:, None], rot, cost)
     return cost
 
@@ -183,7 +189,7 @@ def sliding_slope(c: Candidates) -> np.ndarray:
     on, step = slope_moves(c)
     if on.any():
         slide = c.here + step
-        is_slide = np.all(c.cells == slide[:, None, :], axis=2)
+        is_slide = (c.cx == slide[:, 0:1]) & (c.cy == slide[:, 1:2])
         free_slide = (is_slide & ~c.blocked).any(axis=1)
         restricted = on & free_slide
         cost = np.where(restricted[:, None] & ~is_slide, np.inf, cost)
@@ -285,7 +291,8 @@ def choose(c: Candidates, cost: np.ndarray) -> np.ndarray:
     draw = mix(s.params.seed, s.step + 1, c.ids, TIE_SALT, cost.shape[1])
     pick = np.argmin(np.where(tied, draw, np.iinfo(np.uint64).max), axis=1)
     stuck = ~tied.any(axis=1)
-    cells = c.cells[np.arange(cost.shape[0]), pick]
+    rows = np.arange(cost.shape[0])
+    cells = np.stack((c.cx[rows, pick], c.cy[rows, pick]), axis=1)
     return np.where(stuck[:, None], c.here, cells)
 
 
@@ -303,7 +310,7 @@ def decide(
     esc_name = escapee or state.params.escapee
     chain_name = chain or state.params.chain
     cands = Candidates(state, ids)
-    cost = np.zeros(cands.cells.shape[:2])
+    cost = np.zeros(cands.shape)
     roles = state.roles[ids]
     for role in (CATCHER, ESCAPEE, CHAIN):
         rows = np.flatnonzero(roles == role)

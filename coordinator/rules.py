@@ -63,9 +63,8 @@ def legal_targets(state: GameState, targets: np.ndarray) -> np.ndarray:
     stay = step == 0
     x, y = targets[:, 0], targets[:, 1]
     inside = ~is_wall(state.params, x, y)
-    grid = state.occupancy()
     free = np.zeros(state.n, dtype=bool)
-    free[inside] = grid[x[inside], y[inside]] < 0
+    free[inside] = ~state.blocked_grid[x[inside], y[inside]]
     return stay | ((step == 1) & free)
 
 

@@ -33,21 +33,30 @@ def _finalize(z: np.ndarray) -> np.ndarray:
     return z ^ (z >> np.uint64(31))
 
 
+def _splitmix(x: int) -> int:
+    """splitmix64 on a Python int (for the per-call head of `mix`)."""
+    x = (x + 0x9E3779B97F4A7C15) & 0xFFFFFFFFFFFFFFFF
+    x = ((x ^ (x >> 30)) * 0xBF58476D1CE4E5B9) & 0xFFFFFFFFFFFFFFFF
+    x = ((x ^ (x >> 27)) * 0x94D049BB133111EB) & 0xFFFFFFFFFFFFFFFF
+    return x ^ (x >> 31)
+
+
 def mix(seed: int, step: int, agents: np.ndarray, salt: int, width: int) -> np.ndarray:
     """(len(agents), width) uint64 draws, a pure function of every argument."""
-    base = np.array(
-        [(seed & 0xFFFFFFFFFFFFFFFF), step & 0xFFFFFFFF, salt & 0xFFFFFFFF], dtype=np.uint64
-    )
-    head = _finalize(base[0:1] * _K[0] ^ base[1:2] * _K[1] ^ base[2:3] * _K[2] + _GOLDEN)
-    ids = np.asarray(agents, dtype=np.uint64)[:, None]
-    cols = np.arange(width, dtype=np.uint64)[None, :]
-    return _finalize(_finalize(head ^ ids * _K[3] + _GOLDEN) + cols * _GOLDEN)
+    head = _splitmix(_splitmix(_splitmix(seed & 0xFFFFFFFFFFFFFFFF) ^ step) ^ salt)
+    ids = np.asarray(agents, dtype=np.uint64)[:, None] * _K[3]
+    cols = np.arange(1, width + 1, dtype=np.uint64)[None, :] * _GOLDEN
+    return _finalize((ids + np.uint64(head)) ^ cols)
 
 
 def sqdist(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Squared Euclidean distances of broadcast (..., 2) integer points."""
-    d = a - b
-    return d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1]
+    dx = a[..., 0] - b[..., 0]
+    dy = a[..., 1] - b[..., 1]
+    dx *= dx
+    dy *= dy
+    dx += dy
+    return dx
 
 
 def nearest(
@@ -58,8 +67,9 @@ def nearest(
     Ties go to the lowest id (SPEC D6, D10): refs are scanned in increasing id order and
     argmin keeps the first minimum.
     """
-    order = np.argsort(ref_ids, kind="stable")
-    refs, ref_ids = refs[order], ref_ids[order]
+    if ref_ids.size > 1 and np.any(ref_ids[1:] < ref_ids[:-1]):
+        order = np.argsort(ref_ids, kind="stable")
+        refs, ref_ids = refs[order], ref_ids[order]
     d2 = sqdist(points[:, None, :], refs[None, :, :])
     j = np.argmin(d2, axis=1)
     return ref_ids[j], d2[np.arange(points.shape[0]), j]

@@ -10,6 +10,7 @@ arrays are read-only and a cycle makes a new state.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property, lru_cache
 from typing import Any
 
 import numpy as np
@@ -66,11 +67,11 @@ class GameState:
     def ids_with(self, role: int) -> np.ndarray:
         return np.flatnonzero(self.roles == role)
 
-    @property
+    @cached_property
     def escapees(self) -> np.ndarray:
         return self.ids_with(ESCAPEE)
 
-    @property
+    @cached_property
     def pursuers(self) -> np.ndarray:
         """The catcher before the first catch, the chain's members after it."""
         if self.chain:
@@ -85,6 +86,14 @@ class GameState:
         """(width, height) int32 grid: the id in each cell, -1 where free."""
         grid = np.full((self.params.width, self.params.height), NO_AGENT, dtype=np.int32)
         grid[self.positions[:, 0], self.positions[:, 1]] = np.arange(self.n, dtype=np.int32)
+        return grid
+
+    @cached_property
+    def blocked_grid(self) -> np.ndarray:
+        """(width, height) bool grid: wall (D1) or occupied at this snapshot (D3)."""
+        grid = wall_grid(self.params.width, self.params.height).copy()
+        grid[self.positions[:, 0], self.positions[:, 1]] = True
+        grid.setflags(write=False)
         return grid
 
     def same_as(self, other: GameState) -> bool:
@@ -130,6 +139,15 @@ class GameState:
 
 def default_names(n: int) -> tuple[str, ...]:
     return tuple(f"robot-{i}" for i in range(n))
+
+
+@lru_cache(maxsize=16)
+def wall_grid(width: int, height: int) -> np.ndarray:
+    """(width, height) bool grid, True on the outer ring of cells (D1)."""
+    grid = np.zeros((width, height), dtype=bool)
+    grid[0, :] = grid[-1, :] = grid[:, 0] = grid[:, -1] = True
+    grid.setflags(write=False)
+    return grid
 
 
 def is_wall(params: Params, x: np.ndarray, y: np.ndarray) -> np.ndarray:
