@@ -452,7 +452,7 @@ def decode(raw: bytes, escaped: bool = True) -> AnyFrame:
     decoder = StreamDecoder(escaped)
     frames = decoder.feed(raw)
     stats = decoder.stats
-    if len(frames) == 1 and stats.dropped == 0 and not decoder.pending:
+    if len(frames) == 1 and stats.dropped == stats.noise_bytes == decoder.pending == 0:
         return frames[0]
     raise ProtocolError(f"expected exactly one well-formed frame, got {len(frames)} ({stats})")
 
