@@ -45,6 +45,8 @@ from chaincatch.protocol.xbee import (
     MODEM_HARDWARE_RESET,
     TX_NO_ACK,
     TX_SUCCESS,
+    UNKNOWN_16,
+    UNKNOWN_64,
     AnyFrame,
     ATCommand,
     ATResponse,
@@ -254,7 +256,7 @@ class RadioNetwork:
         if isinstance(frame, ATCommand):
             self._answer_at(frame, at)
         elif isinstance(frame, TransmitRequest):
-            self._transmit(self._by64.get(frame.dest64) or self._by16.get(frame.dest16),
+            self._transmit(self._by64.get(frame.dest64, self._by16.get(frame.dest16)),
                            frame.frame_id, frame.data, at, zigbee=True)
         elif isinstance(frame, TX64Request):
             self._transmit(self._by64.get(frame.dest64), frame.frame_id, frame.data, at)
@@ -293,7 +295,7 @@ class RadioNetwork:
     def _from_robot(self, robot: RobotConfig, data: bytes, at: float) -> None:
         frame: AnyFrame
         if self.config.frames == "zigbee":
-            frame = ReceivePacket(robot.address64 or 0, data, robot.address16 or 0xFFFE)
+            frame = ReceivePacket(robot.address64 or UNKNOWN_64, data, robot.address16 or UNKNOWN_16)
         elif robot.address16 is not None:
             frame = RX16Packet(robot.address16, data, rssi=40)
         else:

@@ -37,6 +37,7 @@ from chaincatch.gateway.drivers import (
 from chaincatch.protocol.xbee import (
     TX_SUCCESS,
     UNKNOWN_16,
+    UNKNOWN_64,
     AnyFrame,
     ModemStatus,
     ReceivePacket,
@@ -288,7 +289,10 @@ class RadioLink:
         self._now = now
         if isinstance(frame, TransmitStatus | TXStatus):
             self._on_status(frame.frame_id, frame.status, now)
-        elif isinstance(frame, ReceivePacket | RX64Packet):
+        elif isinstance(frame, ReceivePacket):
+            name = self._by64.get(frame.source64) or self._by16.get(frame.source16)
+            self._on_data(name, frame.data, now)
+        elif isinstance(frame, RX64Packet):
             self._on_data(self._by64.get(frame.source64), frame.data, now)
         elif isinstance(frame, RX16Packet):
             self._on_data(self._by16.get(frame.source16), frame.data, now)
@@ -388,7 +392,7 @@ class RadioLink:
 
     def _frame_for(self, robot: RobotConfig, frame_id: int, payload: bytes) -> AnyFrame:
         if self.frames == "zigbee":
-            dest64 = robot.address64 if robot.address64 is not None else 0xFFFF
+            dest64 = robot.address64 if robot.address64 is not None else UNKNOWN_64
             dest16 = robot.address16 if robot.address16 is not None else UNKNOWN_16
             return TransmitRequest(frame_id, dest64, payload, dest16)
         if robot.address16 is not None and robot.address16 != UNKNOWN_16:
@@ -422,9 +426,8 @@ class RadioLink:
         flight.step, flight.attempts = flight.step + 1, 0
         if flight.step < len(flight.job.transmissions):
             # Timed from send to send: both bytes take the same way to the robot.
-            delay = flight.job.transmissions[flight.step].delay_s
-            flight.phase, flight.due_at = WAIT_SEND, max(now, flight.sent_at + delay)
-            flight.first_due = flight.due_at
+            flight.first_due = flight.sent_at + flight.job.transmissions[flight.step].delay_s
+            flight.phase, flight.due_at = WAIT_SEND, max(now, flight.first_due)
         else:
             flight.phase, flight.due_at = WAIT_REPLY, now + self.policy.reply_timeout_s
 
@@ -508,8 +511,9 @@ class RadioLink:
         flight = link.in_flight
         if flight is not None and flight.job is job:
             if flight.phase == WAIT_STATUS:
-                self._retire(flight, self._now)  # a grid reply beat the status: delivered
-                link.count(acked=1, unreachable=False)
+                self._retire(flight, self._now)
+                if failure is None:  # a grid reply beat the status: delivered
+                    link.count(acked=1, unreachable=False)
             link.in_flight = None
             failure = failure or self._timing_failure(link, flight)
         if failure is None:

@@ -30,6 +30,7 @@ MAX_FRAME_DATA = 300  # longer lengths are taken for corruption, so a bad length
 
 BROADCAST_64 = 0x000000000000FFFF
 UNKNOWN_16 = 0xFFFE
+UNKNOWN_64 = 0xFFFFFFFFFFFFFFFF  # 0x10 to a robot known by its 16-bit address only
 
 # Transmit status (0x8B delivery status, 0x89 status) values the gateway acts on.
 TX_SUCCESS = 0x00

@@ -1,0 +1,260 @@
+"""The radio link core against the emulated network on a simulated clock (no threads, no sleep).
+
+Every test checks the contract: each robot's start and each cycle's move ends in exactly one
+MoveDone or MoveFailed, a grid move is executed at most once (exactly once when done), and
+nothing raises whatever the radio does.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections import Counter
+
+import pytest
+
+from chaincatch.gateway.config import RadioConfig, radio_config_from_dict
+from chaincatch.gateway.emulator import Faults, RadioNetwork, VirtualFirebird, VirtualGrid
+from chaincatch.gateway.link import (
+    Event,
+    LinkHealth,
+    MoveDone,
+    MoveFailed,
+    RadioLink,
+    RadioReset,
+)
+from chaincatch.protocol.xbee import ModemStatus, StreamDecoder, TXStatus, encode
+
+FAST_FIREBIRD = {"cell_cm": 5.0, "speed_cm_s": 100.0, "turn_deg_s": 900.0, "settle_s": 0.0,
+                 "tolerance_s": 0.02}
+TOUR = [(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1), (0, 0), (1, 0)]
+
+
+def config(frames: str = "series1", **radio: float) -> RadioConfig:
+    return radio_config_from_dict({
+        "radio": {"frames": frames, "status_timeout_s": 0.2, "reply_timeout_s": 0.2,
+                  "backoff_s": 0.01, "backoff_max_s": 0.05, **radio},
+        "robots": {
+            "fb": {"driver": "firebird", "address16": "0001", "calibration": FAST_FIREBIRD},
+            "g1": {"driver": "grid", "address64": "0013A20040000002"},
+            "g2": {"driver": "grid", "address64": "0013A20040000003", "address16": "0003"},
+        },
+    })
+
+
+STARTS = [("fb", 0, 10, 10, "catcher"), ("g1", 1, 20, 20, "escapee"), ("g2", 2, 30, 5, "escapee")]
+
+
+class SimRadio:
+    """A RadioLink wired to a RadioNetwork on a simulated clock."""
+
+    def __init__(self, cfg: RadioConfig, faults: Faults = Faults(), baud: int = 115200) -> None:
+        self.now = 0.0
+        self.link = RadioLink(cfg)
+        self.net = RadioNetwork(cfg, faults, baud)
+        self.decoder = StreamDecoder()
+        self.events: list[Event] = []
+
+    def step(self, dt: float = 0.001) -> None:
+        """Deliver, tick, write; then jump to the next thing due (at most `dt` on)."""
+        for frame in self.decoder.feed(self.net.to_host(self.now)):
+            self.link.receive(frame, self.now)
+        self.link.tick(self.now)
+        for frame in self.link.take_outgoing():
+            self.net.from_host(encode(frame), self.now)
+        self.events += self.link.take_events()
+        due = [t for t in (self.link.next_deadline(), self.net.next_output_at()) if t is not None]
+        self.now = max(self.now + 1e-6, min([self.now + dt, *due]))
+
+    def run_until_idle(self, limit_s: float = 60.0) -> None:
+        end = self.now + limit_s
+        while self.now < end:
+            self.step()
+            if self.link.idle() and self.net.next_output_at() is None:
+                return
+        raise AssertionError(f"link not idle after {limit_s} s of simulated time")
+
+    def start(self) -> None:
+        for name, _, x, y, _ in STARTS:
+            robot = self.net.robots[name]
+            if isinstance(robot, VirtualFirebird):
+                robot.place(x, y)
+        self.link.start_game(STARTS, self.now)
+        self.run_until_idle()
+
+    def play(self, cycles: int, moves: list[tuple[int, int]] = TOUR) -> None:
+        for cycle in range(1, cycles + 1):
+            move = moves[(cycle - 1) % len(moves)]
+            self.link.send_moves(cycle, {name: move for name, *_ in STARTS}, self.now)
+            self.run_until_idle()
+
+    def results(self) -> dict[tuple[str, int], MoveDone | MoveFailed]:
+        ends = [e for e in self.events if isinstance(e, MoveDone | MoveFailed)]
+        counts = Counter((e.robot, e.cycle) for e in ends)
+        assert max(counts.values()) == 1, f"a job ended twice: {counts.most_common(3)}"
+        return {(e.robot, e.cycle): e for e in ends}
+
+
+def expected_cell(start: tuple[int, int], cycles: int) -> tuple[int, int]:
+    x, y = start
+    for cycle in range(cycles):
+        dx, dy = TOUR[cycle % len(TOUR)]
+        x, y = x + dx, y + dy
+    return x, y
+
+
+def grid_model(sim: SimRadio, name: str) -> VirtualGrid:
+    robot = sim.net.robots[name]
+    assert isinstance(robot, VirtualGrid)
+    return robot
+
+
+@pytest.mark.parametrize("frames", ["series1", "zigbee"])
+def test_a_clean_game_delivers_every_move_once(frames: str) -> None:
+    sim = SimRadio(config(frames))
+    sim.start()
+    sim.play(20)
+    results = sim.results()
+    assert len(results) == 3 * 21
+    assert all(isinstance(r, MoveDone) for r in results.values())
+    for name, _, x, y, _ in STARTS:
+        assert sim.net.robots[name].cell() == expected_cell((x, y), 20)  # type: ignore[union-attr]
+        assert results[(name, 20)].cell == expected_cell((x, y), 20)  # type: ignore[union-attr]
+    assert grid_model(sim, "g1").model.moves_executed == 18  # two of the 20 cycles are stays
+    health = sim.link.health()
+    assert not any(h.unreachable or h.retries or h.failures for h in health.values())
+    assert sim.link.stray_frames == 0
+
+
+def test_the_firebird_ends_facing_its_last_move() -> None:
+    sim = SimRadio(config())
+    sim.start()
+    sim.play(3)
+    robot = sim.net.robots["fb"]
+    assert isinstance(robot, VirtualFirebird)
+    assert robot.heading() == 2  # the third move of the tour is (0, 1): it faces +y
+    assert robot.commands[-1] == b"5"  # and it is stopped
+    assert robot.commands == [b"5", b"8", b"5", b"4", b"5", b"8", b"5", b"4", b"5", b"8", b"5"]
+
+
+def test_lost_status_frames_and_replies_still_move_a_grid_robot_exactly_once() -> None:
+    sim = SimRadio(config(max_attempts=12), Faults(loss=0.3, seed=7))
+    sim.start()
+    sim.play(20)
+    results = sim.results()
+    assert len(results) == 3 * 21
+    for name in ("g1", "g2"):
+        assert all(isinstance(results[(name, c)], MoveDone) for c in range(21)), name
+        model = grid_model(sim, name).model
+        start = next((x, y) for n, _, x, y, _ in STARTS if n == name)
+        assert (model.x, model.y) == expected_cell(start, 20)
+        assert model.moves_executed == 18
+    assert sim.link.health()["g1"].retries > 0
+
+
+def test_no_ack_is_retried_with_backoff() -> None:
+    sim = SimRadio(config(max_attempts=12), Faults(tx_fail=0.4, seed=3))
+    sim.start()
+    sim.play(10)
+    results = sim.results()
+    assert all(isinstance(r, MoveDone) for (name, _), r in results.items() if name != "fb")
+    # A Fire Bird command retried after its backoff is late: that move is reported failed.
+    assert all("timing" in r.reason for r in results.values() if isinstance(r, MoveFailed))
+    health = sim.link.health()["g1"]
+    assert health.failures > 0 and health.retries >= health.failures
+    assert health.last_status in ("success", "no-ack")
+
+
+def test_a_dead_robot_is_reported_unreachable_and_comes_back() -> None:
+    sim = SimRadio(config(max_attempts=3), Faults(dead=frozenset({"g1"})))
+    sim.start()
+    sim.play(2)
+    results = sim.results()
+    assert isinstance(results[("g1", 0)], MoveFailed)
+    assert "unreachable" in results[("g1", 0)].reason  # type: ignore[union-attr]
+    assert isinstance(results[("g1", 2)], MoveFailed)
+    assert all(isinstance(results[(n, c)], MoveDone) for n in ("fb", "g2") for c in range(3))
+    assert sim.link.health()["g1"].unreachable
+    assert any(isinstance(e, LinkHealth) and e.robot == "g1" and e.unreachable
+               for e in sim.events)
+    sim.net.faults = dataclasses.replace(sim.net.faults, dead=frozenset())
+    sim.link.start_game([STARTS[1]], sim.now)
+    sim.run_until_idle()
+    assert not sim.link.health()["g1"].unreachable
+    assert grid_model(sim, "g1").model.started
+
+
+def test_a_radio_reset_resends_what_was_in_flight() -> None:
+    sim = SimRadio(config())
+    sim.start()
+    sim.link.send_moves(1, {"g1": (1, 0), "g2": (0, 1)}, sim.now)
+    sim.step()  # the moves are written ...
+    sim.step()
+    sim.net.reset(sim.now)  # ... and the base station reboots before it answers
+    sim.run_until_idle()
+    assert any(isinstance(e, RadioReset) for e in sim.events)
+    results = sim.results()
+    assert isinstance(results[("g1", 1)], MoveDone) and isinstance(results[("g2", 1)], MoveDone)
+    assert grid_model(sim, "g1").model.moves_executed == 1
+
+
+def test_a_reset_modem_status_alone_is_harmless() -> None:
+    sim = SimRadio(config())
+    sim.start()
+    sim.link.receive(ModemStatus(0x01), sim.now)
+    sim.play(2)
+    assert all(isinstance(r, MoveDone) for r in sim.results().values())
+
+
+def test_the_queue_is_bounded_and_an_overflow_is_reported() -> None:
+    sim = SimRadio(config(queue_limit=2))
+    sim.start()
+    for cycle in range(1, 7):
+        sim.link.send_moves(cycle, {"g1": (1, 0)}, sim.now)
+    sim.run_until_idle()
+    results = sim.results()
+    failed = [c for c in range(1, 7) if isinstance(results[("g1", c)], MoveFailed)]
+    assert failed and all("queue-full" in results[("g1", c)].reason for c in failed)  # type: ignore[union-attr]
+    done = [c for c in range(1, 7) if isinstance(results[("g1", c)], MoveDone)]
+    assert grid_model(sim, "g1").model.moves_executed == len(done)
+
+
+def test_one_transmission_in_flight_per_robot() -> None:
+    sim = SimRadio(config())
+    sim.start()
+    for cycle in range(1, 4):
+        sim.link.send_moves(cycle, {"g1": (1, 0), "fb": (1, 0)}, sim.now)
+    frames = sim.link.take_outgoing()
+    assert len(frames) == 2  # one per robot, the rest waits in the queues
+    assert len({f.frame_id for f in frames}) == 2  # type: ignore[union-attr]
+    assert all(1 <= f.frame_id <= 255 for f in frames)  # type: ignore[union-attr]
+
+
+def test_unknown_robots_and_stray_statuses_do_not_crash() -> None:
+    sim = SimRadio(config())
+    sim.start()
+    sim.link.send_moves(1, {"nobody": (1, 0)}, sim.now)
+    sim.link.receive(TXStatus(200, 0), sim.now)
+    sim.run_until_idle()
+    assert isinstance(sim.results()[("nobody", 1)], MoveFailed)
+    assert sim.link.stray_frames == 1
+
+
+def test_a_firebird_echo_stands_in_for_a_lost_status() -> None:
+    # loss drops frames to the host; a status lost beside an echo that arrives is no failure.
+    sim = SimRadio(config(max_attempts=12), Faults(loss=0.25, seed=11, split_replies=0.0))
+    sim.start()
+    sim.play(12)
+    results = sim.results()
+    fb = [results[("fb", c)] for c in range(13)]
+    assert all(isinstance(r, MoveDone | MoveFailed) for r in fb)
+    failed = [r for r in fb if isinstance(r, MoveFailed)]
+    assert all("timing" in r.reason for r in failed)
+    assert len(failed) < len(fb) // 2
+
+
+def test_a_firebird_move_with_a_late_stop_is_reported_failed() -> None:
+    sim = SimRadio(config(), Faults(latency_s=0.05))  # each hop 50 ms: acks come too late
+    sim.start()
+    sim.play(1, [(0, 1)])  # turn, stop, drive, stop: the drive is timed after the turn's ack
+    result = sim.results()[("fb", 1)]
+    assert isinstance(result, MoveFailed) and "late" in result.reason
