@@ -1,0 +1,149 @@
+"""`chaincatch experiment`: the paper's evaluation, resumable, on every core.
+
+    chaincatch experiment                       # the paper's run: 100 experiments x 25 = 2500 games
+    chaincatch experiment --experiments 20 --out runs/small
+    chaincatch experiment --agents 10 --escapees naive,k-circle --chains tagging-ends
+
+Writes DIR/results.csv as games finish, then DIR/table.md, table.csv, report.md and one
+PNG per chain method. Interrupted, the same command resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from chaincatch.experiment.outputs import write_outputs
+from chaincatch.experiment.plan import (
+    CHAIN_METHODS,
+    DEFAULT_EXPERIMENTS,
+    Plan,
+    check_experiments,
+    parse_agents,
+    parse_names,
+)
+from chaincatch.experiment.runner import Interrupted, default_jobs, execute
+from chaincatch.protocol.params import ESCAPEE_STRATEGIES, make_params
+
+from chaincatch.errors import ConfigError
+from chaincatch.options import add_game_options, given_options
+
+PER_GAME = ("agents", "seed", "escapee", "chain", "catch_by")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser(
+        "experiment",
+        help="the paper's evaluation: every strategy combination over many starts",
+        description=(
+            "Play K experiments (each its own agent count and start) with every combination "
+            "of escapee strategy and chain method; write results.csv, table.md/csv, plots "
+            "and report.md to DIR. Resumable: rerun the same command."
+        ),
+        conflict_handler="resolve",  # --agents and --seed mean something else here
+    )
+    add_game_options(parser, strategies=False)
+    add_experiment_options(parser)
+    parser.set_defaults(func=run)
+
+
+def add_experiment_options(parser: argparse.ArgumentParser) -> None:
+    e = parser.add_argument_group("experiment")
+    e.add_argument(
+        "--agents",
+        default="3:100",
+        metavar="FROM:TO",
+        help="agent counts the experiments spread over, evenly (default 3:100); N for one count",
+    )
+    e.add_argument(
+        "--experiments",
+        type=int,
+        default=DEFAULT_EXPERIMENTS,
+        metavar="K",
+        help=f"number of experiments, each its own start (default {DEFAULT_EXPERIMENTS})",
+    )
+    e.add_argument(
+        "--escapees",
+        metavar="LIST",
+        help=f"escapee strategies, comma-separated (default all: {','.join(ESCAPEE_STRATEGIES)})",
+    )
+    e.add_argument(
+        "--chains",
+        metavar="LIST",
+        help=f"chain methods, comma-separated (default all: {','.join(CHAIN_METHODS)})",
+    )
+    e.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="run seed: each experiment's seed derives from it (default 0)",
+    )
+    e.add_argument("--jobs", type=int, help="worker processes (default: every core)")
+    e.add_argument(
+        "--out",
+        default="runs/experiment",
+        metavar="DIR",
+        help="output directory (default runs/experiment)",
+    )
+    e.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def plan_from_args(args: argparse.Namespace) -> Plan:
+    """The run's Plan; ConfigError with a one-line reason for options that cannot work."""
+    if getattr(args, "scenario", None):
+        raise ConfigError("--scenario fixes one start; an experiment plays random starts, drop it")
+    if args.catch_by is not None:
+        raise ConfigError(
+            "--catch-by is part of each chain method here; use --chains tagging-ends,tagging-any,..."
+        )
+    if args.seed < 0:
+        raise ConfigError(f"--seed must not be negative (got {args.seed})")
+    options = {k: v for k, v in given_options(args).items() if k not in PER_GAME}
+    make_params(literal=args.literal, **options)  # reject a bad option before anything runs
+    return Plan(
+        agents=parse_agents(args.agents),
+        experiments=check_experiments(args.experiments),
+        seed=args.seed,
+        escapees=parse_names(args.escapees, ESCAPEE_STRATEGIES, "--escapees"),
+        chains=parse_names(args.chains, tuple(CHAIN_METHODS), "--chains"),
+        literal=bool(args.literal),
+        options=tuple(sorted(options.items())),
+    )
+
+
+def jobs_from_args(args: argparse.Namespace) -> int:
+    if args.jobs is None:
+        return default_jobs()
+    if args.jobs < 1:
+        raise ConfigError(f"--jobs must be at least 1 (got {args.jobs})")
+    return int(args.jobs)
+
+
+def run(args: argparse.Namespace) -> int:
+    plan = plan_from_args(args)
+    jobs = jobs_from_args(args)
+    out = Path(args.out)
+    return main(plan, out, jobs, progress=not args.quiet)
+
+
+def main(plan: Plan, out: Path, jobs: int, progress: bool = True) -> int:
+    """Play the run into `out` and write its outputs; the exit code."""
+    try:
+        summary = execute(plan, out, jobs, progress)
+    except Interrupted as stop:
+        say(
+            f"interrupted: {stop.done} of {stop.total} games are in {out / 'results.csv'}; "
+            "run the same command again to resume"
+        )
+        return 130
+    say(
+        f"{summary.total} games: {summary.played} played now, {summary.skipped} already done; "
+        f"writing table, plots and report to {out}"
+    )
+    write_outputs(out, plan, summary.rows)
+    return 0
+
+
+def say(text: str) -> None:
+    print(f"chaincatch experiment: {text}", file=sys.stderr)

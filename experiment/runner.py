@@ -1,0 +1,196 @@
+"""Playing a run's games: in parallel, with a progress bar, resumable.
+
+The I/O edge of the experiment. `execute` checks DIR/run.json (a directory holds one run:
+the same options or a clear refusal), skips the games already in results.csv, plays the
+others on `jobs` worker processes in small chunks and appends each game's row the moment
+it comes back. Ctrl-C (or SIGTERM) stops the workers; every row written so far is whole,
+and the same command resumes.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import random
+import signal
+import sys
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from functools import partial
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+from chaincatch.coordinator.engine import simulate
+from chaincatch.experiment.plan import Game, Plan
+from chaincatch.experiment.results import (
+    ResultsWriter,
+    Row,
+    load_results,
+    row_from_result,
+    row_key,
+    write_atomic,
+)
+from chaincatch.protocol.params import Params, make_params
+
+from chaincatch.errors import ConfigError
+
+RUN_FILE = "run.json"
+RESULTS_FILE = "results.csv"
+RUN_FORMAT = 1
+
+
+@dataclass(frozen=True)
+class Summary:
+    """What a call of `execute` did."""
+
+    total: int
+    skipped: int  # already in results.csv
+    played: int
+    rows: list[Row]  # every row of the run, old and new
+
+
+class Interrupted(Exception):
+    """The run was stopped (Ctrl-C, SIGTERM) after `done` of `total` games."""
+
+    def __init__(self, done: int, total: int) -> None:
+        super().__init__(f"{done} of {total} games done")
+        self.done = done
+        self.total = total
+
+
+def game_params(game: Game, plan: Plan) -> Params:
+    return make_params(literal=plan.literal, **dict(plan.options), **game.params_given())
+
+
+def play(game: Game, plan: Plan) -> Row:
+    """Play one game (in a worker) and return its row."""
+    params = game_params(game, plan)
+    start = time.perf_counter()
+    result = simulate(params)
+    return row_from_result(game, result, time.perf_counter() - start)
+
+
+def check_plan(plan: Plan) -> None:
+    """Raise ConfigError before anything is played if a game of the plan cannot be made."""
+    games = plan.games()
+    for game in (min(games, key=lambda g: g.agents), max(games, key=lambda g: g.agents)):
+        game_params(game, plan)
+
+
+def claim_directory(out: Path, plan: Plan) -> None:
+    """Make DIR hold this run: write run.json, or check that the one there is this run's."""
+    out.mkdir(parents=True, exist_ok=True)
+    run_file = out / RUN_FILE
+    wanted = {"format": RUN_FORMAT, **plan.identity()}
+    if not run_file.exists():
+        if (out / RESULTS_FILE).exists():
+            raise ConfigError(
+                f"{out} has a {RESULTS_FILE} but no {RUN_FILE}, so its options are unknown; "
+                "use another --out"
+            )
+        write_atomic(run_file, json.dumps(wanted, indent=2) + "\n")
+        return
+    try:
+        found = json.loads(run_file.read_text(encoding="utf-8"))
+    except json.JSONDecodeError:
+        raise ConfigError(f"{run_file} is not JSON; use another --out") from None
+    differ = [k for k in sorted(set(wanted) | set(found)) if wanted.get(k) != found.get(k)]
+    if differ:
+        shown = "; ".join(f"{k}: {found.get(k)!r} there, {wanted.get(k)!r} now" for k in differ)
+        raise ConfigError(
+            f"{out} holds a run with other options ({shown}); "
+            "rerun with the same options to resume, or use another --out"
+        )
+
+
+def pending(games: list[Game], rows: list[Row]) -> list[Game]:
+    """The games not yet in results.csv, in a fixed shuffled order (an honest time left)."""
+    done = {row_key(r) for r in rows}
+    todo = [g for g in games if g.key not in done]
+    random.Random(len(games)).shuffle(todo)
+    return todo
+
+
+def execute(plan: Plan, out: Path, jobs: int, progress: bool = True) -> Summary:
+    """Play every game of `plan` not yet in DIR/results.csv; raise Interrupted on Ctrl-C."""
+    check_plan(plan)
+    claim_directory(out, plan)
+    games = plan.games()
+    wanted = {g.key for g in games}
+    rows = [r for r in load_results(out / RESULTS_FILE) if row_key(r) in wanted]
+    todo = pending(games, rows)
+    skipped = len(games) - len(todo)
+    with stop_on_sigterm(), ResultsWriter(out / RESULTS_FILE) as writer:
+        bar = progress_bar(len(games), skipped, progress)
+        try:
+            for row in play_all(todo, plan, jobs):
+                writer.append(row)
+                rows.append(row)
+                bar.update(1)
+        except KeyboardInterrupt:
+            raise Interrupted(len(rows), len(games)) from None
+        finally:
+            bar.close()
+    return Summary(len(games), skipped, len(todo), rows)
+
+
+def play_all(todo: list[Game], plan: Plan, jobs: int) -> Iterator[Row]:
+    """The rows of `todo` as they finish: in this process for one job, else in a pool."""
+    work = partial(play, plan=plan)
+    if jobs == 1 or len(todo) <= 1:
+        yield from map(work, todo)
+        return
+    chunk = max(1, min(4, len(todo) // (jobs * 8)))
+    pool = multiprocessing.Pool(jobs, initializer=_worker_signals)
+    try:
+        yield from pool.imap_unordered(work, todo, chunksize=chunk)
+    except BaseException:
+        pool.terminate()
+        raise
+    finally:
+        pool.close()
+        pool.join()
+
+
+def _worker_signals() -> None:
+    # Ctrl-C reaches the whole process group: only the parent handles it, then stops the
+    # pool with SIGTERM, which must simply end a worker (the parent's handler is inherited).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+class stop_on_sigterm:
+    """Within the block, SIGTERM stops the run as Ctrl-C does."""
+
+    def __enter__(self) -> None:
+        self.previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+
+    def __exit__(self, *exc: object) -> None:
+        signal.signal(signal.SIGTERM, self.previous)
+
+
+def _raise_interrupt(signum: int, frame: FrameType | None) -> None:
+    raise KeyboardInterrupt
+
+
+def progress_bar(total: int, done: int, enabled: bool) -> Any:
+    from tqdm import tqdm
+
+    tty = sys.stderr.isatty()
+    return tqdm(
+        total=total,
+        initial=done,
+        unit="game",
+        desc="experiment",
+        file=sys.stderr,
+        disable=not enabled,
+        mininterval=0.5 if tty else 30.0,
+        smoothing=0.05,
+    )
+
+
+def default_jobs() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1

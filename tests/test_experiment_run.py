@@ -1,0 +1,182 @@
+"""`chaincatch experiment` end to end: small runs (few agents, few cycles), real files.
+
+Outputs present and well formed, resume plays only the missing games, a run killed in a
+real subprocess leaves a readable results.csv that the rerun completes, the table's
+numbers are those of results.csv, and bad options give one line and exit code 2.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from chaincatch.experiment.cli import main
+from chaincatch.experiment.plan import Plan
+from chaincatch.experiment.results import header_line, load_results, row_key
+from chaincatch.experiment.stats import cell_table
+
+SMALL = Plan(
+    agents=(3, 6),
+    experiments=2,
+    escapees=("random", "k-circle"),
+    chains=("random", "tagging-ends", "variance-any"),
+    options=(("max_steps", 150),),
+)
+SMALL_ARGS = [
+    "--agents", "3:6", "--experiments", "2", "--escapees", "random,k-circle",
+    "--chains", "random,tagging-ends,variance-any", "--max-steps", "150",
+]  # fmt: skip
+
+
+def cli(*args: str, **kw) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "chaincatch", "experiment", "--quiet", *args],
+        capture_output=True,
+        text=True,
+        timeout=240,
+        **kw,
+    )
+
+
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("run")
+    assert main(SMALL, out, jobs=1, progress=False) == 0
+    return out
+
+
+def test_outputs_are_present_and_well_formed(small_run: Path):
+    rows = load_results(small_run / "results.csv")
+    assert len(rows) == 12
+    assert len({row_key(r) for r in rows}) == 12
+    assert (small_run / "results.csv").read_text().startswith(header_line())
+    assert json.loads((small_run / "run.json").read_text())["experiments"] == 2
+    table = (small_run / "table.md").read_text().splitlines()
+    assert table[0] == "| chain \\ escapee | random | k-circle |"
+    assert [line.split(" | ")[0] for line in table[2:5]] == [
+        "| random",
+        "| tagging-ends",
+        "| variance-any",
+    ]
+    report = (small_run / "report.md").read_text()
+    assert "- paper:    `random < k-circle`" in report
+    assert "sign-flip" in report and "censored" in report
+    for chain in SMALL.chains:
+        png = small_run / f"tc-vs-agents-{chain}.png"
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not list(small_run.glob(".*.tmp"))
+
+
+def test_table_equals_numbers_recomputed_from_results(small_run: Path):
+    rows = load_results(small_run / "results.csv")
+    with open(small_run / "table.csv", newline="") as f:
+        table = {r["chain"]: r for r in csv.DictReader(f)}
+    for (chain, escapee), cell in cell_table(rows, SMALL.chains, SMALL.escapees).items():
+        games = [r for r in rows if row_key(r)[1:] == (escapee, chain)]
+        tcs = [r["tc"] for r in games]
+        got = table[chain]
+        assert int(got[f"{escapee} games"]) == len(tcs) == 2
+        assert int(got[f"{escapee} finished"]) == sum(r["finished"] for r in games)
+        if cell.finished == 0:
+            assert got[f"{escapee} mean"] == ">150"
+        else:
+            assert float(got[f"{escapee} mean"]) == pytest.approx(sum(tcs) / len(tcs))
+            spread = (sum((t - sum(tcs) / 2) ** 2 for t in tcs)) ** 0.5  # ddof=1, two games
+            assert float(got[f"{escapee} std"]) == pytest.approx(spread)
+
+
+def test_rerun_plays_only_the_missing_games(small_run: Path, tmp_path: Path, capsys):
+    out = tmp_path / "resume"
+    out.mkdir()
+    for name in ("run.json", "results.csv"):
+        (out / name).write_bytes((small_run / name).read_bytes())
+    assert main(SMALL, out, jobs=1, progress=False) == 0
+    assert "0 played now, 12 already done" in capsys.readouterr().err
+    lines = (out / "results.csv").read_text().splitlines(keepends=True)
+    (out / "results.csv").write_text("".join(lines[:-3]) + lines[-3][:10])  # 3 lost, 1 torn
+    assert main(SMALL, out, jobs=1, progress=False) == 0
+    assert "3 played now, 9 already done" in capsys.readouterr().err
+    again = load_results(out / "results.csv")
+    assert sorted(map(row_key, again)) == sorted(
+        map(row_key, load_results(small_run / "results.csv"))
+    )
+
+
+def test_other_options_are_refused_in_the_same_directory(small_run: Path):
+    done = cli(*SMALL_ARGS, "--out", str(small_run))
+    assert done.returncode == 0, done.stderr
+    assert "0 played now" in done.stderr
+    other = cli(*SMALL_ARGS, "--experiments", "3", "--out", str(small_run))
+    assert other.returncode == 2
+    assert "other options (experiments: 2 there, 3 now)" in other.stderr
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--agents", "9:3"], "FROM (9) is greater than TO (3)"),
+        (["--escapees", "naive,sneaky"], "unknown 'sneaky'"),
+        (["--chains", "tagging"], "unknown 'tagging'"),
+        (["--experiments", "0"], "--experiments must be at least 1"),
+        (["--jobs", "0"], "--jobs must be at least 1"),
+        (["--catch-by", "any"], "--catch-by is part of each chain method"),
+    ],
+)
+def test_bad_options_give_one_line_and_exit_code_2(tmp_path: Path, args, message):
+    done = cli(*args, "--out", str(tmp_path / "x"))
+    assert done.returncode == 2
+    assert done.stderr.count("\n") == 1 and message in done.stderr, done.stderr
+    assert not (tmp_path / "x").exists()
+
+
+def wait_for_rows(path: Path, rows: int, proc: subprocess.Popen, limit: float = 120) -> None:
+    start = time.monotonic()
+    while time.monotonic() - start < limit and proc.poll() is None:
+        if path.exists() and path.read_text().count("\n") > rows:
+            return
+        time.sleep(0.05)
+    pytest.fail(f"no {rows} rows in {path} in time (exit {proc.poll()})")
+
+
+KILL_ARGS = ["--agents", "3:8", "--experiments", "2", "--max-steps", "300", "--jobs", "2"]
+
+
+@pytest.mark.parametrize("how", [signal.SIGKILL, signal.SIGINT])
+def test_an_interrupted_run_is_readable_and_resumes(tmp_path: Path, how):
+    out = tmp_path / "killed"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "chaincatch",
+            "experiment",
+            "--quiet",
+            *KILL_ARGS,
+            "--out",
+            str(out),
+        ],
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    wait_for_rows(out / "results.csv", 5, proc)
+    os.killpg(proc.pid, how) if how == signal.SIGKILL else proc.send_signal(how)
+    _, err = proc.communicate(timeout=60)
+    if how == signal.SIGINT:
+        assert proc.returncode == 130
+        assert "run the same command again to resume" in err
+    first = load_results(out / "results.csv")
+    assert 5 <= len(first) < 50
+    assert not list(out.glob(".*.tmp"))
+    done = cli(*KILL_ARGS, "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    assert f"{50 - len(first)} played now, {len(first)} already done" in done.stderr
+    rows = load_results(out / "results.csv")
+    assert len(rows) == len({row_key(r) for r in rows}) == 50
