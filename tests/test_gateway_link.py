@@ -11,7 +11,6 @@ import dataclasses
 from collections import Counter
 
 import pytest
-
 from chaincatch.gateway.config import RadioConfig, radio_config_from_dict
 from chaincatch.gateway.emulator import Faults, RadioNetwork, VirtualFirebird, VirtualGrid
 from chaincatch.gateway.link import (
@@ -41,13 +40,14 @@ def config(frames: str = "series1", **radio: float) -> RadioConfig:
     })
 
 
+NO_FAULTS = Faults()
 STARTS = [("fb", 0, 10, 10, "catcher"), ("g1", 1, 20, 20, "escapee"), ("g2", 2, 30, 5, "escapee")]
 
 
 class SimRadio:
     """A RadioLink wired to a RadioNetwork on a simulated clock."""
 
-    def __init__(self, cfg: RadioConfig, faults: Faults = Faults(), baud: int = 115200) -> None:
+    def __init__(self, cfg: RadioConfig, faults: Faults = NO_FAULTS, baud: int = 115200) -> None:
         self.now = 0.0
         self.link = RadioLink(cfg)
         self.net = RadioNetwork(cfg, faults, baud)
