@@ -15,6 +15,7 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 from chaincatch.errors import ChainCatchError
 
@@ -34,9 +35,16 @@ COMMANDS: dict[str, str] = {
 }
 
 
+class Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are one line that says what to change (exit 2)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     """The full parser; with `only`, just that command's module is imported."""
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="chaincatch",
         description="Chain Catch: simulate, play over Zenoh, drive robots, monitor, evaluate.",
     )
