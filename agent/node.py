@@ -1,0 +1,185 @@
+"""One robot's agent process over a `Transport`: join, then decide and move every cycle.
+
+The agent subscribes to the game's state feed and events, asks the coordinator for its
+seat (by robot name: id, token, params), holds a liveliness token while it plays, and for
+each new state calls the very `decide(state, [my_id])` that `simulate` calls for every
+agent, and publishes its move with the time the decision took. The strategy follows the
+role in the state (an escapee that is caught decides as a chain member from then on);
+`escapee`/`chain` override the game's strategies for this robot only.
+
+`run_agent` is the loop: it ends with 0 on game over or a Stop event (SIGINT, SIGTERM),
+with 1 when the coordinator left before the game was over. Bad messages are counted and
+logged, never fatal.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from chaincatch.agent.strategies import decide
+from chaincatch.protocol import keys
+from chaincatch.protocol.messages import (
+    Bounds,
+    GameOverMsg,
+    JoinRefused,
+    JoinReply,
+    JoinRequest,
+    MessageRejected,
+    MoveMsg,
+    Rejections,
+    StateMsg,
+    check_envelope,
+    decode,
+    encode,
+    kind_of,
+    peek,
+)
+from chaincatch.protocol.params import Params
+from chaincatch.protocol.transport import Inbox, Presence, Received, Stop, Transport, next_event
+
+from chaincatch.errors import GameError
+
+log = logging.getLogger("chaincatch.agent")
+
+EXIT_OVER, EXIT_LOST = 0, 1
+
+
+@dataclass(frozen=True)
+class AgentSettings:
+    """Which robot this process plays, and how long it waits to be seated."""
+
+    game: str
+    name: str
+    escapee: str | None = None  # this robot's own escapee strategy (default: the game's)
+    chain: str | None = None  # this robot's own chain strategy (default: the game's)
+    join_timeout: float = 60.0
+    ask_timeout: float = 2.0
+    retry: float = 0.3  # seconds between join attempts while no coordinator answers
+
+
+@dataclass(frozen=True)
+class Seat:
+    """What the coordinator told this robot when it joined."""
+
+    id: int
+    token: str
+    params: Params
+    names: tuple[str, ...]
+
+    @property
+    def bounds(self) -> Bounds:
+        return Bounds.of(self.params)
+
+
+@dataclass
+class Answered:
+    """The last cycle this agent moved in, and the move it sent (sent again if asked again)."""
+
+    cycle: int = 0
+    payload: bytes = b""
+    rejections: Rejections = field(default_factory=lambda: Rejections("agent"))
+
+
+class Interrupted(Exception):
+    """A Stop event arrived before the agent was seated."""
+
+
+def join_game(link: Transport, inbox: Inbox, settings: AgentSettings,
+              clock: Callable[[], float] = time.monotonic) -> Seat:
+    """Ask for a seat until one is given; GameError if refused or nobody answers in time."""
+    request = encode(JoinRequest(settings.game, settings.name))
+    deadline = clock() + settings.join_timeout
+    while True:
+        for raw in link.ask(keys.join(settings.game), request, settings.ask_timeout):
+            seat = read_seat(raw, settings)
+            if seat is not None:
+                return seat
+        if clock() >= deadline:
+            raise GameError(
+                f"no coordinator of game {settings.game!r} answered within "
+                f"{settings.join_timeout:g} s; start it, check --game and --connect"
+            )
+        event = next_event(inbox, settings.retry)
+        if isinstance(event, Stop):
+            raise Interrupted(event.reason)
+
+
+def read_seat(raw: bytes, settings: AgentSettings) -> Seat | None:
+    """The seat in a join reply; GameError if refused; None (logged) if the reply is bad."""
+    try:
+        kind, data = kind_of(raw)
+        check_envelope(data, kind, settings.game)
+        if kind == JoinRefused.KIND:
+            refused = peek(JoinRefused, data, None)
+            raise GameError(f"robot {settings.name!r} was refused a seat: {refused.reason}")
+        reply = peek(JoinReply, data, None)
+    except MessageRejected as exc:
+        log.warning("bad join reply: %s", exc)
+        return None
+    if reply.name != settings.name:
+        log.warning("join reply for %r, not %r", reply.name, settings.name)
+        return None
+    log.info("robot %s seated as id %d (%s at %d, %d)", reply.name, reply.id, reply.role,
+             reply.x, reply.y)
+    return Seat(reply.id, reply.token, reply.params, reply.names)
+
+
+def answer_state(link: Transport, seat: Seat, settings: AgentSettings, raw: bytes,
+                 done: Answered) -> None:
+    """Decide and publish this robot's move for a new state (again for a repeated one)."""
+    started = time.perf_counter_ns()
+    msg = decode(StateMsg, raw, settings.game, seat.bounds)
+    if msg.cycle < done.cycle:
+        return  # an old state that arrived late
+    if msg.cycle > done.cycle:
+        state = msg.to_state(seat.params, seat.names)
+        x, y = (int(v) for v in decide(state, [seat.id], settings.escapee, settings.chain)[0])
+        took = (time.perf_counter_ns() - started) // 1000
+        move = MoveMsg(settings.game, msg.cycle, seat.id, seat.token, x, y, took)
+        done.cycle, done.payload = msg.cycle, encode(move)
+    link.publish(keys.move(settings.game, seat.id), done.payload)
+
+
+def is_game_over(raw: bytes, game: str) -> bool:
+    kind, data = kind_of(raw)
+    if kind != GameOverMsg.KIND:
+        return False
+    check_envelope(data, kind, game)
+    over = peek(GameOverMsg, data, None)
+    log.info("game over at cycle %d%s", over.cycle, " (stopped)" if over.aborted else "")
+    return True
+
+
+def run_agent(link: Transport, inbox: Inbox, settings: AgentSettings,
+              clock: Callable[[], float] = time.monotonic) -> int:
+    """Play robot `settings.name` until the game is over or a Stop arrives; the exit code."""
+    game = settings.game
+    state_key, events_key = keys.state(game), keys.events(game)
+    link.subscribe(state_key, inbox)
+    link.subscribe(events_key, inbox)
+    link.watch(keys.coordinator(game), inbox)
+    try:
+        seat = join_game(link, inbox, settings, clock)
+    except Interrupted:
+        return EXIT_OVER
+    link.announce(keys.alive(game, settings.name))
+    done = Answered()
+    while True:
+        event = next_event(inbox, 1.0)
+        if isinstance(event, Stop):
+            return EXIT_OVER
+        if isinstance(event, Presence) and not event.alive:
+            log.warning("the coordinator of game %s left before the game was over", game)
+            return EXIT_LOST
+        if not isinstance(event, Received):
+            continue
+        try:
+            if event.key == state_key:
+                answer_state(link, seat, settings, event.payload, done)
+            elif event.key == events_key and is_game_over(event.payload, game):
+                return EXIT_OVER
+        except MessageRejected as exc:
+            done.rejections.note(exc, event.key)

@@ -1,0 +1,380 @@
+"""The coordinator's loop over a `Transport`: seats, presence, cycles, events, the monitor feed.
+
+`run_coordinator(link, start, settings)` plays the game that `start_game` set up with the
+moves of the agent processes: it answers join queries (robot name -> id, cell, role,
+params and a fresh secret token; the same name always gets the same id), waits until every
+robot is seated and alive (liveliness tokens), then for each cycle publishes the state,
+collects the moves until every present robot has moved or the deadline passed (a missing
+move is "stay" and is recorded in the cycle's `missed`), applies the very `apply_cycle`
+that `simulate` uses, and publishes the cycle's events, a monitor frame and the next state.
+
+Everything arrives through one inbox read by one loop (`_wait`); `handle` is the one
+place where an event changes the coordinator's view. A bad message is rejected, counted
+and logged (`Rejections`), never fatal. The clock is injected, so tests can drive it.
+
+The hook for robots (hardware mode): `barrier(cycle)` is called after each cycle's moves
+are applied and before the next state is published; the XBee gateway's barrier waits
+there, with its own timeout, until every robot reports "move done".
+"""
+
+from __future__ import annotations
+
+import logging
+import secrets
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager, suppress
+from dataclasses import dataclass, field
+from typing import Any
+
+import msgpack
+import numpy as np
+from chaincatch.coordinator.engine import Record, result_object
+from chaincatch.coordinator.rules import Cycle, apply_cycle
+from chaincatch.coordinator.trace import header_line, step_line
+from chaincatch.protocol import keys
+from chaincatch.protocol.messages import (
+    VERSION,
+    Bounds,
+    EventsMsg,
+    GameOverMsg,
+    JoinRefused,
+    JoinReply,
+    JoinRequest,
+    MessageRejected,
+    MoveMsg,
+    Rejections,
+    StateMsg,
+    decode,
+    encode,
+)
+from chaincatch.protocol.state import ROLE_NAMES, GameState
+from chaincatch.protocol.transport import Asked, Event, Inbox, Presence, Received, Stop, Transport
+from chaincatch.protocol.transport import next_event as _next
+
+from chaincatch.errors import GameError
+
+log = logging.getLogger("chaincatch.coordinator")
+
+Barrier = Callable[[Cycle], None]
+Clock = Callable[[], float]
+
+
+@dataclass(frozen=True)
+class CoordinatorSettings:
+    """How long the coordinator waits, and for what (every value can be set on the CLI)."""
+
+    game: str
+    join_timeout: float = 60.0  # seconds to wait for every robot before the first cycle
+    deadline: float = 10.0  # seconds a cycle waits for moves; generous: no move is late
+    resend: float = 0.5  # the state is published again this often while moves are missing
+    linger: float = 3.0  # after game over: seconds to wait for the agents to leave
+    barrier: Barrier | None = None  # hardware mode: wait for "move done" (see module doc)
+
+
+@dataclass
+class Roster:
+    """Who is who: robot names and ids, their tokens, who is seated and who is alive."""
+
+    names: tuple[str, ...]
+    tokens: dict[int, str] = field(default_factory=dict)
+    alive: set[str] = field(default_factory=set)
+
+    def __post_init__(self) -> None:
+        self.ids = {name: i for i, name in enumerate(self.names)}
+
+    def seat(self, name: str) -> tuple[int, str]:
+        """The robot's id and a fresh token (the previous token of that robot stops working)."""
+        robot = self.ids[name]
+        self.tokens[robot] = secrets.token_hex(8)
+        return robot, self.tokens[robot]
+
+    def present(self) -> frozenset[int]:
+        return frozenset(i for i in self.tokens if self.names[i] in self.alive)
+
+    def missing(self) -> list[str]:
+        here = self.present()
+        return [name for i, name in enumerate(self.names) if i not in here]
+
+    def presence(self) -> dict[str, str]:
+        here = self.present()
+        return {n: "alive" if i in here else "missing" for i, n in enumerate(self.names)}
+
+
+@dataclass
+class MoveBox:
+    """The moves of one cycle, as they arrive."""
+
+    cycle: int
+    cells: dict[int, tuple[int, int]] = field(default_factory=dict)
+    decide_us: dict[int, int] = field(default_factory=dict)
+
+    def offer(self, move: MoveMsg, tokens: dict[int, str]) -> None:
+        """Keep `move`, or MessageRejected: stale (another cycle) or foreign (wrong token)."""
+        if tokens.get(move.id) != move.token:
+            raise MessageRejected("foreign", f"move for robot {move.id} with a token not its own")
+        if move.cycle != self.cycle:
+            raise MessageRejected("stale", f"move for cycle {move.cycle} during cycle {self.cycle}")
+        self.cells.setdefault(move.id, (move.x, move.y))
+        self.decide_us.setdefault(move.id, move.decide_us)
+
+    def complete(self, present: frozenset[int]) -> bool:
+        return present <= self.cells.keys()
+
+    def targets(self, state: GameState) -> tuple[np.ndarray, tuple[int, ...]]:
+        """Every robot's target cell; a robot without a move stays (and is missed)."""
+        targets = state.positions.copy()
+        for robot, cell in self.cells.items():
+            targets[robot] = cell
+        missed = tuple(i for i in range(state.n) if i not in self.cells)
+        return targets, missed
+
+
+class Stopped(Exception):
+    """A Stop event arrived: end the game early."""
+
+
+@dataclass
+class Coordinator:
+    """The coordinator's view of the game; changed only by `handle` and the cycle loop."""
+
+    link: Transport
+    inbox: Inbox
+    settings: CoordinatorSettings
+    state: GameState
+    clock: Clock = time.monotonic
+    roster: Roster = field(init=False)
+    box: MoveBox = field(init=False)
+    rejections: Rejections = field(default_factory=lambda: Rejections("coordinator"))
+    header: dict[str, Any] = field(init=False)
+    over: bool = False
+
+    def __post_init__(self) -> None:
+        self.roster = Roster(self.state.names)
+        self.box = MoveBox(self.state.step + 1)
+        self.bounds = Bounds.of(self.state.params)
+        self.header = {**header_line(self.state), "game": self.settings.game, "v": VERSION}
+        self.keys_moves = keys.moves(self.settings.game)
+
+    @property
+    def game(self) -> str:
+        return self.settings.game
+
+
+# --- the one place where events change the coordinator's view ---------------------------
+
+
+def handle(node: Coordinator, event: Event) -> None:
+    if isinstance(event, Stop):
+        raise Stopped(event.reason)
+    try:
+        if isinstance(event, Received):
+            on_move(node, event)
+        elif isinstance(event, Asked):
+            on_query(node, event)
+        elif isinstance(event, Presence):
+            on_presence(node, event)
+    except MessageRejected as exc:
+        node.rejections.note(exc, event.key)
+
+
+def on_move(node: Coordinator, event: Received) -> None:
+    move = decode(MoveMsg, event.payload, node.game, node.bounds)
+    if keys.last_chunk(event.key) != str(move.id):
+        raise MessageRejected("foreign", f"move for robot {move.id} published on {event.key}")
+    node.box.offer(move, node.roster.tokens)
+
+
+def on_query(node: Coordinator, event: Asked) -> None:
+    if event.key == keys.monitor_header(node.game):
+        event.answer(msgpack.packb(node.header, use_bin_type=True))
+        return
+    try:
+        request = decode(JoinRequest, event.payload, node.game)
+    except MessageRejected:
+        event.answer(None)
+        raise
+    event.answer(encode(seat_reply(node, request.name)))
+
+
+def seat_reply(node: Coordinator, name: str) -> JoinReply | JoinRefused:
+    if name not in node.roster.ids:
+        known = ", ".join(node.roster.names[:10])
+        return JoinRefused(node.game, name, f"no robot {name!r} in this game (robots: {known}, ...)")
+    if node.over:
+        return JoinRefused(node.game, name, "the game is over")
+    robot, token = node.roster.seat(name)
+    x, y = (int(v) for v in node.state.positions[robot])
+    log.info("robot %s seated as id %d", name, robot)
+    role = ROLE_NAMES[int(node.state.roles[robot])]
+    return JoinReply(
+        node.game, name, robot, token, node.state.step + 1, x, y, role,
+        node.state.params, node.state.names,
+    )
+
+
+def on_presence(node: Coordinator, event: Presence) -> None:
+    name = keys.last_chunk(event.key)
+    if name not in node.roster.ids:
+        return
+    was = node.roster.ids[name] in node.roster.present()
+    if event.alive:
+        node.roster.alive.add(name)
+    else:
+        node.roster.alive.discard(name)
+    now = node.roster.ids[name] in node.roster.present()
+    if was and not now and not node.over:
+        log.warning("robot %s (id %d) is missing since cycle %d: its moves count as missed",
+                    name, node.roster.ids[name], node.box.cycle)
+    elif now and not was and node.state.step > 0:
+        log.warning("robot %s (id %d) is back at cycle %d", name, node.roster.ids[name],
+                    node.box.cycle)
+
+
+# --- waiting --------------------------------------------------------------------------------
+
+
+def wait_until(node: Coordinator, done: Callable[[], bool], seconds: float,
+               tick: Callable[[], None] | None = None, every: float = 1.0) -> bool:
+    """Handle events until `done()` or `seconds` passed; `tick()` runs every `every` s."""
+    deadline = node.clock() + seconds
+    next_tick = node.clock() + every
+    while not done():
+        now = node.clock()
+        if now >= deadline:
+            return False
+        if tick is not None and now >= next_tick:
+            tick()
+            next_tick = now + every
+        event = _next(node.inbox, min(deadline, next_tick) - now)
+        if event is not None:
+            handle(node, event)
+    return True
+
+
+def wait_for_robots(node: Coordinator) -> None:
+    """Block until every robot is seated and alive, or GameError naming who is missing."""
+    timeout = node.settings.join_timeout
+    if not wait_until(node, lambda: not node.roster.missing(), timeout):
+        missing = node.roster.missing()
+        shown = ", ".join(missing[:20]) + (f" and {len(missing) - 20} more" if len(missing) > 20 else "")
+        raise GameError(
+            f"{len(missing)} robot(s) did not join within {timeout:g} s: {shown}; start their "
+            "agents (chaincatch agent --robot NAME) or raise --join-timeout"
+        )
+
+
+# --- one cycle ------------------------------------------------------------------------------
+
+
+def play_cycle(node: Coordinator) -> Cycle:
+    """Publish the state, collect the moves, apply them; the cycle and its events are sent."""
+    state = node.state
+    node.box = MoveBox(state.step + 1)
+    state_bytes = encode(StateMsg.of(node.game, state))
+    send_state = lambda: node.link.publish(keys.state(node.game), state_bytes)  # noqa: E731
+    send_state()
+    present = node.roster.present
+    wait_until(node, lambda: node.box.complete(present()), node.settings.deadline,
+               tick=send_state, every=node.settings.resend)
+    targets, missed = node.box.targets(state)
+    cycle = apply_cycle(state, targets, missed=missed)
+    node.link.publish(keys.events(node.game), encode(events_of(node.game, cycle)))
+    if node.settings.barrier is not None:
+        node.settings.barrier(cycle)
+    node.state = cycle.state
+    return cycle
+
+
+def events_of(game: str, cycle: Cycle) -> EventsMsg:
+    return EventsMsg(
+        game,
+        cycle.state.step,
+        tuple((c.by, c.caught) for c in cycle.catches),
+        tuple((r.by, r.caught, r.reason) for r in cycle.rejected),
+        tuple(cycle.missed),
+    )
+
+
+def monitor_step(node: Coordinator, cycle: Cycle) -> dict[str, Any]:
+    """The trace's step line, with the game, presence and each robot's decision time."""
+    names = node.state.names
+    return {
+        **step_line(cycle),
+        "game": node.game,
+        "v": VERSION,
+        "presence": node.roster.presence(),
+        "decision_ms": {names[i]: us / 1000.0 for i, us in sorted(node.box.decide_us.items())},
+    }
+
+
+def publish_frame(node: Coordinator, frame: dict[str, Any]) -> None:
+    node.link.publish(keys.monitor(node.game), msgpack.packb(frame, use_bin_type=True))
+
+
+# --- the game -------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """The game's result object, whether it was stopped early, and what was rejected."""
+
+    result: dict[str, Any]
+    aborted: bool
+    rejected: dict[str, int]
+
+
+@contextmanager
+def coordinator_node(link: Transport, inbox: Inbox, start: GameState,
+                     settings: CoordinatorSettings, clock: Clock = time.monotonic
+                     ) -> Iterator[Coordinator]:
+    """The coordinator's subscriptions, queryables and token, on `link`, for one game."""
+    node = Coordinator(link, inbox, settings, start, clock)
+    game = settings.game
+    link.subscribe(keys.moves(game), inbox)
+    link.serve(keys.join(game), inbox)
+    link.serve(keys.monitor_header(game), inbox)
+    link.watch(keys.all_alive(game), inbox)
+    link.announce(keys.coordinator(game))
+    yield node
+
+
+def run_coordinator(
+    link: Transport,
+    inbox: Inbox,
+    start: GameState,
+    settings: CoordinatorSettings,
+    on_cycle: Callable[[Cycle], None] | None = None,
+    clock: Clock = time.monotonic,
+) -> Outcome:
+    """Seat every robot, play every cycle, announce the end; the game's outcome."""
+    with coordinator_node(link, inbox, start, settings, clock) as node:
+        publish_frame(node, node.header)
+        record = Record()
+        aborted = False
+        try:
+            wait_for_robots(node)
+            while not node.state.over:
+                cycle = play_cycle(node)
+                record.add(cycle)
+                publish_frame(node, monitor_step(node, cycle))
+                if on_cycle is not None:
+                    on_cycle(cycle)
+        except Stopped as stop:
+            log.warning("coordinator stopped (%s) at cycle %d", stop, node.state.step)
+            aborted = True
+        result = result_object(node.state, record)
+        finish(node, result, aborted)
+        return Outcome(result, aborted, dict(node.rejections.counts))
+
+
+def finish(node: Coordinator, result: dict[str, Any], aborted: bool) -> None:
+    """Announce game over, feed the monitor the result, give the agents time to leave."""
+    node.over = True
+    over = encode(GameOverMsg(node.game, node.state.step, result, aborted))
+    send_over = lambda: node.link.publish(keys.events(node.game), over)  # noqa: E731
+    send_over()
+    publish_frame(node, {"type": "result", **result, "game": node.game, "v": VERSION})
+    with suppress(Stopped):  # a second stop while the agents leave: leave now
+        wait_until(node, lambda: not node.roster.present(), node.settings.linger,
+                   tick=send_over, every=node.settings.resend)

@@ -1,0 +1,218 @@
+"""`chaincatch play` as a function: the coordinator here, one OS process per agent, over Zenoh.
+
+Nothing to set up: the coordinator opens a peer session listening on a free port of
+127.0.0.1 (multicast scouting off), and every agent process is a Zenoh client of that one
+endpoint (SPEC section 6: clients see the coordinator's data, and no agent opens links to
+the others). Agents start in parallel; the join timeout grows with their number, since
+100 Python processes take a while to import numpy and Zenoh on two cores.
+
+Hooks for what comes later: `PlayOptions.barrier` is the coordinator's cycle barrier
+(`--hardware emulated` will pass the XBee gateway's "wait for every move done"), and the
+coordinator's endpoint is printed so that `chaincatch monitor --connect` can follow the
+game (a `--monitor` flag will start the monitor itself).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import queue
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import uuid
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from chaincatch.coordinator.engine import Placement, start_game
+from chaincatch.coordinator.node import Barrier, CoordinatorSettings, Outcome, run_coordinator
+from chaincatch.coordinator.rules import Cycle
+from chaincatch.protocol.params import Params
+from chaincatch.protocol.state import GameState
+from chaincatch.protocol.transport import Inbox, Stop
+from chaincatch.protocol.zconfig import ZenohOptions, build_config
+from chaincatch.protocol.zenoh_transport import ZenohTransport
+
+from chaincatch.errors import TransportError
+
+log = logging.getLogger("chaincatch.play")
+
+
+@dataclass(frozen=True)
+class PlayOptions:
+    """How `play` runs its processes (plain values: tests call `play` without a shell)."""
+
+    join_timeout: float | None = None  # None: 30 s + 0.5 s per agent
+    deadline: float = 10.0
+    agent_argv: tuple[str, ...] = ()  # extra arguments for every agent process
+    python: str = sys.executable
+    barrier: Barrier | None = None  # the hardware hook (see the module doc)
+    log_dir: str | None = None  # agents' stderr logs (default: a temporary directory)
+
+    def timeout_for(self, agents: int) -> float:
+        return self.join_timeout if self.join_timeout is not None else 30.0 + 0.5 * agents
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    """A TCP port free on `host` right now (the OS picks it)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.bind((host, 0))
+        return int(sock.getsockname()[1])
+
+
+@contextmanager
+def coordinator_session(tries: int = 5) -> Iterator[tuple[ZenohTransport, str]]:
+    """A peer session listening on a free 127.0.0.1 port, and that endpoint."""
+    for attempt in range(tries):
+        endpoint = f"tcp/127.0.0.1:{free_port()}"
+        try:
+            link = ZenohTransport.open(build_config(ZenohOptions(mode="peer", listen=(endpoint,))))
+        except TransportError:
+            if attempt == tries - 1:
+                raise
+            continue  # another process took the port between our probe and the bind
+        with link:
+            yield link, endpoint
+        return
+
+
+@dataclass
+class AgentProcesses:
+    """The agent processes of one game, by robot name; stopped with SIGINT on exit."""
+
+    procs: dict[str, subprocess.Popen[bytes]] = field(default_factory=dict)
+    logs: dict[str, Path] = field(default_factory=dict)
+    codes: dict[str, int] = field(default_factory=dict)
+
+    def start(self, name: str, argv: Sequence[str], log_path: Path) -> None:
+        self.logs[name] = log_path
+        with log_path.open("wb") as err:
+            self.procs[name] = subprocess.Popen(
+                list(argv), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=err
+            )
+
+    def failed(self) -> dict[str, int]:
+        return {name: code for name, code in self.codes.items() if code != 0}
+
+    def stop(self, grace: float = 10.0) -> None:
+        """Wait for the agents to leave; SIGINT those that stay, SIGKILL after `grace`."""
+        wait_all(self.procs.values(), grace / 2)
+        for proc in self.procs.values():
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+        wait_all(self.procs.values(), grace / 2)
+        for proc in self.procs.values():
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        self.codes = {name: int(proc.returncode) for name, proc in self.procs.items()}
+
+
+def wait_all(procs: Iterable[subprocess.Popen[bytes]], seconds: float) -> None:
+    deadline = time.monotonic() + seconds
+    for proc in procs:
+        try:
+            proc.wait(timeout=max(deadline - time.monotonic(), 0.01))
+        except subprocess.TimeoutExpired:
+            continue
+
+
+def agent_argv(options: PlayOptions, name: str, game: str, endpoint: str,
+               timeout: float) -> list[str]:
+    return [
+        options.python, "-m", "chaincatch", "agent", "--robot", name, "--game", game,
+        "--connect", endpoint, "--join-timeout", f"{timeout:g}", *options.agent_argv,
+    ]
+
+
+@contextmanager
+def agent_processes(names: Sequence[str], game: str, endpoint: str, options: PlayOptions
+                    ) -> Iterator[AgentProcesses]:
+    """One agent process per robot name, started at once; all of them stopped on exit."""
+    timeout = options.timeout_for(len(names))
+    with _log_dir(options.log_dir) as logs:
+        agents = AgentProcesses()
+        try:
+            for name in names:
+                agents.start(name, agent_argv(options, name, game, endpoint, timeout),
+                             logs / f"{name}.log")
+            yield agents
+        finally:
+            agents.stop()
+            report_failures(agents)
+
+
+def report_failures(agents: AgentProcesses) -> None:
+    for name, code in sorted(agents.failed().items()):
+        tail = _tail(agents.logs[name])
+        log.warning("agent %s exited with %d%s", name, code, f": {tail}" if tail else "")
+
+
+def _tail(path: Path, lines: int = 3) -> str:
+    try:
+        return " | ".join(path.read_text(errors="replace").strip().splitlines()[-lines:])
+    except OSError:
+        return ""
+
+
+@contextmanager
+def _log_dir(path: str | None) -> Iterator[Path]:
+    if path is not None:
+        Path(path).mkdir(parents=True, exist_ok=True)
+        yield Path(path)
+        return
+    with tempfile.TemporaryDirectory(prefix="chaincatch-play-") as tmp:
+        yield Path(tmp)
+
+
+def new_game_id() -> str:
+    return f"play-{os.getpid()}-{uuid.uuid4().hex[:8]}"
+
+
+def play(
+    params: Params,
+    placement: Placement | None = None,
+    options: PlayOptions | None = None,
+    on_start: Callable[[GameState], None] | None = None,
+    on_cycle: Callable[[Cycle], None] | None = None,
+    inbox: Inbox | None = None,
+    on_ready: Callable[[str, str, AgentProcesses], None] | None = None,
+) -> tuple[Outcome, dict[str, int]]:
+    """Play one game with one process per agent; its outcome and the agents' exit codes.
+
+    `inbox` lets the caller stop the game (put a `Stop`); `on_ready(game, endpoint,
+    agents)` is called once the agents are started (tests use it to kill one).
+    """
+    options = options or PlayOptions()
+    start = start_game(params, placement)
+    if on_start is not None:
+        on_start(start)
+    inbox = inbox if inbox is not None else queue.SimpleQueue()
+    game = new_game_id()
+    settings = CoordinatorSettings(
+        game, join_timeout=options.timeout_for(params.agents), deadline=options.deadline,
+        barrier=options.barrier,
+    )
+    with coordinator_session() as (link, endpoint):
+        print(f"chaincatch play: game {game} on {endpoint}", file=sys.stderr)
+        with agent_processes(start.names, game, endpoint, options) as agents:
+            if on_ready is not None:
+                on_ready(game, endpoint, agents)
+            outcome = run_coordinator(link, inbox, start, settings, on_cycle=on_cycle)
+    return outcome, agents.codes
+
+
+def stop_on_signals(inbox: Inbox) -> None:
+    """SIGINT and SIGTERM put a Stop in `inbox`: the loop reading it ends the game cleanly."""
+
+    def on_signal(signum: int, frame: object) -> None:
+        inbox.put(Stop(signal.Signals(signum).name))
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+

@@ -1,0 +1,102 @@
+"""Zenoh key expressions of a game: every key lives under `chaincatch/<game>/`.
+
+One namespace per game, so that several games share one Zenoh network without seeing each
+other's data. `docs/protocol.md` lists every key with the message it carries:
+
+    chaincatch/<game>/join               queryable (coordinator): JoinRequest -> JoinReply
+    chaincatch/<game>/state              coordinator -> agents: StateMsg, each cycle
+    chaincatch/<game>/move/<id>          agent -> coordinator: MoveMsg for robot <id>
+    chaincatch/<game>/events             coordinator -> all: EventsMsg, GameOverMsg
+    chaincatch/<game>/monitor            coordinator -> monitor: header, step, result frames
+    chaincatch/<game>/monitor/header     queryable (coordinator): the header frame again
+    chaincatch/<game>/alive/<name>       liveliness token of each robot's agent process
+    chaincatch/<game>/coordinator        liveliness token of the coordinator
+"""
+
+from __future__ import annotations
+
+import re
+
+from chaincatch.errors import ConfigError
+
+ROOT = "chaincatch"
+# Names are single key chunks: no "/", no wildcards or Zenoh's reserved characters.
+NAME_PATTERN = re.compile(r"[A-Za-z0-9_.-]{1,64}")
+
+
+def check_name(name: str, what: str = "robot name") -> str:
+    """`name` if it can be one chunk of a key expression, else a ConfigError saying why."""
+    if not isinstance(name, str) or not NAME_PATTERN.fullmatch(name):
+        raise ConfigError(
+            f"{what} {name!r} is not usable in a Zenoh key: use 1-64 letters, digits, '_', '.' or '-'"
+        )
+    return name
+
+
+def prefix(game: str) -> str:
+    return f"{ROOT}/{check_name(game, 'game id')}"
+
+
+def join(game: str) -> str:
+    return f"{prefix(game)}/join"
+
+
+def state(game: str) -> str:
+    return f"{prefix(game)}/state"
+
+
+def move(game: str, robot_id: int) -> str:
+    return f"{prefix(game)}/move/{int(robot_id)}"
+
+
+def moves(game: str) -> str:
+    """Every robot's moves (the coordinator's subscription)."""
+    return f"{prefix(game)}/move/*"
+
+
+def events(game: str) -> str:
+    return f"{prefix(game)}/events"
+
+
+def monitor(game: str) -> str:
+    return f"{prefix(game)}/monitor"
+
+
+def monitor_header(game: str) -> str:
+    return f"{prefix(game)}/monitor/header"
+
+
+def alive(game: str, name: str) -> str:
+    return f"{prefix(game)}/alive/{check_name(name)}"
+
+
+def all_alive(game: str) -> str:
+    return f"{prefix(game)}/alive/*"
+
+
+def coordinator(game: str) -> str:
+    return f"{prefix(game)}/coordinator"
+
+
+def last_chunk(key: str) -> str:
+    """The robot name of an `alive/<name>` key (or the id of a `move/<id>` key)."""
+    return key.rsplit("/", 1)[-1]
+
+
+def matches(expr: str, key: str) -> bool:
+    """Whether `key` matches `expr`, where `*` is one chunk and `**` any number of chunks.
+
+    Enough of Zenoh's key-expression rules for the in-memory transport.
+    """
+    return _match(expr.split("/"), key.split("/"))
+
+
+def _match(expr: list[str], key: list[str]) -> bool:
+    if not expr:
+        return not key
+    head, rest = expr[0], expr[1:]
+    if head == "**":
+        return any(_match(rest, key[i:]) for i in range(len(key) + 1))
+    if not key:
+        return False
+    return (head == "*" or head == key[0]) and _match(rest, key[1:])

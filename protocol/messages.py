@@ -1,0 +1,467 @@
+"""The messages of a game over Zenoh: immutable values, one encode and one decode each.
+
+Every message is a msgpack map with three envelope fields, then its own:
+
+    {"v": 1, "t": <kind>, "game": <game id>, ...}
+
+`encode(msg)` packs any message; `decode(kind, raw, game, bounds)` unpacks bytes that must
+be a message of that `kind` for that game and validates every field (types, ranges, ids
+within the game's agent count, cells within the arena). Anything else raises
+`MessageRejected` with a short `reason` ("malformed", "version", "kind", "other-game",
+"out-of-range", ...); the receiving loop then counts it in a `Rejections` and logs it, and
+goes on: a bad message never crashes a process. Staleness (a move for another cycle) and
+foreign moves (a token that is not the robot's) are judged by the coordinator, which alone
+knows the cycle and the tokens; they are counted the same way.
+
+`docs/protocol.md` describes each message for a newcomer.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import Counter
+from dataclasses import dataclass
+from typing import Any, TypeAlias, TypeVar
+
+import msgpack
+from chaincatch.protocol.keys import NAME_PATTERN
+from chaincatch.protocol.params import Params
+from chaincatch.protocol.state import NO_AGENT, ROLE_NAMES, GameState
+
+from chaincatch.errors import ConfigError, ProtocolError
+
+VERSION = 1
+MAX_MESSAGE = 1 << 20  # bytes; a state of 1000 agents is about 12 kB
+MAX_AGENTS = 10_000
+MAX_COORD = 1 << 16
+TOKEN_CHARS = 32
+
+log = logging.getLogger("chaincatch.protocol")
+
+
+class MessageRejected(ProtocolError):
+    """A message that fails validation; `reason` is the counter's name for it."""
+
+    def __init__(self, reason: str, detail: str) -> None:
+        super().__init__(f"{reason}: {detail}")
+        self.reason = reason
+        self.detail = detail
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """What a game's messages must fit: its agent count and its arena."""
+
+    agents: int
+    width: int
+    height: int
+
+    @classmethod
+    def of(cls, params: Params) -> Bounds:
+        return cls(params.agents, params.width, params.height)
+
+
+# --- the messages --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class JoinRequest:
+    """A robot asks the coordinator for its seat: by name (the query on `join`)."""
+
+    KIND = "join"
+    game: str
+    name: str
+
+
+@dataclass(frozen=True)
+class JoinReply:
+    """The coordinator's answer: the robot's id, its secret token, where and what it is now.
+
+    `cycle` is the next cycle to be played (1 at the start); `x`, `y` and `role` are the
+    robot's cell and role at that moment (its start cell before the game begins).
+    """
+
+    KIND = "seat"
+    game: str
+    name: str
+    id: int
+    token: str
+    cycle: int
+    x: int
+    y: int
+    role: str
+    params: Params
+    names: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class JoinRefused:
+    """No seat: an unknown robot name, or a game that is over."""
+
+    KIND = "refused"
+    game: str
+    name: str
+    reason: str
+
+
+@dataclass(frozen=True)
+class StateMsg:
+    """The snapshot every agent decides from, published before cycle `step + 1`."""
+
+    KIND = "state"
+    game: str
+    step: int
+    positions: tuple[tuple[int, int], ...]
+    roles: tuple[int, ...]
+    chain: tuple[int, ...]
+    leader: int
+    target: int
+    grace: tuple[tuple[int, int], ...]
+
+    @property
+    def cycle(self) -> int:
+        """The cycle this state asks moves for."""
+        return self.step + 1
+
+    @classmethod
+    def of(cls, game: str, state: GameState) -> StateMsg:
+        return cls(
+            game,
+            state.step,
+            tuple((int(x), int(y)) for x, y in state.positions.tolist()),
+            tuple(int(r) for r in state.roles.tolist()),
+            tuple(state.chain),
+            state.leader,
+            state.target,
+            tuple(sorted(state.grace)),
+        )
+
+    def to_state(self, params: Params, names: tuple[str, ...] = ()) -> GameState:
+        return GameState.from_wire(params, self._wire_state(), names)
+
+    def _wire_state(self) -> dict[str, Any]:
+        return {
+            "step": self.step,
+            "positions": [c for cell in self.positions for c in cell],
+            "roles": list(self.roles),
+            "chain": list(self.chain),
+            "leader": self.leader,
+            "target": self.target,
+            "grace": [list(link) for link in self.grace],
+        }
+
+
+@dataclass(frozen=True)
+class MoveMsg:
+    """Robot `id`'s chosen cell for `cycle`, signed with its token; how long it took to decide."""
+
+    KIND = "move"
+    game: str
+    cycle: int
+    id: int
+    token: str
+    x: int
+    y: int
+    decide_us: int = 0
+
+
+@dataclass(frozen=True)
+class EventsMsg:
+    """What cycle `cycle` did: catches (by, caught), rejected (by, caught, reason), missed ids."""
+
+    KIND = "events"
+    game: str
+    cycle: int
+    catches: tuple[tuple[int, int], ...] = ()
+    rejected: tuple[tuple[int, int, str], ...] = ()
+    missed: tuple[int, ...] = ()
+
+
+@dataclass(frozen=True)
+class GameOverMsg:
+    """The game is over (or was stopped: `aborted`), with its result object (SPEC section 4)."""
+
+    KIND = "over"
+    game: str
+    cycle: int
+    result: dict[str, Any]
+    aborted: bool = False
+
+
+Message: TypeAlias = (
+    JoinRequest | JoinReply | JoinRefused | StateMsg | MoveMsg | EventsMsg | GameOverMsg
+)
+M = TypeVar("M", bound=Message)
+
+
+# --- encode ----------------------------------------------------------------------------------
+
+
+def encode(msg: Message) -> bytes:
+    body: dict[str, Any] = {"v": VERSION, "t": msg.KIND}
+    for name, value in vars(msg).items():
+        body[name] = _plain(value)
+    packed: bytes = msgpack.packb(body, use_bin_type=True)
+    return packed
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, Params):
+        return value.to_dict()
+    if isinstance(value, tuple):
+        return [_plain(v) for v in value]
+    return value
+
+
+# --- decode ----------------------------------------------------------------------------------
+
+
+def unpack(raw: bytes) -> dict[str, Any]:
+    """The msgpack map in `raw`, or MessageRejected("malformed")."""
+    if not isinstance(raw, bytes | bytearray | memoryview):
+        raise MessageRejected("malformed", f"a message is bytes, got {type(raw).__name__}")
+    if len(raw) > MAX_MESSAGE:
+        raise MessageRejected("malformed", f"{len(raw)} bytes is more than {MAX_MESSAGE}")
+    try:
+        data = msgpack.unpackb(bytes(raw), raw=False, strict_map_key=True, use_list=True)
+    except (ValueError, TypeError, msgpack.UnpackException, RecursionError) as exc:
+        raise MessageRejected("malformed", f"not msgpack ({type(exc).__name__})") from None
+    if not isinstance(data, dict):
+        raise MessageRejected("malformed", f"a message is a map, got {type(data).__name__}")
+    return data
+
+
+def decode(kind: type[M], raw: bytes, game: str, bounds: Bounds | None = None) -> M:
+    """A validated message of `kind` for `game`, or MessageRejected with the reason."""
+    data = unpack(raw)
+    check_envelope(data, kind.KIND, game)
+    return peek(kind, data, bounds)
+
+
+def check_envelope(data: dict[str, Any], kind: str, game: str) -> None:
+    if data.get("v") != VERSION:
+        raise MessageRejected(
+            "version", f"version {data.get('v')!r}, this release speaks {VERSION}"
+        )
+    if data.get("t") != kind:
+        raise MessageRejected("kind", f"expected a {kind!r} message, got {data.get('t')!r}")
+    if data.get("game") != game:
+        raise MessageRejected("other-game", f"message of game {data.get('game')!r}, not {game!r}")
+
+
+def peek(kind: type[M], data: dict[str, Any], bounds: Bounds | None) -> M:
+    """Build `kind` from an unpacked map whose envelope was checked."""
+    builder = _BUILDERS[kind.KIND]
+    try:
+        msg = builder(data, bounds)
+    except MessageRejected:
+        raise
+    except KeyError as exc:
+        raise MessageRejected("malformed", f"{kind.KIND} lacks {exc.args[0]!r}") from None
+    assert isinstance(msg, kind)
+    return msg
+
+
+def _int(data: dict[str, Any], key: str, lo: int, hi: int) -> int:
+    value = data[key]
+    if not isinstance(value, int) or isinstance(value, bool):
+        raise MessageRejected("malformed", f"{key!r} must be an integer, got {value!r}")
+    if not lo <= value <= hi:
+        raise MessageRejected("out-of-range", f"{key!r} = {value} is not within {lo}..{hi}")
+    return value
+
+
+def _str(data: dict[str, Any], key: str, limit: int = 200) -> str:
+    value = data[key]
+    if not isinstance(value, str) or len(value) > limit:
+        raise MessageRejected("malformed", f"{key!r} must be a string of <= {limit} chars")
+    return value
+
+
+def _name(data: dict[str, Any], key: str) -> str:
+    value = _str(data, key)
+    if not NAME_PATTERN.fullmatch(value):
+        raise MessageRejected("malformed", f"{key!r} = {value!r} is not a robot name")
+    return value
+
+
+def _list(data: dict[str, Any], key: str, limit: int) -> list[Any]:
+    value = data[key]
+    if not isinstance(value, list) or len(value) > limit:
+        raise MessageRejected("malformed", f"{key!r} must be a list of <= {limit} items")
+    return value
+
+
+def _ints(values: list[Any], key: str, lo: int, hi: int) -> tuple[int, ...]:
+    return tuple(_int({key: v}, key, lo, hi) for v in values)
+
+
+def _last_id(bounds: Bounds | None) -> int:
+    return (bounds.agents if bounds else MAX_AGENTS) - 1
+
+
+def _join(data: dict[str, Any], bounds: Bounds | None) -> JoinRequest:
+    return JoinRequest(data["game"], _name(data, "name"))
+
+
+def _seat(data: dict[str, Any], bounds: Bounds | None) -> JoinReply:
+    params_data = data["params"]
+    if not isinstance(params_data, dict):
+        raise MessageRejected("malformed", "'params' must be a map")
+    try:
+        params = Params.from_dict(params_data)
+    except (ConfigError, TypeError, ValueError) as exc:
+        raise MessageRejected("out-of-range", f"params: {exc}") from None
+    names = tuple(_name({"name": n}, "name") for n in _list(data, "names", MAX_AGENTS))
+    if len(names) != params.agents:
+        raise MessageRejected("malformed", f"{len(names)} names for {params.agents} agents")
+    role = _str(data, "role")
+    if role not in ROLE_NAMES:
+        raise MessageRejected("out-of-range", f"unknown role {role!r}")
+    return JoinReply(
+        data["game"],
+        _name(data, "name"),
+        _int(data, "id", 0, params.agents - 1),
+        _token(data),
+        _int(data, "cycle", 1, params.max_steps + 1),
+        _int(data, "x", 0, params.width - 1),
+        _int(data, "y", 0, params.height - 1),
+        role,
+        params,
+        names,
+    )
+
+
+def _token(data: dict[str, Any]) -> str:
+    token = _str(data, "token", TOKEN_CHARS)
+    if not token:
+        raise MessageRejected("malformed", "empty token")
+    return token
+
+
+def _refused(data: dict[str, Any], bounds: Bounds | None) -> JoinRefused:
+    return JoinRefused(data["game"], _str(data, "name"), _str(data, "reason", 1000))
+
+
+def _state(data: dict[str, Any], bounds: Bounds | None) -> StateMsg:
+    n_max = bounds.agents if bounds else MAX_AGENTS
+    roles = _ints(_list(data, "roles", n_max), "roles", 0, len(ROLE_NAMES) - 1)
+    n = len(roles)
+    if bounds and n != bounds.agents:
+        raise MessageRejected("out-of-range", f"{n} roles for a game of {bounds.agents} agents")
+    positions = _cells(_list(data, "positions", n_max), n, bounds)
+    last = n - 1
+    chain = _ints(_list(data, "chain", n), "chain", 0, last)
+    if len(set(chain)) != len(chain):
+        raise MessageRejected("malformed", "an agent appears twice in the chain")
+    grace = tuple(_pair(link, last) for link in _list(data, "grace", n_max))
+    return StateMsg(
+        data["game"],
+        _int(data, "step", 0, 1 << 31),
+        positions,
+        roles,
+        chain,
+        _int(data, "leader", NO_AGENT, last),
+        _int(data, "target", NO_AGENT, last),
+        grace,
+    )
+
+
+def _cells(values: list[Any], n: int, bounds: Bounds | None) -> tuple[tuple[int, int], ...]:
+    if len(values) != n:
+        raise MessageRejected("malformed", f"{len(values)} cells for {n} agents")
+    hx = bounds.width - 1 if bounds else MAX_COORD
+    hy = bounds.height - 1 if bounds else MAX_COORD
+    cells = []
+    for cell in values:
+        if not isinstance(cell, list) or len(cell) != 2:
+            raise MessageRejected("malformed", f"a cell is [x, y], got {cell!r}")
+        cells.append((_int({"x": cell[0]}, "x", 0, hx), _int({"y": cell[1]}, "y", 0, hy)))
+    return tuple(cells)
+
+
+def _pair(value: Any, last: int) -> tuple[int, int]:
+    if not isinstance(value, list) or len(value) != 2:
+        raise MessageRejected("malformed", f"a link is [a, b], got {value!r}")
+    a, b = _ints(value, "link", 0, last)
+    return (a, b)
+
+
+def _move(data: dict[str, Any], bounds: Bounds | None) -> MoveMsg:
+    hx = bounds.width - 1 if bounds else MAX_COORD
+    hy = bounds.height - 1 if bounds else MAX_COORD
+    return MoveMsg(
+        data["game"],
+        _int(data, "cycle", 1, 1 << 31),
+        _int(data, "id", 0, _last_id(bounds)),
+        _token(data),
+        _int(data, "x", 0, hx),
+        _int(data, "y", 0, hy),
+        _int(data, "decide_us", 0, 1 << 40),
+    )
+
+
+def _events(data: dict[str, Any], bounds: Bounds | None) -> EventsMsg:
+    last = _last_id(bounds)
+    catches = tuple(_pair(c, last) for c in _list(data, "catches", MAX_AGENTS))
+    rejected = []
+    for item in _list(data, "rejected", MAX_AGENTS):
+        if not isinstance(item, list) or len(item) != 3:
+            raise MessageRejected("malformed", f"a rejected catch is [by, caught, reason], got {item!r}")
+        by, caught = _pair(item[:2], last)
+        rejected.append((by, caught, _str({"reason": item[2]}, "reason")))
+    missed = _ints(_list(data, "missed", MAX_AGENTS), "missed", 0, last)
+    return EventsMsg(data["game"], _int(data, "cycle", 1, 1 << 31), catches, tuple(rejected), missed)
+
+
+def _over(data: dict[str, Any], bounds: Bounds | None) -> GameOverMsg:
+    result = data["result"]
+    if not isinstance(result, dict):
+        raise MessageRejected("malformed", "'result' must be a map")
+    aborted = data["aborted"]
+    if not isinstance(aborted, bool):
+        raise MessageRejected("malformed", "'aborted' must be true or false")
+    return GameOverMsg(data["game"], _int(data, "cycle", 0, 1 << 31), result, aborted)
+
+
+_BUILDERS: dict[str, Any] = {
+    JoinRequest.KIND: _join,
+    JoinReply.KIND: _seat,
+    JoinRefused.KIND: _refused,
+    StateMsg.KIND: _state,
+    MoveMsg.KIND: _move,
+    EventsMsg.KIND: _events,
+    GameOverMsg.KIND: _over,
+}
+
+
+def kind_of(raw: bytes) -> tuple[str, dict[str, Any]]:
+    """The kind of an unpacked message and its map (for a key that carries several kinds)."""
+    data = unpack(raw)
+    kind = data.get("t")
+    if kind not in _BUILDERS:
+        raise MessageRejected("kind", f"unknown message kind {kind!r}")
+    return str(kind), data
+
+
+# --- counting what was rejected ----------------------------------------------------------
+
+
+class Rejections:
+    """Counts rejected messages by reason and logs them (the first few of each reason)."""
+
+    LOG_FIRST = 5
+
+    def __init__(self, who: str) -> None:
+        self.who = who
+        self.counts: Counter[str] = Counter()
+
+    def note(self, error: MessageRejected, source: str) -> None:
+        self.counts[error.reason] += 1
+        seen = self.counts[error.reason]
+        if seen <= self.LOG_FIRST or seen % 1000 == 0:
+            log.warning("%s rejected a message on %s (%s, #%d)", self.who, source, error, seen)
+
+    @property
+    def total(self) -> int:
+        return sum(self.counts.values())

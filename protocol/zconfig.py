@@ -1,0 +1,134 @@
+"""The one Zenoh config builder of every process (coordinator, agent, router, play, launch).
+
+Order (as zenoh-python's examples do it): a config file first (`--config FILE`, JSON5),
+then `--mode`, `--connect` and `--listen`, then `--cfg KEY:VALUE` overrides (VALUE is
+JSON5, e.g. `--cfg 'transport/link/tx/lease:3000'`). Multicast scouting is off unless a
+config file or a `--cfg scouting/multicast/enabled:true` turns it on: every endpoint is
+given, nothing is discovered by accident.
+
+Mode: given, else from the config file, else `client` when only `--connect` is given
+(a process behind a router runs as a client: SPEC section 6), else `peer`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import zenoh
+
+from chaincatch.errors import ConfigError
+
+MODES = ("peer", "client", "router")
+
+
+@dataclass(frozen=True)
+class ZenohOptions:
+    """Where a process finds the network: plain values, so tests need no argparse."""
+
+    config: str | None = None
+    mode: str | None = None
+    connect: tuple[str, ...] = ()
+    listen: tuple[str, ...] = ()
+    cfg: tuple[str, ...] = ()
+
+    def with_defaults(
+        self, connect: Sequence[str] = (), listen: Sequence[str] = (), mode: str | None = None
+    ) -> ZenohOptions:
+        """These options, with endpoints and mode filled in where none were given."""
+        return ZenohOptions(
+            self.config,
+            self.mode or mode,
+            self.connect or tuple(connect),
+            self.listen or tuple(listen),
+            self.cfg,
+        )
+
+    def argv(self) -> list[str]:
+        """The same options as command-line arguments (for a child process)."""
+        out: list[str] = []
+        if self.config:
+            out += ["--config", self.config]
+        if self.mode:
+            out += ["--mode", self.mode]
+        for flag, values in (("--connect", self.connect), ("--listen", self.listen)):
+            for value in values:
+                out += [flag, value]
+        for item in self.cfg:
+            out += ["--cfg", item]
+        return out
+
+
+def add_zenoh_options(parser: argparse.ArgumentParser) -> None:
+    z = parser.add_argument_group("zenoh")
+    z.add_argument("--config", metavar="FILE", help="Zenoh config file (JSON5), read first")
+    z.add_argument("--mode", choices=MODES, help="session mode (default: see docs/deploy.md)")
+    z.add_argument(
+        "--connect", "-e", metavar="ENDPOINT", action="append", default=[],
+        help="endpoint to connect to, e.g. tcp/192.0.2.1:7447 (repeatable)",
+    )
+    z.add_argument(
+        "--listen", "-l", metavar="ENDPOINT", action="append", default=[],
+        help="endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)",
+    )
+    z.add_argument(
+        "--cfg", metavar="KEY:VALUE", action="append", default=[],
+        help="any Zenoh config key, VALUE in JSON5, applied last (repeatable)",
+    )
+
+
+def options_from_args(args: argparse.Namespace) -> ZenohOptions:
+    return ZenohOptions(
+        args.config, args.mode, tuple(args.connect), tuple(args.listen), tuple(args.cfg)
+    )
+
+
+def build_config(options: ZenohOptions) -> zenoh.Config:
+    """The session config: file, then mode and endpoints, then the `--cfg` overrides."""
+    config, file_text = _base(options.config)
+    if "multicast" not in file_text:
+        _insert(config, "scouting/multicast/enabled", "false")
+    mode = options.mode or _file_mode(config, file_text)
+    if mode is None:
+        mode = "client" if options.connect and not options.listen else "peer"
+    _insert(config, "mode", json.dumps(mode))
+    if options.connect:
+        _insert(config, "connect/endpoints", json.dumps(list(options.connect)))
+    if options.listen:
+        _insert(config, "listen/endpoints", json.dumps(list(options.listen)))
+    for item in options.cfg:
+        key, sep, value = item.partition(":")
+        if not sep or not key or not value:
+            raise ConfigError(f"--cfg {item!r}: write KEY:VALUE, e.g. 'mode:\"client\"'")
+        _insert(config, key, value)
+    return config
+
+
+def mode_of(config: zenoh.Config) -> str:
+    return str(json.loads(config.get_json("mode")))
+
+
+def _base(path: str | None) -> tuple[zenoh.Config, str]:
+    if path is None:
+        return zenoh.Config(), ""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+        return zenoh.Config.from_file(path), text
+    except OSError as exc:
+        raise ConfigError(f"cannot read Zenoh config file {path}: {exc.strerror}") from None
+    except zenoh.ZError as exc:
+        raise ConfigError(f"Zenoh config file {path} is not valid: {exc}") from None
+
+
+def _file_mode(config: zenoh.Config, text: str) -> str | None:
+    return mode_of(config) if "mode" in text else None
+
+
+def _insert(config: zenoh.Config, key: str, value: str) -> None:
+    try:
+        config.insert_json5(key, value)
+    except zenoh.ZError as exc:
+        raise ConfigError(f"Zenoh config key {key!r} cannot be set to {value}: {exc}") from None

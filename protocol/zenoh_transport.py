@@ -1,0 +1,116 @@
+"""The transport seam over a real Zenoh session (see transport.py for the seam itself).
+
+Callbacks only put an event in the node's inbox (zenoh's docs forbid Zenoh calls and
+blocking inside callbacks); the node's loop does the rest, replies to queries included.
+Publishers are declared once per key, reliable, with congestion control BLOCK (a dropped
+state or move would change the game) and express (no batching delay).
+"""
+
+from __future__ import annotations
+
+import time
+from types import TracebackType
+from typing import Any
+
+import zenoh
+from chaincatch.protocol.transport import Asked, Inbox, Presence, Received
+
+from chaincatch.errors import TransportError
+
+
+class ZenohTransport:
+    """A Zenoh session as a `Transport`; a context manager (the session closes on exit)."""
+
+    def __init__(self, session: zenoh.Session) -> None:
+        self.session = session
+        self._publishers: dict[str, Any] = {}
+        self._keep: list[Any] = []  # subscribers, queryables, tokens: alive while we are
+
+    @classmethod
+    def open(cls, config: zenoh.Config, retry_for: float = 0.0) -> ZenohTransport:
+        """Open a session; retry for `retry_for` seconds while its router is not up yet."""
+        deadline = time.monotonic() + retry_for
+        while True:
+            try:
+                return cls(zenoh.open(config))
+            except zenoh.ZError as exc:
+                if time.monotonic() >= deadline:
+                    raise TransportError(
+                        f"cannot open a Zenoh session ({exc}); check --connect/--listen "
+                        "and that the router or coordinator is running"
+                    ) from None
+                time.sleep(0.2)
+
+    def __enter__(self) -> ZenohTransport:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if self.session.is_closed():
+            return
+        for entity in reversed(self._keep):
+            entity.undeclare()
+        self._keep.clear()
+        for publisher in self._publishers.values():
+            publisher.undeclare()
+        self._publishers.clear()
+        self.session.close()
+
+    def publish(self, key: str, payload: bytes) -> None:
+        publisher = self._publishers.get(key)
+        if publisher is None:
+            publisher = self.session.declare_publisher(
+                key,
+                congestion_control=zenoh.CongestionControl.BLOCK,
+                express=True,
+            )
+            self._publishers[key] = publisher
+        publisher.put(payload)
+
+    def subscribe(self, key_expr: str, inbox: Inbox) -> None:
+        def on_sample(sample: zenoh.Sample) -> None:
+            inbox.put(Received(str(sample.key_expr), sample.payload.to_bytes()))
+
+        self._keep.append(self.session.declare_subscriber(key_expr, on_sample))
+
+    def serve(self, key_expr: str, inbox: Inbox) -> None:
+        def on_query(query: zenoh.Query) -> None:
+            payload = query.payload.to_bytes() if query.payload is not None else b""
+            inbox.put(Asked(str(query.key_expr), payload, _answerer(query)))
+
+        self._keep.append(self.session.declare_queryable(key_expr, on_query))
+
+    def ask(self, key: str, payload: bytes, timeout: float) -> list[bytes]:
+        replies = self.session.get(key, payload=payload, timeout=timeout)
+        return [reply.ok.payload.to_bytes() for reply in replies if reply.ok is not None]
+
+    def announce(self, key: str) -> None:
+        self._keep.append(self.session.liveliness().declare_token(key))
+
+    def watch(self, key_expr: str, inbox: Inbox) -> None:
+        def on_change(sample: zenoh.Sample) -> None:
+            inbox.put(Presence(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT))
+
+        self._keep.append(
+            self.session.liveliness().declare_subscriber(key_expr, on_change, history=True)
+        )
+
+
+def _answerer(query: zenoh.Query) -> Any:
+    """Reply to `query` from the node's loop, once, and finish it."""
+
+    def answer(payload: bytes | None) -> None:
+        try:
+            if payload is not None:
+                query.reply(query.key_expr, payload)
+        finally:
+            query.drop()
+
+    return answer

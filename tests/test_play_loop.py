@@ -1,0 +1,177 @@
+"""The coordinator and agent loops, in threads, over the in-memory transport and over Zenoh.
+
+Each test runs once per transport (habit 6): "memory" is the twin of transport.py,
+"zenoh" is real sessions on 127.0.0.1 (a peer coordinator listening, client agents).
+The game must be the one `simulate` plays, cycle for cycle.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+from collections.abc import Callable, Iterator
+from contextlib import ExitStack, contextmanager
+from typing import Any
+
+import numpy as np
+import pytest
+from chaincatch.agent.node import AgentSettings, run_agent
+from chaincatch.coordinator.engine import simulate, start_game
+from chaincatch.coordinator.node import CoordinatorSettings, run_coordinator
+from chaincatch.coordinator.rules import Cycle
+from chaincatch.coordinator.trace import step_line
+from chaincatch.protocol import keys
+from chaincatch.protocol.messages import MoveMsg, encode
+from chaincatch.protocol.params import make_params
+from chaincatch.protocol.transport import Inbox, MemoryBus, Stop, Transport
+
+Factory = Callable[[str], Transport]  # role ("coordinator" or a robot name) -> transport
+
+
+@contextmanager
+def memory_network() -> Iterator[Factory]:
+    bus = MemoryBus()
+    yield lambda who: bus.transport()
+
+
+@contextmanager
+def zenoh_network() -> Iterator[Factory]:
+    from chaincatch.coordinator.play import free_port
+    from chaincatch.protocol.zconfig import ZenohOptions, build_config
+    from chaincatch.protocol.zenoh_transport import ZenohTransport
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+
+    def factory(who: str) -> Transport:
+        if who == "coordinator":
+            return ZenohTransport.open(build_config(ZenohOptions(listen=(endpoint,))))
+        return ZenohTransport.open(build_config(ZenohOptions(connect=(endpoint,))), 5.0)
+
+    yield factory
+
+
+NETWORKS = {"memory": memory_network, "zenoh": zenoh_network}
+
+
+class AgentThread:
+    """One agent loop in a thread, with its own transport and inbox."""
+
+    def __init__(self, network: Factory, game: str, name: str, **extra: Any) -> None:
+        self.inbox: Inbox = queue.SimpleQueue()
+        self.link = network(name)
+        self.settings = AgentSettings(game, name, join_timeout=10.0, **extra)
+        self.code: int | None = None
+        self.thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        with self.link:
+            self.code = run_agent(self.link, self.inbox, self.settings)
+
+    def stop(self) -> int | None:
+        self.inbox.put(Stop("test"))
+        self.thread.join(timeout=10)
+        assert not self.thread.is_alive(), f"agent {self.settings.name} did not stop"
+        return self.code
+
+
+def play_threads(network: Factory, params: Any, game: str = "t1",
+                 on_cycle: Callable[[Cycle], None] | None = None, **coord: Any) -> Any:
+    start = start_game(params)
+    settings = CoordinatorSettings(game, join_timeout=20.0, **coord)
+    inbox: Inbox = queue.SimpleQueue()
+    with ExitStack() as stack:
+        link = stack.enter_context(network("coordinator"))
+        agents = [AgentThread(network, game, name) for name in start.names]
+        outcome = run_coordinator(link, inbox, start, settings, on_cycle=on_cycle)
+        codes = [a.stop() for a in agents]
+    return outcome, codes
+
+
+@pytest.fixture(params=sorted(NETWORKS))
+def network(request: pytest.FixtureRequest) -> Iterator[Factory]:
+    with NETWORKS[request.param]() as factory:
+        yield factory
+
+
+def simulated_steps(params: Any) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    steps: list[dict[str, Any]] = []
+    result = simulate(params, on_cycle=lambda c: steps.append(step_line(c)))
+    return result, steps
+
+
+@pytest.mark.parametrize(
+    "given",
+    [
+        {"seed": 1},
+        {"seed": 2, "escapee": "naive", "chain": "variance", "catch_by": "any"},
+        {"seed": 3, "escapee": "random", "chain": "random"},
+    ],
+)
+def test_threads_play_the_simulated_game(network: Factory, given: dict[str, Any]) -> None:
+    params = make_params(agents=5, width=24, height=24, max_steps=60, **given)
+    steps: list[dict[str, Any]] = []
+    outcome, codes = play_threads(network, params, on_cycle=lambda c: steps.append(step_line(c)))
+    expected_result, expected_steps = simulated_steps(params)
+    assert steps == expected_steps
+    assert outcome.result == expected_result
+    assert not outcome.aborted
+    assert codes == [0] * params.agents
+
+
+def test_a_foreign_and_a_stale_move_are_counted_not_fatal(network: Factory) -> None:
+    params = make_params(agents=3, width=16, height=16, max_steps=5, seed=4)
+    game = "t2"
+    rogues: list[Transport] = []  # opened once the coordinator listens
+
+    def on_cycle(cycle: Cycle) -> None:
+        if not rogues:
+            rogues.append(network("rogue"))
+        step = cycle.state.step
+        rogues[0].publish(keys.move(game, 1), encode(MoveMsg(game, step + 1, 1, "forged", 3, 3)))
+        rogues[0].publish(keys.move(game, 2), b"\x93not a move")
+
+    try:
+        outcome, codes = play_threads(network, params, game=game, on_cycle=on_cycle)
+    finally:
+        for rogue in rogues:
+            rogue.close()
+    assert outcome.result == simulated_steps(params)[0]
+    assert outcome.rejected.get("foreign", 0) >= 1
+    assert outcome.rejected.get("malformed", 0) >= 1
+    assert codes == [0, 0, 0]
+
+
+def test_a_robot_that_never_joins_is_named(network: Factory) -> None:
+    from chaincatch.errors import GameError
+
+    params = make_params(agents=3, width=16, height=16, max_steps=5)
+    start = start_game(params)
+    inbox: Inbox = queue.SimpleQueue()
+    with network("coordinator") as link:
+        agents = [AgentThread(network, "t3", name) for name in start.names[:2]]
+        with pytest.raises(GameError, match="robot-2"):
+            run_coordinator(link, inbox, start, CoordinatorSettings("t3", join_timeout=1.5))
+        assert all(a.stop() == 0 for a in agents)
+
+
+def test_missed_moves_are_stays_and_recorded(network: Factory) -> None:
+    """A robot whose agent is gone: every cycle goes on without it, its moves missed."""
+    params = make_params(agents=3, width=16, height=16, max_steps=4, seed=5)
+    start = start_game(params)
+    inbox: Inbox = queue.SimpleQueue()
+    steps: list[dict[str, Any]] = []
+    with network("coordinator") as link:
+        agents = [AgentThread(network, "t4", name) for name in start.names]
+
+        def on_cycle(cycle: Cycle) -> None:
+            steps.append(step_line(cycle))
+            if cycle.state.step == 1:
+                agents[2].stop()
+
+        outcome = run_coordinator(link, inbox, start, CoordinatorSettings("t4"), on_cycle)
+        for a in agents[:2]:
+            a.stop()
+    assert [s["missed"] for s in steps] == [[], [2], [2], [2]]
+    assert np.array_equal(steps[-1]["positions"][2], steps[0]["positions"][2])
+    assert outcome.result["missed_moves"] >= 2
