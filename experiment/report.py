@@ -20,6 +20,7 @@ from chaincatch.experiment.stats import (
     Level,
     PairTest,
     agrees,
+    cell_table,
     concordant_pairs,
     levels,
     neighbour_tests,
@@ -49,12 +50,32 @@ def render_report(
 ) -> str:
     parts = [
         "# Experiment report\n",
+        summary_section(rows, escapees, chains),
         run_section(rows, run, max_steps),
         factor_section(rows, ESCAPEE, escapees, PAPER_ESCAPEE_ORDER),
         factor_section(rows, CHAIN, chains, PAPER_CHAIN_ORDER),
+        catch_by_section(rows, escapees, chains),
         method_note(max_steps),
     ]
     return "\n".join(parts)
+
+
+def summary_section(rows: Sequence[Row], escapees: Sequence[str], chains: Sequence[str]) -> str:
+    """Two lines: each measured order and how far it agrees with the paper's."""
+    lines = ["## Summary\n"]
+    for factor, names, paper in (
+        (ESCAPEE, escapees, PAPER_ESCAPEE_ORDER),
+        (CHAIN, chains, PAPER_CHAIN_ORDER),
+    ):
+        measured = [lv.name for lv in worst_first(levels(rows, factor, names), factor)]
+        ours = [n for n in paper if n in names]
+        same, pairs = concordant_pairs(measured, ours)
+        verdict = "the same as the paper's" if measured == ours else "not the paper's"
+        lines.append(
+            f"- {WHAT[factor][0]}, measured `{' < '.join(measured)}`: {verdict} "
+            f"(paper `{' < '.join(ours)}`); {same} of {pairs} pairs ranked the paper's way."
+        )
+    return "\n".join(lines) + "\n"
 
 
 def run_section(rows: Sequence[Row], run: dict[str, Any], max_steps: int) -> str:
@@ -149,6 +170,37 @@ def agreement(
     lines.append(
         f"\nThe measured order {'is identical to' if identical else 'differs from'} the "
         f"paper's; it ranks {same} of the {pairs} pairs of strategies the paper's way.\n"
+    )
+    return "\n".join(lines)
+
+
+def catch_by_section(rows: Sequence[Row], escapees: Sequence[str], chains: Sequence[str]) -> str:
+    """The paper: catch by any member (case 2) beats catch by the ends (case 1) in every cell."""
+    cells = cell_table(rows, chains, escapees)
+    strategies = [s for s in ("tagging", "variance") if {f"{s}-ends", f"{s}-any"} <= set(chains)]
+    if not strategies:
+        return ""
+    lines = [
+        "## Catch by any member (case 2) against catch by the ends (case 1)\n",
+        "The paper: Tc in case 2 is less than in case 1 for both chain strategies against all "
+        "five escapee strategies. Mean Tc, ends vs any:\n",
+        "| escapee | " + " | ".join(strategies) + " |",
+        "|---" * (len(strategies) + 1) + "|",
+    ]
+    faster = 0
+    for e in escapees:
+        texts = []
+        for s in strategies:
+            ends, anyone = cells[(f"{s}-ends", e)].mean, cells[(f"{s}-any", e)].mean
+            faster += anyone < ends
+            texts.append(
+                f"{ends:.1f} vs {anyone:.1f} ({'any faster' if anyone < ends else 'not faster'})"
+            )
+        lines.append(f"| {e} | " + " | ".join(texts) + " |")
+    total = len(escapees) * len(strategies)
+    lines.append(
+        f"\nCase 2 is faster in {faster} of {total} cells"
+        + (": as the paper says.\n" if faster == total else ": the paper says all.\n")
     )
     return "\n".join(lines)
 

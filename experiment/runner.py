@@ -9,6 +9,7 @@ and the same command resumes.
 
 from __future__ import annotations
 
+import fcntl
 import json
 import multiprocessing
 import os
@@ -17,6 +18,7 @@ import signal
 import sys
 import time
 from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
@@ -39,6 +41,7 @@ from chaincatch.errors import ConfigError
 
 RUN_FILE = "run.json"
 RESULTS_FILE = "results.csv"
+LOCK_FILE = ".lock"
 RUN_FORMAT = 1
 
 
@@ -82,7 +85,6 @@ def check_plan(plan: Plan) -> None:
 
 def claim_directory(out: Path, plan: Plan) -> None:
     """Make DIR hold this run: write run.json, or check that the one there is this run's."""
-    out.mkdir(parents=True, exist_ok=True)
     run_file = out / RUN_FILE
     wanted = {"format": RUN_FORMAT, **plan.identity()}
     if not run_file.exists():
@@ -117,24 +119,51 @@ def pending(games: list[Game], rows: list[Row]) -> list[Game]:
 def execute(plan: Plan, out: Path, jobs: int, progress: bool = True) -> Summary:
     """Play every game of `plan` not yet in DIR/results.csv; raise Interrupted on Ctrl-C."""
     check_plan(plan)
-    claim_directory(out, plan)
-    games = plan.games()
-    wanted = {g.key for g in games}
-    rows = [r for r in load_results(out / RESULTS_FILE) if row_key(r) in wanted]
-    todo = pending(games, rows)
-    skipped = len(games) - len(todo)
-    with stop_on_sigterm(), ResultsWriter(out / RESULTS_FILE) as writer:
-        bar = progress_bar(len(games), skipped, progress)
+    out.mkdir(parents=True, exist_ok=True)
+    with exclusive(out):
+        claim_directory(out, plan)
+        games = plan.games()
+        rows = done_rows(load_results(out / RESULTS_FILE), games)
+        todo = pending(games, rows)
+        skipped = len(rows)
+        bar = progress_bar(len(games), skipped, progress and bool(todo))
         try:
-            for row in play_all(todo, plan, jobs):
-                writer.append(row)
-                rows.append(row)
-                bar.update(1)
+            with stop_on_sigterm(), ResultsWriter(out / RESULTS_FILE) as writer:
+                for row in play_all(todo, plan, jobs):
+                    writer.append(row)
+                    rows.append(row)
+                    bar.update(1)
         except KeyboardInterrupt:
             raise Interrupted(len(rows), len(games)) from None
         finally:
             bar.close()
     return Summary(len(games), skipped, len(todo), rows)
+
+
+def done_rows(rows: list[Row], games: list[Game]) -> list[Row]:
+    """The rows that stand for games of the run, the first of each game only."""
+    wanted = {g.key for g in games}
+    first: dict[tuple[int, str, str], Row] = {}
+    for row in rows:
+        if row_key(row) in wanted:
+            first.setdefault(row_key(row), row)
+    return list(first.values())
+
+
+@contextmanager
+def exclusive(out: Path) -> Iterator[None]:
+    """Hold DIR/.lock: two runs appending to one results.csv would play games twice."""
+    fd = os.open(out / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise ConfigError(
+                f"another chaincatch experiment is running in {out}; wait for it or use another --out"
+            ) from None
+        yield
+    finally:
+        os.close(fd)
 
 
 def play_all(todo: list[Game], plan: Plan, jobs: int) -> Iterator[Row]:

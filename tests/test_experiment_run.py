@@ -20,7 +20,10 @@ import pytest
 from chaincatch.experiment.cli import main
 from chaincatch.experiment.plan import Plan
 from chaincatch.experiment.results import header_line, load_results, row_key
+from chaincatch.experiment.runner import exclusive, execute
 from chaincatch.experiment.stats import cell_table
+
+from chaincatch.errors import ConfigError
 
 SMALL = Plan(
     agents=(3, 6),
@@ -180,3 +183,8 @@ def test_an_interrupted_run_is_readable_and_resumes(tmp_path: Path, how):
     assert f"{50 - len(first)} played now, {len(first)} already done" in done.stderr
     rows = load_results(out / "results.csv")
     assert len(rows) == len({row_key(r) for r in rows}) == 50
+
+
+def test_two_runs_cannot_share_a_directory(tmp_path: Path):
+    with exclusive(tmp_path), pytest.raises(ConfigError, match="another chaincatch experiment"):
+        execute(SMALL, tmp_path, jobs=1, progress=False)

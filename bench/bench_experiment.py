@@ -1,0 +1,86 @@
+"""Benchmark of `chaincatch experiment`: a scaled sample of the paper-size run, timed.
+
+The paper's run is 100 experiments over 3..100 agents x 25 strategy combinations = 2500
+games, up to 3000 cycles each; the target (issue 6) is at most 10 minutes on this machine.
+The sample keeps the mix: 100 / SCALE experiments spread over the same 3..100 agents,
+every combination, played exactly as the real run plays them (same workers, same
+results.csv). Its time times SCALE is the estimate for the full run.
+
+Because the machine's speed drifts 2-3x between runs, a same-run baseline is printed
+too: the time of one fixed reference game in this process.
+
+    /work/venv/bin/python bench/bench_experiment.py            # 1/20: 125 games
+    /work/venv/bin/python bench/bench_experiment.py --scale 50 --jobs 1
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+from pathlib import Path
+
+from chaincatch.coordinator.engine import simulate
+from chaincatch.experiment.plan import DEFAULT_EXPERIMENTS, Plan
+from chaincatch.experiment.runner import default_jobs, execute
+from chaincatch.protocol.params import make_params
+
+FULL_GAMES = 2500
+TARGET_SECONDS = 600.0
+REFERENCE = {"agents": 50, "escapee": "k-circle", "chain": "tagging", "seed": 1}
+
+
+def reference_seconds(literal: bool) -> tuple[float, int]:
+    """Wall time and Tc of one fixed game (the same-run baseline)."""
+    params = make_params(literal=literal, **REFERENCE)
+    start = time.perf_counter()
+    result = simulate(params)
+    return time.perf_counter() - start, int(result["steps"])
+
+
+def sample_seconds(scale: int, jobs: int, literal: bool) -> tuple[float, int, int]:
+    """Wall time, games and finished games of the scaled run."""
+    plan = Plan(experiments=max(1, DEFAULT_EXPERIMENTS // scale), literal=literal)
+    with tempfile.TemporaryDirectory() as out:
+        start = time.perf_counter()
+        summary = execute(plan, Path(out), jobs, progress=True)
+        seconds = time.perf_counter() - start
+    return seconds, summary.played, sum(r["finished"] for r in summary.rows)
+
+
+def main(scale: int, jobs: int, literal: bool) -> dict[str, float]:
+    ref, ref_tc = reference_seconds(literal)
+    seconds, games, finished = sample_seconds(scale, jobs, literal)
+    full = seconds * FULL_GAMES / games
+    figures = {
+        "games": games,
+        "finished": finished,
+        "jobs": jobs,
+        "seconds": round(seconds, 2),
+        "games_per_second": round(games / seconds, 3),
+        "full_run_seconds_estimate": round(full, 1),
+        "ratio_to_10_minute_target": round(full / TARGET_SECONDS, 2),
+        "reference_game_seconds": round(ref, 3),
+        "reference_game_tc": ref_tc,
+        "full_run_in_reference_games": round(full / ref, 1),
+    }
+    print(
+        f"sample: {games} games ({finished} finished) on {jobs} jobs in {seconds:.1f} s = "
+        f"{games / seconds:.2f} games/s\n"
+        f"full run ({FULL_GAMES} games) estimate: {full:.0f} s = {full / 60:.1f} min, "
+        f"{full / TARGET_SECONDS:.2f} x the 10-minute target\n"
+        f"baseline: reference game ({REFERENCE}, Tc {ref_tc}) {ref:.3f} s here; "
+        f"the full run is about {full / ref:.0f} reference games"
+    )
+    print(json.dumps(figures))
+    return figures
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--scale", type=int, default=20, help="1/SCALE of the run (default 20)")
+    parser.add_argument("--jobs", type=int, default=default_jobs(), help="default: every core")
+    parser.add_argument("--literal", action="store_true", help="the paper's rules as printed")
+    args = parser.parse_args()
+    main(args.scale, args.jobs, args.literal)
