@@ -209,14 +209,16 @@ class RadioNetwork:
     # the host side -----------------------------------------------------------------------
 
     def from_host(self, data: bytes, now: float) -> None:
-        """Bytes the gateway wrote; they are in the module once the line has carried them."""
-        arrived = max(now, self._line_in_free) + len(data) * self.byte_time_s
-        self._line_in_free = arrived
-        if arrived < self._deaf_until:
-            return  # the module is rebooting: what it is sent is lost
-        for frame in self.decoder.feed(data):
-            self.stats.frames_from_host += 1
-            self._handle(frame, arrived)
+        """Bytes the gateway wrote; each frame is in the module once the line has carried it."""
+        start = max(now, self._line_in_free)
+        self._line_in_free = start + len(data) * self.byte_time_s
+        for i in range(len(data)):
+            arrived = start + (i + 1) * self.byte_time_s
+            if arrived < self._deaf_until:
+                continue  # the module is rebooting: what it is sent is lost
+            for frame in self.decoder.feed(data[i:i + 1]):
+                self.stats.frames_from_host += 1
+                self._handle(frame, arrived)
 
     def to_host(self, now: float) -> bytes:
         """Bytes whose time on the serial line has passed by `now`."""

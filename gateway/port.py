@@ -56,6 +56,8 @@ class ReopeningPort:
         self._delay = backoff_s
         self.opens = 0
         self.losses = 0
+        self.bytes_read = 0
+        self.bytes_written = 0
         self.last_error = ""
 
     def __enter__(self) -> ReopeningPort:
@@ -102,10 +104,12 @@ class ReopeningPort:
             return b""
         assert self._port is not None
         try:
-            return self._port.read(max(1, self._port.in_waiting))
+            data = self._port.read(max(1, self._port.in_waiting))
         except (serial.SerialException, OSError) as exc:
             self._lost(exc)
             return b""
+        self.bytes_read += len(data)
+        return data
 
     def write(self, data: bytes) -> bool:
         if not self.ensure_open():
@@ -113,10 +117,11 @@ class ReopeningPort:
         assert self._port is not None
         try:
             self._port.write(data)
-            return True
         except (serial.SerialException, OSError) as exc:
             self._lost(exc)
             return False
+        self.bytes_written += len(data)
+        return True
 
     def _lost(self, exc: BaseException) -> None:
         self.last_error = str(exc) or type(exc).__name__
