@@ -14,12 +14,14 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
-from chaincatch.protocol.geometry import mix, nearest, pairs_within, sqdist
+from chaincatch.protocol.geometry import mix, nearest, nearest_other_on_grid, sqdist
 from chaincatch.protocol.params import CHAIN_STRATEGIES, ESCAPEE_STRATEGIES, Params
 from chaincatch.protocol.state import CATCHER, CHAIN, ESCAPEE, MOVES, NO_AGENT, GameState
 
 TIE_SALT = 0x71E5  # the hash stream of cost ties and random moves
 TIE_EPS = 1e-9  # costs closer than this are a tie
+FAR = np.iinfo(np.int64).max  # a squared distance beyond any arena
+GRID_SEARCH_ABOVE = 60_000  # NND: above this many cell-escapee pairs, search the grid
 
 
 class Candidates:
@@ -47,7 +49,7 @@ class Candidates:
 
     @property
     def shape(self) -> tuple[int, int]:
-        return self.cx.shape  # type: ignore[return-value]
+        return self.cx.shape
 
     def dist(self, points: np.ndarray) -> np.ndarray:
         """(k, M) distances from each candidate cell to one point per agent ((k, 2))."""
@@ -100,23 +102,36 @@ def naive(c: Candidates) -> np.ndarray:
 def nearest_neighbour_distance(c: Candidates, limit: float) -> np.ndarray:
     """Eq 8: NND, the distance of each candidate cell to the nearest fellow escapee.
 
-    Only distances below `limit` matter to eq 7, so farther ones are reported as inf
-    (this is what lets a 1000-agent cycle use a bucket index instead of all pairs).
+    Only distances below `limit` matter to eq 7, so farther ones are reported as inf.
+    Small games compare all pairs; large ones search the grid around each cell. Both are
+    exact in squared integers, so they give the same costs.
     """
     s = c.state
     esc = s.escapees
-    nnd = np.full(c.shape, np.inf)
-    i, j = pairs_within(c.here, s.positions[esc], limit + 1.5)  # sorted by i
-    fellow = esc[j] != c.ids[i]
-    i, j = i[fellow], j[fellow]
-    if i.size:
-        fellows = s.positions[esc[j]]
-        dx = c.cx[i] - fellows[:, 0:1]
-        dy = c.cy[i] - fellows[:, 1:2]
-        d2 = dx * dx + dy * dy
-        starts = np.flatnonzero(np.concatenate(([True], i[1:] != i[:-1])))
-        nnd[i[starts]] = np.sqrt(np.minimum.reduceat(d2, starts, axis=0))
-    return nnd
+    k, m = c.shape
+    if k * m * esc.size <= GRID_SEARCH_ABOVE:
+        ex, ey = s.positions[esc, 0], s.positions[esc, 1]
+        dx = c.cx[:, :, None] - ex[None, None, :]
+        dy = c.cy[:, :, None] - ey[None, None, :]
+        d2 = np.where(esc[None, None, :] == c.ids[:, None, None], FAR, dx * dx + dy * dy)
+        best = d2.min(axis=2) if esc.size else np.full((k, m), FAR)
+    else:
+        best = _grid_nnd2(c, limit)
+    return np.where(best < limit * limit, np.sqrt(best.astype(np.float64)), np.inf)
+
+
+def _grid_nnd2(c: Candidates, limit: float) -> np.ndarray:
+    s = c.state
+    pad = int(np.ceil(limit)) + 1
+    grid = np.full((s.params.width + 2 * pad, s.params.height + 2 * pad), NO_AGENT, np.int64)
+    esc = s.escapees
+    grid[s.positions[esc, 0] + pad, s.positions[esc, 1] + pad] = esc
+    k, m = c.shape
+    limit2 = int(np.floor(limit * limit))
+    found = nearest_other_on_grid(
+        grid, c.cx.ravel() + pad, c.cy.ravel() + pad, np.repeat(c.ids, m), limit2
+    )
+    return np.where(found < 0, FAR, found).reshape(k, m)
 
 
 def k_circle(c: Candidates) -> np.ndarray:

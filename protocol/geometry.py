@@ -9,6 +9,8 @@ every other agent at once (in the simulator).
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 _M64 = np.uint64(0xFFFFFFFFFFFFFFFF)
@@ -24,6 +26,8 @@ _K = (
 
 # Below this many pairs, all-pairs distances beat the bucket index (same answers either way).
 BRUTE_FORCE_PAIRS = 40_000
+# Squared radii at which the ring search of `nearest_other_on_grid` checks for hits.
+RING_EDGES = (2, 8, 18, 32, 50, 72, 98, 128, 162, 200, 288, 392, 512)
 
 
 def _finalize(z: np.ndarray) -> np.ndarray:
@@ -120,3 +124,50 @@ def _pairs_by_buckets(
     qi, rj = qi[keep], rj[keep]
     sort = np.lexsort((rj, qi))
     return qi[sort].astype(np.int64), rj[sort].astype(np.int64)
+
+
+@lru_cache(maxsize=32)
+def ring_offsets(limit2: int) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], ...]:
+    """Grid offsets with d2 <= limit2 (the cell itself included), in chunks of increasing d2."""
+    r = int(np.ceil(np.sqrt(limit2)))
+    ox, oy = np.meshgrid(np.arange(-r, r + 1), np.arange(-r, r + 1), indexing="ij")
+    ox, oy = ox.ravel(), oy.ravel()
+    d2 = ox * ox + oy * oy
+    keep = d2 <= limit2
+    ox, oy, d2 = ox[keep], oy[keep], d2[keep]
+    order = np.argsort(d2, kind="stable")
+    ox, oy, d2 = ox[order], oy[order], d2[order]
+    chunks = []
+    lo = -1
+    for edge in (*[e for e in RING_EDGES if e < limit2], limit2):
+        sel = (d2 > lo) & (d2 <= edge)
+        if sel.any():
+            chunks.append((ox[sel], oy[sel], d2[sel]))
+        lo = edge
+    return tuple(chunks)
+
+
+def nearest_other_on_grid(
+    grid: np.ndarray, qx: np.ndarray, qy: np.ndarray, exclude: np.ndarray, limit2: int
+) -> np.ndarray:
+    """Squared distance from each query cell to the nearest marked cell of `grid` whose id
+    is not `exclude` (one id per query), or -1 where none lies within `limit2`.
+
+    `grid` holds ids (-1 = empty) and is padded so that every offset stays inside it.
+    Chunks of offsets are searched in increasing distance and a query stops at its first
+    chunk with a hit, so dense crowds cost a few lookups each (the spatial index that lets
+    a 1000-agent cycle avoid all-pairs work).
+    """
+    best = np.full(qx.shape[0], -1, dtype=np.int64)
+    active = np.arange(qx.shape[0])
+    for ox, oy, d2 in ring_offsets(limit2):
+        if active.size == 0:
+            break
+        ids = grid[qx[active, None] + ox[None, :], qy[active, None] + oy[None, :]]
+        hit = (ids >= 0) & (ids != exclude[active, None])
+        found = hit.any(axis=1)
+        if found.any():
+            first = np.argmax(hit[found], axis=1)  # offsets are sorted: first hit is nearest
+            best[active[found]] = d2[first]
+            active = active[~found]
+    return best
