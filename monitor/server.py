@@ -1,0 +1,244 @@
+"""The monitor's web server: the page, its script and stylesheet, and a live push channel.
+
+A small threaded `http.server` on 127.0.0.1 (port 0: any free port) that serves
+`static/` and these endpoints:
+
+- ``/events[?game=ID]``: server-sent events, one per frame (``header``, ``step``,
+  ``result``) and ``games`` (the game list). Each viewer reads its own hub subscription,
+  so a slow viewer gets the latest cycle with the skipped cycles' events folded in
+  (hub.py), and never a backlog;
+- ``/api/info``: the mode (``live`` or ``replay``); ``/api/games``: the game list;
+- ``/api/replay``: in replay mode, the whole trace in compact form (replay.py).
+
+A pump thread reads the frame source into the hub; a frame the hub rejects is counted
+and logged, never fatal. `MonitorServer` is a context manager; leaving it stops the pump,
+wakes every viewer and closes every connection.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import gzip
+import json
+import logging
+import signal
+import socket
+import threading
+from http import HTTPStatus
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from pathlib import Path
+from typing import Any
+from urllib.parse import parse_qs, urlsplit
+
+from chaincatch.monitor.hub import Hub, Outgoing
+from chaincatch.monitor.sources import FrameSource
+
+from chaincatch.errors import TransportError
+
+log = logging.getLogger("chaincatch.monitor")
+
+STATIC = Path(__file__).parent / "static"
+STATIC_FILES = {
+    "/": ("index.html", "text/html; charset=utf-8"),
+    "/index.html": ("index.html", "text/html; charset=utf-8"),
+    "/app.js": ("app.js", "text/javascript; charset=utf-8"),
+    "/style.css": ("style.css", "text/css; charset=utf-8"),
+}
+KEEPALIVE_S = 10.0
+# A small kernel buffer for event streams: what a slow viewer cannot take stays in its
+# mailbox, where newer cycles replace it, instead of ageing in a socket buffer.
+EVENT_SEND_BUFFER = 32 * 1024
+
+
+def sse_message(message: Outgoing) -> bytes:
+    return b"event: " + message.kind.encode() + b"\ndata: " + message.data + b"\n\n"
+
+
+class _HTTPServer(ThreadingHTTPServer):
+    daemon_threads = True
+    monitor: MonitorServer
+
+
+class _Handler(BaseHTTPRequestHandler):
+    server: _HTTPServer
+    server_version = "chaincatch-monitor"
+
+    def do_GET(self) -> None:
+        url = urlsplit(self.path)
+        monitor = self.server.monitor
+        try:
+            if url.path in STATIC_FILES:
+                self._static(*STATIC_FILES[url.path])
+            elif url.path == "/events":
+                game = parse_qs(url.query).get("game", [None])[0]
+                self._events(monitor.hub, game or None)
+            elif url.path == "/api/info":
+                self._json(monitor.info())
+            elif url.path == "/api/games":
+                self._json({"games": monitor.hub.game_list()})
+            elif url.path == "/api/replay" and monitor.replay_body is not None:
+                self._send(monitor.replay_body, "application/json", gzipped=monitor.replay_gzip)
+            else:
+                self.send_error(HTTPStatus.NOT_FOUND, f"no such page: {url.path}")
+        except (BrokenPipeError, ConnectionResetError):
+            pass  # the viewer went away
+
+    def _static(self, name: str, content_type: str) -> None:
+        self._send((STATIC / name).read_bytes(), content_type)
+
+    def _json(self, value: Any) -> None:
+        self._send(json.dumps(value).encode(), "application/json")
+
+    def _send(self, body: bytes, content_type: str, gzipped: bytes | None = None) -> None:
+        accepts_gzip = "gzip" in self.headers.get("Accept-Encoding", "")
+        if gzipped is not None and accepts_gzip:
+            body = gzipped
+        self.send_response(HTTPStatus.OK)
+        self.send_header("Content-Type", content_type)
+        self.send_header("Content-Length", str(len(body)))
+        self.send_header("Cache-Control", "no-store")
+        if gzipped is not None and accepts_gzip:
+            self.send_header("Content-Encoding", "gzip")
+        self.end_headers()
+        self.wfile.write(body)
+
+    def _events(self, hub: Hub, game: str | None) -> None:
+        self.connection.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, EVENT_SEND_BUFFER)
+        self.send_response(HTTPStatus.OK)
+        self.send_header("Content-Type", "text/event-stream")
+        self.send_header("Cache-Control", "no-store")
+        self.end_headers()
+        monitor = self.server.monitor
+        with hub.subscribe(game) as subscription, monitor.tracking(self.connection):
+            self.wfile.write(b"retry: 1000\n\n")
+            while True:
+                messages = subscription.take(timeout=KEEPALIVE_S)
+                if messages is None:
+                    return
+                body = b"".join(sse_message(m) for m in messages) if messages else b": alive\n\n"
+                self.wfile.write(body)
+
+    def log_message(self, format: str, *args: Any) -> None:
+        log.debug("%s %s", self.address_string(), format % args)
+
+
+class _Tracking:
+    """Registers an open event stream so that a stop can close it."""
+
+    def __init__(self, monitor: MonitorServer, connection: socket.socket) -> None:
+        self.monitor, self.connection = monitor, connection
+
+    def __enter__(self) -> None:
+        with self.monitor.lock:
+            self.monitor.streams.add(self.connection)
+
+    def __exit__(self, *exc: object) -> None:
+        with self.monitor.lock:
+            self.monitor.streams.discard(self.connection)
+
+
+class MonitorServer:
+    """The monitor on http://127.0.0.1:port/: live from `source`, or a `replay` (compact)."""
+
+    def __init__(
+        self,
+        source: FrameSource | None = None,
+        replay: dict[str, Any] | None = None,
+        port: int = 0,
+        host: str = "127.0.0.1",
+        hub: Hub | None = None,
+    ) -> None:
+        self.source = source
+        self.hub = hub or Hub()
+        self.host, self.port = host, port
+        self.mode = "replay" if replay is not None else "live"
+        self.replay_body = json.dumps(replay, separators=(",", ":")).encode() if replay else None
+        self.replay_gzip = gzip.compress(self.replay_body, 6) if self.replay_body else None
+        self.lock = threading.Lock()
+        self.streams: set[socket.socket] = set()
+        self.source_error = ""
+        self._httpd: _HTTPServer | None = None
+        self._threads: list[threading.Thread] = []
+
+    @property
+    def url(self) -> str:
+        return f"http://{self.host}:{self.port}/"
+
+    def info(self) -> dict[str, Any]:
+        return {
+            "mode": self.mode,
+            "rejected_frames": self.hub.rejected_frames,
+            "last_error": self.hub.last_error or self.source_error,
+        }
+
+    def tracking(self, connection: socket.socket) -> _Tracking:
+        return _Tracking(self, connection)
+
+    def start(self) -> MonitorServer:
+        try:
+            self._httpd = _HTTPServer((self.host, self.port), _Handler)
+        except OSError as exc:
+            raise TransportError(
+                f"cannot listen on {self.host}:{self.port} ({exc.strerror or exc}); "
+                "choose another --port, or 0 for any free port"
+            ) from exc
+        self._httpd.monitor = self
+        self.port = self._httpd.server_address[1]
+        self._spawn("monitor-http", lambda: self._httpd.serve_forever(poll_interval=0.05))
+        if self.source is not None:
+            self._spawn("monitor-pump", self._pump)
+        return self
+
+    def _spawn(self, name: str, target: Any) -> None:
+        thread = threading.Thread(target=target, name=name, daemon=True)
+        thread.start()
+        self._threads.append(thread)
+
+    def _pump(self) -> None:
+        """Frames from the source into the hub until the source ends or we stop."""
+        assert self.source is not None
+        try:
+            for frame in self.source.frames():
+                if not self.hub.publish_or_count(frame):
+                    log.warning("monitor: frame rejected: %s", self.hub.last_error)
+        except Exception as exc:  # a broken source ends the feed, not the server
+            self.source_error = f"the frame source failed: {exc}"
+            log.error("monitor: %s", self.source_error)
+
+    def stop(self) -> None:
+        """Stop the pump and the server and close every viewer's stream."""
+        close = getattr(self.source, "close", None)
+        if callable(close):
+            close()
+        self.hub.close()
+        with self.lock:
+            for connection in list(self.streams):
+                _shut(connection)
+        if self._httpd is not None:
+            self._httpd.shutdown()
+            self._httpd.server_close()
+        for thread in self._threads:
+            thread.join(timeout=5.0)
+
+    def __enter__(self) -> MonitorServer:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+def _shut(connection: socket.socket) -> None:
+    with contextlib.suppress(OSError):  # already closed by the viewer
+        connection.shutdown(socket.SHUT_RDWR)
+
+
+def wait_for_stop(stop: threading.Event | None = None) -> None:
+    """Block until `stop` is set, Ctrl-C or SIGTERM (from the main thread: the CLI's edge)."""
+    stop = stop or threading.Event()
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    try:
+        while not stop.wait(0.5):
+            pass
+    except KeyboardInterrupt:
+        pass  # Ctrl-C is how a user stops the monitor: not an error

@@ -1,0 +1,586 @@
+// chaincatch monitor page: draws the frames it is fed, live (server-sent events) or replayed
+// (a whole trace fetched once). It computes no game logic: leader, target, presence and
+// timings are shown when the frames carry them. Frames arrive faster than they can be
+// drawn? Only the latest is drawn, once per animation frame; the timeline keeps every event.
+"use strict";
+
+(() => {
+  const K_CIRCLE_STRATEGIES = ["k-circle", "k-circle-rotation", "sliding-slope"];
+  const TIMELINE_MAX = 300;
+  const $ = (selector) => document.querySelector(selector);
+
+  // ---- what the page shows: one game, its current frame, its timeline so far ----------
+  const view = {
+    mode: null, game: null, games: [], header: null, frame: null, result: null,
+    timeline: [], missed: {}, received: 0, drawn: 0, skipped: 0, error: "",
+  };
+  const replay = { frames: [], events: [], playing: false, speed: 25, index: 0, last: 0, carry: 0 };
+  let drawPending = false;
+  let eventSource = null;
+
+  function colours() {
+    const css = getComputedStyle(document.documentElement);
+    const get = (name) => css.getPropertyValue(name).trim();
+    return {
+      wall: get("--wall"), floor: get("--floor"), line: get("--line"),
+      catcher: get("--catcher"), escapee: get("--escapee"), chain: get("--chain"),
+      leader: get("--leader"), target: get("--target"),
+      broken: get("--broken"), stretched: get("--stretched"),
+    };
+  }
+  const COLOURS = colours();
+
+  // ---- the frame model --------------------------------------------------------------------
+  function startFrame(header) {
+    return {
+      type: "step", step: 0, positions: header.agents.map((a) => [a.x, a.y]),
+      roles: header.agents.map((a) => a.role), chain: [], catches: [], rejected: [], missed: [],
+    };
+  }
+
+  function startGame(header) {
+    view.header = header;
+    view.game = header.game || view.game;
+    view.frame = startFrame(header);
+    view.result = null;
+    view.timeline = [];
+    view.missed = {};
+    view.skipped = 0;
+    buildRobotRows(header);
+    resetTimeline();
+    $("#result").hidden = true;
+    showStrategies(header);
+    requestDraw();
+  }
+
+  function eventsOf(frame) {
+    const catches = (frame.catches || []).map((e) => ({ ...e, kind: "catch" }));
+    const rejected = (frame.rejected || []).map((e) => ({ ...e, kind: "rejected" }));
+    return catches.concat(rejected).sort((a, b) => (a.step || 0) - (b.step || 0));
+  }
+
+  function takeStep(frame) {
+    if (!view.header) return;
+    view.timeline = view.timeline.concat(eventsOf(frame));
+    for (const id of frame.missed || []) view.missed[id] = (view.missed[id] || 0) + 1;
+    view.skipped += frame.skipped || 0;
+    view.received += 1;
+    view.frame = frame;
+    requestDraw();
+  }
+
+  function takeResult(result) {
+    view.result = result;
+    requestDraw();
+  }
+
+  // ---- live: server-sent events -----------------------------------------------------------
+  function connectLive(game) {
+    if (eventSource) eventSource.close();
+    view.header = null;
+    const query = game ? `?game=${encodeURIComponent(game)}` : "";
+    eventSource = new EventSource(`/events${query}`);
+    const on = (kind, handler) =>
+      eventSource.addEventListener(kind, (e) => handler(JSON.parse(e.data)));
+    on("header", startGame);
+    on("step", takeStep);
+    on("result", takeResult);
+    on("games", (message) => showGames(message.games));
+    eventSource.onopen = () => setStatus("live", "ok");
+    eventSource.onerror = () => setStatus("reconnecting…", "bad");
+  }
+
+  function showGames(games) {
+    view.games = games;
+    const select = $("#game");
+    const chosen = view.game;
+    select.textContent = "";
+    for (const g of games) {
+      const option = document.createElement("option");
+      option.value = g.game;
+      option.textContent = `${g.game} · ${g.agents} agents · ${g.escapee}/${g.chain}${g.over ? " · over" : ""}`;
+      option.selected = g.game === chosen;
+      select.append(option);
+    }
+    if (!games.length) setStatus("waiting for a game", "");
+  }
+
+  // ---- replay: the whole trace, played here -----------------------------------------------
+  function decodeReplay(compact) {
+    const header = { ...compact.header, game: compact.game };
+    const roleTable = compact.role_table.map((codes) =>
+      Array.from(codes, (c) => ["catcher", "escapee", "chain"][Number(c)]));
+    const frames = [startFrame(header)];
+    let positions = frames[0].positions;
+    compact.steps.forEach((step, i) => {
+      positions = applyMoves(positions, compact.moves[i]);
+      frames.push({
+        type: "step", step, positions, roles: roleTable[compact.roles[i]],
+        chain: compact.chain_table[compact.chain[i]], catches: [], rejected: [], missed: [],
+        ...compact.rest[i],
+      });
+    });
+    return { header, frames, result: compact.result };
+  }
+
+  function applyMoves(positions, move) {
+    if (typeof move !== "string") return move;
+    return positions.map(([x, y], j) => {
+      const code = move.charCodeAt(j) - 48;
+      return [x + Math.floor(code / 3) - 1, y + (code % 3) - 1];
+    });
+  }
+
+  async function loadReplay() {
+    const response = await fetch("/api/replay");
+    if (!response.ok) throw new Error(`the trace did not load (HTTP ${response.status})`);
+    const game = decodeReplay(await response.json());
+    replay.frames = game.frames;
+    replay.events = game.frames.flatMap(eventsOf);
+    replay.result = game.result;
+    startGame(game.header);
+    showGames([{ game: game.header.game, agents: game.header.agents.length,
+      escapee: game.header.params.escapee, chain: game.header.params.chain, over: true }]);
+    const slider = $("#slider");
+    slider.max = String(game.frames[game.frames.length - 1].step);
+    $("#replay-controls").hidden = false;
+    document.body.classList.add("replay");
+    seekCycle(0);
+    setStatus("paused", "");
+  }
+
+  function indexOfCycle(cycle) {
+    const frames = replay.frames;
+    let lo = 0;
+    let hi = frames.length - 1;
+    while (lo < hi) {  // the last frame whose step is <= cycle
+      const mid = (lo + hi + 1) >> 1;
+      if (frames[mid].step <= cycle) lo = mid; else hi = mid - 1;
+    }
+    return lo;
+  }
+
+  function seekIndex(index) {
+    replay.index = Math.max(0, Math.min(index, replay.frames.length - 1));
+    const frame = replay.frames[replay.index];
+    const events = replay.events;
+    let count = 0;
+    while (count < events.length && events[count].step <= frame.step) count += 1;
+    view.timeline = events.slice(0, count);
+    view.missed = {};
+    for (let i = 1; i <= replay.index; i += 1) {
+      for (const id of replay.frames[i].missed) view.missed[id] = (view.missed[id] || 0) + 1;
+    }
+    view.frame = frame;
+    view.result = replay.index === replay.frames.length - 1 ? replay.result : null;
+    $("#slider").value = String(frame.step);
+    requestDraw();
+  }
+
+  function seekCycle(cycle) {
+    seekIndex(indexOfCycle(Number(cycle)));
+  }
+
+  function play() {
+    if (replay.index >= replay.frames.length - 1) seekIndex(0);
+    replay.playing = true;
+    setStatus("playing", "ok");
+    replay.last = performance.now();
+    replay.carry = 0;
+    requestAnimationFrame(tick);
+  }
+
+  function pause() {
+    replay.playing = false;
+    setStatus(replay.index >= replay.frames.length - 1 ? "at the end" : "paused", "");
+  }
+
+  function tick(now) {
+    if (!replay.playing) return;
+    replay.carry += ((now - replay.last) / 1000) * replay.speed;
+    replay.last = now;
+    const advance = Math.floor(replay.carry);
+    if (advance > 0) {
+      replay.carry -= advance;
+      seekIndex(replay.index + advance);
+      if (replay.index >= replay.frames.length - 1) pause();
+    }
+    if (replay.playing) requestAnimationFrame(tick);
+  }
+
+  function wireReplayControls() {
+    $("#play").addEventListener("click", play);
+    $("#pause").addEventListener("click", pause);
+    $("#speed").addEventListener("change", (e) => { replay.speed = Number(e.target.value); });
+    replay.speed = Number($("#speed").value);
+    $("#slider").addEventListener("input", (e) => { pause(); seekCycle(e.target.value); });
+    $("#timeline").addEventListener("click", (e) => {
+      const item = e.target.closest("li[data-step]");
+      if (view.mode === "replay" && item) { pause(); seekCycle(item.dataset.step); }
+    });
+  }
+
+  // ---- drawing: once per animation frame, the latest frame only ---------------------------
+  function requestDraw() {
+    if (drawPending) return;
+    drawPending = true;
+    requestAnimationFrame(() => {
+      drawPending = false;
+      if (!view.header) return;
+      drawArena();
+      updatePanel();
+      view.drawn += 1;
+    });
+  }
+
+  function layout(canvas, header) {
+    const box = $("#arena-box");
+    const ratio = window.devicePixelRatio || 1;
+    const width = Math.max(box.clientWidth, 200);
+    const height = Math.max(Math.min(box.clientHeight, width), 200);
+    canvas.width = Math.round(width * ratio);
+    canvas.height = Math.round(height * ratio);
+    const cell = Math.min(canvas.width / header.width, canvas.height / header.height);
+    const ox = (canvas.width - cell * header.width) / 2;
+    const oy = (canvas.height - cell * header.height) / 2;
+    return {
+      cell, ratio,
+      // cell centres (agents) and cell edges (walls, slopes); y grows upwards
+      cx: (x) => ox + (x + 0.5) * cell,
+      cy: (y) => oy + (header.height - 0.5 - y) * cell,
+      ex: (x) => ox + x * cell,
+      ey: (y) => oy + (header.height - y) * cell,
+    };
+  }
+
+  function drawArena() {
+    const canvas = $("#arena");
+    const ctx = canvas.getContext("2d");
+    const header = view.header;
+    const frame = view.frame;
+    const g = layout(canvas, header);
+    ctx.clearRect(0, 0, canvas.width, canvas.height);
+    drawFloor(ctx, g, header);
+    ctx.save();
+    ctx.beginPath();
+    ctx.rect(g.ex(0), g.ey(header.height), header.width * g.cell, header.height * g.cell);
+    ctx.clip();  // nothing is drawn beyond the walls (a K circle can reach past them)
+    if (header.params.escapee === "sliding-slope") drawSlopes(ctx, g, header);
+    if (K_CIRCLE_STRATEGIES.includes(header.params.escapee)) drawKCircle(ctx, g, header, frame);
+    drawChain(ctx, g, header, frame);
+    drawAgents(ctx, g, header, frame);
+    drawLeaderTarget(ctx, g, frame);
+    ctx.restore();
+  }
+
+  function drawFloor(ctx, g, header) {
+    ctx.fillStyle = COLOURS.wall;  // D1: the outer ring of cells is wall
+    ctx.fillRect(g.ex(0), g.ey(header.height), header.width * g.cell, header.height * g.cell);
+    ctx.fillStyle = COLOURS.floor;
+    ctx.fillRect(g.ex(1), g.ey(header.height - 1), (header.width - 2) * g.cell, (header.height - 2) * g.cell);
+    if (g.cell < 6 * g.ratio) return;
+    ctx.strokeStyle = COLOURS.line;
+    ctx.lineWidth = 1;
+    ctx.beginPath();
+    for (let x = 2; x < header.width - 1; x += 1) {
+      ctx.moveTo(g.ex(x), g.ey(1)); ctx.lineTo(g.ex(x), g.ey(header.height - 1));
+    }
+    for (let y = 2; y < header.height - 1; y += 1) {
+      ctx.moveTo(g.ex(1), g.ey(y)); ctx.lineTo(g.ex(header.width - 1), g.ey(y));
+    }
+    ctx.stroke();
+  }
+
+  function drawSlopes(ctx, g, header) {
+    // D9: a triangle in each corner, legs of slope_leg cells from the inner corner cell
+    const leg = header.params.slope_leg;
+    const w = header.width;
+    const h = header.height;
+    const corners = [[1, 1, 1, 1], [w - 1, 1, -1, 1], [1, h - 1, 1, -1], [w - 1, h - 1, -1, -1]];
+    ctx.fillStyle = "rgba(47, 125, 224, 0.10)";
+    ctx.strokeStyle = "rgba(47, 125, 224, 0.55)";
+    ctx.lineWidth = 1.5 * g.ratio;
+    for (const [x, y, sx, sy] of corners) {
+      ctx.beginPath();
+      ctx.moveTo(g.ex(x), g.ey(y));
+      ctx.lineTo(g.ex(x + sx * leg), g.ey(y));
+      ctx.lineTo(g.ex(x), g.ey(y + sy * leg));
+      ctx.closePath();
+      ctx.fill();
+      ctx.stroke();
+    }
+  }
+
+  function kCircleCentre(frame) {
+    if (!frame.chain.length) return frame.roles.indexOf("catcher");
+    return frame.leader !== undefined && frame.leader >= 0 ? frame.leader : -1;
+  }
+
+  function drawKCircle(ctx, g, header, frame) {
+    const centre = kCircleCentre(frame);
+    if (centre < 0) return;
+    const [x, y] = frame.positions[centre];
+    ctx.setLineDash([6 * g.ratio, 5 * g.ratio]);
+    ctx.strokeStyle = "rgba(47, 125, 224, 0.6)";
+    ctx.lineWidth = 1.5 * g.ratio;
+    ctx.beginPath();
+    ctx.arc(g.cx(x), g.cy(y), header.params.k * g.cell, 0, 2 * Math.PI);
+    ctx.stroke();
+    ctx.setLineDash([]);
+  }
+
+  function linkStyle(length, header) {
+    const slack = header.params.link_slack || 0;
+    if (length >= header.r1 && length <= header.r2) return { colour: COLOURS.chain, dash: [] };
+    if (length >= header.r1 - slack && length <= header.r2 + slack) {
+      return { colour: COLOURS.stretched, dash: [5, 3] };  // D5: valid only through the slack
+    }
+    return { colour: COLOURS.broken, dash: [4, 4] };
+  }
+
+  function drawChain(ctx, g, header, frame) {
+    const chain = frame.chain;
+    ctx.lineWidth = Math.max(2, g.cell * 0.28);
+    ctx.lineCap = "round";
+    for (let i = 0; i + 1 < chain.length; i += 1) {
+      const [x0, y0] = frame.positions[chain[i]];
+      const [x1, y1] = frame.positions[chain[i + 1]];
+      const style = linkStyle(Math.hypot(x1 - x0, y1 - y0), header);
+      ctx.strokeStyle = style.colour;
+      ctx.setLineDash(style.dash.map((d) => d * g.ratio));
+      ctx.beginPath();
+      ctx.moveTo(g.cx(x0), g.cy(y0));
+      ctx.lineTo(g.cx(x1), g.cy(y1));
+      ctx.stroke();
+    }
+    ctx.setLineDash([]);
+  }
+
+  function drawLeaderTarget(ctx, g, frame) {
+    const has = (id) => id !== undefined && id !== null && id >= 0;
+    if (has(frame.leader) && has(frame.target)) {
+      const [lx, ly] = frame.positions[frame.leader];
+      const [tx, ty] = frame.positions[frame.target];
+      ctx.strokeStyle = COLOURS.target;
+      ctx.lineWidth = 1.2 * g.ratio;
+      ctx.setLineDash([2 * g.ratio, 3 * g.ratio]);
+      ctx.beginPath();
+      ctx.moveTo(g.cx(lx), g.cy(ly));
+      ctx.lineTo(g.cx(tx), g.cy(ty));
+      ctx.stroke();
+      ring(ctx, g, frame.positions[frame.target], COLOURS.target);
+      ctx.setLineDash([]);
+    }
+    if (has(frame.leader)) ring(ctx, g, frame.positions[frame.leader], COLOURS.leader);
+  }
+
+  function ring(ctx, g, [x, y], colour) {
+    ctx.strokeStyle = colour;
+    ctx.lineWidth = Math.max(2, g.cell * 0.22);
+    ctx.beginPath();
+    ctx.arc(g.cx(x), g.cy(y), Math.max(g.cell * 0.95, 6 * g.ratio), 0, 2 * Math.PI);
+    ctx.stroke();
+  }
+
+  function drawAgents(ctx, g, header, frame) {
+    const radius = Math.max(g.cell * 0.45, 2.5 * g.ratio);
+    const presence = frame.presence || {};
+    const labels = g.cell >= 14 * g.ratio;
+    const body = (header.diameter / 2) * g.cell;  // the robot's size: a catch is at <= D
+    frame.positions.forEach(([x, y], id) => {
+      const missing = presence[header.agents[id].name] === "missing";
+      if (body > radius) {
+        ctx.globalAlpha = 0.16;
+        ctx.fillStyle = COLOURS[frame.roles[id]];
+        ctx.beginPath();
+        ctx.arc(g.cx(x), g.cy(y), body, 0, 2 * Math.PI);
+        ctx.fill();
+        ctx.globalAlpha = 1;
+      }
+      ctx.beginPath();
+      ctx.arc(g.cx(x), g.cy(y), radius, 0, 2 * Math.PI);
+      ctx.fillStyle = missing ? "#ffffff" : COLOURS[frame.roles[id]];
+      ctx.strokeStyle = missing ? COLOURS[frame.roles[id]] : "rgba(0,0,0,0.35)";
+      ctx.lineWidth = missing ? 2 * g.ratio : 0.8 * g.ratio;
+      ctx.fill();
+      ctx.stroke();
+      if (labels) label(ctx, g, x, y, String(id));
+    });
+  }
+
+  function label(ctx, g, x, y, text) {
+    ctx.fillStyle = "#ffffff";
+    ctx.font = `${Math.round(g.cell * 0.5)}px system-ui, sans-serif`;
+    ctx.textAlign = "center";
+    ctx.textBaseline = "middle";
+    ctx.fillText(text, g.cx(x), g.cy(y));
+  }
+
+  // ---- the side panel ---------------------------------------------------------------------
+  function updatePanel() {
+    const frame = view.frame;
+    $("#cycle").textContent = String(frame.step);
+    $("#max-steps").textContent = String(view.header.max_steps);
+    $("#agent-count").textContent = String(frame.positions.length);
+    for (const role of ["catcher", "escapee", "chain"]) {
+      const count = frame.roles.filter((r) => r === role).length;
+      $(`.count[data-role="${role}"]`).textContent = String(count);
+    }
+    $("#drops").textContent = view.mode === "live"
+      ? `${view.received} frames received · ${view.drawn} drawn · ${view.skipped} cycles folded by the server`
+      : `${replay.frames.length - 1} cycles recorded`;
+    updateTimeline();
+    updateRobots(frame);
+    showResult();
+  }
+
+  function showStrategies(header) {
+    const p = header.params;
+    $("#strategies").textContent =
+      `${header.width}×${header.height} · D ${header.diameter} · escapee ${p.escapee} · chain ${p.chain} · catch by ${p.catch_by} · seed ${header.seed}`;
+  }
+
+  let renderedEvents = 0;
+  function resetTimeline() {
+    $("#timeline").textContent = "";
+    renderedEvents = 0;
+  }
+
+  function updateTimeline() {
+    const events = view.timeline;
+    if (events.length === renderedEvents) return;
+    if (events.length < renderedEvents) resetTimeline();
+    const list = $("#timeline");
+    const fragment = document.createDocumentFragment();
+    const from = Math.max(renderedEvents, events.length - TIMELINE_MAX);
+    for (let i = events.length - 1; i >= from; i -= 1) fragment.append(timelineItem(events[i]));
+    list.prepend(fragment);  // newest first
+    while (list.children.length > TIMELINE_MAX) list.lastChild.remove();
+    renderedEvents = events.length;
+  }
+
+  function robotName(id) {
+    const agent = view.header.agents[id];
+    return agent ? agent.name : `#${id}`;
+  }
+
+  function timelineItem(event) {
+    const item = document.createElement("li");
+    item.className = event.kind;
+    Object.assign(item.dataset, { step: event.step, kind: event.kind, by: event.by, caught: event.caught });
+    const at = document.createElement("span");
+    at.className = "at";
+    at.textContent = `cycle ${event.step}`;
+    const what = event.kind === "catch"
+      ? `${robotName(event.by)} caught ${robotName(event.caught)}`
+      : `rejected: ${robotName(event.by)} → ${robotName(event.caught)} (${event.reason || "?"})`;
+    item.append(at, document.createTextNode(what));
+    return item;
+  }
+
+  const ROBOT_COLUMNS = ["id", "name", "role", "cell", "presence", "missed", "decision", "link"];
+  function buildRobotRows(header) {
+    const body = $("#robots tbody");
+    body.textContent = "";
+    for (const agent of header.agents) {
+      const row = document.createElement("tr");
+      row.dataset.agentId = String(agent.id);
+      for (const column of ROBOT_COLUMNS) {
+        const cell = document.createElement("td");
+        cell.className = column;
+        row.append(cell);
+      }
+      row.querySelector(".id").textContent = String(agent.id);
+      row.querySelector(".name").textContent = agent.name;
+      body.append(row);
+    }
+  }
+
+  function setText(element, text, className) {
+    if (element.textContent !== text) element.textContent = text;
+    if (className !== undefined && element.className !== className) element.className = className;
+  }
+
+  function linkText(health) {
+    if (health === undefined) return "";
+    if (health !== null && typeof health === "object") {
+      return Object.entries(health).map(([k, v]) => `${k} ${v}`).join(" · ");
+    }
+    return String(health);
+  }
+
+  function updateRobots(frame) {
+    const rows = $("#robots tbody").children;
+    const presence = frame.presence || {};
+    const decision = frame.decision_ms || {};
+    const link = frame.link_health || {};
+    view.header.agents.forEach((agent, id) => {
+      const row = rows[id];
+      if (!row) return;
+      const role = frame.roles[id];
+      if (row.dataset.role !== role) row.dataset.role = role;
+      const [x, y] = frame.positions[id];
+      const c = row.children;
+      setText(c[2], role);
+      setText(c[3], `${x}, ${y}`);
+      row.dataset.x = String(x);
+      row.dataset.y = String(y);
+      setText(c[4], presence[agent.name] || "", `presence ${presence[agent.name] || ""}`);
+      setText(c[5], String(view.missed[id] || 0));
+      setText(c[6], agent.name in decision ? `${Number(decision[agent.name]).toFixed(1)} ms` : "");
+      const health = linkText(link[agent.name]);
+      setText(c[7], health, `link link-${health.split(" ")[0]}`);
+    });
+  }
+
+  function showResult() {
+    const box = $("#result");
+    const result = view.result;
+    if (!result) { box.hidden = true; return; }
+    box.hidden = false;
+    box.dataset.finished = String(result.finished);
+    box.classList.toggle("unfinished", !result.finished);
+    const head = result.finished
+      ? `Game over: chain complete, Tc = ${result.steps}`
+      : `Game over: not finished after ${result.steps} cycles`;
+    const parts = [
+      `${(result.catches || []).length} catches`,
+      `${(result.rejected_catches || []).length} rejected`,
+      `${result.missed_moves || 0} missed moves`,
+    ];
+    const order = (result.chain_order || []).join(" – ");
+    const html = `<h2>${head}</h2><div>${parts.join(" · ")}</div>`
+      + (order ? `<div class="muted small">chain ${order}</div>` : "");
+    if (box.innerHTML !== html) box.innerHTML = html;
+  }
+
+  function setStatus(text, kind) {
+    const status = $("#status");
+    status.textContent = text;
+    status.className = `pill ${kind}`;
+  }
+
+  // ---- start ------------------------------------------------------------------------------
+  async function start() {
+    wireReplayControls();
+    $("#game").addEventListener("change", (e) => { view.game = e.target.value; connectLive(view.game); });
+    window.addEventListener("resize", requestDraw);
+    const info = await (await fetch("/api/info")).json();
+    view.mode = info.mode;
+    $("#mode").textContent = info.mode;
+    if (info.mode === "replay") await loadReplay(); else connectLive(null);
+  }
+
+  window.chaincatch = {
+    get state() { return view.frame; },
+    view,
+    replay,
+    seek: seekCycle,
+    play,
+    pause,
+    ready: start().catch((error) => {
+      view.error = String(error);
+      setStatus(view.error, "bad");
+    }),
+  };
+})();

@@ -1,0 +1,163 @@
+"""The monitor's pure core: frame checks, step coalescing, the game record and the hub."""
+
+from __future__ import annotations
+
+import copy
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from chaincatch.errors import ProtocolError
+from chaincatch.monitor.frames import check_header, check_step, frame_type, merge_steps
+from chaincatch.monitor.hub import Hub
+from chaincatch.monitor.record import start_record
+from chaincatch.monitor.synthetic import synthetic_game
+
+GAME = list(synthetic_game(agents=6, width=20, height=20, steps=40, catch_every=8, extras=True))
+HEADER, STEPS, RESULT = GAME[0], GAME[1:-1], GAME[-1]
+
+
+def test_synthetic_frames_pass_every_check() -> None:
+    record = start_record(HEADER)
+    for frame in GAME[1:]:
+        record.apply(frame)
+    assert record.over and record.step == STEPS[-1]["step"]
+    assert len(record.catches) == len(RESULT["catches"])
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (lambda f: f.update(version=2), "trace version 2 is not supported"),
+        (lambda f: f.pop("agents"), "header lacks agents"),
+        (lambda f: f.update(width=0), "'width' must be a positive integer"),
+        (lambda f: f["agents"][1].update(id=7), "ids must be 0..n-1"),
+        (lambda f: f["agents"][0].update(x=99), "outside the 20 x 20 arena"),
+        (lambda f: f["agents"][0].update(role="boss"), "unknown role 'boss'"),
+    ],
+)
+def test_a_bad_header_is_named(change, message) -> None:
+    header = copy.deepcopy(HEADER)
+    change(header)
+    with pytest.raises(ProtocolError, match=message):
+        check_header(header)
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (lambda f: f.update(step=0), "'step' must be an integer >= 1"),
+        (lambda f: f["positions"].pop(), "5 positions for 6 agents"),
+        (lambda f: f["positions"].__setitem__(0, [1]), r"a position is \[x, y\]"),
+        (lambda f: f.update(roles=f["roles"][:-1]), "5 roles for 6 agents"),
+        (lambda f: f.update(chain=[0, 9]), "9 is not an agent id"),
+        (lambda f: f.update(catches=[{"by": 0}]), "None is not an agent id"),
+        (lambda f: f.update(missed="none"), "'missed' must be a list"),
+        (lambda f: f.update(leader=12), "step 1 leader: 12 is not an agent id"),
+        (lambda f: f.update(presence={"robot-0": "asleep"}), "not 'alive' or 'missing'"),
+        (lambda f: f.update(decision_ms={"robot-0": "fast"}), "must be a number"),
+        (lambda f: f.update(link_health=[1]), "'link_health' must map robot names"),
+    ],
+)
+def test_a_bad_step_is_named(change, message) -> None:
+    step = copy.deepcopy(STEPS[0])
+    change(step)
+    with pytest.raises(ProtocolError, match=message):
+        check_step(step, HEADER)
+
+
+@pytest.mark.parametrize("frame", [None, [], {"type": "cycle"}, {"no": "type"}])
+def test_not_a_frame(frame) -> None:
+    with pytest.raises(ProtocolError):
+        frame_type(frame)
+
+
+def test_the_record_refuses_frames_out_of_order() -> None:
+    record = start_record(HEADER)
+    record.apply(STEPS[1])
+    with pytest.raises(ProtocolError, match="step 2 after step 2"):
+        record.apply(STEPS[1])
+    record.apply(RESULT)
+    with pytest.raises(ProtocolError, match="after the result"):
+        record.apply(STEPS[2])
+    with pytest.raises(ProtocolError, match="before the header"):
+        start_record(STEPS[0])
+
+
+def _events(frames: list[dict]) -> tuple[list, list, list]:
+    return (
+        [e for f in frames for e in f["catches"]],
+        [e for f in frames for e in f["rejected"]],
+        [a for f in frames for a in f["missed"]],
+    )
+
+
+@given(st.lists(st.integers(0, len(STEPS) - 1), min_size=1, max_size=30))
+def test_merging_steps_keeps_every_event_in_order(picks: list[int]) -> None:
+    frames = [STEPS[i] for i in sorted(set(picks))]
+    merged = frames[0]
+    for frame in frames[1:]:
+        merged = merge_steps(merged, frame)
+    assert merged["positions"] == frames[-1]["positions"]
+    assert merged.get("skipped", 0) == len(frames) - 1
+    assert _events([merged]) == _events(frames)
+
+
+def test_a_slow_viewer_gets_the_latest_cycle_and_every_catch() -> None:
+    hub = Hub()
+    with hub.subscribe() as viewer:
+        for frame in GAME:
+            hub.publish(frame)
+        messages = viewer.take(timeout=0)
+    assert messages is not None
+    assert [m.kind for m in messages] == ["games", "header", "step", "result"]
+    step = messages[2].frame
+    assert step["step"] == STEPS[-1]["step"] and step["skipped"] == len(STEPS) - 1
+    assert _events([step]) == _events(STEPS)
+    assert viewer.counters.coalesced >= len(STEPS) - 1
+
+
+def test_a_viewer_who_joins_late_catches_up() -> None:
+    hub = Hub()
+    for frame in GAME[:20]:
+        hub.publish(frame)
+    with hub.subscribe() as viewer:
+        messages = viewer.take(timeout=0) or []
+    kinds = [m.kind for m in messages]
+    assert kinds == ["games", "header", "step"]
+    catches, rejected, missed = _events([messages[2].frame])
+    assert (catches, rejected) == _events(GAME[1:20])[:2]
+    assert sorted(missed) == sorted(_events(GAME[1:20])[2])  # missed moves: counts per agent
+
+
+def test_games_are_kept_apart_and_chosen_by_id() -> None:
+    hub = Hub()
+    other = [{**f, "game": "b"} for f in synthetic_game(agents=4, width=12, height=12, steps=5)]
+    with hub.subscribe("b") as viewer_b, hub.subscribe() as viewer_first:
+        for one, two in zip(GAME, other, strict=False):
+            hub.publish(one)
+            hub.publish(two)
+        got_b = viewer_b.take(timeout=0) or []
+        got_first = viewer_first.take(timeout=0) or []
+    assert {m.game for m in got_b if m.kind != "games"} == {"b"}
+    assert {m.game for m in got_first if m.kind != "games"} == {"game"}
+    assert [g["game"] for g in hub.game_list()] == ["game", "b"]
+
+
+def test_a_bad_frame_is_counted_and_changes_nothing() -> None:
+    hub = Hub()
+    hub.publish(HEADER)
+    assert not hub.publish_or_count({"type": "step", "step": 1})
+    assert not hub.publish_or_count("not a frame")
+    assert hub.rejected_frames == 2 and "JSON object" in hub.last_error
+    assert hub.publish_or_count(STEPS[0])
+    assert hub.games["game"].step == 1
+
+
+def test_closing_the_hub_wakes_its_viewers() -> None:
+    hub = Hub()
+    viewer = hub.subscribe()
+    assert viewer.take(timeout=0)  # the (empty) game list
+    hub.close()
+    assert viewer.take(timeout=5) is None
