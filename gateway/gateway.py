@@ -24,7 +24,7 @@ from typing import TypeAlias
 from chaincatch.gateway.config import RadioConfig
 from chaincatch.gateway.link import Event, LinkHealth, MoveDone, MoveFailed, RadioLink
 from chaincatch.gateway.port import ReopeningPort
-from chaincatch.protocol.xbee import DecoderStats, StreamDecoder, encode
+from chaincatch.protocol.xbee import ATCommand, ATResponse, DecoderStats, StreamDecoder, encode
 
 MAX_READS_PER_POLL = 64  # bounds one poll even when bytes keep coming
 
@@ -51,6 +51,7 @@ class Gateway:
         self.decoder = StreamDecoder(escaped)
         self.escaped = escaped
         self.moves: dict[tuple[str, int], MoveDone | MoveFailed] = {}
+        self._at_answers: dict[int, ATResponse] = {}
         self._was_up = False
 
     @classmethod
@@ -97,7 +98,10 @@ class Gateway:
                 break
             now = self._clock()
             for frame in self.decoder.feed(chunk):
-                self.link.receive(frame, now)
+                if isinstance(frame, ATResponse):
+                    self._at_answers[frame.frame_id] = frame
+                else:
+                    self.link.receive(frame, now)
         self.link.tick(self._clock())
         self._flush()
         self._note_port(events)
@@ -129,6 +133,17 @@ class Gateway:
         names = list(robots) if robots is not None else list(self.link.robots)
         self.run_until(lambda gw: all((n, cycle) in gw.moves for n in names), timeout_s)
         return {n: self.moves[(n, cycle)] for n in names if (n, cycle) in self.moves}
+
+    def at_command(self, command: str, parameter: bytes = b"",
+                   timeout_s: float = 1.0) -> ATResponse | None:
+        """Ask the base-station module itself (e.g. "AP", "MY"); None if it does not answer."""
+        frame_id = self.link.frame_ids.allocate("AT " + command, self._clock())
+        self.port.write(encode(ATCommand(frame_id, command, parameter), self.escaped))
+        try:
+            self.run_until(lambda gw: frame_id in gw._at_answers, timeout_s)
+        finally:
+            self.link.frame_ids.release(frame_id)
+        return self._at_answers.pop(frame_id, None)
 
     def health(self) -> dict[str, LinkHealth]:
         return self.link.health()

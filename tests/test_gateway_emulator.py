@@ -189,3 +189,12 @@ def test_a_port_that_cannot_be_opened_is_a_transport_error(tmp_path: object) -> 
         Gateway.open("/nonexistent/xbee", config())
     with pytest.raises(TransportError):
         Gateway.open("socket://127.0.0.1:1", config())
+
+
+@pytest.mark.parametrize("kind", ["pty", "tcp"])
+def test_the_gateway_can_ask_the_base_station_its_api_mode(kind: str) -> None:
+    with radio(kind, config()) as (_emulator, gateway):
+        answer = gateway.at_command("AP")
+        assert answer is not None and answer.status == 0 and answer.value == b"\x02"
+        bad = gateway.at_command("QQ")
+        assert bad is not None and bad.status != 0
