@@ -12,6 +12,7 @@ equations (numbers in the docstrings); SPEC section 2 and decisions D7–D11 fil
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import cached_property
 
 import numpy as np
 from chaincatch.protocol.geometry import mix, nearest, nearest_other_on_grid, sqdist
@@ -46,6 +47,11 @@ class Candidates:
         sub.state, sub.ids, sub.here = self.state, self.ids[rows], self.here[rows]
         sub.cx, sub.cy, sub.blocked = self.cx[rows], self.cy[rows], self.blocked[rows]
         return sub
+
+    @cached_property
+    def rep(self) -> np.ndarray:
+        """Each agent's representation point (eq 3), computed once per decision."""
+        return representation_points(self.state, self.here)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -91,7 +97,7 @@ def representation_points(s: GameState, here: np.ndarray) -> np.ndarray:
 
 def catcher_distance(c: Candidates) -> np.ndarray:
     """Eq 5: CD, the distance of each candidate cell to the agent's representation point."""
-    return c.dist(representation_points(c.state, c.here))
+    return c.dist(c.rep)
 
 
 def naive(c: Candidates) -> np.ndarray:
@@ -149,7 +155,7 @@ def k_circle_rotation(c: Candidates) -> np.ndarray:
     clipped into the arena when it falls beyond a wall; off the band, eq 7.
     """
     p = c.state.params
-    rep = representation_points(c.state, c.here)
+    rep = c.rep
     offset = (c.here - rep).astype(np.float64)
     cd_here = np.hypot(offset[:, 0], offset[:, 1])
     on_band = (p.k - p.k2 <= cd_here) & (cd_here < p.k + p.k2)
@@ -178,7 +184,7 @@ def slope_moves(c: Candidates) -> tuple[np.ndarray, np.ndarray]:
     the diagonal towards the slope end farther from its representation point.
     """
     p = c.state.params
-    rep = representation_points(c.state, c.here)
+    rep = c.rep
     on = np.zeros(c.ids.shape[0], dtype=bool)
     step = np.zeros((c.ids.shape[0], 2), dtype=np.int64)
     leg = p.slope_leg - 1
