@@ -40,8 +40,8 @@ from __future__ import annotations
 
 import math
 import struct
-from dataclasses import dataclass, field
-from typing import ClassVar, Literal, Self
+from dataclasses import dataclass, field, fields
+from typing import Any, ClassVar, Literal, Self, cast
 
 from chaincatch.protocol.state import ROLE_NAMES
 
@@ -180,8 +180,28 @@ class GridStart:
         return cls(robot_id, x, y, ROLE_NAMES[role], heading)
 
 
+_U8, _U16 = 0xFF, 0xFFFF
+
+
+class _Packed:
+    """A grid message whose dataclass fields, in order, are its body packed with LAYOUT."""
+
+    LAYOUT: ClassVar[str]
+    LIMITS: ClassVar[dict[str, int]]  # unsigned fields and their largest value
+
+    def __post_init__(self) -> None:
+        _check_fields(**{name: (getattr(self, name), high) for name, high in self.LIMITS.items()})
+
+    def body(self) -> bytes:
+        return struct.pack(self.LAYOUT, *(getattr(self, f.name) for f in fields(cast(Any, self))))
+
+    @classmethod
+    def from_body(cls, body: bytes) -> Self:
+        return cls(*struct.unpack(cls.LAYOUT, body))
+
+
 @dataclass(frozen=True)
-class GridMove:
+class GridMove(_Packed):
     """MOVE: one cell (dx, dy), numbered by `seq` (mod 65536) so a retry is not re-executed."""
 
     robot_id: int
@@ -190,22 +210,16 @@ class GridMove:
     dy: int
     TYPE: ClassVar[int] = 0x02
     LAYOUT: ClassVar[str] = ">BHbb"
+    LIMITS: ClassVar[dict[str, int]] = {"robot_id": _U8, "seq": _U16}
 
     def __post_init__(self) -> None:
-        _check_fields(robot_id=(self.robot_id, 255), seq=(self.seq, 0xFFFF))
+        super().__post_init__()
         if self.dx not in (-1, 0, 1) or self.dy not in (-1, 0, 1):
             raise ProtocolError(f"MOVE ({self.dx}, {self.dy}) is more than one cell")
 
-    def body(self) -> bytes:
-        return struct.pack(self.LAYOUT, self.robot_id, self.seq, self.dx, self.dy)
-
-    @classmethod
-    def from_body(cls, body: bytes) -> Self:
-        return cls(*struct.unpack(cls.LAYOUT, body))
-
 
 @dataclass(frozen=True)
-class GridStarted:
+class GridStarted(_Packed):
     """STARTED: the robot took its start packet and stands at (x, y)."""
 
     robot_id: int
@@ -213,20 +227,11 @@ class GridStarted:
     y: int
     TYPE: ClassVar[int] = 0x81
     LAYOUT: ClassVar[str] = ">BHH"
-
-    def __post_init__(self) -> None:
-        _check_fields(robot_id=(self.robot_id, 255), x=(self.x, 0xFFFF), y=(self.y, 0xFFFF))
-
-    def body(self) -> bytes:
-        return struct.pack(self.LAYOUT, self.robot_id, self.x, self.y)
-
-    @classmethod
-    def from_body(cls, body: bytes) -> Self:
-        return cls(*struct.unpack(cls.LAYOUT, body))
+    LIMITS: ClassVar[dict[str, int]] = {"robot_id": _U8, "x": _U16, "y": _U16}
 
 
 @dataclass(frozen=True)
-class GridDone:
+class GridDone(_Packed):
     """DONE: move `seq` is finished and the robot stands at (x, y)."""
 
     robot_id: int
@@ -235,17 +240,7 @@ class GridDone:
     y: int
     TYPE: ClassVar[int] = 0x82
     LAYOUT: ClassVar[str] = ">BHHH"
-
-    def __post_init__(self) -> None:
-        _check_fields(robot_id=(self.robot_id, 255), seq=(self.seq, 0xFFFF),
-                      x=(self.x, 0xFFFF), y=(self.y, 0xFFFF))
-
-    def body(self) -> bytes:
-        return struct.pack(self.LAYOUT, self.robot_id, self.seq, self.x, self.y)
-
-    @classmethod
-    def from_body(cls, body: bytes) -> Self:
-        return cls(*struct.unpack(cls.LAYOUT, body))
+    LIMITS: ClassVar[dict[str, int]] = {"robot_id": _U8, "seq": _U16, "x": _U16, "y": _U16}
 
 
 GridMessage = GridStart | GridMove | GridStarted | GridDone
@@ -254,8 +249,8 @@ GRID_TYPES: dict[int, type[GridMessage]] = {
 }
 
 
-def _check_fields(**fields: tuple[int, int]) -> None:
-    for name, (value, high) in fields.items():
+def _check_fields(**limits: tuple[int, int]) -> None:
+    for name, (value, high) in limits.items():
         if not 0 <= value <= high:
             raise ProtocolError(f"grid field {name}={value} is out of range 0..{high}")
 
