@@ -6,9 +6,6 @@ import json
 from pathlib import Path
 
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
-
 from chaincatch.monitor.replay import (
     ReplaySource,
     TraceError,
@@ -20,6 +17,8 @@ from chaincatch.monitor.replay import (
     read_trace,
 )
 from chaincatch.monitor.synthetic import synthetic_game, write_trace
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 GAME = list(synthetic_game(agents=5, width=16, height=16, steps=30, catch_every=6))
 LINES = [json.dumps(frame) for frame in GAME]

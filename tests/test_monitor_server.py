@@ -10,7 +10,6 @@ import urllib.request
 from collections.abc import Iterator
 
 import pytest
-
 from chaincatch.monitor.replay import compact_trace, parse_trace
 from chaincatch.monitor.server import MonitorServer
 from chaincatch.monitor.sources import MemorySource

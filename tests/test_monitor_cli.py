@@ -1,0 +1,166 @@
+"""`chaincatch replay` and `chaincatch monitor`: options, serving until stopped, exit codes."""
+
+from __future__ import annotations
+
+import io
+import json
+import signal
+import subprocess
+import sys
+import threading
+import time
+import types
+import urllib.request
+from pathlib import Path
+
+import pytest
+from chaincatch.monitor import cli as monitor_cli
+from chaincatch.monitor.replay_cli import replay
+from chaincatch.monitor.sources import IdleSource, MemorySource
+from chaincatch.monitor.synthetic import synthetic_game, write_trace
+
+from chaincatch.cli import build_parser, main
+
+pytestmark = pytest.mark.timeout(60)
+
+
+@pytest.fixture
+def trace(tmp_path: Path) -> Path:
+    return write_trace(tmp_path / "game.jsonl", synthetic_game(agents=5, width=16, height=16,
+                                                               steps=30, catch_every=10))
+
+
+class Output(io.StringIO):
+    """Captures what a command prints and lets a test wait for its first line."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.line = threading.Event()
+
+    def write(self, text: str) -> int:
+        if "\n" in text:
+            self.line.set()
+        return super().write(text)
+
+    def url(self) -> str:
+        assert self.line.wait(10), "the command printed no URL"
+        return next(word for word in self.getvalue().split() if word.startswith("http://"))
+
+
+def serve_in_thread(target, **kwargs) -> tuple[threading.Thread, Output, threading.Event]:
+    out, stop = Output(), threading.Event()
+    thread = threading.Thread(target=target, kwargs={**kwargs, "out": out, "stop": stop})
+    thread.start()
+    return thread, out, stop
+
+
+def get_json(url: str) -> dict:
+    with urllib.request.urlopen(url, timeout=10) as response:
+        return json.loads(response.read())
+
+
+def test_the_replay_and_monitor_options() -> None:
+    args = build_parser("replay").parse_args(["replay", "t.jsonl", "--port", "8123", "--open"])
+    assert (args.trace, args.port, args.open_browser, args.func.__module__) == (
+        "t.jsonl", 8123, True, "chaincatch.monitor.replay_cli")
+    args = build_parser("monitor").parse_args(
+        ["monitor", "--connect", "tcp/127.0.0.1:7447", "--game", "g1", "--terminal"])
+    assert (args.connect, args.game, args.terminal, args.port, args.open_browser) == (
+        "tcp/127.0.0.1:7447", "g1", True, 0, False)
+    with pytest.raises(SystemExit):
+        build_parser("replay").parse_args(["replay", "t.jsonl", "--open", "--no-browser"])
+
+
+def test_replay_serves_the_trace_until_stopped(trace: Path) -> None:
+    thread, out, stop = serve_in_thread(replay, trace_path=trace)
+    try:
+        url = out.url()
+        assert get_json(url + "api/info")["mode"] == "replay"
+        compact = get_json(url + "api/replay")
+        assert compact["game"] == "game" and len(compact["steps"]) == 30
+    finally:
+        stop.set()
+        thread.join(10)
+    assert not thread.is_alive()
+
+
+def test_a_broken_trace_exits_2_naming_the_line(tmp_path: Path, trace: Path, capsys) -> None:
+    lines = trace.read_text().splitlines()
+    lines[4] = lines[4][:20]
+    broken = tmp_path / "broken.jsonl"
+    broken.write_text("\n".join(lines) + "\n")
+    assert main(["replay", str(broken)]) == 2
+    assert "broken.jsonl line 5: not JSON" in capsys.readouterr().err
+
+
+def test_replay_in_the_terminal(trace: Path) -> None:
+    out = io.StringIO()
+    assert replay(trace, terminal=True, speed=0, out=out) == 0
+    assert "GAME OVER" in out.getvalue() and "cycle 30/3000" in out.getvalue()
+
+
+def test_monitor_serves_a_live_source(trace: Path) -> None:
+    source = MemorySource(synthetic_game(agents=5, width=16, height=16, steps=10))
+    thread, out, stop = serve_in_thread(monitor_cli.monitor, source=source)
+    try:
+        url = out.url()
+        deadline = time.monotonic() + 10
+        while not get_json(url + "api/games")["games"] and time.monotonic() < deadline:
+            time.sleep(0.02)
+        games = get_json(url + "api/games")["games"]
+        assert games and games[0]["agents"] == 5
+    finally:
+        stop.set()
+        thread.join(10)
+    assert not thread.is_alive()
+
+
+def test_monitor_in_the_terminal_closes_its_source() -> None:
+    source = MemorySource(synthetic_game(agents=4, width=12, height=12, steps=5))
+    source.end()
+    out = io.StringIO()
+    assert monitor_cli.monitor(source, terminal=True, out=out) == 0
+    assert "GAME OVER" in out.getvalue()
+
+
+def test_the_live_source_is_the_one_missing_piece(monkeypatch, capsys) -> None:
+    monkeypatch.setattr(monitor_cli, "LIVE_MODULE", "chaincatch.monitor._not_built_yet")
+    assert isinstance(monitor_cli.open_live_source(None, None), IdleSource)
+    assert "not wired yet" in capsys.readouterr().err
+
+    made = {}
+
+    class LiveSource(MemorySource):
+        def __init__(self, connect: str | None, game: str | None) -> None:
+            super().__init__()
+            made.update(connect=connect, game=game)
+
+    fake = types.ModuleType("chaincatch.monitor._fake_live")
+    fake.LiveSource = LiveSource  # type: ignore[attr-defined]
+    monkeypatch.setitem(sys.modules, fake.__name__, fake)
+    monkeypatch.setattr(monitor_cli, "LIVE_MODULE", fake.__name__)
+    assert isinstance(monitor_cli.open_live_source("tcp/127.0.0.1:7447", "g"), LiveSource)
+    assert made == {"connect": "tcp/127.0.0.1:7447", "game": "g"}
+
+
+@pytest.mark.integration
+def test_the_replay_command_stops_cleanly_on_ctrl_c(trace: Path) -> None:
+    process = subprocess.Popen(
+        [sys.executable, "-m", "chaincatch", "replay", str(trace), "--port", "0"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    try:
+        assert process.stdout is not None
+        line = process.stdout.readline()
+        url = next(word for word in line.split() if word.startswith("http://"))
+        with urllib.request.urlopen(url, timeout=10) as response:
+            assert b"chaincatch monitor" in response.read()
+        process.send_signal(signal.SIGINT)
+        assert process.wait(timeout=10) == 0
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait(5)
+        for stream in (process.stdout, process.stderr):
+            if stream is not None:
+                stream.close()

@@ -1,0 +1,91 @@
+"""The terminal view: the arena in characters (scaled down when small), cycle and catches."""
+
+from __future__ import annotations
+
+import io
+from types import SimpleNamespace
+
+from chaincatch.monitor.hub import Hub
+from chaincatch.monitor.record import GameRecord, start_record
+from chaincatch.monitor.synthetic import synthetic_game
+from chaincatch.monitor.terminal import choose_scale, colour, follow, render
+
+GAME = list(synthetic_game(agents=8, width=20, height=16, steps=40, catch_every=10, extras=True))
+
+
+def record_after(count: int) -> GameRecord:
+    record = start_record(GAME[0])
+    for frame in GAME[1 : count + 1]:
+        record.apply(frame)
+    return record
+
+
+def arena_of(lines: list[str], height: int) -> list[str]:
+    return lines[3 : 3 + height]
+
+
+def test_a_roomy_terminal_gets_two_characters_per_cell() -> None:
+    record = record_after(12)
+    lines = render(record, cols=120, rows=40)
+    arena = arena_of(lines, 16)
+    assert all(len(row) == 40 for row in arena)
+    assert arena[0] == "#" * 40 and arena[-1] == "#" * 40
+    frame = record.latest
+    assert frame is not None
+    for agent, (x, y) in enumerate(frame["positions"]):
+        char = arena[16 - 1 - y][2 * x]
+        role = frame["roles"][agent]
+        expected = {"catcher": "C", "escapee": "e", "chain": "o"}[role]
+        if agent == frame["leader"]:
+            expected = "L"
+        elif agent == frame["target"]:
+            expected = "T"
+        elif frame["presence"][f"robot-{agent}"] == "missing":
+            expected = "?"
+        assert char == expected, (agent, x, y)
+
+
+def test_a_small_terminal_scales_the_arena_down() -> None:
+    record = record_after(5)
+    lines = render(record, cols=10, rows=14)
+    assert all(len(line) <= 10 for line in lines)
+    assert choose_scale(20, 16, 10, 6).block == 3
+    arena = arena_of(lines, 6)
+    assert sum(row.count(c) for row in arena for c in "CeoLT?") >= 1
+
+
+def test_the_status_shows_cycle_catches_and_the_result() -> None:
+    record = start_record(GAME[0])
+    for frame in GAME[1:]:
+        record.apply(frame)
+    text = "\n".join(render(record, cols=100, rows=40))
+    last = GAME[-2]["step"]
+    assert f"cycle {last}/3000" in text
+    assert "GAME OVER" in text
+    first = GAME[-1]["catches"][-1]
+    assert f"robot-{first['by']} caught robot-{first['caught']}" in text
+    assert "rejected" in text
+
+
+def test_ansi_colours_only_decorate() -> None:
+    line = "#  C e o"
+    coloured = colour(line)
+    assert "\x1b[" in coloured
+    assert "".join(part.split("m", 1)[-1] for part in coloured.split("\x1b[")) == line
+
+
+def test_follow_draws_at_most_fps_and_always_the_end() -> None:
+    ticks = iter(i * 0.01 for i in range(10_000))  # 10 ms per clock read
+    out = io.StringIO()
+    hub = follow(GAME, out, fps=5, ansi=False, size=lambda: SimpleNamespace(columns=80, lines=30),
+                 clock=lambda: next(ticks))
+    screens = out.getvalue().split("\n\n")
+    assert len([s for s in screens if s.strip()]) < len(GAME) / 2
+    assert "GAME OVER" in screens[-2] or "GAME OVER" in out.getvalue().rsplit("cycle", 1)[-1]
+    assert isinstance(hub, Hub) and hub.games["game"].over
+
+
+def test_follow_waits_politely_for_a_game() -> None:
+    out = io.StringIO()
+    follow([], out, game="g2", ansi=False, size=lambda: SimpleNamespace(columns=80, lines=30))
+    assert "waiting for game 'g2'" in out.getvalue()
