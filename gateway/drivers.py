@@ -29,11 +29,14 @@ type   direction body                                         meaning
                                                               -1..1); seq counts moves
 0x81   to base   id u8, x u16, y u16                          STARTED: start taken
 0x82   to base   id u8, seq u16, x u16, y u16                 DONE: move seq finished
+0x83   to base   id u8 (FF: none yet)                         HELLO: I have no start
 ====== ========= ============================================ =========================
 
 Roles are 0 catcher, 1 escapee, 2 chain (`protocol.state.ROLE_NAMES`). A MOVE whose seq is
 the last one the robot executed is not executed again: the robot answers DONE once more, so
-a move retried after a lost reply moves the robot once.
+a move retried after a lost reply moves the robot once. A robot that boots, or gets a MOVE
+before any START, says HELLO; the gateway then sends its START again, with its last
+confirmed cell, and reports the move in flight failed (it cannot know whether it happened).
 """
 
 from __future__ import annotations
@@ -243,9 +246,22 @@ class GridDone(_Packed):
     LIMITS: ClassVar[dict[str, int]] = {"robot_id": _U8, "seq": _U16, "x": _U16, "y": _U16}
 
 
-GridMessage = GridStart | GridMove | GridStarted | GridDone
+NO_ID = 0xFF  # a robot's id before any START
+
+
+@dataclass(frozen=True)
+class GridHello(_Packed):
+    """HELLO: the robot has no start (it just booted, or got a MOVE before any START)."""
+
+    robot_id: int  # the id it had, NO_ID if none
+    TYPE: ClassVar[int] = 0x83
+    LAYOUT: ClassVar[str] = ">B"
+    LIMITS: ClassVar[dict[str, int]] = {"robot_id": _U8}
+
+
+GridMessage = GridStart | GridMove | GridStarted | GridDone | GridHello
 GRID_TYPES: dict[int, type[GridMessage]] = {
-    cls.TYPE: cls for cls in (GridStart, GridMove, GridStarted, GridDone)
+    cls.TYPE: cls for cls in (GridStart, GridMove, GridStarted, GridDone, GridHello)
 }
 
 
@@ -322,7 +338,7 @@ class GridRobot:
     replies and whether the robot physically moved.
     """
 
-    robot_id: int
+    robot_id: int = NO_ID
     x: int = 0
     y: int = 0
     role: str = "escapee"
@@ -330,6 +346,11 @@ class GridRobot:
     started: bool = False
     last_seq: int | None = None
     moves_executed: int = 0
+
+    def boot(self) -> list[GridMessage]:
+        """Power on (or a reset): everything but the id is forgotten; say HELLO."""
+        self.started, self.last_seq = False, None
+        return [GridHello(self.robot_id)]
 
     def handle(self, message: GridMessage) -> tuple[list[GridMessage], bool]:
         if isinstance(message, GridStart):  # the start gives the robot its id
@@ -344,6 +365,8 @@ class GridRobot:
                 self.y = min(max(self.y + message.dy, 0), 0xFFFF)
                 self.last_seq, self.moves_executed = message.seq, self.moves_executed + 1
             return [GridDone(self.robot_id, message.seq, self.x, self.y)], moved
+        if isinstance(message, GridMove) and not self.started:
+            return [GridHello(self.robot_id)], False  # "I need my start first"
         return [], False
 
 

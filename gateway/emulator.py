@@ -150,7 +150,7 @@ class VirtualGrid:
     config: RobotConfig
     move_s: float = 0.0
     split: Callable[[bytes], list[bytes]] = field(default=lambda b: [b])
-    model: GridRobot = field(default_factory=lambda: GridRobot(0))
+    model: GridRobot = field(default_factory=GridRobot)
     decoder: GridStreamDecoder = field(default_factory=GridStreamDecoder)
 
     def receive(self, data: bytes, at: float) -> list[tuple[float, bytes]]:
@@ -246,6 +246,13 @@ class RadioNetwork:
         self._deaf_until = now + RESET_TIME_S
         self.decoder = StreamDecoder(self.escaped)
         self._send_to_host(ModemStatus(MODEM_HARDWARE_RESET), now + RESET_TIME_S, faults=False)
+
+    def reboot(self, name: str, now: float) -> None:
+        """A grid robot loses power and comes back: it forgets its start and says HELLO."""
+        robot = self.robots[name]
+        if isinstance(robot, VirtualGrid):
+            for message in robot.model.boot():
+                self._from_robot(robot.config, encode_grid(message), now + self.faults.latency_s)
 
     def unplugged(self) -> None:
         """The port is gone: what was on its way to the host is lost."""
@@ -493,6 +500,7 @@ class Schedule:
     reset_at_s: tuple[float, ...] = ()
     unplug_at_s: tuple[float, ...] = ()
     unplug_for_s: float = 0.3
+    reboot_at_s: tuple[tuple[float, str], ...] = ()  # (seconds, grid robot name)
 
 
 class Emulator:
@@ -524,7 +532,8 @@ class Emulator:
         """The loop: until `stop` is set or `max_s` has passed."""
         t0 = self.clock()
         script = sorted([(t0 + t, "reset") for t in self.schedule.reset_at_s]
-                        + [(t0 + t, "unplug") for t in self.schedule.unplug_at_s])
+                        + [(t0 + t, "unplug") for t in self.schedule.unplug_at_s]
+                        + [(t0 + t, "reboot " + name) for t, name in self.schedule.reboot_at_s])
         while not self.stop.is_set() and (max_s is None or self.clock() - t0 < max_s):
             now = self.clock()
             while script and script[0][0] <= now:
@@ -542,6 +551,8 @@ class Emulator:
             script = sorted([*script, (now + self.schedule.unplug_for_s, "replug")])
         elif what == "replug":
             self.endpoint.replug()
+        elif what.startswith("reboot "):
+            self.network.reboot(what.removeprefix("reboot "), now)
         return script
 
     def _wait_s(self, now: float, script: list[tuple[float, str]]) -> float:

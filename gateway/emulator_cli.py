@@ -56,6 +56,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--unplug-at", type=float, action="append", default=[], metavar="S",
                    help="unplug the port this many seconds in (repeatable)")
     p.add_argument("--unplug-for", type=float, default=0.5, metavar="S")
+    p.add_argument("--reboot", action="append", default=[], metavar="NAME@S",
+                   help="grid robot NAME reboots S seconds in (repeatable)")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="stop after this many seconds (default: until SIGINT/SIGTERM)")
     p.add_argument("--seed", type=int, default=0)
@@ -101,9 +103,10 @@ def main(robots: str, *, tcp: int | None = None, baud: int | None = None, escape
     """Serve an emulated radio for the robots of `robots` (a config file path)."""
     faults, schedule = faults or Faults(), schedule or Schedule()
     config = load_radio_config(robots)
-    unknown = sorted(faults.dead - {r.name for r in config.robots})
+    names = {r.name for r in config.robots}
+    unknown = sorted((faults.dead | {name for _, name in schedule.reboot_at_s}) - names)
     if unknown:
-        raise ConfigError(f"--dead {', '.join(unknown)}: no such robot in {robots}")
+        raise ConfigError(f"{', '.join(unknown)}: no such robot in {robots}")
     network = RadioNetwork(config, faults, baud or config.baud, escaped)
     endpoint: Endpoint = TcpEndpoint(tcp) if tcp is not None else PtyEndpoint()
     with Emulator(network, endpoint, schedule) as emulator, _stop_on_signals(emulator):
@@ -113,7 +116,19 @@ def main(robots: str, *, tcp: int | None = None, baud: int | None = None, escape
     return 0
 
 
+def _reboots(values: list[str]) -> tuple[tuple[float, str], ...]:
+    reboots = []
+    for value in values:
+        name, _, at = value.rpartition("@")
+        try:
+            reboots.append((float(at), name))
+        except ValueError:
+            raise ConfigError(f"--reboot {value!r}: write NAME@SECONDS, e.g. robot-4@2.5") from None
+    return tuple(reboots)
+
+
 def run(args: argparse.Namespace) -> int:
-    schedule = Schedule(tuple(args.reset_at), tuple(args.unplug_at), args.unplug_for)
+    schedule = Schedule(tuple(args.reset_at), tuple(args.unplug_at), args.unplug_for,
+                        _reboots(args.reboot))
     return main(args.robots, tcp=args.tcp, baud=args.baud, escaped=args.api_mode == 2,
                 faults=faults_from_args(args), schedule=schedule, duration_s=args.duration)

@@ -27,6 +27,8 @@ from chaincatch.gateway.config import FrameFlavour, RadioConfig, RetryPolicy, Ro
 from chaincatch.gateway.drivers import (
     STOP,
     GridDone,
+    GridHello,
+    GridMessage,
     GridMove,
     GridStart,
     GridStarted,
@@ -51,7 +53,7 @@ from chaincatch.protocol.xbee import (
     tx_status_name,
 )
 
-from chaincatch.errors import ConfigError, GameError
+from chaincatch.errors import ConfigError, GameError, ProtocolError
 
 START_CYCLE = 0  # the job that carries the start packet
 
@@ -88,6 +90,7 @@ class LinkHealth:
     failures: int = 0  # attempts that failed: a bad status or none in time
     moves_done: int = 0
     moves_failed: int = 0
+    restarts: int = 0  # grid robots that said HELLO and got their start again
     replies: int = 0  # robot bytes received: echoes or grid replies
     last_status: str = ""
     unreachable: bool = False
@@ -117,12 +120,28 @@ class Transmission:
 
 @dataclass(frozen=True)
 class Job:
-    """A start or a move: its transmissions, the cell it ends in, the grid reply that ends it."""
+    """A start or a move: its transmissions, the cell it ends in, the grid reply that ends it.
+
+    A `silent` job (a start sent again to a robot that said HELLO) reports no MoveDone or
+    MoveFailed of its own: the game already had its start.
+    """
 
     cycle: int
     transmissions: tuple[Transmission, ...]
     cell: tuple[int, int]
-    reply: GridStarted | GridDone | None = None
+    reply: ReplyKey | None = None
+    silent: bool = False
+
+
+ReplyKey = tuple[int, int, int]  # grid message type, robot id, move seq (0 for STARTED)
+
+
+def reply_key(message: GridMessage) -> ReplyKey | None:
+    if isinstance(message, GridStarted):
+        return (message.TYPE, message.robot_id, 0)
+    if isinstance(message, GridDone):
+        return (message.TYPE, message.robot_id, message.seq)
+    return None
 
 
 WAIT_SEND, WAIT_STATUS, WAIT_REPLY = "send", "status", "reply"
@@ -204,6 +223,7 @@ class RobotLink:
     queue: deque[Job] = field(default_factory=deque)
     in_flight: InFlight | None = None
     start: GridStart | None = None
+    confirmed_cell: tuple[int, int] = (0, 0)  # where the robot said it stands, last time
     health: LinkHealth = field(default_factory=lambda: LinkHealth(""))
     replies: GridStreamDecoder = field(default_factory=GridStreamDecoder)
 
@@ -214,15 +234,27 @@ class RobotLink:
 
     def start_job(self, robot_id: int, x: int, y: int, role: str) -> Job:
         self.robot_id, self.cell, self.heading = robot_id, (x, y), self.config.heading
-        self.seq = 0
+        self.seq, self.confirmed_cell = 0, (x, y)
         if self.config.driver == "grid":
             self.start = GridStart(robot_id, x, y, role, self.config.heading)
-            reply = GridStarted(robot_id, x, y)
+            reply = (GridStarted.TYPE, robot_id, 0)
             return Job(START_CYCLE, (Transmission(encode_grid(self.start)),), (x, y), reply)
         # The stock firmware has no start packet: a stop proves the link and halts the robot.
         return Job(START_CYCLE, (Transmission(STOP),), (x, y))
 
+    def restart_job(self) -> Job | None:
+        """The start again, at the last cell the robot confirmed (after a HELLO)."""
+        if self.start is None:
+            return None
+        x, y = self.confirmed_cell
+        self.start = replace(self.start, x=x, y=y)
+        reply = (GridStarted.TYPE, self.robot_id, 0)
+        return Job(START_CYCLE, (Transmission(encode_grid(self.start)),), (x, y), reply,
+                   silent=True)
+
     def move_job(self, cycle: int, dx: int, dy: int) -> Job:
+        if dx not in (-1, 0, 1) or dy not in (-1, 0, 1):
+            raise ProtocolError(f"move ({dx}, {dy}) is more than one cell")
         cell = (self.cell[0] + dx, self.cell[1] + dy)
         self.cell = cell
         if (dx, dy) == (0, 0):
@@ -230,7 +262,7 @@ class RobotLink:
         if self.config.driver == "grid":
             self.seq = self.seq % 0xFFFF + 1
             move = GridMove(self.robot_id, self.seq, dx, dy)
-            reply = GridDone(self.robot_id, self.seq, *cell)
+            reply = (GridDone.TYPE, self.robot_id, self.seq)
             return Job(cycle, (Transmission(encode_grid(move)),), cell, reply)
         plan = firebird_move(dx, dy, self.heading, self.config.calibration)
         self.heading = plan.heading
@@ -281,7 +313,12 @@ class RadioLink:
             if link is None:
                 self._events.append(MoveFailed(name, cycle, "unknown-robot"))
                 continue
-            self._enqueue(link, link.move_job(cycle, dx, dy), now)
+            try:
+                job = link.move_job(cycle, dx, dy)
+            except ProtocolError as exc:  # not a one-cell move: the coordinator's mistake
+                self._events.append(MoveFailed(name, cycle, f"bad move: {exc}"))
+                continue
+            self._enqueue(link, job, now)
         self.tick(now)
 
     def receive(self, frame: AnyFrame, now: float) -> None:
@@ -464,9 +501,27 @@ class RadioLink:
                 self._delivered(link, flight, now)
             return
         for message in link.replies.feed(data):
-            if flight is not None and _answers(message, flight.job.reply):
+            if isinstance(message, GridHello):
+                self._on_hello(link)
+            elif flight is not None and flight.job.reply is not None and (
+                reply_key(message) == flight.job.reply
+            ):
                 assert isinstance(message, GridStarted | GridDone)
                 flight.reply_cell = (message.x, message.y)
+
+    def _on_hello(self, link: RobotLink) -> None:
+        """A grid robot lost its start (it rebooted): send it again before anything else.
+
+        A move in flight is reported failed: whether it happened before the reboot is unknown.
+        """
+        restart = link.restart_job()
+        flight = link.in_flight
+        if restart is None or (flight is not None and flight.job.cycle == START_CYCLE):
+            return  # no game yet, or a start already on its way
+        link.count(restarts=1)
+        if flight is not None:
+            self._finish(link, flight.job, "robot restarted: this move may not have happened")
+        link.queue.appendleft(restart)
 
     def _resend_in_flight(self, now: float) -> None:
         for link in self.robots.values():
@@ -517,21 +572,16 @@ class RadioLink:
             link.in_flight = None
             failure = failure or self._timing_failure(link, flight)
         if failure is None:
+            link.confirmed_cell = cell or job.cell
+        if job.silent:  # a start sent again: the game already had its result
+            pass
+        elif failure is None:
             link.count(moves_done=1)
-            self._events.append(MoveDone(link.config.name, job.cycle, cell or job.cell))
+            self._events.append(MoveDone(link.config.name, job.cycle, link.confirmed_cell))
         else:
             link.count(moves_failed=1)
             self._events.append(MoveFailed(link.config.name, job.cycle, failure))
         self._events.append(replace(link.health, queued=len(link.queue)))
-
-
-def _answers(message: object, expected: GridStarted | GridDone | None) -> bool:
-    """Whether a grid reply is the one the job waits for (same robot, same move seq)."""
-    if isinstance(message, GridStarted) and isinstance(expected, GridStarted):
-        return message.robot_id == expected.robot_id
-    if isinstance(message, GridDone) and isinstance(expected, GridDone):
-        return (message.robot_id, message.seq) == (expected.robot_id, expected.seq)
-    return False
 
 
 __all__ = [

@@ -15,6 +15,7 @@ from chaincatch.gateway.drivers import (
     STOP,
     Calibration,
     GridDone,
+    GridHello,
     GridMove,
     GridRobot,
     GridStart,
@@ -119,6 +120,8 @@ GRID_MESSAGES = [
     GridStarted(3, 10, 12),
     GridDone(3, 1, 11, 12),
     GridDone(255, 0xFFFF, 0xFFFF, 0),
+    GridHello(drivers.NO_ID),
+    GridHello(3),
 ]
 
 
@@ -168,8 +171,8 @@ def test_grid_stream_reassembles_replies_split_anywhere(messages: list[drivers.G
 
 
 def test_grid_robot_takes_its_start_then_moves_once_per_sequence_number() -> None:
-    robot = GridRobot(0)
-    assert robot.handle(GridMove(3, 1, 1, 0)) == ([], False)  # no start yet: ignored
+    robot = GridRobot()
+    assert robot.handle(GridMove(3, 1, 1, 0)) == ([GridHello(drivers.NO_ID)], False)  # no start
     assert robot.handle(GridStart(3, 10, 12, "escapee")) == ([GridStarted(3, 10, 12)], False)
     assert robot.handle(GridMove(3, 1, 1, 0)) == ([GridDone(3, 1, 11, 12)], True)
     # The same move again (a retry after a lost DONE): answered, not executed.
@@ -177,3 +180,13 @@ def test_grid_robot_takes_its_start_then_moves_once_per_sequence_number() -> Non
     assert robot.handle(GridMove(3, 2, 0, 1)) == ([GridDone(3, 2, 11, 13)], True)
     assert robot.moves_executed == 2
     assert robot.handle(GridMove(4, 3, 0, 1)) == ([], False)  # another robot's move
+
+
+def test_a_rebooted_grid_robot_says_hello_and_waits_for_its_start() -> None:
+    robot = GridRobot()
+    robot.handle(GridStart(3, 10, 12, "escapee"))
+    robot.handle(GridMove(3, 1, 1, 0))
+    assert robot.boot() == [GridHello(3)]
+    assert robot.handle(GridMove(3, 2, 1, 0)) == ([GridHello(3)], False)
+    assert robot.handle(GridStart(3, 11, 12, "escapee")) == ([GridStarted(3, 11, 12)], False)
+    assert robot.handle(GridMove(3, 1, 1, 0)) == ([GridDone(3, 1, 12, 12)], True)

@@ -258,3 +258,36 @@ def test_a_firebird_move_with_a_late_stop_is_reported_failed() -> None:
     sim.play(1, [(0, 1)])  # turn, stop, drive, stop: the drive is timed after the turn's ack
     result = sim.results()[("fb", 1)]
     assert isinstance(result, MoveFailed) and "late" in result.reason
+
+
+def test_a_rebooted_grid_robot_gets_its_start_again_and_the_game_goes_on() -> None:
+    sim = SimRadio(config(), Faults(grid_move_s=0.05))
+    sim.start()
+    sim.play(2)
+    sim.link.send_moves(3, {"g1": (1, 0)}, sim.now)
+    sim.step()
+    sim.step()
+    sim.net.reboot("g1", sim.now)  # while move 3 is under way
+    sim.run_until_idle()
+    sim.link.send_moves(4, {"g1": (0, 1)}, sim.now)
+    sim.run_until_idle()
+    results = sim.results()
+    assert isinstance(results[("g1", 3)], MoveFailed)
+    assert "restarted" in results[("g1", 3)].reason  # type: ignore[union-attr]
+    done = results[("g1", 4)]
+    assert isinstance(done, MoveDone)
+    model = grid_model(sim, "g1").model
+    assert model.started and done.cell == (model.x, model.y)
+    assert sim.link.health()["g1"].restarts == 1
+    assert [e.cycle for e in sim.events if isinstance(e, MoveDone | MoveFailed)
+            and e.robot == "g1"].count(0) == 1  # the start again reports nothing
+
+
+def test_a_bad_move_is_reported_failed_not_raised() -> None:
+    sim = SimRadio(config())
+    sim.start()
+    sim.link.send_moves(1, {"g1": (2, 0), "fb": (0, -3)}, sim.now)
+    sim.run_until_idle()
+    results = sim.results()
+    assert "bad move" in results[("g1", 1)].reason  # type: ignore[union-attr]
+    assert "bad move" in results[("fb", 1)].reason  # type: ignore[union-attr]
