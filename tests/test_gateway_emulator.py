@@ -55,13 +55,14 @@ def config(**radio: float) -> RadioConfig:
 
 @contextmanager
 def radio(kind: str, cfg: RadioConfig, faults: Faults = NO_FAULTS,
-          schedule: Schedule | None = None) -> Iterator[tuple[Emulator, Gateway]]:
-    network = RadioNetwork(cfg, faults, BAUD)
+          schedule: Schedule | None = None,
+          escaped: bool = True) -> Iterator[tuple[Emulator, Gateway]]:
+    network = RadioNetwork(cfg, faults, BAUD, escaped)
     place_robots(network, [(n, x, y) for n, _, x, y, _ in STARTS])
     endpoint: Endpoint = PtyEndpoint() if kind == "pty" else TcpEndpoint()
     with Emulator(network, endpoint, schedule or Schedule()) as emulator:
         emulator.start_thread(max_s=50)
-        with Gateway.open(emulator.url, cfg, baud=BAUD) as gateway:
+        with Gateway.open(emulator.url, cfg, baud=BAUD, escaped=escaped) as gateway:
             yield emulator, gateway
 
 
@@ -198,3 +199,12 @@ def test_the_gateway_can_ask_the_base_station_its_api_mode(kind: str) -> None:
         assert answer is not None and answer.status == 0 and answer.value == b"\x02"
         bad = gateway.at_command("QQ")
         assert bad is not None and bad.status != 0
+
+
+def test_api_mode_1_works_too_with_noise() -> None:
+    faults = Faults(noise=0.2, corrupt=0.1, split=True, seed=2)
+    with radio("tcp", config(), faults, escaped=False) as (emulator, gateway):
+        game = Game(gateway)
+        game.play(3)
+        assert gateway.at_command("AP") is not None
+    check_grid_exactly_once(emulator, game, 3)
