@@ -47,10 +47,11 @@ class ReopeningPort:
 
     def __init__(self, url: str, baud: int = 9600, *, backoff_s: float = 0.05,
                  backoff_max_s: float = 2.0, opener: Opener = serial.serial_for_url,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic,
+                 sleep: Callable[[float], None] = time.sleep) -> None:
         self.url, self.baud = url, baud
         self.backoff_s, self.backoff_max_s = backoff_s, backoff_max_s
-        self._opener, self._clock = opener, clock
+        self._opener, self._clock, self._sleep = opener, clock, sleep
         self._port: SerialLike | None = None
         self._retry_at = 0.0
         self._delay = backoff_s
@@ -101,6 +102,7 @@ class ReopeningPort:
     def read(self) -> bytes:
         """What has arrived (waiting at most READ_TIMEOUT_S for the first byte)."""
         if not self.ensure_open():
+            self._sleep(READ_TIMEOUT_S)  # as long as a read would wait: no busy loop while down
             return b""
         assert self._port is not None
         try:
