@@ -322,6 +322,7 @@ class Outcome:
     result: dict[str, Any]
     aborted: bool
     rejected: dict[str, int]
+    played: int  # cycles played
 
 
 @contextmanager
@@ -365,7 +366,7 @@ def run_coordinator(
             aborted = True
         result = result_object(node.state, record)
         finish(node, result, aborted)
-        return Outcome(result, aborted, dict(node.rejections.counts))
+        return Outcome(result, aborted, dict(node.rejections.counts), node.state.step)
 
 
 def finish(node: Coordinator, result: dict[str, Any], aborted: bool) -> None:

@@ -34,7 +34,7 @@ from chaincatch.coordinator.node import Barrier, CoordinatorSettings, Outcome, r
 from chaincatch.coordinator.rules import Cycle
 from chaincatch.protocol.params import Params
 from chaincatch.protocol.state import GameState
-from chaincatch.protocol.transport import Inbox, Stop
+from chaincatch.protocol.transport import Inbox
 from chaincatch.protocol.zconfig import ZenohOptions, build_config
 from chaincatch.protocol.zenoh_transport import ZenohTransport
 
@@ -205,14 +205,3 @@ def play(
                 on_ready(game, endpoint, agents)
             outcome = run_coordinator(link, inbox, start, settings, on_cycle=on_cycle)
     return outcome, agents.codes
-
-
-def stop_on_signals(inbox: Inbox) -> None:
-    """SIGINT and SIGTERM put a Stop in `inbox`: the loop reading it ends the game cleanly."""
-
-    def on_signal(signum: int, frame: object) -> None:
-        inbox.put(Stop(signal.Signals(signum).name))
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-

@@ -12,6 +12,7 @@ undeclared when its transport closes), so the loops are tested without a network
 from __future__ import annotations
 
 import queue
+import signal
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -67,6 +68,16 @@ def next_event(inbox: Inbox, timeout: float) -> Event | None:
         return inbox.get(timeout=timeout)
     except queue.Empty:
         return None
+
+
+def stop_on_signals(inbox: Inbox) -> None:
+    """SIGINT and SIGTERM put a Stop in `inbox`: the loop reading it ends cleanly."""
+
+    def on_signal(signum: int, frame: object) -> None:
+        inbox.put(Stop(signal.Signals(signum).name))  # SimpleQueue.put is reentrant
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
 
 
 class Transport(Protocol):

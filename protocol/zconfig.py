@@ -38,14 +38,14 @@ class ZenohOptions:
     def with_defaults(
         self, connect: Sequence[str] = (), listen: Sequence[str] = (), mode: str | None = None
     ) -> ZenohOptions:
-        """These options, with endpoints and mode filled in where none were given."""
-        return ZenohOptions(
-            self.config,
-            self.mode or mode,
-            self.connect or tuple(connect),
-            self.listen or tuple(listen),
-            self.cfg,
-        )
+        """These options, with the default endpoints when none at all were given.
+
+        A config file is taken as it is: no default endpoint is added to it.
+        """
+        if self.config or self.connect or self.listen:
+            return ZenohOptions(self.config, self.mode or mode, self.connect, self.listen,
+                                self.cfg)
+        return ZenohOptions(None, self.mode or mode, tuple(connect), tuple(listen), self.cfg)
 
     def argv(self) -> list[str]:
         """The same options as command-line arguments (for a child process)."""

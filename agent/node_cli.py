@@ -1,0 +1,71 @@
+"""`chaincatch agent --robot NAME`: one robot's agent process (see agent/node.py).
+
+Connects to the game's Zenoh network (default: a coordinator or router on
+tcp/127.0.0.1:7447), joins as NAME, plays until game over; exit code 0 on game over,
+SIGINT and SIGTERM, 1 when the coordinator left first.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import queue
+
+from chaincatch.agent.node import AgentSettings, run_agent
+from chaincatch.protocol.params import CHAIN_STRATEGIES, ESCAPEE_STRATEGIES
+from chaincatch.protocol.transport import Inbox, stop_on_signals
+from chaincatch.protocol.zconfig import (
+    ZenohOptions,
+    add_zenoh_options,
+    build_config,
+    options_from_args,
+)
+from chaincatch.protocol.zenoh_transport import ZenohTransport
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+DEFAULT_GAME = "default"
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser(
+        "agent",
+        help="one robot's agent process",
+        description="Join a game as one robot and decide its moves from the shared state.",
+    )
+    parser.add_argument("--robot", required=True, metavar="NAME", help="this robot's name")
+    add_node_options(parser)
+    parser.add_argument("--escapee", choices=ESCAPEE_STRATEGIES,
+                        help="this robot's escapee strategy (default: the game's)")
+    parser.add_argument("--chain", choices=CHAIN_STRATEGIES,
+                        help="this robot's chain strategy (default: the game's)")
+    add_zenoh_options(parser)
+    parser.set_defaults(func=run)
+
+
+def add_node_options(parser: argparse.ArgumentParser) -> None:
+    """Options every game process shares: the game id, the join timeout, the log level."""
+    parser.add_argument("--game", default=DEFAULT_GAME, metavar="ID",
+                        help=f"game id: the key namespace chaincatch/ID/ (default {DEFAULT_GAME})")
+    parser.add_argument("--join-timeout", type=float, default=60.0, metavar="S",
+                        help="seconds to wait for the others (default 60)")
+    parser.add_argument("--verbose", "-v", action="store_true", help="log what happens (INFO)")
+
+
+def setup_logging(verbose: bool) -> None:
+    logging.basicConfig(level=logging.INFO if verbose else logging.WARNING,
+                        format="%(name)s: %(message)s")
+
+
+def run(args: argparse.Namespace) -> int:
+    setup_logging(args.verbose)
+    settings = AgentSettings(args.game, args.robot, args.escapee, args.chain, args.join_timeout)
+    return main(settings, options_from_args(args))
+
+
+def main(settings: AgentSettings, network: ZenohOptions) -> int:
+    """Play one robot on the Zenoh network `network`; the exit code."""
+    inbox: Inbox = queue.SimpleQueue()
+    stop_on_signals(inbox)
+    config = build_config(network.with_defaults(connect=[DEFAULT_ENDPOINT]))
+    with ZenohTransport.open(config, retry_for=settings.join_timeout) as link:
+        return run_agent(link, inbox, settings)

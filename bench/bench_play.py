@@ -1,0 +1,167 @@
+"""Benchmark: `play`'s cycle time beside a raw Zenoh round, measured in the same run.
+
+For each agent count N (default 10, 50, 100):
+
+- raw round: a peer session publishes a payload as large as play's state message and
+  waits for one reply from each of N client processes (this very file, run with
+  `--echo`), pub/sub with a loop; median and p99 over the rounds;
+- play: `chaincatch play` as a function (one process per agent), the time between
+  consecutive cycles (the first cycles skipped); each agent's decision time comes from
+  the monitor feed (`chaincatch/<game>/monitor`, `decision_ms`);
+- the ratio play / raw, and the target of issue 3: cycle <= 2 x raw + decision, where
+  "decision" is the wall time the agents' decisions need on this machine's cores
+  (sum over agents / cores, median over cycles).
+
+    /work/venv/bin/python bench/bench_play.py [--agents 10 50 100] [--cycles 150]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import queue
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
+import msgpack
+import numpy as np
+import zenoh
+from chaincatch.coordinator.engine import start_game
+from chaincatch.coordinator.play import AgentProcesses, PlayOptions, coordinator_session, play
+from chaincatch.protocol import keys
+from chaincatch.protocol.messages import StateMsg, encode
+from chaincatch.protocol.params import make_params
+from chaincatch.protocol.zconfig import ZenohOptions, build_config
+
+SKIP = 5  # first cycles / rounds left out (joins settling, caches warming)
+
+
+# --- the raw round --------------------------------------------------------------------------
+
+
+def echo(endpoint: str, index: int) -> int:
+    """A client that answers every `bench/state` with one `bench/reply/<index>`; ends on b"."""
+    config = build_config(ZenohOptions(connect=(endpoint,)))
+    with zenoh.open(config) as session:
+        sub = session.declare_subscriber("bench/state", zenoh.handlers.FifoChannel(1024))
+        pub = session.declare_publisher(f"bench/reply/{index}", express=True,
+                                        congestion_control=zenoh.CongestionControl.BLOCK)
+        session.liveliness().declare_token(f"bench/alive/{index}")
+        for sample in sub:
+            payload = sample.payload.to_bytes()
+            if payload == b".":
+                return 0
+            pub.put(payload[:40])
+    return 0
+
+
+@contextmanager
+def echoes(endpoint: str, n: int) -> Iterator[list[subprocess.Popen[bytes]]]:
+    procs = [subprocess.Popen([sys.executable, __file__, "--echo", endpoint, str(i)])
+             for i in range(n)]
+    try:
+        yield procs
+    finally:
+        for proc in procs:
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+
+
+def raw_round(n: int, rounds: int, payload: bytes) -> np.ndarray:
+    """Seconds per round: publish `payload`, wait for the n replies."""
+    replies: queue.SimpleQueue[bytes] = queue.SimpleQueue()
+    alive: queue.SimpleQueue[str] = queue.SimpleQueue()
+    with coordinator_session() as (link, endpoint):
+        session = link.session
+        sub = session.declare_subscriber("bench/reply/*", lambda s: replies.put(b""))
+        tokens = session.liveliness().declare_subscriber(
+            "bench/alive/*", lambda s: alive.put(str(s.key_expr)), history=True)
+        pub = session.declare_publisher("bench/state", express=True,
+                                        congestion_control=zenoh.CongestionControl.BLOCK)
+        with echoes(endpoint, n):
+            for _ in range(n):
+                alive.get(timeout=120)
+            time.sleep(0.5)
+            times = []
+            for _ in range(rounds + SKIP):
+                started = time.perf_counter()
+                pub.put(payload)
+                for _ in range(n):
+                    replies.get(timeout=30)
+                times.append(time.perf_counter() - started)
+            pub.put(b".")
+        sub.undeclare()
+        tokens.undeclare()
+        pub.undeclare()
+    return np.asarray(times[SKIP:])
+
+
+# --- play -----------------------------------------------------------------------------------
+
+
+def play_cycles(n: int, cycles: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Seconds between cycles, each agent's decision times (ms), and per-cycle sums (ms)."""
+    params = make_params(agents=n, seed=1, max_steps=cycles + SKIP)
+    marks: list[float] = []
+    frames: list[dict[str, Any]] = []
+    sessions: list[Any] = []
+
+    def on_ready(game: str, endpoint: str, agents: AgentProcesses) -> None:
+        session = zenoh.open(build_config(ZenohOptions(connect=(endpoint,))))
+        sub = session.declare_subscriber(
+            keys.monitor(game), lambda s: frames.append(msgpack.unpackb(s.payload.to_bytes())))
+        sessions.append((sub, session))
+
+    play(params, on_cycle=lambda c: marks.append(time.perf_counter()), on_ready=on_ready,
+         options=PlayOptions(join_timeout=60 + n))
+    for sub, session in sessions:
+        sub.undeclare()
+        session.close()
+    steps = [f for f in frames if f.get("type") == "step" and f["step"] > SKIP]
+    decisions = np.asarray([ms for f in steps for ms in f["decision_ms"].values()])
+    sums = np.asarray([sum(f["decision_ms"].values()) for f in steps])
+    return np.diff(np.asarray(marks[SKIP:])), decisions, sums
+
+
+def state_payload(n: int) -> bytes:
+    return encode(StateMsg.of("bench", start_game(make_params(agents=n, seed=1))))
+
+
+def ms(a: np.ndarray, q: float) -> float:
+    return float(np.percentile(a, q) * 1000.0) if a.size else float("nan")
+
+
+def main(agent_counts: list[int], cycles: int) -> int:
+    cores = os.cpu_count() or 1
+    print(f"{'N':>4} {'raw med':>8} {'raw p99':>8} {'play med':>9} {'play p99':>9} "
+          f"{'dec/agent':>9} {'dec wall':>9} {'ratio':>6} {'target':>7}  ok")
+    for n in agent_counts:
+        raw = raw_round(n, cycles, state_payload(n))
+        cycle, decisions, sums = play_cycles(n, cycles)
+        decision_wall = float(np.median(sums)) / cores if sums.size else 0.0
+        target = 2 * ms(raw, 50) + decision_wall
+        print(f"{n:>4} {ms(raw, 50):8.2f} {ms(raw, 99):8.2f} {ms(cycle, 50):9.2f} "
+              f"{ms(cycle, 99):9.2f} {float(np.median(decisions)):9.2f} {decision_wall:9.2f} "
+              f"{ms(cycle, 50) / ms(raw, 50):6.2f} {target:7.2f}  "
+              f"{'yes' if ms(cycle, 50) <= target else 'no'}", flush=True)
+    print("times in ms; dec/agent: median decision of one agent (decode + decide); dec wall: "
+          f"the agents' decisions of one cycle on {cores} cores; target = 2 x raw med + dec wall")
+    return 0
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--agents", type=int, nargs="+", default=[10, 50, 100])
+    parser.add_argument("--cycles", type=int, default=150)
+    parser.add_argument("--echo", nargs=2, metavar=("ENDPOINT", "INDEX"), help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.echo:
+        sys.exit(echo(args.echo[0], int(args.echo[1])))
+    sys.exit(main(args.agents, args.cycles))

@@ -1,0 +1,83 @@
+"""`chaincatch coordinator`: the coordinator of a game whose agents run elsewhere.
+
+Takes the game options of `simulate`, the robots' names (`--robots`, default robot-0 ..
+robot-(N-1), or the scenario's names), Zenoh endpoints (default: listen on
+tcp/127.0.0.1:7447; with only `--connect`, a client of that router), and writes the same
+`--json` and `--trace` as `simulate`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import queue
+import sys
+
+from chaincatch.agent.node_cli import add_node_options, setup_logging
+from chaincatch.coordinator.engine import Placement, random_start, start_game
+from chaincatch.coordinator.node import CoordinatorSettings, run_coordinator
+from chaincatch.coordinator.play_cli import add_timing_options, recording, report
+from chaincatch.coordinator.simulate_cli import add_output_options
+from chaincatch.protocol.keys import check_name
+from chaincatch.protocol.params import Params
+from chaincatch.protocol.transport import Inbox, stop_on_signals
+from chaincatch.protocol.zconfig import add_zenoh_options, build_config, options_from_args
+from chaincatch.protocol.zenoh_transport import ZenohTransport
+
+from chaincatch.errors import ConfigError
+from chaincatch.options import add_game_options, game_from_args
+
+DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser(
+        "coordinator",
+        help="the coordinator of a game over several machines",
+        description="Seat the robots, run the cycles, judge the catches; the agents run "
+        "elsewhere (chaincatch agent --robot NAME).",
+    )
+    add_game_options(parser)
+    parser.add_argument("--robots", metavar="NAMES",
+                        help="comma-separated robot names in id order (default robot-0, ...)")
+    add_node_options(parser)
+    add_timing_options(parser)
+    add_output_options(parser)
+    add_zenoh_options(parser)
+    parser.set_defaults(func=run)
+
+
+def with_names(params: Params, placement: Placement | None, robots: str | None
+               ) -> Placement | None:
+    """The placement with the robots' names from `--robots` (if given)."""
+    if not robots:
+        return placement
+    names = tuple(check_name(n.strip()) for n in robots.split(","))
+    if len(names) != params.agents or len(set(names)) != len(names):
+        raise ConfigError(
+            f"--robots names {len(names)} distinct robots for a game of {params.agents} "
+            "agents; give one name per agent (or --agents to match)"
+        )
+    base = placement or random_start(params)
+    return Placement(base.cells, base.roles, names)
+
+
+def run(args: argparse.Namespace) -> int:
+    setup_logging(args.verbose)
+    if args.robots and args.agents is None and not args.scenario:
+        args.agents = len(args.robots.split(","))
+    params, placement = game_from_args(args)
+    start = start_game(params, with_names(params, placement, args.robots))
+    settings = CoordinatorSettings(
+        args.game, join_timeout=args.join_timeout or 60.0, deadline=args.deadline
+    )
+    network = options_from_args(args).with_defaults(listen=[DEFAULT_LISTEN])
+    inbox: Inbox = queue.SimpleQueue()
+    stop_on_signals(inbox)
+    with ZenohTransport.open(build_config(network)) as link, \
+            recording(args, params.max_steps) as recorded:
+        print(f"chaincatch coordinator: game {args.game}, waiting for {params.agents} robots",
+              file=sys.stderr, flush=True)
+        recorded.on_start(start)
+        outcome = run_coordinator(link, inbox, start, settings, on_cycle=recorded.on_cycle)
+        report(outcome, recorded, args.json)
+    return 0

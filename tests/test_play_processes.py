@@ -1,0 +1,89 @@
+"""`chaincatch play` as real processes on 127.0.0.1: the same game as `simulate`, byte for byte.
+
+Few, real integration tests (habit 14): the command runs as users run it, its exit code is
+checked, and its trace and `--json` result must equal simulate's for the same options.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.integration
+
+CLI = [sys.executable, "-m", "chaincatch"]
+
+
+def run_cli(args: list[str], timeout: float = 240) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=timeout,
+                          check=False)
+
+
+CASES = [
+    ["--agents", "6", "--seed", "1", "--max-steps", "150"],
+    ["--agents", "5", "--seed", "2", "--escapee", "naive", "--chain", "variance",
+     "--catch-by", "any", "--max-steps", "120", "--width", "30", "--height", "30"],
+    ["--agents", "8", "--seed", "3", "--escapee", "k-circle-rotation", "--max-steps", "100"],
+    ["--agents", "4", "--seed", "4", "--escapee", "random", "--chain", "random",
+     "--max-steps", "80"],
+    ["--agents", "6", "--seed", "5", "--escapee", "sliding-slope", "--literal",
+     "--max-steps", "100"],
+]
+
+
+@pytest.mark.parametrize("game", CASES, ids=lambda g: "-".join(g[1::2][:4]))
+def test_play_writes_the_trace_and_result_of_simulate(tmp_path: Path, game: list[str]) -> None:
+    played = run_cli(["play", *game, "--json", "--trace", str(tmp_path / "play.jsonl")])
+    assert played.returncode == 0, played.stderr
+    simulated = run_cli(["simulate", *game, "--json", "--trace", str(tmp_path / "sim.jsonl")])
+    assert simulated.returncode == 0, simulated.stderr
+    assert (tmp_path / "play.jsonl").read_bytes() == (tmp_path / "sim.jsonl").read_bytes()
+    assert json.loads(played.stdout) == json.loads(simulated.stdout)
+    assert played.stdout == simulated.stdout
+
+
+def test_play_stops_cleanly_on_sigint(tmp_path: Path) -> None:
+    trace = tmp_path / "play.jsonl"
+    proc = subprocess.Popen(
+        [*CLI, "play", "--agents", "4", "--max-steps", "3000", "--json", "--trace", str(trace)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and _steps(trace) < 5:
+            time.sleep(0.1)
+        assert _steps(trace) >= 5, "the game did not start"
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, err
+    result = json.loads(out)
+    assert result["finished"] is False
+    assert "stopped at cycle" in err
+    assert trace.read_text().splitlines()[-1].startswith('{"type":"result"')
+
+
+def _steps(trace: Path) -> int:
+    if not trace.exists():
+        return 0
+    return trace.read_text().count('"type":"step"')
+
+
+@pytest.mark.skipif(os.environ.get("CHAINCATCH_SKIP_SLOW") == "1", reason="slow test skipped")
+def test_play_runs_100_agents_on_this_machine(tmp_path: Path) -> None:
+    game = ["--agents", "100", "--seed", "7", "--max-steps", "30"]
+    played = run_cli(["play", *game, "--json", "--trace", str(tmp_path / "p.jsonl")], 400)
+    assert played.returncode == 0, played.stderr[-2000:]
+    simulated = run_cli(["simulate", *game, "--trace", str(tmp_path / "s.jsonl")])
+    assert simulated.returncode == 0, simulated.stderr
+    assert (tmp_path / "p.jsonl").read_bytes() == (tmp_path / "s.jsonl").read_bytes()
