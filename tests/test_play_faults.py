@@ -1,0 +1,74 @@
+"""Faults with real processes: an agent SIGKILLed mid-game, then restarted under its name.
+
+The game goes on without it (its moves are missed, it is reported missing), and the new
+process gets the same id back and plays on until game over. Only the processes this test
+started are signalled, by PID.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import subprocess
+import time
+from typing import Any
+
+import pytest
+from chaincatch.coordinator.play import AgentProcesses, PlayOptions, agent_argv, play
+from chaincatch.coordinator.rules import Cycle
+from chaincatch.coordinator.trace import step_line
+from chaincatch.protocol.params import make_params
+
+pytestmark = pytest.mark.integration
+
+KILL_AT, RESTART_AT = 20, 40
+VICTIM = "robot-3"
+
+
+def test_a_killed_agent_is_missed_then_rejoins_with_its_id(caplog: pytest.LogCaptureFixture
+                                                           ) -> None:
+    caplog.set_level(logging.WARNING, logger="chaincatch.coordinator")
+    params = make_params(agents=5, seed=11, max_steps=600, width=40, height=40)
+    options = PlayOptions(deadline=5.0)
+    seen: dict[str, Any] = {}
+    steps: list[dict[str, Any]] = []
+    restarted: list[subprocess.Popen[bytes]] = []
+
+    def on_ready(game: str, endpoint: str, agents: AgentProcesses) -> None:
+        seen.update(game=game, endpoint=endpoint, agents=agents)
+
+    def on_cycle(cycle: Cycle) -> None:
+        steps.append(step_line(cycle))
+        k = cycle.state.step
+        if k == KILL_AT:
+            os.kill(seen["agents"].procs[VICTIM].pid, signal.SIGKILL)
+        if k == RESTART_AT:
+            argv = agent_argv(options, VICTIM, seen["game"], seen["endpoint"], 30.0)
+            restarted.append(subprocess.Popen(argv, stdin=subprocess.DEVNULL))
+        time.sleep(0.01)  # about 6 s of game: time enough to restart a process
+
+    try:
+        outcome, codes = play(params, options=options, on_ready=on_ready, on_cycle=on_cycle)
+    finally:
+        for proc in restarted:
+            try:
+                proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                proc.send_signal(signal.SIGINT)
+                proc.wait(timeout=10)
+    victim = 3
+    missed = [victim in s["missed"] for s in steps]
+    first_missed = missed.index(True) + 1
+    back = len(missed) - missed[::-1].index(True) + 1  # first cycle played again
+    assert KILL_AT < first_missed <= KILL_AT + 2
+    assert RESTART_AT < back < len(steps), "the restarted agent never played"
+    assert not any(missed[back - 1:]), "after rejoining it misses no move"
+    assert all(missed[first_missed - 1:back - 1])
+    assert codes[VICTIM] == -signal.SIGKILL
+    assert all(code == 0 for name, code in codes.items() if name != VICTIM)
+    assert [p.returncode for p in restarted] == [0]
+    assert outcome.result["missed_moves"] == back - first_missed
+    log = caplog.text
+    assert f"robot {VICTIM} (id 3) is missing" in log
+    assert f"robot {VICTIM} (id 3) is back" in log
