@@ -12,6 +12,7 @@ from collections import Counter
 
 import pytest
 from chaincatch.gateway.config import RadioConfig, radio_config_from_dict
+from chaincatch.gateway.drivers import GridDone, encode_grid
 from chaincatch.gateway.emulator import Faults, RadioNetwork, VirtualFirebird, VirtualGrid
 from chaincatch.gateway.link import (
     Event,
@@ -21,7 +22,10 @@ from chaincatch.gateway.link import (
     RadioLink,
     RadioReset,
 )
+from chaincatch.protocol import xbee
 from chaincatch.protocol.xbee import ModemStatus, StreamDecoder, TXStatus, encode
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 FAST_FIREBIRD = {"cell_cm": 5.0, "speed_cm_s": 100.0, "turn_deg_s": 900.0, "settle_s": 0.0,
                  "tolerance_s": 0.02}
@@ -291,3 +295,68 @@ def test_a_bad_move_is_reported_failed_not_raised() -> None:
     results = sim.results()
     assert "bad move" in results[("g1", 1)].reason  # type: ignore[union-attr]
     assert "bad move" in results[("fb", 1)].reason  # type: ignore[union-attr]
+
+
+actions = st.lists(
+    st.one_of(
+        st.tuples(st.just("moves"), st.sampled_from(TOUR)),
+        st.tuples(st.just("status"), st.integers(0, 255), st.sampled_from([0, 1, 2, 3, 0x21])),
+        st.tuples(st.just("rx"), st.sampled_from(["fb", "g1", "g2", "x"]), st.binary(max_size=12)),
+        st.tuples(st.just("done"), st.sampled_from(["g1", "g2"]), st.integers(0, 6)),
+        st.tuples(st.just("reset"), st.sampled_from([0, 1, 2, 6])),
+        st.tuples(st.just("port"), st.booleans()),
+        st.tuples(st.just("tick"), st.floats(0, 0.5)),
+    ),
+    max_size=60,
+)
+
+
+def rx_frame(name: str, data: bytes) -> xbee.AnyFrame:
+    cfg = config()
+    robot = next((r for r in cfg.robots if r.name == name), None)
+    if robot is not None and robot.address16 is not None:
+        return xbee.RX16Packet(robot.address16, data)
+    return xbee.RX64Packet(robot.address64 if robot and robot.address64 else 99, data)
+
+
+@settings(max_examples=150, deadline=None)
+@given(actions)
+def test_whatever_the_radio_says_every_job_ends_exactly_once(script: list[tuple]) -> None:
+    link = RadioLink(config(job_timeout_s=1.0, max_attempts=3))
+    now, cycle, events = 0.0, 0, []
+    link.start_game(STARTS, now)
+    for action in script:
+        kind = action[0]
+        if kind == "moves":
+            cycle += 1
+            link.send_moves(cycle, {name: action[1] for name, *_ in STARTS}, now)
+        elif kind == "status":
+            link.receive(xbee.TXStatus(action[1], action[2]), now)
+        elif kind == "rx":
+            link.receive(rx_frame(action[1], action[2]), now)
+        elif kind == "done":
+            robot_id = 1 if action[1] == "g1" else 2
+            reply = encode_grid(GridDone(robot_id, action[2], 5, 5))
+            link.receive(rx_frame(action[1], reply), now)
+        elif kind == "reset":
+            link.receive(ModemStatus(action[1]), now)
+        elif kind == "port":
+            link.set_port_up(action[1], now)
+        else:
+            now += action[1]
+            link.tick(now)
+        link.take_outgoing()
+        events += link.take_events()
+    link.set_port_up(True, now)
+    for _ in range(400):
+        if link.idle():
+            break
+        now += 0.25
+        link.tick(now)
+        link.take_outgoing()
+    events += link.take_events()
+    assert link.idle()
+    ends = Counter((e.robot, e.cycle) for e in events if isinstance(e, MoveDone | MoveFailed))
+    queued_out = cycle + 1
+    assert set(ends.values()) <= {1}
+    assert len(ends) == len(STARTS) * queued_out
