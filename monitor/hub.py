@@ -177,6 +177,11 @@ class Hub:
         with self.changed:
             return len(self._subscriptions)
 
+    def waiting(self) -> int:
+        """Messages offered to viewers and not taken yet (0: every viewer is up to date)."""
+        with self.changed:
+            return sum(len(s._pending) for s in self._subscriptions)
+
     def newest_game(self) -> str | None:
         return next(reversed(self.games), None)
 
