@@ -22,7 +22,7 @@ from chaincatch.protocol.state import CATCHER, CHAIN, ESCAPEE, MOVES, NO_AGENT, 
 TIE_SALT = 0x71E5  # the hash stream of cost ties and random moves
 TIE_EPS = 1e-9  # costs closer than this are a tie
 FAR = np.iinfo(np.int64).max  # a squared distance beyond any arena
-GRID_SEARCH_ABOVE = 60_000  # NND: above this many cell-escapee pairs, search the grid
+GRID_SEARCH_ABOVE = 30_000  # NND: above this many cell-escapee pairs, search the grid
 
 
 class Candidates:
@@ -313,8 +313,11 @@ def choose(c: Candidates, cost: np.ndarray) -> np.ndarray:
     pick = np.argmin(np.where(tied, draw, np.iinfo(np.uint64).max), axis=1)
     stuck = ~tied.any(axis=1)
     rows = np.arange(cost.shape[0])
-    cells = np.stack((c.cx[rows, pick], c.cy[rows, pick]), axis=1)
-    return np.where(stuck[:, None], c.here, cells)
+    cells = np.empty_like(c.here)
+    cells[:, 0] = c.cx[rows, pick]
+    cells[:, 1] = c.cy[rows, pick]
+    cells[stuck] = c.here[stuck]
+    return cells
 
 
 def decide(

@@ -76,7 +76,7 @@ def resolve_conflicts(state: GameState, targets: np.ndarray) -> np.ndarray:
     snapshot, so the winners never collide with those who stay.
     """
     here = state.positions
-    movers = np.flatnonzero(np.any(targets != here, axis=1))
+    movers = np.flatnonzero((targets[:, 0] != here[:, 0]) | (targets[:, 1] != here[:, 1]))
     final = here.copy()
     if movers.size == 0:
         return final

@@ -26,6 +26,7 @@ _K = (
 
 # Below this many pairs, all-pairs distances beat the bucket index (same answers either way).
 BRUTE_FORCE_PAIRS = 40_000
+_NO_HIT = np.iinfo(np.int64).max
 # Squared radii at which the ring search of `nearest_other_on_grid` checks for hits.
 RING_EDGES = (2, 8, 18, 32, 50, 72, 98, 128, 162, 200, 288, 392, 512)
 
@@ -165,9 +166,8 @@ def nearest_other_on_grid(
             break
         ids = grid[qx[active, None] + ox[None, :], qy[active, None] + oy[None, :]]
         hit = (ids >= 0) & (ids != exclude[active, None])
-        found = hit.any(axis=1)
-        if found.any():
-            first = np.argmax(hit[found], axis=1)  # offsets are sorted: first hit is nearest
-            best[active[found]] = d2[first]
-            active = active[~found]
+        nearest_d2 = np.where(hit, d2[None, :], _NO_HIT).min(axis=1)
+        found = nearest_d2 < _NO_HIT
+        best[active[found]] = nearest_d2[found]
+        active = active[~found]
     return best
