@@ -135,3 +135,38 @@ def test_digi_checksum_and_escaping_agree_on_every_special_byte() -> None:
         twin = to_digi(frame, OperatingMode.ESCAPED_API_MODE)
         assert bytes(twin.output(escaped=True)) == xbee.encode(frame, escaped=True)
         assert twin.get_checksum() == xbee.checksum(frame.frame_data())
+
+
+@pytest.mark.timeout(30)
+def test_digi_as_the_host_talks_to_our_emulated_base_station_over_a_real_pty() -> None:
+    """digi-xbee's own serial reader and writer, API mode 2, against our emulator on a pty."""
+    from chaincatch.gateway.config import radio_config_from_dict
+    from chaincatch.gateway.drivers import GridStart, GridStarted, decode_grid, encode_grid
+    from chaincatch.gateway.emulator import Emulator, Faults, PtyEndpoint, RadioNetwork
+    from digi.xbee.serial import XBeeSerialPort
+
+    cfg = radio_config_from_dict({"robots": {"g": {"driver": "grid", "address16": "7E11"}}})
+    network = RadioNetwork(cfg, Faults(split_replies=0.0), baud=115200)
+    mode = OperatingMode.ESCAPED_API_MODE
+    with Emulator(network, PtyEndpoint()) as emulator:
+        emulator.start_thread(max_s=20)
+        port = XBeeSerialPort(115200, emulator.url, timeout=0.2)
+        port.open()
+        try:
+            start = encode_grid(GridStart(4, 7, 126, "catcher"))  # 126 = 7E: escaped
+            port.write_frame(raw.TX16Packet(0x13, a16(0x7E11), 0, bytearray(start),
+                                            op_mode=mode).output(escaped=True))
+            got = []
+            for _ in range(20):
+                frame = port.wait_for_frame(mode)
+                if frame is not None:
+                    got.append(build_frame(frame, mode))
+                if len(got) == 2:
+                    break
+        finally:
+            port.close()
+    rx, status = sorted(got, key=lambda p: type(p).__name__)
+    assert isinstance(rx, raw.RX16Packet) and bytes(rx.x16bit_source_addr.address) == b"\x7e\x11"
+    assert decode_grid(bytes(rx.rf_data)) == GridStarted(4, 7, 126)
+    assert isinstance(status, raw.TXStatusPacket) and status.frame_id == 0x13
+    assert status.transmit_status == TransmitStatus.SUCCESS
