@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 from chaincatch.agent.strategies import decide
 from chaincatch.coordinator.rules import Catch, Cycle, RejectedCatch, apply_cycle, choose_leader
+from chaincatch.coordinator.trap import TrapWatch
 from chaincatch.protocol.params import Params
 from chaincatch.protocol.state import CATCHER, ESCAPEE, GameState, default_names
 
@@ -95,11 +96,13 @@ class Record:
     catches: list[Catch] = field(default_factory=list)
     rejected: list[RejectedCatch] = field(default_factory=list)
     missed_moves: int = 0
+    trap: TrapWatch = field(default_factory=TrapWatch)
 
     def add(self, cycle: Cycle) -> None:
         self.catches.extend(cycle.catches)
         self.rejected.extend(cycle.rejected)
         self.missed_moves += len(cycle.missed)
+        self.trap.see(cycle.state)
 
 
 def result_object(final: GameState, record: Record) -> dict[str, Any]:
@@ -129,6 +132,16 @@ def simulate(
     on_start: Callable[[GameState], None] | None = None,
 ) -> dict[str, Any]:
     """One whole game in this process; returns the result object."""
+    return play_game(p, placement, on_cycle, on_start)[0]
+
+
+def play_game(
+    p: Params,
+    placement: Placement | None = None,
+    on_cycle: Callable[[Cycle], None] | None = None,
+    on_start: Callable[[GameState], None] | None = None,
+) -> tuple[dict[str, Any], Record]:
+    """One whole game in this process: the result object and the record (trap included)."""
     state = start_game(p, placement)
     if on_start:
         on_start(state)
@@ -138,4 +151,4 @@ def simulate(
         if on_cycle:
             on_cycle(cycle)
         state = cycle.state
-    return result_object(state, record)
+    return result_object(state, record), record

@@ -8,7 +8,7 @@ import sys
 from contextlib import ExitStack
 from typing import Any
 
-from chaincatch.coordinator.engine import simulate
+from chaincatch.coordinator.engine import play_game
 from chaincatch.coordinator.rules import Cycle
 from chaincatch.coordinator.trace import TraceWriter
 
@@ -48,12 +48,17 @@ def run(args: argparse.Namespace) -> int:
                 trace.step(cycle)
             bar.update(1)
 
-        result = simulate(
+        result, record = play_game(
             params, placement, on_cycle=on_cycle, on_start=trace.header if trace else None
         )
         if trace:
             trace.result(result)
     print_result(result, args.json)
+    if record.trap.since is not None and not result["finished"]:
+        print(
+            f"trap: the game has looped between two states since cycle {record.trap.since}",
+            file=sys.stderr,
+        )
     return 0
 
 

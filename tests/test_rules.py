@@ -196,3 +196,20 @@ def test_case_two_leader_may_be_a_middle_member() -> None:
     assert choose_leader(s.params, s.positions, s.roles, s.chain, previous=0)[0] == 1
     e = state([(5, 10), (9, 10), (13, 10), (9, 16)], "mmme", members=(0, 1, 2), catch_by="ends")
     assert choose_leader(e.params, e.positions, e.roles, e.chain, previous=0)[0] == 0
+
+
+def test_a_two_cycle_loop_is_reported_as_a_trap_and_a_walk_is_not() -> None:
+    from chaincatch.coordinator.trap import TrapWatch
+
+    a = state([(5, 5), (15, 15)], "ce")
+    b = state([(6, 6), (15, 15)], "ce")
+    watch = TrapWatch(window=5)
+    for k in range(12):
+        s = a if k % 2 else b
+        watch.see(type(s)(s.params, k + 1, s.positions, s.roles))
+    assert watch.since == 1  # the state of cycle 3 is that of cycle 1
+    walk = TrapWatch(window=5)
+    for k in range(12):
+        s = state([(2 + k, 5), (15, 15)], "ce", step=k + 1)
+        walk.see(s)
+    assert walk.since is None
