@@ -42,12 +42,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=run)
 
 
-def add_node_options(parser: argparse.ArgumentParser) -> None:
+def add_node_options(parser: argparse.ArgumentParser, join_timeout: bool = True) -> None:
     """Options every game process shares: the game id, the join timeout, the log level."""
     parser.add_argument("--game", default=DEFAULT_GAME, metavar="ID",
                         help=f"game id: the key namespace chaincatch/ID/ (default {DEFAULT_GAME})")
-    parser.add_argument("--join-timeout", type=float, default=60.0, metavar="S",
-                        help="seconds to wait for the others (default 60)")
+    if join_timeout:
+        parser.add_argument("--join-timeout", type=float, default=60.0, metavar="S",
+                            help="seconds to wait for the coordinator's answer (default 60)")
     parser.add_argument("--verbose", "-v", action="store_true", help="log what happens (INFO)")
 
 

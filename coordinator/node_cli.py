@@ -15,6 +15,7 @@ import sys
 from chaincatch.agent.node_cli import add_node_options, setup_logging
 from chaincatch.coordinator.engine import Placement, random_start, start_game
 from chaincatch.coordinator.node import CoordinatorSettings, run_coordinator
+from chaincatch.coordinator.play import PlayOptions
 from chaincatch.coordinator.play_cli import add_timing_options, recording, report
 from chaincatch.coordinator.simulate_cli import add_output_options
 from chaincatch.protocol.keys import check_name
@@ -39,7 +40,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_game_options(parser)
     parser.add_argument("--robots", metavar="NAMES",
                         help="comma-separated robot names in id order (default robot-0, ...)")
-    add_node_options(parser)
+    add_node_options(parser, join_timeout=False)
     add_timing_options(parser)
     add_output_options(parser)
     add_zenoh_options(parser)
@@ -68,12 +69,13 @@ def run(args: argparse.Namespace) -> int:
     params, placement = game_from_args(args)
     start = start_game(params, with_names(params, placement, args.robots))
     settings = CoordinatorSettings(
-        args.game, join_timeout=args.join_timeout or 60.0, deadline=args.deadline
+        args.game, join_timeout=PlayOptions(args.join_timeout).timeout_for(params.agents),
+        deadline=args.deadline,
     )
     network = options_from_args(args).with_defaults(listen=[DEFAULT_LISTEN])
     inbox: Inbox = queue.SimpleQueue()
     stop_on_signals(inbox)
-    with ZenohTransport.open(build_config(network)) as link, \
+    with ZenohTransport.open(build_config(network), retry_for=10.0) as link, \
             recording(args, params.max_steps) as recorded:
         print(f"chaincatch coordinator: game {args.game}, waiting for {params.agents} robots",
               file=sys.stderr, flush=True)

@@ -1,0 +1,192 @@
+"""A deployment file (TOML): which robot runs on which host, with which strategy and endpoints.
+
+    [game]                      # the game: any parameter by its SPEC name (not "agents")
+    id = "lab"                  # the key namespace chaincatch/lab/
+    seed = 1
+    escapee = "k-circle"
+
+    [router]                    # optional: a `chaincatch router` on this host
+    host = "base"
+    listen = ["tcp/0.0.0.0:7447"]
+
+    [coordinator]
+    host = "base"
+    connect = ["tcp/127.0.0.1:7447"]
+    deadline = 10               # seconds a cycle waits for moves
+    join_timeout = 120
+    trace = "lab.jsonl"         # optional, as --trace
+
+    [hosts.pi-a]                # endpoints of every process on that host, unless its own
+    connect = ["tcp/192.168.1.10:7447"]
+
+    [[robots]]                  # one table per robot, in id order
+    name = "fb1"
+    host = "pi-a"
+    escapee = "naive"           # optional: this robot's own strategies
+    chain = "variance"
+
+Any process may also give `config = "configs/client.json5"` (a Zenoh config file, relative
+to the deployment file), `mode`, `listen` and `cfg = ["KEY:VALUE", ...]`. `commands_for`
+turns the file into this host's command lines; the launcher (launch_cli.py) runs them.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from chaincatch.protocol.keys import check_name
+from chaincatch.protocol.params import CHAIN_STRATEGIES, ESCAPEE_STRATEGIES, make_params
+from chaincatch.protocol.zconfig import MODES, ZenohOptions
+
+from chaincatch.errors import ConfigError
+
+PROCESS_KEYS = {"host", "config", "mode", "connect", "listen", "cfg"}
+COORDINATOR_KEYS = PROCESS_KEYS | {"deadline", "join_timeout", "trace", "json"}
+ROBOT_KEYS = PROCESS_KEYS | {"name", "escapee", "chain"}
+BOOLEAN_FLAGS = {"allow_stay", "join_grace"}  # --x / --no-x
+
+
+@dataclass(frozen=True)
+class Process:
+    """One process of a deployment: its role, its host and its command-line arguments."""
+
+    role: str  # "router", "coordinator" or "agent"
+    name: str
+    host: str
+    argv: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Deployment:
+    game: str
+    processes: tuple[Process, ...]
+    robots: tuple[str, ...] = field(default=())
+
+    def hosts(self) -> list[str]:
+        return sorted({p.host for p in self.processes})
+
+    def on(self, host: str) -> list[Process]:
+        return [p for p in self.processes if p.host == host]
+
+
+def load_deployment(path: str | Path) -> Deployment:
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"deployment file {path} does not exist") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"deployment file {path} is not valid TOML: {exc}") from None
+    return parse_deployment(data, path.parent)
+
+
+def parse_deployment(data: dict[str, Any], base: Path = Path(".")) -> Deployment:
+    """A deployment from the TOML's tables; ConfigError naming the key that is wrong."""
+    _only(data, {"game", "router", "coordinator", "hosts", "robots"}, "the deployment")
+    game_table = dict(data.get("game", {}))
+    game = check_name(str(game_table.pop("id", "default")), "game id")
+    robots = data.get("robots") or []
+    if not robots:
+        raise ConfigError("the deployment has no [[robots]]; add one table per robot")
+    names = tuple(check_name(str(r.get("name", ""))) for r in robots)
+    if len(set(names)) != len(names):
+        raise ConfigError("two [[robots]] have the same name; names must be unique")
+    game_args = game_argv(game_table, len(names))
+    hosts = data.get("hosts", {})
+    processes: list[Process] = []
+    if "router" in data:
+        processes.append(_router(data["router"], hosts, base))
+    if "coordinator" not in data:
+        raise ConfigError("the deployment has no [coordinator]; say on which host it runs")
+    processes.append(_coordinator(data["coordinator"], hosts, base, game, names, game_args))
+    processes += [_agent(r, hosts, base, game) for r in robots]
+    return Deployment(game, tuple(processes), names)
+
+
+def game_argv(table: dict[str, Any], agents: int) -> list[str]:
+    """The game's parameters as `chaincatch coordinator` options (checked by make_params)."""
+    if "agents" in table:
+        raise ConfigError("[game] must not set agents: the game has one agent per [[robots]]")
+    make_params(literal=bool(table.get("literal", False)), agents=agents,
+                **{k: v for k, v in table.items() if k != "literal"})
+    out: list[str] = []
+    for key, value in table.items():
+        flag = "--" + key.replace("_", "-")
+        if key == "literal":
+            out += [flag] if value else []
+        elif key in BOOLEAN_FLAGS:
+            out.append(flag if value else "--no-" + key.replace("_", "-"))
+        else:
+            out += [flag, str(value)]
+    return out
+
+
+def _only(table: dict[str, Any], allowed: set[str], where: str) -> None:
+    unknown = sorted(set(table) - allowed)
+    if unknown:
+        raise ConfigError(
+            f"{where}: unknown key(s) {', '.join(unknown)}; known: {', '.join(sorted(allowed))}"
+        )
+
+
+def _network(table: dict[str, Any], hosts: dict[str, Any], base: Path, where: str
+             ) -> tuple[str, ZenohOptions]:
+    host = table.get("host")
+    if not isinstance(host, str) or not host:
+        raise ConfigError(f"{where} needs host = \"NAME\" (the machine it runs on)")
+    defaults = hosts.get(host, {})
+    _only(defaults, PROCESS_KEYS - {"host"}, f"[hosts.{host}]")
+    merged = {**defaults, **{k: v for k, v in table.items() if k in PROCESS_KEYS}}
+    mode = merged.get("mode")
+    if mode is not None and mode not in MODES:
+        raise ConfigError(f"{where}: mode {mode!r} is not one of {', '.join(MODES)}")
+    config = str(base / merged["config"]) if merged.get("config") else None
+    return host, ZenohOptions(
+        config, mode, _strings(merged, "connect", where), _strings(merged, "listen", where),
+        _strings(merged, "cfg", where),
+    )
+
+
+def _strings(table: dict[str, Any], key: str, where: str) -> tuple[str, ...]:
+    value = table.get(key, [])
+    if isinstance(value, str):
+        value = [value]
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise ConfigError(f"{where}: {key} must be a list of strings")
+    return tuple(value)
+
+
+def _router(table: dict[str, Any], hosts: dict[str, Any], base: Path) -> Process:
+    _only(table, PROCESS_KEYS, "[router]")
+    host, net = _network(table, hosts, base, "[router]")
+    return Process("router", "router", host, ("router", *net.argv()))
+
+
+def _coordinator(table: dict[str, Any], hosts: dict[str, Any], base: Path, game: str,
+                 names: tuple[str, ...], game_args: list[str]) -> Process:
+    _only(table, COORDINATOR_KEYS, "[coordinator]")
+    host, net = _network(table, hosts, base, "[coordinator]")
+    argv = ["coordinator", "--game", game, "--robots", ",".join(names), *game_args]
+    for key in ("deadline", "join_timeout", "trace"):
+        if key in table:
+            argv += ["--" + key.replace("_", "-"), str(table[key])]
+    if table.get("json"):
+        argv.append("--json")
+    return Process("coordinator", "coordinator", host, (*argv, "--quiet", *net.argv()))
+
+
+def _agent(table: dict[str, Any], hosts: dict[str, Any], base: Path, game: str) -> Process:
+    name = str(table.get("name"))
+    where = f"robot {name}"
+    _only(table, ROBOT_KEYS, where)
+    host, net = _network(table, hosts, base, where)
+    argv = ["agent", "--robot", name, "--game", game]
+    for key, choices in (("escapee", ESCAPEE_STRATEGIES), ("chain", CHAIN_STRATEGIES)):
+        if key in table:
+            if table[key] not in choices:
+                raise ConfigError(f"{where}: {key} {table[key]!r} is not one of {', '.join(choices)}")
+            argv += ["--" + key, table[key]]
+    return Process("agent", name, host, (*argv, *net.argv()))

@@ -1,0 +1,108 @@
+"""`chaincatch launch FILE`: start this host's part of a deployment (deployment.py).
+
+Runs, as child processes, the router, the coordinator and the agents that the deployment
+file puts on this host (`--host`, default this machine's hostname), and waits for them.
+When the game's processes of this host have ended, the router (if any) is stopped too.
+SIGINT or SIGTERM stops every child with SIGINT (SIGKILL after a grace period). Exit code
+0 when every child exited with 0. `--dry-run` prints the command lines instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import queue
+import shlex
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+from chaincatch.deploy.deployment import Process, load_deployment
+from chaincatch.protocol.transport import Inbox, Stop, next_event, stop_on_signals
+
+from chaincatch.errors import ConfigError
+
+GRACE = 15.0  # seconds between SIGINT and SIGKILL
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser(
+        "launch",
+        help="start this host's part of a deployment file",
+        description="Start the router, coordinator and agents that a deployment file (TOML) "
+        "puts on this host, and wait for them.",
+    )
+    parser.add_argument("file", metavar="FILE", help="the deployment file (see deploy/lab.toml)")
+    parser.add_argument("--host", default=None,
+                        help="which host of the file this is (default: this machine's hostname)")
+    parser.add_argument("--dry-run", action="store_true", help="print the commands, run nothing")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    deployment = load_deployment(args.file)
+    host = args.host or socket.gethostname()
+    mine = deployment.on(host)
+    if not mine:
+        raise ConfigError(
+            f"the deployment puts nothing on host {host!r}; its hosts are "
+            f"{', '.join(deployment.hosts())} (give --host)"
+        )
+    if args.dry_run:
+        for process in mine:
+            print(shlex.join(command(process)))
+        return 0
+    inbox: Inbox = queue.SimpleQueue()
+    stop_on_signals(inbox)
+    return launch(mine, inbox)
+
+
+def command(process: Process) -> list[str]:
+    return [sys.executable, "-m", "chaincatch", *process.argv]
+
+
+@contextmanager
+def children(processes: list[Process]) -> Iterator[dict[str, subprocess.Popen[bytes]]]:
+    """The processes started (router first, so the others find it); all stopped on exit."""
+    started: dict[str, subprocess.Popen[bytes]] = {}
+    try:
+        for process in sorted(processes, key=lambda p: p.role != "router"):
+            started[process.name] = subprocess.Popen(command(process), stdin=subprocess.DEVNULL)
+            if process.role == "router":
+                time.sleep(1.0)  # a router session takes about 0.5 s to open
+        yield started
+    finally:
+        stop(list(started.values()))
+
+
+def stop(procs: list[subprocess.Popen[bytes]]) -> None:
+    for proc in procs:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + GRACE
+    for proc in procs:
+        try:
+            proc.wait(timeout=max(deadline - time.monotonic(), 0.1))
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def launch(processes: list[Process], inbox: Inbox) -> int:
+    """Run `processes` until the game's ones end (or a Stop); 0 if all exited with 0."""
+    roles = {p.name: p.role for p in processes}
+    with children(processes) as started:
+        game = [name for name in started if roles[name] != "router"]
+        while True:
+            if isinstance(next_event(inbox, 0.2), Stop):
+                break
+            if game and all(started[name].poll() is not None for name in game):
+                break
+    codes = {name: proc.returncode for name, proc in started.items()}
+    failed = {name: code for name, code in codes.items() if code != 0}
+    for name, code in sorted(failed.items()):
+        print(f"chaincatch launch: {name} exited with {code}", file=sys.stderr)
+    return 1 if failed else 0
