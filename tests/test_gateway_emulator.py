@@ -153,7 +153,8 @@ def test_noise_split_reads_bad_checksums_lost_statuses_and_no_ack(kind: str) -> 
 def test_a_radio_reset_mid_game(kind: str) -> None:
     schedule = Schedule(reset_at_s=(0.15, 0.4))
     cfg = config()
-    with radio(kind, cfg, Faults(grid_move_s=0.05), schedule) as (emulator, gateway):
+    # Grid moves of 0.1 s: six cycles take at least 0.6 s, so both resets fall mid-game.
+    with radio(kind, cfg, Faults(grid_move_s=0.1), schedule) as (emulator, gateway):
         game = Game(gateway)
         game.play(6)
     assert emulator.network.stats.resets == 2
@@ -164,7 +165,7 @@ def test_a_radio_reset_mid_game(kind: str) -> None:
 @pytest.mark.parametrize("kind", ["pty", "tcp"])
 def test_the_port_disappears_mid_game_and_comes_back(kind: str) -> None:
     schedule = Schedule(unplug_at_s=(0.2,), unplug_for_s=0.3)
-    with radio(kind, config(), Faults(grid_move_s=0.05), schedule) as (emulator, gateway):
+    with radio(kind, config(), Faults(grid_move_s=0.1), schedule) as (emulator, gateway):
         game = Game(gateway)
         game.play(6)
     changes = [e for e in game.events if isinstance(e, PortChanged)]
