@@ -26,17 +26,13 @@ import json
 import threading
 import time
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
+from chaincatch.monitor.browser import CHROMIUM, launch
 from chaincatch.monitor.hub import Hub
 from chaincatch.monitor.server import MonitorServer
 from chaincatch.monitor.sse_client import EventStream
 from chaincatch.monitor.synthetic import synthetic_game
-
-CHROMIUM = Path("/usr/bin/chromium")
-CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                 "--disable-background-networking", "--disable-component-update", "--disable-sync"]
 
 
 def make_game(agents: int, steps: int) -> list[dict[str, Any]]:
@@ -124,7 +120,7 @@ def browser_counts(game: list[dict[str, Any]], period: float) -> dict[str, Any] 
     from playwright.sync_api import sync_playwright
 
     with MonitorServer() as server, sync_playwright() as playwright:
-        browser = playwright.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        browser = launch(playwright)
         page = browser.new_page(viewport={"width": 1280, "height": 860})
         page.goto(server.url)
         page.wait_for_function("window.chaincatch.view.mode === 'live'")

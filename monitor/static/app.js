@@ -47,6 +47,7 @@
     view.missed = {};
     view.skipped = 0;
     buildRobotRows(header);
+    $("#robots").className = "";
     resetTimeline();
     $("#result").hidden = true;
     showStrategies(header);
@@ -509,7 +510,17 @@
     return String(health);
   }
 
+  const OPTIONAL_COLUMNS = { presence: "presence", decision_ms: "decision", link_health: "link" };
+  function showOptionalColumns(frame) {
+    // a trace has no presence, timings or link health: their columns appear once a frame does
+    const table = $("#robots");
+    for (const [key, column] of Object.entries(OPTIONAL_COLUMNS)) {
+      if (frame[key] && !table.classList.contains(`has-${column}`)) table.classList.add(`has-${column}`);
+    }
+  }
+
   function updateRobots(frame) {
+    showOptionalColumns(frame);
     const rows = $("#robots tbody").children;
     const presence = frame.presence || {};
     const decision = frame.decision_ms || {};
