@@ -9,8 +9,12 @@ Plain calls in, events out, no Zenoh::
         done = gw.wait_cycle(1, timeout_s=5)        # {name: MoveDone | MoveFailed}
 
 `poll()` does one round of I/O (read, decode, let the link react, write) and returns the
-events of that round: `MoveDone`/`MoveFailed` per robot and cycle, `LinkHealth` after each
-job, `RadioReset`, `PortChanged`. The port is base-station radio in API mode 2.
+events of that round: `MoveDone`/`MoveFailed` per robot and cycle (cycle 0: the start),
+`LinkHealth` after each job, `RadioReset`, `PortChanged`; `moves` keeps the latest results by
+(robot, cycle). The port is the base-station radio in API mode 2 (or 1 with escaped=False).
+
+A Gateway is not thread-safe: call it from one loop (the Zenoh side can feed that loop from a
+channel). Nothing in it blocks for longer than one serial read timeout (5 ms) per poll.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ from chaincatch.gateway.port import ReopeningPort
 from chaincatch.protocol.xbee import ATCommand, ATResponse, DecoderStats, StreamDecoder, encode
 
 MAX_READS_PER_POLL = 64  # bounds one poll even when bytes keep coming
+MAX_RESULTS_KEPT = 20_000  # `moves` forgets its oldest results beyond this (3000 cycles x 6)
 
 
 @dataclass(frozen=True)
@@ -109,6 +114,8 @@ class Gateway:
         for event in events:
             if isinstance(event, MoveDone | MoveFailed):
                 self.moves[(event.robot, event.cycle)] = event
+        while len(self.moves) > MAX_RESULTS_KEPT:
+            del self.moves[next(iter(self.moves))]
         return events
 
     def run_until(self, done: Callable[[Gateway], bool], timeout_s: float,
