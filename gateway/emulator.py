@@ -42,6 +42,8 @@ from chaincatch.gateway.drivers import (
     encode_grid,
 )
 from chaincatch.protocol.xbee import (
+    ESCAPE,
+    ESCAPED_BYTES,
     MODEM_HARDWARE_RESET,
     TX_NO_ACK,
     TX_SUCCESS,
@@ -273,9 +275,14 @@ class RadioNetwork:
             self._transmit(self._by16.get(frame.dest16), frame.frame_id, frame.data, at)
 
     def _answer_at(self, frame: ATCommand, at: float) -> None:
-        values = {"AP": b"\x02" if self.escaped else b"\x01", "MY": BASE_ADDRESS16.to_bytes(2),
-                  "SH": (BASE_ADDRESS64 >> 32).to_bytes(4), "SL": (BASE_ADDRESS64 & 0xFFFFFFFF)
-                  .to_bytes(4), "VR": b"\x10\xef"}
+        """Read a setting (AP, MY, SH, SL, VR); a write is taken and not kept."""
+        values = {
+            "AP": b"\x02" if self.escaped else b"\x01",
+            "MY": BASE_ADDRESS16.to_bytes(2, "big"),
+            "SH": (BASE_ADDRESS64 >> 32).to_bytes(4, "big"),
+            "SL": (BASE_ADDRESS64 & 0xFFFFFFFF).to_bytes(4, "big"),
+            "VR": b"\x10\xef",
+        }
         value = values.get(frame.command) if not frame.parameter else b""
         status = 0 if value is not None else 2  # 2: invalid command
         if frame.frame_id:
@@ -338,12 +345,11 @@ class RadioNetwork:
 def _corrupt(raw: bytes, escaped: bool) -> bytes:
     """The same frame with its checksum off by one (kept a legal byte in mode 2)."""
     body = bytearray(raw)
-    last = len(body) - 1
-    if escaped and len(body) > 2 and body[-2] == 0x7D:
-        body[last] ^= 0x01  # 5E<->5F, 5D<->5C, 31<->30, 33<->32: still escaped, now wrong
-        return bytes(body)
-    body[last] = body[last] ^ 0x01 if body[last] ^ 0x01 not in (0x7E, 0x7D, 0x11, 0x13) else (
-        body[last] ^ 0x04)
+    if escaped and len(body) > 2 and body[-2] == ESCAPE:
+        body[-1] ^= 0x01  # 5E<->5F, 5D<->5C, 31<->30, 33<->32: still escaped, now wrong
+    else:
+        flipped = body[-1] ^ 0x01
+        body[-1] = flipped if flipped not in ESCAPED_BYTES else body[-1] ^ 0x04
     return bytes(body)
 
 
