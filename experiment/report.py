@@ -71,9 +71,12 @@ def summary_section(rows: Sequence[Row], escapees: Sequence[str], chains: Sequen
         ours = [n for n in paper if n in names]
         same, pairs = concordant_pairs(measured, ours)
         verdict = "the same as the paper's" if measured == ours else "not the paper's"
+        tests = neighbour_tests(rows, factor, measured)
+        significant = sum(t.p_value < ALPHA for t in tests)
         lines.append(
             f"- {WHAT[factor][0]}, measured `{' < '.join(measured)}`: {verdict} "
-            f"(paper `{' < '.join(ours)}`); {same} of {pairs} pairs ranked the paper's way."
+            f"(paper `{' < '.join(ours)}`); {same} of {pairs} pairs ranked the paper's way; "
+            f"{significant} of its {len(tests)} neighbouring pairs differ significantly at 5 %."
         )
     return "\n".join(lines) + "\n"
 
@@ -134,7 +137,7 @@ def tests_table(tests: Sequence[PairTest]) -> str:
     for t in tests:
         lines.append(
             f"| {t.first} vs {t.second} | {t.mean_difference:+.1f} | "
-            f"{t.ci[0]:+.1f} – {t.ci[1]:+.1f} | {t.experiments} | {t.p_value:.4f} | "
+            f"{t.ci[0]:+.1f} – {t.ci[1]:+.1f} | {t.experiments} | {p_text(t.p_value)} | "
             f"{'significant' if t.p_value < ALPHA else 'not significant'} |"
         )
     return "\n".join(lines) + "\n"
@@ -164,7 +167,7 @@ def agreement(
         )
         lines.append(
             f"| {a} < {b} | {by_name[a].cell.mean:.1f} vs {by_name[b].cell.mean:.1f} | "
-            f"{verdict} | {t.p_value:.4f} |"
+            f"{verdict} | {p_text(t.p_value)} |"
         )
     identical = list(measured) == ours
     lines.append(
@@ -226,3 +229,7 @@ def method_note(max_steps: int) -> str:
 
 def pct(x: float) -> str:
     return f"{100 * x:.0f} %"
+
+
+def p_text(p: float) -> str:
+    return "< 0.0001" if p < 0.0001 else f"{p:.4f}"
