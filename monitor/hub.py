@@ -135,9 +135,14 @@ class Hub:
             elif game not in self.games:
                 raise ProtocolError(f"game {game!r}: a {kind} frame before its header")
             else:
-                self.games[game].apply(frame)
+                record = self.games[game]
+                trapped_before = record.trap_since is not None
+                record.apply(frame)
+                new_trap = not trapped_before and record.trap_since is not None
+                if kind == "step":
+                    frame = record.annotated(frame)
             self._offer(game, Outgoing(kind, game, frame))
-            if new_game or kind == "result":
+            if new_game or kind == "result" or (not new_game and new_trap):
                 self._offer_games()
             self.changed.notify_all()
 

@@ -2,7 +2,7 @@
 
 A `GameRecord` takes the frames of one game in order and keeps what a viewer that joins
 late needs: the header, the latest step frame, every catch and rejected catch so far, the
-missed moves per agent and the result. `catch_up()` turns that into the frames a new
+missed moves per agent, the result, and whether the game is trapped in a two-cycle loop. `catch_up()` turns that into the frames a new
 viewer is sent, so that the page and the terminal view build their timeline the same way
 whether they watched from the start or not. Pure: no clock, no I/O.
 """
@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+from chaincatch.coordinator.trap import TrapWatch
 from chaincatch.monitor.frames import (
     Frame,
     check_header,
@@ -20,8 +21,43 @@ from chaincatch.monitor.frames import (
     frame_type,
     game_of,
 )
+from chaincatch.protocol.params import Params
+from chaincatch.protocol.state import NO_AGENT, ROLE_CODES, GameState
 
-from chaincatch.errors import ProtocolError
+from chaincatch.errors import ChainCatchError, ProtocolError
+
+
+class FrameTrapWatch:
+    """The engine's trap detection (coordinator/trap.py: a lasting two-cycle loop) on frames.
+
+    Off (always None) for a header whose params this release cannot read.
+    """
+
+    def __init__(self, header: Frame) -> None:
+        self._watch = TrapWatch()
+        try:
+            self._params: Params | None = Params.from_dict(dict(header["params"]))
+        except (ChainCatchError, TypeError, ValueError):
+            self._params = None
+
+    def see(self, frame: Frame) -> int | None:
+        """The first cycle of the loop the game is trapped in, or None."""
+        if self._params is None:
+            return None
+        state = GameState(
+            params=self._params,
+            step=frame["step"],
+            positions=frame["positions"],
+            roles=[ROLE_CODES[role] for role in frame["roles"]],
+            chain=tuple(frame["chain"]),
+            leader=_agent_or_none(frame.get("leader")),
+            target=_agent_or_none(frame.get("target")),
+        )
+        return self._watch.see(state)
+
+
+def _agent_or_none(value: Any) -> int:
+    return int(value) if isinstance(value, int) else NO_AGENT
 
 
 @dataclass
@@ -35,6 +71,8 @@ class GameRecord:
     rejected: list[dict[str, Any]] = field(default_factory=list)
     missed: dict[int, int] = field(default_factory=dict)
     result: Frame | None = None
+    trap_since: int | None = None
+    trap: FrameTrapWatch | None = None
 
     @property
     def step(self) -> int:
@@ -62,6 +100,8 @@ class GameRecord:
                 "steps must increase"
             )
         self.latest = frame
+        if self.trap is not None:
+            self.trap_since = self.trap.see(frame)
         self.catches.extend(frame["catches"])
         self.rejected.extend(frame["rejected"])
         for agent in frame["missed"]:
@@ -76,10 +116,14 @@ class GameRecord:
             summary["rejected"] = list(self.rejected)
             summary["missed"] = [a for a, n in sorted(self.missed.items()) for _ in range(n)]
             summary["skipped"] = max(self.step - 1, 0)
-            frames.append(summary)
+            frames.append(self.annotated(summary))
         if self.result is not None:
             frames.append(self.result)
         return frames
+
+    def annotated(self, step: Frame) -> Frame:
+        """The step frame as viewers get it: with "trap" (the loop's first cycle) once trapped."""
+        return step if self.trap_since is None else {**step, "trap": self.trap_since}
 
     def summary(self) -> dict[str, Any]:
         """A line of the game list: id, cycle, agents, strategies, over."""
@@ -91,6 +135,7 @@ class GameRecord:
             "escapee": params.get("escapee"),
             "chain": params.get("chain"),
             "over": self.over,
+            "trap": self.trap_since,
         }
 
 
@@ -99,4 +144,4 @@ def start_record(frame: Frame) -> GameRecord:
     if frame_type(frame) != "header":
         raise ProtocolError(f"game {game_of(frame)!r}: a {frame['type']} frame before the header")
     check_header(frame)
-    return GameRecord(game=game_of(frame), header=frame)
+    return GameRecord(game=game_of(frame), header=frame, trap=FrameTrapWatch(frame))

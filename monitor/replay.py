@@ -23,6 +23,7 @@ from chaincatch.monitor.frames import (
     check_result,
     check_step,
 )
+from chaincatch.monitor.record import FrameTrapWatch
 
 from chaincatch.errors import ProtocolError
 
@@ -168,6 +169,7 @@ def compact_trace(trace: Trace, game: str = "replay") -> dict[str, Any]:
     roles, chains = _Table(), _Table()
     steps, moves, role_refs, chain_refs, rest = [], [], [], [], []
     positions = start_positions(trace.header)
+    trap = FrameTrapWatch(trace.header)
     for frame in trace.steps:
         codes = move_codes(positions, frame["positions"])
         moves.append(codes if codes is not None else frame["positions"])
@@ -175,7 +177,9 @@ def compact_trace(trace: Trace, game: str = "replay") -> dict[str, Any]:
         steps.append(frame["step"])
         role_refs.append(roles.ref("".join(str(ROLES.index(r)) for r in frame["roles"])))
         chain_refs.append(chains.ref(frame["chain"]))
-        rest.append({k: v for k, v in frame.items() if k not in STEP_KEYS and v != []})
+        extras = {k: v for k, v in frame.items() if k not in STEP_KEYS and v != []}
+        since = trap.see(frame)
+        rest.append(extras if since is None else {**extras, "trap": since})
     return {
         "version": COMPACT_VERSION,
         "game": game,

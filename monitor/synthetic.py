@@ -121,6 +121,20 @@ def synthetic_game(
     yield _result(game, step)
 
 
+def looping_game(cycles: int = 40, seed: int = 4) -> list[Frame]:
+    """A header, then three agents stepping back and forth between two states (a trap)."""
+    header = synthetic_header(3, 12, 12, seed, "k-circle")
+    there = [[a["x"], a["y"]] for a in header["agents"]]
+    back = [[x + (1 if x < 6 else -1), y] for x, y in there]
+    roles = [a["role"] for a in header["agents"]]
+    steps = [
+        {"type": "step", "step": k, "positions": back if k % 2 else there, "roles": roles,
+         "chain": [], "catches": [], "rejected": [], "missed": [], "leader": 0, "target": 1}
+        for k in range(1, cycles + 1)
+    ]
+    return [header, *steps]
+
+
 def _step_frame(game: _Game, step: int, catch_every: int, extras: bool) -> Frame:
     catches = [game.catch(step)] if step % catch_every == 0 else []
     halfway = step % catch_every == catch_every // 2

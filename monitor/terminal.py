@@ -121,8 +121,12 @@ def status_lines(record: GameRecord) -> list[str]:
         f"escapee {params.get('escapee')}  chain {params.get('chain')}  "
         f"catches {len(record.catches)}  rejected {len(record.rejected)}  "
         f"missed {sum(record.missed.values())}",
-        result_line(record.result),
+        result_line(record.result) or trap_line(record.trap_since),
     ]
+
+
+def trap_line(since: int | None) -> str:
+    return "" if since is None else f"TRAP: looping between two states since cycle {since}"
 
 
 def result_line(result: Frame | None) -> str:

@@ -18,7 +18,7 @@ from chaincatch.monitor.browser import CHROMIUM, launch
 from chaincatch.monitor.replay import Trace, compact_trace, read_trace
 from chaincatch.monitor.server import MonitorServer
 from chaincatch.monitor.sources import MemorySource
-from chaincatch.monitor.synthetic import synthetic_game
+from chaincatch.monitor.synthetic import looping_game, synthetic_game
 
 WAIT_MS = 20_000
 
@@ -193,3 +193,10 @@ def test_the_page_lets_the_user_choose_among_games(page) -> None:
         page.select_option("#game", "game")
         page.wait_for_function("document.querySelector('#agent-count').textContent === '6'",
                                timeout=WAIT_MS)
+
+
+def test_a_trapped_game_is_flagged(page) -> None:
+    with MonitorServer(source=MemorySource(looping_game())) as server:
+        page.goto(server.url)
+        page.wait_for_selector("#trap", state="visible", timeout=WAIT_MS)
+        assert "since cycle 1" in page.inner_text("#trap")

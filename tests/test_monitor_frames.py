@@ -8,7 +8,7 @@ import pytest
 from chaincatch.monitor.frames import check_header, check_step, frame_type, merge_steps
 from chaincatch.monitor.hub import Hub
 from chaincatch.monitor.record import start_record
-from chaincatch.monitor.synthetic import synthetic_game
+from chaincatch.monitor.synthetic import looping_game, synthetic_game
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -161,3 +161,18 @@ def test_closing_the_hub_wakes_its_viewers() -> None:
     assert viewer.take(timeout=0)  # the (empty) game list
     hub.close()
     assert viewer.take(timeout=5) is None
+
+
+def test_a_trapped_game_is_marked_from_the_cycle_it_is_seen() -> None:
+    from chaincatch.coordinator.trap import TRAP_WINDOW
+
+    hub = Hub()
+    with hub.subscribe() as viewer:
+        marks = []
+        for frame in looping_game():
+            hub.publish(frame)
+            messages = viewer.take(timeout=0) or []
+            marks += [(m.frame["step"], m.frame.get("trap")) for m in messages if m.kind == "step"]
+    first_marked = next(step for step, trap in marks if trap is not None)
+    assert first_marked == TRAP_WINDOW + 2 and dict(marks)[first_marked] == 1
+    assert hub.game_list()[0]["trap"] == 1

@@ -16,7 +16,7 @@ from chaincatch.monitor.replay import (
     parse_trace,
     read_trace,
 )
-from chaincatch.monitor.synthetic import synthetic_game, write_trace
+from chaincatch.monitor.synthetic import looping_game, synthetic_game, write_trace
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -105,3 +105,9 @@ def test_move_codes_invert(agents: list) -> None:
     codes = move_codes(before, after)
     assert codes is not None and len(codes) == len(agents)
     assert apply_codes(before, codes) == after
+
+
+def test_the_compact_form_marks_a_trap() -> None:
+    trace = parse_trace(json.dumps(frame) for frame in looping_game())
+    rest = compact_trace(trace)["rest"]
+    assert rest[0].get("trap") is None and rest[-1]["trap"] == 1

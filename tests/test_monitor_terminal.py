@@ -7,7 +7,7 @@ from types import SimpleNamespace
 
 from chaincatch.monitor.hub import Hub
 from chaincatch.monitor.record import GameRecord, start_record
-from chaincatch.monitor.synthetic import synthetic_game
+from chaincatch.monitor.synthetic import looping_game, synthetic_game
 from chaincatch.monitor.terminal import choose_scale, colour, follow, render
 
 GAME = list(synthetic_game(agents=8, width=20, height=16, steps=40, catch_every=10, extras=True))
@@ -89,3 +89,10 @@ def test_follow_waits_politely_for_a_game() -> None:
     out = io.StringIO()
     follow([], out, game="g2", ansi=False, size=lambda: SimpleNamespace(columns=80, lines=30))
     assert "waiting for game 'g2'" in out.getvalue()
+
+
+def test_the_terminal_says_when_a_game_is_trapped() -> None:
+    record = start_record(looping_game()[0])
+    for frame in looping_game()[1:]:
+        record.apply(frame)
+    assert "TRAP: looping between two states since cycle 1" in "\n".join(render(record, 80, 30))

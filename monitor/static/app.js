@@ -432,7 +432,16 @@
       : `${replay.frames.length - 1} cycles recorded`;
     updateTimeline();
     updateRobots(frame);
+    showTrap(frame);
     showResult();
+  }
+
+  function showTrap(frame) {
+    // the server marks a game that loops between two states ("trap", SPEC section 1)
+    const box = $("#trap");
+    const trapped = frame.trap !== undefined && frame.trap !== null;
+    box.hidden = !trapped;
+    if (trapped) setText(box, `trapped: the game has looped between two states since cycle ${frame.trap}`);
   }
 
   function showStrategies(header) {
