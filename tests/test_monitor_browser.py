@@ -181,17 +181,20 @@ def _check_robot_columns(page, last: dict) -> None:
 def test_the_page_lets_the_user_choose_among_games(page) -> None:
     first = list(synthetic_game(agents=6, width=20, height=20, steps=5))
     second = [{**f, "game": "arena-2"} for f in synthetic_game(agents=9, width=30, height=30, steps=5)]
-    source = MemorySource(first + second)
-    with MonitorServer(source=source) as server:
+    with MonitorServer() as server:
+        for frame in first + second:
+            server.hub.publish(frame)
         page.goto(server.url)
         page.wait_for_function("document.querySelectorAll('#game option').length === 2",
                                timeout=WAIT_MS)
-        assert page.inner_text("#agent-count") in ("6", "9")
-        page.select_option("#game", "arena-2")
         page.wait_for_function("document.querySelector('#agent-count').textContent === '9'",
-                               timeout=WAIT_MS)
+                               timeout=WAIT_MS)  # the newest game first
+        assert page.eval_on_selector("#game", "select => select.value") == "arena-2"
         page.select_option("#game", "game")
         page.wait_for_function("document.querySelector('#agent-count').textContent === '6'",
+                               timeout=WAIT_MS)
+        page.select_option("#game", "arena-2")
+        page.wait_for_function("document.querySelector('#agent-count').textContent === '9'",
                                timeout=WAIT_MS)
 
 

@@ -46,6 +46,8 @@
     view.timeline = [];
     view.missed = {};
     view.skipped = 0;
+    view.received = 0;
+    selectGame(view.game);
     buildRobotRows(header);
     $("#robots").className = "";
     resetTimeline();
@@ -89,6 +91,11 @@
     on("games", (message) => showGames(message.games));
     eventSource.onopen = () => setStatus("live", "ok");
     eventSource.onerror = () => setStatus("reconnecting…", "bad");
+  }
+
+  function selectGame(game) {
+    const select = $("#game");
+    if (Array.from(select.options).some((option) => option.value === game)) select.value = game;
   }
 
   function showGames(games) {
