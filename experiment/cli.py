@@ -87,6 +87,9 @@ def add_experiment_options(parser: argparse.ArgumentParser) -> None:
         help="output directory (default runs/experiment)",
     )
     e.add_argument("--quiet", action="store_true", help="no progress bar")
+    # Shared options that make no sense here: hidden, and refused with a reason if given.
+    e.add_argument("--catch-by", help=argparse.SUPPRESS)
+    e.add_argument("--scenario", help=argparse.SUPPRESS)
 
 
 def plan_from_args(args: argparse.Namespace) -> Plan:
