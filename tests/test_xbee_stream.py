@@ -117,8 +117,6 @@ def test_bad_checksums_and_lengths_are_dropped_and_counted(
 ) -> None:
     segments, good = [], []
     for frame, damage, delta, length in items:
-        if not escaped:  # in mode 1 a 7E inside a frame may look like a start byte
-            assume(xbee.START not in encode(frame, escaped=False)[1:])
         if damage == "ok":
             segments.append(encode(frame, escaped))
             good.append(frame)
@@ -127,6 +125,8 @@ def test_bad_checksums_and_lengths_are_dropped_and_counted(
         else:
             assume(length != len(frame.frame_data()))
             segments.append(corrupt_length(frame, escaped, length))
+    if not escaped:  # in mode 1 a 7E inside a (damaged) frame may look like a start byte
+        assume(all(xbee.START not in segment[1:] for segment in segments))
     sentinel = xbee.ModemStatus(0x02)
     padding = bytes(xbee.MAX_FRAME_DATA + 4) if not escaped else b""
     tail = padding + encode(sentinel, escaped)
