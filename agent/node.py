@@ -1,9 +1,9 @@
 """One robot's agent process over a `Transport`: join, then decide and move every cycle.
 
-The agent subscribes to the game's state feed and events, asks the coordinator for its
-seat (by robot name: id, token, params), holds a liveliness token while it plays, and for
+The agent subscribes to the game's state feed (states, then game over), asks the
+coordinator for its seat (by robot name: id, token, params), holds a liveliness token while it plays, and for
 each new state calls the very `decide(state, [my_id])` that `simulate` calls for every
-agent, and publishes its move with the time the decision took. The strategy follows the
+agent, and publishes its move with the CPU time the decision took. The strategy follows the
 role in the state (an escapee that is caught decides as a chain member from then on);
 `escapee`/`chain` override the game's strategies for this robot only.
 
@@ -18,6 +18,7 @@ import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 from chaincatch.agent.strategies import decide
 from chaincatch.protocol import keys
@@ -32,7 +33,6 @@ from chaincatch.protocol.messages import (
     Rejections,
     StateMsg,
     check_envelope,
-    decode,
     encode,
     kind_of,
     peek,
@@ -127,39 +127,41 @@ def read_seat(raw: bytes, settings: AgentSettings) -> Seat | None:
     return Seat(reply.id, reply.token, reply.params, reply.names)
 
 
-def answer_state(link: Transport, seat: Seat, settings: AgentSettings, raw: bytes,
+def answer_state(link: Transport, seat: Seat, settings: AgentSettings, data: dict[str, Any],
                  done: Answered) -> None:
     """Decide and publish this robot's move for a new state (again for a repeated one)."""
-    started = time.perf_counter_ns()
-    msg = decode(StateMsg, raw, settings.game, seat.bounds)
+    started = time.thread_time_ns()
+    msg = peek(StateMsg, data, seat.bounds)
     if msg.cycle < done.cycle:
         return  # an old state that arrived late
     if msg.cycle > done.cycle:
         state = msg.to_state(seat.params, seat.names)
         x, y = (int(v) for v in decide(state, [seat.id], settings.escapee, settings.chain)[0])
-        took = (time.perf_counter_ns() - started) // 1000
+        took = (time.thread_time_ns() - started) // 1000
         move = MoveMsg(settings.game, msg.cycle, seat.id, seat.token, x, y, took)
         done.cycle, done.payload = msg.cycle, encode(move)
     link.publish(keys.move(settings.game, seat.id), done.payload)
 
 
-def is_game_over(raw: bytes, game: str) -> bool:
+def on_feed(link: Transport, seat: Seat, settings: AgentSettings, raw: bytes,
+            done: Answered) -> bool:
+    """Act on a message of the state feed: a state to answer, or game over (True)."""
     kind, data = kind_of(raw)
-    if kind != GameOverMsg.KIND:
-        return False
-    check_envelope(data, kind, game)
-    over = peek(GameOverMsg, data, None)
-    log.info("game over at cycle %d%s", over.cycle, " (stopped)" if over.aborted else "")
-    return True
+    check_envelope(data, kind, settings.game)
+    if kind == GameOverMsg.KIND:
+        over = peek(GameOverMsg, data, None)
+        log.info("game over at cycle %d%s", over.cycle, " (stopped)" if over.aborted else "")
+        return True
+    answer_state(link, seat, settings, data, done)
+    return False
 
 
 def run_agent(link: Transport, inbox: Inbox, settings: AgentSettings,
               clock: Callable[[], float] = time.monotonic) -> int:
     """Play robot `settings.name` until the game is over or a Stop arrives; the exit code."""
     game = settings.game
-    state_key, events_key = keys.state(game), keys.events(game)
-    link.subscribe(state_key, inbox)
-    link.subscribe(events_key, inbox)
+    feed = keys.state(game)
+    link.subscribe(feed, inbox)  # states, then game over
     link.watch(keys.coordinator(game), inbox)
     try:
         seat = join_game(link, inbox, settings, clock)
@@ -174,12 +176,10 @@ def run_agent(link: Transport, inbox: Inbox, settings: AgentSettings,
         if isinstance(event, Presence) and not event.alive:
             log.warning("the coordinator of game %s left before the game was over", game)
             return EXIT_LOST
-        if not isinstance(event, Received):
+        if not isinstance(event, Received) or event.key != feed:
             continue
         try:
-            if event.key == state_key:
-                answer_state(link, seat, settings, event.payload, done)
-            elif event.key == events_key and is_game_over(event.payload, game):
+            if on_feed(link, seat, settings, event.payload, done):
                 return EXIT_OVER
         except MessageRejected as exc:
             done.rejections.note(exc, event.key)

@@ -82,15 +82,27 @@ class Roster:
 
     def __post_init__(self) -> None:
         self.ids = {name: i for i, name in enumerate(self.names)}
+        self._present: frozenset[int] = frozenset()
 
     def seat(self, name: str) -> tuple[int, str]:
         """The robot's id and a fresh token (the previous token of that robot stops working)."""
         robot = self.ids[name]
         self.tokens[robot] = secrets.token_hex(8)
+        self._update()
         return robot, self.tokens[robot]
 
+    def set_alive(self, name: str, alive: bool) -> None:
+        if alive:
+            self.alive.add(name)
+        else:
+            self.alive.discard(name)
+        self._update()
+
+    def _update(self) -> None:
+        self._present = frozenset(i for i in self.tokens if self.names[i] in self.alive)
+
     def present(self) -> frozenset[int]:
-        return frozenset(i for i in self.tokens if self.names[i] in self.alive)
+        return self._present
 
     def missing(self) -> list[str]:
         here = self.present()
@@ -148,6 +160,8 @@ class Coordinator:
     rejections: Rejections = field(default_factory=lambda: Rejections("coordinator"))
     header: dict[str, Any] = field(init=False)
     over: bool = False
+    state_bytes: bytes = b""  # the open cycle's state message
+    decisions: dict[int, int] = field(default_factory=dict)  # last cycle's decide_us by id
 
     def __post_init__(self) -> None:
         self.roster = Roster(self.state.names)
@@ -218,10 +232,7 @@ def on_presence(node: Coordinator, event: Presence) -> None:
     if name not in node.roster.ids:
         return
     was = node.roster.ids[name] in node.roster.present()
-    if event.alive:
-        node.roster.alive.add(name)
-    else:
-        node.roster.alive.discard(name)
+    node.roster.set_alive(name, event.alive)
     now = node.roster.ids[name] in node.roster.present()
     if was and not now and not node.over:
         log.warning("robot %s (id %d) is missing since cycle %d: its moves count as missed",
@@ -238,7 +249,7 @@ def wait_until(node: Coordinator, done: Callable[[], bool], seconds: float,
                tick: Callable[[], None] | None = None, every: float = 1.0) -> bool:
     """Handle events until `done()` or `seconds` passed; `tick()` runs every `every` s."""
     deadline = node.clock() + seconds
-    next_tick = node.clock() + every
+    next_tick = node.clock() + every if tick is not None else deadline
     while not done():
         now = node.clock()
         if now >= deadline:
@@ -267,22 +278,34 @@ def wait_for_robots(node: Coordinator) -> None:
 # --- one cycle ------------------------------------------------------------------------------
 
 
+def open_cycle(node: Coordinator) -> None:
+    """Publish the state and start collecting the moves of the next cycle."""
+    node.box = MoveBox(node.state.step + 1)
+    node.state_bytes = encode(StateMsg.of(node.game, node.state))
+    send_state(node)
+
+
+def send_state(node: Coordinator) -> None:
+    node.link.publish(keys.state(node.game), node.state_bytes)
+
+
 def play_cycle(node: Coordinator) -> Cycle:
-    """Publish the state, collect the moves, apply them; the cycle and its events are sent."""
-    state = node.state
-    node.box = MoveBox(state.step + 1)
-    state_bytes = encode(StateMsg.of(node.game, state))
-    send_state = lambda: node.link.publish(keys.state(node.game), state_bytes)  # noqa: E731
-    send_state()
-    present = node.roster.present
+    """Collect the open cycle's moves, apply them, open the next cycle, send the events.
+
+    The next state goes out before the events and the bookkeeping, so that the agents
+    decide while the coordinator writes.
+    """
+    state, present = node.state, node.roster.present
     wait_until(node, lambda: node.box.complete(present()), node.settings.deadline,
-               tick=send_state, every=node.settings.resend)
+               tick=lambda: send_state(node), every=node.settings.resend)
     targets, missed = node.box.targets(state)
     cycle = apply_cycle(state, targets, missed=missed)
-    node.link.publish(keys.events(node.game), encode(events_of(node.game, cycle)))
     if node.settings.barrier is not None:
         node.settings.barrier(cycle)
-    node.state = cycle.state
+    node.state, node.decisions = cycle.state, node.box.decide_us
+    if not node.state.over:
+        open_cycle(node)
+    node.link.publish(keys.events(node.game), encode(events_of(node.game, cycle)))
     return cycle
 
 
@@ -304,7 +327,7 @@ def monitor_step(node: Coordinator, cycle: Cycle) -> dict[str, Any]:
         "game": node.game,
         "v": VERSION,
         "presence": node.roster.presence(),
-        "decision_ms": {names[i]: us / 1000.0 for i, us in sorted(node.box.decide_us.items())},
+        "decision_ms": {names[i]: us / 1000.0 for i, us in sorted(node.decisions.items())},
     }
 
 
@@ -355,6 +378,8 @@ def run_coordinator(
         aborted = False
         try:
             wait_for_robots(node)
+            if not node.state.over:
+                open_cycle(node)
             while not node.state.over:
                 cycle = play_cycle(node)
                 record.add(cycle)
@@ -373,7 +398,11 @@ def finish(node: Coordinator, result: dict[str, Any], aborted: bool) -> None:
     """Announce game over, feed the monitor the result, give the agents time to leave."""
     node.over = True
     over = encode(GameOverMsg(node.game, node.state.step, result, aborted))
-    send_over = lambda: node.link.publish(keys.events(node.game), over)  # noqa: E731
+
+    def send_over() -> None:  # on the agents' feed and on the observers' events
+        node.link.publish(keys.state(node.game), over)
+        node.link.publish(keys.events(node.game), over)
+
     send_over()
     publish_frame(node, {"type": "result", **result, "game": node.game, "v": VERSION})
     with suppress(Stopped):  # a second stop while the agents leave: leave now

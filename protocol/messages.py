@@ -451,6 +451,7 @@ class Rejections:
     """Counts rejected messages by reason and logs them (the first few of each reason)."""
 
     LOG_FIRST = 5
+    EXPECTED = frozenset({"stale"})
 
     def __init__(self, who: str) -> None:
         self.who = who
@@ -460,7 +461,9 @@ class Rejections:
         self.counts[error.reason] += 1
         seen = self.counts[error.reason]
         if seen <= self.LOG_FIRST or seen % 1000 == 0:
-            log.warning("%s rejected a message on %s (%s, #%d)", self.who, source, error, seen)
+            # a stale move is expected after the state was sent again: not a warning
+            level = logging.INFO if error.reason in self.EXPECTED else logging.WARNING
+            log.log(level, "%s rejected a message on %s (%s, #%d)", self.who, source, error, seen)
 
     @property
     def total(self) -> int:

@@ -172,6 +172,9 @@ def test_missed_moves_are_stays_and_recorded(network: Factory) -> None:
         outcome = run_coordinator(link, inbox, start, CoordinatorSettings("t4"), on_cycle)
         for a in agents[:2]:
             a.stop()
-    assert [s["missed"] for s in steps] == [[], [2], [2], [2]]
-    assert np.array_equal(steps[-1]["positions"][2], steps[0]["positions"][2])
+    missed = [s["missed"] for s in steps]
+    first = missed.index([2])  # cycle 2 or 3: the state of cycle 2 may go out before the stop
+    assert first in (1, 2)
+    assert missed[:first] == [[]] * first and missed[first:] == [[2]] * (4 - first)
+    assert np.array_equal(steps[-1]["positions"][2], steps[first - 1]["positions"][2])
     assert outcome.result["missed_moves"] >= 2
