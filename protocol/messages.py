@@ -128,8 +128,8 @@ class StateMsg:
         return cls(
             game,
             state.step,
-            tuple((int(x), int(y)) for x, y in state.positions.tolist()),
-            tuple(int(r) for r in state.roles.tolist()),
+            tuple(map(tuple, state.positions.tolist())),
+            tuple(state.roles.tolist()),
             tuple(state.chain),
             state.leader,
             state.target,
@@ -209,7 +209,9 @@ def _plain(value: Any) -> Any:
     if isinstance(value, Params):
         return value.to_dict()
     if isinstance(value, tuple):
-        return [_plain(v) for v in value]
+        if value and isinstance(value[0], tuple):
+            return [list(v) for v in value]  # cells, pairs, rejected catches: two levels
+        return list(value)
     return value
 
 
@@ -293,7 +295,12 @@ def _list(data: dict[str, Any], key: str, limit: int) -> list[Any]:
 
 
 def _ints(values: list[Any], key: str, lo: int, hi: int) -> tuple[int, ...]:
-    return tuple(_int({key: v}, key, lo, hi) for v in values)
+    """Integers within lo..hi (checked in bulk: a state carries hundreds of them)."""
+    if not all(type(v) is int for v in values):
+        raise MessageRejected("malformed", f"{key!r} must hold integers only")
+    if values and (min(values) < lo or max(values) > hi):
+        raise MessageRejected("out-of-range", f"{key!r} holds a value outside {lo}..{hi}")
+    return tuple(values)
 
 
 def _last_id(bounds: Bounds | None) -> int:
@@ -370,14 +377,13 @@ def _state(data: dict[str, Any], bounds: Bounds | None) -> StateMsg:
 def _cells(values: list[Any], n: int, bounds: Bounds | None) -> tuple[tuple[int, int], ...]:
     if len(values) != n:
         raise MessageRejected("malformed", f"{len(values)} cells for {n} agents")
+    if not all(type(cell) is list and len(cell) == 2 for cell in values):
+        raise MessageRejected("malformed", "a cell is [x, y]")
     hx = bounds.width - 1 if bounds else MAX_COORD
     hy = bounds.height - 1 if bounds else MAX_COORD
-    cells = []
-    for cell in values:
-        if not isinstance(cell, list) or len(cell) != 2:
-            raise MessageRejected("malformed", f"a cell is [x, y], got {cell!r}")
-        cells.append((_int({"x": cell[0]}, "x", 0, hx), _int({"y": cell[1]}, "y", 0, hy)))
-    return tuple(cells)
+    _ints([cell[0] for cell in values], "x", 0, hx)
+    _ints([cell[1] for cell in values], "y", 0, hy)
+    return tuple((cell[0], cell[1]) for cell in values)
 
 
 def _pair(value: Any, last: int) -> tuple[int, int]:
