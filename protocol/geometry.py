@@ -131,8 +131,8 @@ def _pairs_by_buckets(
 def ring_offsets(limit2: int) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], ...]:
     """Grid offsets with d2 <= limit2 (the cell itself included), in chunks of increasing d2."""
     r = int(np.ceil(np.sqrt(limit2)))
-    ox, oy = np.meshgrid(np.arange(-r, r + 1), np.arange(-r, r + 1), indexing="ij")
-    ox, oy = ox.ravel(), oy.ravel()
+    gx, gy = np.meshgrid(np.arange(-r, r + 1), np.arange(-r, r + 1), indexing="ij")
+    ox, oy = gx.ravel(), gy.ravel()
     d2 = ox * ox + oy * oy
     keep = d2 <= limit2
     ox, oy, d2 = ox[keep], oy[keep], d2[keep]
