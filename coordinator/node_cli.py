@@ -75,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
     network = options_from_args(args).with_defaults(listen=[DEFAULT_LISTEN])
     inbox: Inbox = queue.SimpleQueue()
     stop_on_signals(inbox)
-    with ZenohTransport.open(build_config(network), retry_for=10.0) as link, \
+    with ZenohTransport.open(build_config(network), retry_for=settings.join_timeout) as link, \
             recording(args, params.max_steps) as recorded:
         print(f"chaincatch coordinator: game {args.game}, waiting for {params.agents} robots",
               file=sys.stderr, flush=True)

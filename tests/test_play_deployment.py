@@ -1,0 +1,87 @@
+"""Deployment files (deploy/*.toml): parsed into this host's command lines, or a clear error."""
+
+from __future__ import annotations
+
+import copy
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import pytest
+from chaincatch.deploy.deployment import load_deployment, parse_deployment
+
+from chaincatch.cli import main
+from chaincatch.errors import ConfigError
+
+LAB = Path(__file__).resolve().parent.parent / "deploy" / "lab.toml"
+
+
+def lab() -> dict[str, Any]:
+    return tomllib.loads(LAB.read_text())
+
+
+def test_the_example_deployment_puts_each_process_on_its_host() -> None:
+    plan = load_deployment(LAB)
+    assert plan.game == "lab"
+    assert plan.robots == ("fb1", "fb2", "fb3", "fb4", "fb5", "fb6")
+    assert plan.hosts() == ["base", "pi-a", "pi-b"]
+    assert [p.role for p in plan.on("base")] == ["router", "coordinator"]
+    coordinator = plan.on("base")[1].argv
+    assert coordinator[:5] == ("coordinator", "--game", "lab", "--robots", "fb1,fb2,fb3,fb4,fb5,fb6")
+    assert "--seed" in coordinator and "--connect" in coordinator
+    fb3 = next(p for p in plan.on("pi-a") if p.name == "fb3").argv
+    assert fb3 == ("agent", "--robot", "fb3", "--game", "lab", "--escapee", "k-circle-rotation",
+                   "--connect", "tcp/192.168.1.10:7447")
+    fb4 = plan.on("pi-b")[0].argv
+    assert fb4[-2] == "--config" and fb4[-1].endswith("deploy/configs/client.json5")
+
+
+def test_the_launcher_prints_a_hosts_commands(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["launch", str(LAB), "--host", "pi-a", "--dry-run"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 3 and all(" agent --robot fb" in line for line in lines)
+    assert main(["launch", str(LAB), "--host", "elsewhere", "--dry-run"]) == 2
+
+
+def test_boolean_parameters_become_flags() -> None:
+    data = lab()
+    data["game"].update(allow_stay=True, join_grace=False, literal=True)
+    argv = parse_deployment(data).on("base")[1].argv
+    assert "--allow-stay" in argv and "--no-join-grace" in argv and "--literal" in argv
+
+
+def broken(change: Any) -> dict[str, Any]:
+    data = copy.deepcopy(lab())
+    change(data)
+    return data
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (lambda d: d.update(extra={}), "unknown key"),
+        (lambda d: d["game"].update(agents=6), "must not set agents"),
+        (lambda d: d["game"].update(escapee="fast"), "unknown escapee"),
+        (lambda d: d.pop("coordinator"), "no \\[coordinator\\]"),
+        (lambda d: d.update(robots=[]), "no \\[\\[robots\\]\\]"),
+        (lambda d: d["robots"].append({"name": "fb1", "host": "pi-a"}), "same name"),
+        (lambda d: d["robots"][0].update(name="a/b"), "not usable"),
+        (lambda d: d["robots"][0].pop("host"), "needs host"),
+        (lambda d: d["robots"][0].update(chain="fast"), "chain 'fast'"),
+        (lambda d: d["robots"][0].update(speed=2), "unknown key"),
+        (lambda d: d["coordinator"].update(mode="hub"), "mode 'hub'"),
+        (lambda d: d["router"].update(listen=[7447]), "list of strings"),
+    ],
+)
+def test_a_broken_deployment_names_what_is_wrong(change: Any, message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        parse_deployment(broken(change))
+
+
+def test_a_missing_or_invalid_file(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="does not exist"):
+        load_deployment(tmp_path / "none.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[game\n")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load_deployment(bad)

@@ -1,0 +1,76 @@
+"""The one Zenoh config builder: file, then mode and endpoints, then --cfg; multicast off."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from chaincatch.protocol.zconfig import ZenohOptions, build_config, mode_of
+
+from chaincatch.errors import ConfigError
+
+
+def get(config: object, key: str) -> object:
+    return json.loads(config.get_json(key))  # type: ignore[attr-defined]
+
+
+def test_multicast_is_off_and_the_mode_follows_the_endpoints() -> None:
+    peer = build_config(ZenohOptions(listen=("tcp/127.0.0.1:7447",)))
+    assert get(peer, "scouting/multicast/enabled") is False
+    assert mode_of(peer) == "peer"
+    assert get(peer, "listen/endpoints") == ["tcp/127.0.0.1:7447"]
+    client = build_config(ZenohOptions(connect=("tcp/127.0.0.1:7447",)))
+    assert mode_of(client) == "client"
+    assert mode_of(build_config(ZenohOptions(mode="router"))) == "router"
+
+
+def test_cfg_overrides_come_last() -> None:
+    config = build_config(ZenohOptions(
+        connect=("tcp/127.0.0.1:1",),
+        cfg=("scouting/multicast/enabled:true", 'mode:"peer"', "transport/link/tx/lease:3000"),
+    ))
+    assert get(config, "scouting/multicast/enabled") is True
+    assert mode_of(config) == "peer"
+    assert get(config, "transport/link/tx/lease") == 3000
+
+
+@pytest.mark.parametrize("item", ["nocolon", ":value", "key:", "no/such/key:1"])
+def test_a_bad_cfg_says_how_to_write_it(item: str) -> None:
+    with pytest.raises(ConfigError, match=r"--cfg|cannot be set"):
+        build_config(ZenohOptions(cfg=(item,)))
+
+
+def test_a_config_file_is_read_first(tmp_path: Path) -> None:
+    path = tmp_path / "z.json5"
+    path.write_text('{ mode: "client", scouting: { multicast: { enabled: true } },'
+                    ' connect: { endpoints: ["tcp/127.0.0.1:9"] } }')
+    config = build_config(ZenohOptions(config=str(path)))
+    assert mode_of(config) == "client"
+    assert get(config, "scouting/multicast/enabled") is True  # the file says so
+    assert get(config, "connect/endpoints") == ["tcp/127.0.0.1:9"]
+    again = build_config(ZenohOptions(config=str(path), connect=("tcp/127.0.0.1:8",)))
+    assert get(again, "connect/endpoints") == ["tcp/127.0.0.1:8"]
+
+
+def test_a_missing_or_broken_file_is_a_config_error(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="cannot read"):
+        build_config(ZenohOptions(config=str(tmp_path / "none.json5")))
+    bad = tmp_path / "bad.json5"
+    bad.write_text("{ mode: ")
+    with pytest.raises(ConfigError, match="not valid"):
+        build_config(ZenohOptions(config=str(bad)))
+
+
+def test_defaults_apply_only_when_no_endpoint_is_given() -> None:
+    base = ZenohOptions()
+    assert base.with_defaults(connect=["tcp/127.0.0.1:7447"]).connect == ("tcp/127.0.0.1:7447",)
+    given = ZenohOptions(connect=("tcp/10.0.0.1:7447",))
+    assert given.with_defaults(listen=["tcp/127.0.0.1:7447"]).listen == ()
+    assert ZenohOptions(config="f.json5").with_defaults(listen=["x"]).listen == ()
+
+
+def test_options_survive_the_command_line() -> None:
+    options = ZenohOptions("f.json5", "client", ("tcp/a:1", "tcp/b:2"), ("tcp/c:3",), ("k:1",))
+    assert options.argv() == ["--config", "f.json5", "--mode", "client", "--connect", "tcp/a:1",
+                              "--connect", "tcp/b:2", "--listen", "tcp/c:3", "--cfg", "k:1"]

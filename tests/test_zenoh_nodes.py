@@ -1,0 +1,176 @@
+"""The parts of `play` as separate commands over a router on 127.0.0.1 (real processes).
+
+Router, coordinator and agents started as users start them; stopped with SIGINT or SIGTERM;
+exit codes checked. Two games share one router without seeing each other; the monitor
+feed carries frames the monitor accepts; a robot nobody expects is refused.
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import msgpack
+import pytest
+import zenoh
+from chaincatch.coordinator.play import free_port
+from chaincatch.monitor.frames import check_header, check_result, check_step
+from chaincatch.protocol import keys
+from chaincatch.protocol.zconfig import ZenohOptions, build_config
+
+pytestmark = pytest.mark.integration
+
+CLI = [sys.executable, "-m", "chaincatch"]
+
+
+@contextmanager
+def started(*args: str) -> Iterator[subprocess.Popen[str]]:
+    """A chaincatch command; SIGINT (then SIGKILL) if it is still running at the end."""
+    proc = subprocess.Popen([*CLI, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    try:
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+        try:
+            proc.communicate(timeout=15)  # also closes the pipes
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.communicate()
+        except ValueError:
+            pass  # already communicated: its pipes are closed
+
+
+@contextmanager
+def router() -> Iterator[str]:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    with started("router", "--listen", endpoint) as proc:
+        assert proc.stderr is not None
+        assert "listening" in proc.stderr.readline()
+        yield endpoint
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=15) == 0
+
+
+def finish(proc: subprocess.Popen[str], timeout: float = 120) -> tuple[int, str, str]:
+    out, err = proc.communicate(timeout=timeout)
+    return proc.returncode, out, err
+
+
+def test_two_games_share_one_router(tmp_path: Path) -> None:
+    games = {"g-a": ["--seed", "1"], "g-b": ["--seed", "2", "--escapee", "naive"]}
+    with router() as endpoint:
+        coords = {}
+        agents = []
+        with contextmanager_all() as stack:
+            for game, options in games.items():
+                coords[game] = stack(started(
+                    "coordinator", "--game", game, "--agents", "3", "--max-steps", "60",
+                    *options, "--connect", endpoint, "--trace", str(tmp_path / f"{game}.jsonl"),
+                    "--json"))
+            for game in games:
+                for i in range(3):
+                    agents.append(stack(started("agent", "--robot", f"robot-{i}", "--game",
+                                                game, "--connect", endpoint)))
+            results = {game: finish(proc) for game, proc in coords.items()}
+            codes = [finish(proc)[0] for proc in agents]
+    assert codes == [0] * 6
+    for game, options in games.items():
+        code, _out, err = results[game]
+        assert code == 0, err
+        sim = subprocess.run([*CLI, "simulate", "--agents", "3", "--max-steps", "60", *options,
+                              "--trace", str(tmp_path / "sim.jsonl")], capture_output=True,
+                             check=True)
+        assert sim.returncode == 0
+        assert (tmp_path / f"{game}.jsonl").read_bytes() == (tmp_path / "sim.jsonl").read_bytes()
+
+
+@contextmanager
+def contextmanager_all() -> Iterator[Any]:
+    from contextlib import ExitStack
+
+    with ExitStack() as stack:
+        yield stack.enter_context
+
+
+def test_the_monitor_feed_carries_frames_the_monitor_accepts() -> None:
+    frames: list[dict[str, Any]] = []
+    with router() as endpoint:
+        config = build_config(ZenohOptions(connect=(endpoint,)))
+        with zenoh.open(config) as session, \
+                started("coordinator", "--game", "mon", "--agents", "3", "--max-steps", "20",
+                        "--connect", endpoint) as coord:
+            sub = session.declare_subscriber(
+                keys.monitor("mon"), lambda s: frames.append(msgpack.unpackb(s.payload.to_bytes())))
+            header = ask_header(session)
+            with started("agent", "--robot", "robot-0", "--game", "mon", "--connect", endpoint), \
+                    started("agent", "--robot", "robot-1", "--game", "mon", "--connect", endpoint), \
+                    started("agent", "--robot", "robot-2", "--game", "mon", "--connect", endpoint):
+                code, _, err = finish(coord)
+            sub.undeclare()
+    assert code == 0, err
+    check_header(header)
+    steps = [f for f in frames if f["type"] == "step"]
+    assert [f["step"] for f in steps] == list(range(1, 21))
+    for frame in steps:
+        check_step(frame, header)
+        assert frame["game"] == "mon"
+        assert frame["presence"] == {"robot-0": "alive", "robot-1": "alive", "robot-2": "alive"}
+        assert set(frame["decision_ms"]) == {"robot-0", "robot-1", "robot-2"}
+    check_result(frames[-1])
+    assert frames[-1]["type"] == "result"
+
+
+def ask_header(session: zenoh.Session) -> dict[str, Any]:
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline:
+        for reply in session.get(keys.monitor_header("mon"), timeout=2.0):
+            if reply.ok is not None:
+                header: dict[str, Any] = msgpack.unpackb(reply.ok.payload.to_bytes())
+                return header
+        time.sleep(0.2)
+    raise AssertionError("the coordinator never answered monitor/header")
+
+
+def test_the_coordinator_names_the_robots_that_did_not_come() -> None:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    with started("coordinator", "--game", "late", "--agents", "3", "--listen", endpoint,
+                 "--join-timeout", "3") as coord, \
+            started("agent", "--robot", "robot-0", "--game", "late", "--connect", endpoint), \
+            started("agent", "--robot", "robot-1", "--game", "late", "--connect", endpoint):
+        code, _, err = finish(coord, 60)
+    assert code == 1
+    assert "did not join within 3 s: robot-2;" in err
+
+
+def test_an_unknown_robot_is_refused_and_a_waiting_agent_stops_on_sigterm() -> None:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    with started("coordinator", "--game", "ref", "--agents", "2", "--listen", endpoint,
+                 "--join-timeout", "60"):
+        with started("agent", "--robot", "stranger", "--game", "ref", "--connect",
+                     endpoint) as stranger:
+            code, _, err = finish(stranger, 60)
+        assert code == 1
+        assert "refused a seat: no robot 'stranger'" in err
+        with started("agent", "--robot", "robot-0", "--game", "other", "--connect",
+                     endpoint, "--join-timeout", "60") as waiting:
+            time.sleep(2.0)
+            assert waiting.poll() is None, "it waits for its coordinator"
+            waiting.send_signal(signal.SIGTERM)
+            assert finish(waiting, 20)[0] == 0
+
+
+def test_an_agent_without_a_network_gives_up_with_a_clear_error() -> None:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    with started("agent", "--robot", "robot-0", "--connect", endpoint,
+                 "--join-timeout", "1") as proc:
+        code, _, err = finish(proc, 60)
+    assert code == 1
+    assert "cannot open a Zenoh session" in err
