@@ -72,3 +72,32 @@ def test_a_killed_agent_is_missed_then_rejoins_with_its_id(caplog: pytest.LogCap
     log = caplog.text
     assert f"robot {VICTIM} (id 3) is missing" in log
     assert f"robot {VICTIM} (id 3) is back" in log
+
+
+def test_a_hung_agent_costs_one_deadline_per_cycle_then_plays_on() -> None:
+    """SIGSTOP: its token stays (no lease expiry in 1 s), so each cycle waits the deadline."""
+    params = make_params(agents=4, seed=12, max_steps=40, width=30, height=30)
+    options = PlayOptions(deadline=0.3)
+    seen: dict[str, Any] = {}
+    steps: list[dict[str, Any]] = []
+
+    def on_ready(game: str, endpoint: str, agents: AgentProcesses) -> None:
+        seen["proc"] = agents.procs["robot-2"]
+
+    def on_cycle(cycle: Cycle) -> None:
+        steps.append(step_line(cycle))
+        if cycle.state.step == 10:
+            seen["proc"].send_signal(signal.SIGSTOP)
+        if cycle.state.step == 13:
+            seen["proc"].send_signal(signal.SIGCONT)
+
+    try:
+        outcome, codes = play(params, options=options, on_ready=on_ready, on_cycle=on_cycle)
+    finally:
+        seen["proc"].send_signal(signal.SIGCONT)  # never leave it stopped (no-op once reaped)
+    hung = [i + 1 for i, s in enumerate(steps) if 2 in s["missed"]]
+    assert hung and hung[0] in (11, 12) and hung[-1] <= 15, hung
+    assert all(s["missed"] in ([], [2]) for s in steps)
+    assert outcome.result["missed_moves"] == len(hung)
+    assert set(codes.values()) == {0}
+    assert outcome.rejected.get("stale", 0) >= 1  # its late moves came, and were refused

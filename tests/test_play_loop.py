@@ -178,3 +178,22 @@ def test_missed_moves_are_stays_and_recorded(network: Factory) -> None:
     assert missed[:first] == [[]] * first and missed[first:] == [[2]] * (4 - first)
     assert np.array_equal(steps[-1]["positions"][2], steps[first - 1]["positions"][2])
     assert outcome.result["missed_moves"] >= 2
+
+
+def test_the_cycle_barrier_runs_between_moves_and_the_next_state() -> None:
+    """The hardware hook: called once per cycle, before that cycle's next state goes out."""
+    params = make_params(agents=3, width=16, height=16, max_steps=6, seed=6)
+    bus = MemoryBus()
+    spy = bus.transport()
+    spy_inbox: Inbox = queue.SimpleQueue()
+    spy.subscribe(keys.state("t5"), spy_inbox)
+    seen: list[tuple[int, int]] = []  # (cycle, states published so far)
+
+    def barrier(cycle: Cycle) -> None:
+        seen.append((cycle.state.step, spy_inbox.qsize()))
+
+    outcome, codes = play_threads(lambda who: bus.transport(), params, game="t5", barrier=barrier)
+    assert [step for step, _ in seen] == [1, 2, 3, 4, 5, 6]
+    assert all(states == step for step, states in seen)  # the next state is not out yet
+    assert outcome.result == simulated_steps(params)[0]
+    assert codes == [0, 0, 0]
