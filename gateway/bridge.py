@@ -1,0 +1,248 @@
+"""The gateway's loop: the game on Zenoh in, the radio's `Gateway` out, reports back on Zenoh.
+
+`run_bridge(link, inbox, gw, settings)` is the one loop of `chaincatch gateway`. It
+subscribes to the game's monitor feed (the header: every robot's start; step frames: the
+positions after each cycle) and to the hardware barrier's goals (`gateway/goal`, the same
+positions before the next state goes out), holds the liveliness token `gateway/alive`, and
+asks the coordinator for the header (`monitor/header`) until one comes. Each round it
+handles what arrived (`Follower` turns it into starts and moves for `gw`), polls the radio
+once, and publishes:
+
+- `gateway/done`: one `MovesReport` per cycle once every robot has its result (again when
+  the barrier asks again with the same goal);
+- `gateway/health`: every robot's link counters, after each report and every second while
+  they change.
+
+A message that fails validation is counted and logged (`Rejections`), never fatal; the port
+is the `Gateway`'s business (it reopens a port that disappears). The loop ends on a `Stop`
+(SIGINT, SIGTERM) or, once the game is over, when the robots are idle (or `drain_s` passed).
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from chaincatch.gateway.follow import CycleBook, Follower, Moves, Start, read_positions
+from chaincatch.gateway.gateway import Gateway, GatewayEvent, PortChanged
+from chaincatch.gateway.link import LinkHealth, MoveDone, MoveFailed, RadioReset
+from chaincatch.gateway.wire import (
+    HealthReport,
+    alive_key,
+    decode_goal,
+    done_key,
+    encode,
+    goal_key,
+    health_key,
+)
+from chaincatch.protocol import keys
+from chaincatch.protocol.messages import VERSION, MessageRejected, Rejections, unpack
+from chaincatch.protocol.transport import Inbox, Received, Stop, Transport, next_event
+
+from chaincatch.errors import GameError
+
+log = logging.getLogger("chaincatch.gateway")
+
+MAX_EVENTS_PER_ROUND = 256  # bounds one round even when messages keep coming
+ASK_TIMEOUT_S = 0.5
+EXIT_OK = 0
+Clock = Callable[[], float]
+
+
+@dataclass(frozen=True)
+class BridgeSettings:
+    """Which game, and how patient the gateway is with it."""
+
+    game: str
+    join_timeout: float = 120.0  # no game header by then: GameError
+    ask_every: float = 1.0  # seconds between header queries while there is none
+    health_every: float = 1.0  # health is published at least this often while it changes
+    drain_s: float = 10.0  # after game over: seconds the robots may take to finish
+
+
+@dataclass
+class Bridge:
+    """The loop's view: the game followed, the cycles in flight, what was published."""
+
+    link: Transport
+    gw: Gateway
+    settings: BridgeSettings
+    clock: Clock
+    follower: Follower = field(init=False)
+    book: CycleBook = field(init=False)
+    rejections: Rejections = field(default_factory=lambda: Rejections("gateway"))
+    over_at: float | None = None
+    health_changed: bool = False
+    health_at: float = 0.0
+    reports_sent: int = 0
+
+    def __post_init__(self) -> None:
+        self.follower = Follower(frozenset(self.gw.link.robots))
+        self.book = CycleBook(self.settings.game)
+
+    @property
+    def game(self) -> str:
+        return self.settings.game
+
+
+# --- what arrives on Zenoh -----------------------------------------------------------------
+
+
+def on_received(bridge: Bridge, event: Received) -> None:
+    """A goal or a monitor frame; MessageRejected when it is bad."""
+    if event.key == goal_key(bridge.game):
+        goal = decode_goal(event.payload, bridge.game)
+        if goal.step <= bridge.follower.step and goal.step in bridge.book.reports:
+            publish_report(bridge, goal.step)  # the barrier asks again: say it again
+        apply(bridge, bridge.follower.on_positions(goal.step, goal.positions)
+              if bridge.follower.started else [])
+        return
+    frame = unpack(event.payload)
+    if frame.get("v") != VERSION or frame.get("game") != bridge.game:
+        raise MessageRejected("version", "a monitor frame of another version or game")
+    on_frame(bridge, frame)
+
+
+def on_frame(bridge: Bridge, frame: dict[str, Any]) -> None:
+    kind = frame.get("type")
+    if kind == "header":
+        start = bridge.follower.on_header(frame)
+        if start is not None:
+            apply(bridge, start)
+    elif kind == "step" and bridge.follower.arena is not None:
+        step, cells = read_positions(frame, bridge.follower.arena)
+        apply(bridge, bridge.follower.on_positions(step, cells))
+    elif kind == "result":
+        log.info("game %s is over: the gateway finishes what is in flight", bridge.game)
+        bridge.over_at = bridge.clock()
+
+
+def apply(bridge: Bridge, work: Start | list[Moves]) -> None:
+    """Hand starts and moves to the radio, and note which results each cycle waits for."""
+    if isinstance(work, Start):
+        log.info("sending the start to %d robot(s)", len(work.robots))
+        bridge.book.expect(0, [s[0] for s in work.robots])
+        bridge.gw.start_game(work.robots)
+        return
+    for moves in work:
+        bridge.book.expect(moves.cycle, moves.moves)
+        bridge.gw.send_moves(moves.cycle, moves.moves)
+
+
+def ask_header(bridge: Bridge) -> None:
+    for raw in bridge.link.ask(keys.monitor_header(bridge.game), b"", ASK_TIMEOUT_S):
+        try:
+            on_received(bridge, Received(keys.monitor(bridge.game), raw))
+        except MessageRejected as exc:
+            bridge.rejections.note(exc, keys.monitor_header(bridge.game))
+
+
+# --- what the radio says -------------------------------------------------------------------
+
+
+def on_radio(bridge: Bridge, event: GatewayEvent) -> None:
+    if isinstance(event, MoveDone | MoveFailed):
+        if isinstance(event, MoveFailed):
+            log.warning("robot %s: move of cycle %d failed: %s", event.robot, event.cycle,
+                        event.reason)
+        report = bridge.book.note(event)
+        if report is not None:
+            publish_report(bridge, report.cycle)
+    elif isinstance(event, LinkHealth):
+        bridge.health_changed = True
+    elif isinstance(event, RadioReset):
+        log.warning("the base-station radio reset (modem status %d): resending", event.status)
+    elif isinstance(event, PortChanged):
+        log.warning("serial port %s%s", "back" if event.up else "lost",
+                    f": {event.error}" if event.error else "")
+        bridge.health_changed = True
+
+
+def publish_report(bridge: Bridge, cycle: int) -> None:
+    report = bridge.book.reports[cycle]
+    bridge.link.publish(done_key(bridge.game), encode(report))
+    bridge.reports_sent += 1
+    publish_health(bridge)
+
+
+def health_report(bridge: Bridge) -> HealthReport:
+    robots = {name: {k: v for k, v in vars(h).items() if k != "robot"}
+              for name, h in bridge.gw.health().items()}
+    return HealthReport(bridge.game, bridge.follower.step, bridge.gw.port.is_up, robots,
+                        bridge.rejections.total)
+
+
+def publish_health(bridge: Bridge) -> None:
+    bridge.link.publish(health_key(bridge.game), encode(health_report(bridge)))
+    bridge.health_changed, bridge.health_at = False, bridge.clock()
+
+
+# --- the loop ------------------------------------------------------------------------------
+
+
+def handle_inbox(bridge: Bridge, inbox: Inbox) -> bool:
+    """Everything that arrived (bounded); False when a Stop came."""
+    for _ in range(MAX_EVENTS_PER_ROUND):
+        event = next_event(inbox, 0)
+        if event is None:
+            return True
+        if isinstance(event, Stop):
+            log.info("gateway stopped (%s)", event.reason)
+            return False
+        if isinstance(event, Received):
+            try:
+                on_received(bridge, event)
+            except MessageRejected as exc:
+                bridge.rejections.note(exc, event.key)
+    return True
+
+
+def finished(bridge: Bridge) -> bool:
+    """The game is over and the robots are idle (or took longer than `drain_s`)."""
+    if bridge.over_at is None:
+        return False
+    return bridge.gw.link.idle() or bridge.clock() - bridge.over_at > bridge.settings.drain_s
+
+
+def run_bridge(link: Transport, inbox: Inbox, gw: Gateway, settings: BridgeSettings,
+               clock: Clock = time.monotonic) -> int:
+    """Follow game `settings.game` with the robots behind `gw` until it ends or a Stop."""
+    game = settings.game
+    bridge = Bridge(link, gw, settings, clock)
+    link.subscribe(keys.monitor(game), inbox)
+    link.subscribe(goal_key(game), inbox)
+    link.announce(alive_key(game))
+    deadline, next_ask = clock() + settings.join_timeout, clock()
+    while handle_inbox(bridge, inbox) and not finished(bridge):
+        if not bridge.follower.started and clock() >= next_ask:
+            if clock() > deadline:
+                raise GameError(f"no coordinator of game {game!r} answered within "
+                                f"{settings.join_timeout:g} s; start it, check --game and "
+                                "--connect")
+            ask_header(bridge)
+            next_ask = clock() + settings.ask_every
+        for event in gw.poll():
+            on_radio(bridge, event)
+        for report in bridge.book.close_empty():
+            publish_report(bridge, report.cycle)
+        if bridge.health_changed and clock() - bridge.health_at >= settings.health_every:
+            publish_health(bridge)
+    publish_health(bridge)
+    print(summary(bridge), file=sys.stderr, flush=True)
+    return EXIT_OK
+
+
+def summary(bridge: Bridge) -> str:
+    """One line for the end of the run: cycles, reports, moves, rejected messages."""
+    health = bridge.gw.health().values()
+    done = sum(h.moves_done for h in health)
+    failed = sum(h.moves_failed for h in health)
+    rejected = dict(bridge.rejections.counts)
+    return (f"gateway: game {bridge.game}, {bridge.follower.step} cycle(s) followed, "
+            f"{bridge.reports_sent} report(s) sent, {done} move(s) done, {failed} failed, "
+            f"{bridge.rejections.total} message(s) rejected{f' {rejected}' if rejected else ''}, "
+            f"decoder {bridge.gw.decoder_stats}")

@@ -1,0 +1,198 @@
+"""The game as the gateway's robots see it: starts and one-cell moves from positions. Pure.
+
+`Follower` turns what the coordinator publishes into radio work for the robots of the
+gateway's config file (matched by robot name): the game's header (the trace header of the
+monitor feed: every agent's id, name, start cell and role, the paper's "initial
+information message packet") becomes a `Start`; each cycle's positions (a `CycleGoal` of
+the hardware barrier, or a step frame of the monitor feed; whichever comes first, the
+others are repeats) become that cycle's `Moves`, dx and dy being the difference of two
+consecutive positions. A gateway that missed cycles (it started late) catches up one cell
+per missed cycle, which is all the rules allow a robot anyway.
+
+`CycleBook` collects each robot's `MoveDone`/`MoveFailed` per cycle and hands out a
+`MovesReport` once every robot that was sent the cycle has its result.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from chaincatch.gateway.gateway import StartInfo
+from chaincatch.gateway.link import MoveDone, MoveFailed
+from chaincatch.gateway.wire import MovesReport
+from chaincatch.protocol.messages import MessageRejected
+from chaincatch.protocol.state import ROLE_NAMES
+
+Cell = tuple[int, int]
+REPORTS_KEPT = 64  # finished cycles whose report can be published again
+
+
+@dataclass(frozen=True)
+class Start:
+    """Send these robots their start: (name, id, x, y, role)."""
+
+    robots: tuple[StartInfo, ...]
+
+
+@dataclass(frozen=True)
+class Moves:
+    """Send cycle `cycle`'s moves: {robot name: (dx, dy)}, stays included."""
+
+    cycle: int
+    moves: dict[str, tuple[int, int]]
+
+
+@dataclass(frozen=True)
+class Arena:
+    """The game's size and its robots (from the header)."""
+
+    width: int
+    height: int
+    names: tuple[str, ...]  # by id
+
+
+def _sign(value: int) -> int:
+    return (value > 0) - (value < 0)
+
+
+def read_header(frame: Mapping[str, Any]) -> tuple[Arena, tuple[StartInfo, ...]]:
+    """The arena and every agent's start from a trace header; MessageRejected if it is bad."""
+    try:
+        width, height = int(frame["width"]), int(frame["height"])
+        agents = list(frame["agents"])
+        starts = tuple((str(a["name"]), int(a["id"]), int(a["x"]), int(a["y"]), str(a["role"]))
+                       for a in agents)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise MessageRejected("malformed", f"game header without a usable {exc}") from None
+    for i, (name, robot_id, x, y, role) in enumerate(starts):
+        if robot_id != i or not (0 <= x < width and 0 <= y < height) or role not in ROLE_NAMES:
+            raise MessageRejected("out-of-range", f"header agent {name!r} (id {robot_id}) is "
+                                  f"not id {i} in the arena with a known role")
+    return Arena(width, height, tuple(s[0] for s in starts)), starts
+
+
+def read_positions(frame: Mapping[str, Any], arena: Arena) -> tuple[int, tuple[Cell, ...]]:
+    """The step and positions of a monitor step frame; MessageRejected if they are bad."""
+    try:
+        step = int(frame["step"])
+        cells = tuple((int(x), int(y)) for x, y in frame["positions"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise MessageRejected("malformed", f"step frame without usable positions ({exc})") from None
+    check_positions(cells, arena)
+    return step, cells
+
+
+def check_positions(cells: tuple[Cell, ...], arena: Arena) -> None:
+    if len(cells) != len(arena.names):
+        raise MessageRejected("out-of-range", f"{len(cells)} positions for "
+                              f"{len(arena.names)} agents")
+    if not all(0 <= x < arena.width and 0 <= y < arena.height for x, y in cells):
+        raise MessageRejected("out-of-range", "a position outside the arena")
+
+
+def catch_up(before: Mapping[str, Cell], after: Mapping[str, Cell], first: int, last: int
+             ) -> list[Moves]:
+    """Moves for cycles first..last that take each robot from `before` to `after`.
+
+    One cell per cycle toward the target (the rules move a robot at most one cell per
+    cycle, so `last - first + 1` cycles are always enough); for one cycle it is the move.
+    """
+    at = dict(before)
+    out = []
+    for cycle in range(first, last + 1):
+        moves = {}
+        for name, (tx, ty) in after.items():
+            x, y = at[name]
+            moves[name] = (_sign(tx - x), _sign(ty - y))
+            at[name] = (x + moves[name][0], y + moves[name][1])
+        out.append(Moves(cycle, moves))
+    return out
+
+
+@dataclass
+class Follower:
+    """The header, then positions cycle after cycle, for the robots named `robots`."""
+
+    robots: frozenset[str]
+    arena: Arena | None = None
+    step: int = 0
+    cells: dict[str, Cell] = field(default_factory=dict)  # my robots, after `step`
+    ids: dict[str, int] = field(default_factory=dict)  # my robots' ids in the game
+    off_cell: int = 0  # robots whose target was further than the cycles allowed
+
+    @property
+    def started(self) -> bool:
+        return self.arena is not None
+
+    def on_header(self, frame: Mapping[str, Any]) -> Start | None:
+        """The start for my robots, the first time a header comes (None: a repeat)."""
+        if self.arena is not None:
+            return None
+        arena, starts = read_header(frame)
+        mine = tuple(s for s in starts if s[0] in self.robots)
+        self.arena, self.step = arena, 0
+        self.ids = {s[0]: s[1] for s in mine}
+        self.cells = {s[0]: (s[2], s[3]) for s in mine}
+        return Start(mine)
+
+    def on_positions(self, step: int, cells: tuple[Cell, ...]) -> list[Moves]:
+        """The moves that take my robots to `cells`, the positions after `step`."""
+        if self.arena is None or step <= self.step:
+            return []  # before the header (asked again), or a repeat
+        check_positions(cells, self.arena)
+        after = {name: cells[i] for name, i in self.ids.items()}
+        moves = catch_up(self.cells, after, self.step + 1, step)
+        self.off_cell += sum(1 for n in after if self._end(moves, n) != after[n])
+        self.step, self.cells = step, after
+        return moves
+
+    def _end(self, moves: list[Moves], name: str) -> Cell:
+        x, y = self.cells[name]
+        for m in moves:
+            x, y = x + m.moves[name][0], y + m.moves[name][1]
+        return x, y
+
+
+@dataclass
+class CycleBook:
+    """Which robots were sent each cycle, their results, and the cycles' reports."""
+
+    game: str
+    waiting: dict[int, set[str]] = field(default_factory=dict)  # cycle -> robots without result
+    results: dict[int, dict[str, MoveDone | MoveFailed]] = field(default_factory=dict)
+    reports: OrderedDict[int, MovesReport] = field(default_factory=OrderedDict)
+
+    def expect(self, cycle: int, robots: Iterable[str]) -> None:
+        self.waiting[cycle] = set(robots)
+        self.results[cycle] = {}
+
+    def note(self, event: MoveDone | MoveFailed) -> MovesReport | None:
+        """Record one result; the cycle's report when it was the last one missing."""
+        waiting = self.waiting.get(event.cycle)
+        if waiting is None or event.robot not in waiting:
+            return None  # a cycle not asked for, or a second result (never happens)
+        waiting.discard(event.robot)
+        self.results[event.cycle][event.robot] = event
+        return self._close(event.cycle) if not waiting else None
+
+    def close_empty(self) -> list[MovesReport]:
+        """Reports of cycles that were sent to no robot at all."""
+        return [self._close(c) for c, w in list(self.waiting.items()) if not w]
+
+    def _close(self, cycle: int) -> MovesReport:
+        results = self.results.pop(cycle)
+        del self.waiting[cycle]
+        done = tuple((e.robot, *e.cell) for e in results.values() if isinstance(e, MoveDone))
+        failed = tuple((e.robot, e.reason) for e in results.values() if isinstance(e, MoveFailed))
+        report = MovesReport(self.game, cycle, tuple(sorted(done)), tuple(sorted(failed)))
+        self.reports[cycle] = report
+        while len(self.reports) > REPORTS_KEPT:
+            self.reports.popitem(last=False)
+        return report
+
+    @property
+    def pending(self) -> int:
+        return len(self.waiting)

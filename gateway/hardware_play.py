@@ -1,0 +1,181 @@
+"""`chaincatch play --hardware emulated`: a whole game through coordinator, agents, gateway, radio.
+
+`play_with_emulated_radio` is `coordinator.play.play` with robots: it writes a robot config
+for the game's agents (grid robots, our own firmware, unless a file is given), starts
+`chaincatch emulate-radio` on a 127.0.0.1 TCP port (it prints the URL), and once the agents
+run, `chaincatch gateway` for the game on the coordinator's endpoint; the coordinator's
+`HardwareBarrier` (coordinator/hardware.py) then waits every cycle for the gateway's
+moves-done report. Every process is real, every link loopback; each is stopped with
+SIGINT (SIGKILL only after a grace period) and its exit code returned beside the agents'.
+
+With no faults injected the game is the one `simulate` plays for the same options and seed:
+the barrier only waits, it never changes a move.
+"""
+
+from __future__ import annotations
+
+import logging
+import selectors
+import signal
+import subprocess
+import sys
+import tempfile
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import ExitStack, contextmanager
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from chaincatch.coordinator.engine import Placement, start_game
+from chaincatch.coordinator.hardware import HardwareBarrier
+from chaincatch.coordinator.node import Outcome
+from chaincatch.coordinator.play import AgentProcesses, PlayOptions, play
+from chaincatch.coordinator.rules import Cycle
+from chaincatch.gateway.config import load_radio_config
+from chaincatch.protocol.params import Params
+from chaincatch.protocol.state import GameState
+from chaincatch.protocol.transport import Inbox
+from chaincatch.protocol.zconfig import ZenohOptions, build_config
+from chaincatch.protocol.zenoh_transport import ZenohTransport
+
+from chaincatch.errors import GameError, TransportError
+
+log = logging.getLogger("chaincatch.hardware")
+
+GATEWAY, EMULATOR = "gateway", "emulate-radio"
+
+
+@dataclass(frozen=True)
+class HardwareOptions:
+    """The emulated radio and the gateway of a hardware game (plain values)."""
+
+    baud: int = 115200
+    barrier_timeout: float = 10.0  # seconds a cycle waits for the moves-done report
+    start_timeout: float = 30.0  # seconds for the emulator's URL and the gateway's token
+    emulator_argv: tuple[str, ...] = ()  # faults: e.g. ("--reset-at", "2", "--tx-fail", "0.1")
+    gateway_argv: tuple[str, ...] = ()
+    log_dir: str | None = None  # the gateway's and the emulator's logs (default: temporary)
+
+
+def robots_toml(names: Sequence[str], baud: int = 115200) -> str:
+    """A robot config file with one grid robot per name (16-bit addresses 1, 2, ...)."""
+    lines = ["# written by chaincatch play --hardware emulated", "[radio]",
+             'frames = "series1"', f"baud = {int(baud)}", "status_timeout_s = 0.5",
+             "reply_timeout_s = 1.0", ""]
+    for i, name in enumerate(names):
+        lines += [f'[robots."{name}"]', 'driver = "grid"', f"address16 = {i + 1}", ""]
+    return "\n".join(lines)
+
+
+def python_argv(python: str, command: str, *args: str) -> list[str]:
+    return [python, "-m", "chaincatch", command, *args]
+
+
+def stop_process(proc: subprocess.Popen[bytes], grace: float = 10.0) -> int:
+    """SIGINT, then SIGKILL after `grace` seconds; the exit code."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+    try:
+        return proc.wait(timeout=grace)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        return proc.wait()
+
+
+def read_url(proc: subprocess.Popen[bytes], timeout_s: float) -> str:
+    """The first line the emulator prints (its URL), waiting at most `timeout_s`."""
+    assert proc.stdout is not None
+    with selectors.DefaultSelector() as sel:
+        sel.register(proc.stdout, selectors.EVENT_READ)
+        if not sel.select(timeout_s):
+            raise TransportError(f"emulate-radio printed no URL within {timeout_s:g} s")
+    line = proc.stdout.readline().decode().strip()
+    if not line:
+        raise TransportError(f"emulate-radio exited ({proc.poll()}) before printing its URL")
+    return line
+
+
+@contextmanager
+def emulated_radio(robots_file: str, hardware: HardwareOptions, python: str, logs: Path,
+                   codes: dict[str, int]) -> Iterator[str]:
+    """`chaincatch emulate-radio` on a free 127.0.0.1 port; its URL. Stopped on exit."""
+    argv = python_argv(python, EMULATOR, "--robots", robots_file, "--tcp", "0",
+                       "--baud", str(hardware.baud), *hardware.emulator_argv)
+    with (logs / f"{EMULATOR}.log").open("wb") as err:
+        proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                stderr=err)
+    try:
+        yield read_url(proc, hardware.start_timeout)
+    finally:
+        codes[EMULATOR] = stop_process(proc)
+        assert proc.stdout is not None
+        proc.stdout.close()
+
+
+@contextmanager
+def gateway_process(argv: list[str], logs: Path, codes: dict[str, int]
+                    ) -> Iterator[subprocess.Popen[bytes]]:
+    """`chaincatch gateway`; on exit it may finish the game (it leaves on game over)."""
+    with (logs / f"{GATEWAY}.log").open("wb") as err:
+        proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                stderr=err)
+    try:
+        yield proc
+    finally:
+        try:
+            proc.wait(timeout=15.0)  # the robots finish the last cycle, then it leaves
+        except subprocess.TimeoutExpired:
+            log.warning("the gateway did not leave after the game: stopping it")
+        codes[GATEWAY] = stop_process(proc)
+
+
+def log_dir(stack: ExitStack, path: str | None) -> Path:
+    """`path` (made if needed), or a temporary directory that `stack` removes."""
+    if path is None:
+        return Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="chaincatch-hw-")))
+    Path(path).mkdir(parents=True, exist_ok=True)
+    return Path(path)
+
+
+def play_with_emulated_radio(
+    params: Params,
+    placement: Placement | None = None,
+    options: PlayOptions | None = None,
+    on_start: Callable[[GameState], None] | None = None,
+    on_cycle: Callable[[Cycle], None] | None = None,
+    inbox: Inbox | None = None,
+    robots_file: str | None = None,
+    hardware: HardwareOptions | None = None,
+) -> tuple[Outcome, dict[str, int]]:
+    """`play` with every move sent through `chaincatch gateway` and the emulated radio.
+
+    The exit codes are the agents' and those of "gateway" and "emulate-radio".
+    """
+    options, hardware = options or PlayOptions(), hardware or HardwareOptions()
+    names = start_game(params, placement).names
+    codes: dict[str, int] = {}
+    with ExitStack() as stack:
+        logs = log_dir(stack, hardware.log_dir)
+        if robots_file is None:
+            robots_file = str(logs / "robots.toml")
+            Path(robots_file).write_text(robots_toml(names, hardware.baud), encoding="utf-8")
+        robots = [r.name for r in load_radio_config(robots_file).robots if r.name in names]
+        url = stack.enter_context(emulated_radio(robots_file, hardware, options.python, logs,
+                                                 codes))
+        barrier = HardwareBarrier(hardware.barrier_timeout, robots=robots)
+
+        def on_ready(game: str, endpoint: str, agents: AgentProcesses) -> None:
+            link = stack.enter_context(ZenohTransport.open(
+                build_config(ZenohOptions(mode="client", connect=(endpoint,)))))
+            barrier.attach(link, game)
+            argv = python_argv(options.python, GATEWAY, "--port", url, "--robots", robots_file,
+                               "--game", game, "--connect", endpoint, *hardware.gateway_argv)
+            stack.enter_context(gateway_process(argv, logs, codes))
+            barrier.wait_for_gateway(hardware.start_timeout)
+
+        outcome, agent_codes = play(params, placement, replace(options, barrier=barrier),
+                                    on_start, on_cycle, inbox, on_ready)
+        stack.close()
+        print(barrier.stats.line(), file=sys.stderr, flush=True)
+    if GATEWAY not in codes:
+        raise GameError("the gateway never started: see the log above")
+    return outcome, {**agent_codes, **codes}
