@@ -55,7 +55,7 @@ def echo(endpoint: str, index: int) -> int:
             payload = sample.payload.to_bytes()
             if payload == b".":
                 return 0
-            pub.put(payload[:40])
+            pub.put(payload[:8])  # the round number
     return 0
 
 
@@ -75,26 +75,30 @@ def echoes(endpoint: str, n: int) -> Iterator[list[subprocess.Popen[bytes]]]:
 
 
 def raw_round(n: int, rounds: int, payload: bytes) -> np.ndarray:
-    """Seconds per round: publish `payload`, wait for the n replies."""
+    """Seconds per round: publish `payload`, wait for the n replies of that round."""
     replies: queue.SimpleQueue[bytes] = queue.SimpleQueue()
     alive: queue.SimpleQueue[str] = queue.SimpleQueue()
     with coordinator_session() as (link, endpoint):
         session = link.session
-        sub = session.declare_subscriber("bench/reply/*", lambda s: replies.put(b""))
+        sub = session.declare_subscriber("bench/reply/*",
+                                         lambda s: replies.put(s.payload.to_bytes()))
         tokens = session.liveliness().declare_subscriber(
             "bench/alive/*", lambda s: alive.put(str(s.key_expr)), history=True)
         pub = session.declare_publisher("bench/state", express=True,
                                         congestion_control=zenoh.CongestionControl.BLOCK)
         with echoes(endpoint, n):
-            for _ in range(n):
-                alive.get(timeout=120)
+            ready: set[str] = set()
+            while len(ready) < n:  # a token may come twice (history and live)
+                ready.add(alive.get(timeout=120))
             time.sleep(0.5)
             times = []
-            for _ in range(rounds + SKIP):
+            for k in range(rounds + SKIP):
+                tag = k.to_bytes(8, "big")
                 started = time.perf_counter()
-                pub.put(payload)
-                for _ in range(n):
-                    replies.get(timeout=30)
+                pub.put(tag + payload[8:])
+                got = 0
+                while got < n:
+                    got += replies.get(timeout=30) == tag
                 times.append(time.perf_counter() - started)
             pub.put(b".")
         sub.undeclare()

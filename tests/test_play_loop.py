@@ -22,8 +22,10 @@ from chaincatch.coordinator.rules import Cycle
 from chaincatch.coordinator.trace import step_line
 from chaincatch.protocol import keys
 from chaincatch.protocol.messages import MoveMsg, encode
-from chaincatch.protocol.params import make_params
+from chaincatch.protocol.params import CATCH_BY, CHAIN_STRATEGIES, ESCAPEE_STRATEGIES, make_params
 from chaincatch.protocol.transport import Inbox, MemoryBus, Stop, Transport
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 Factory = Callable[[str], Transport]  # role ("coordinator" or a robot name) -> transport
 
@@ -197,3 +199,26 @@ def test_the_cycle_barrier_runs_between_moves_and_the_next_state() -> None:
     assert all(states == step for step, states in seen)  # the next state is not out yet
     assert outcome.result == simulated_steps(params)[0]
     assert codes == [0, 0, 0]
+
+
+@settings(max_examples=8, deadline=None)
+@given(
+    seed=st.integers(0, 2**31),
+    agents=st.integers(2, 6),
+    escapee=st.sampled_from(ESCAPEE_STRATEGIES),
+    chain=st.sampled_from(CHAIN_STRATEGIES),
+    catch_by=st.sampled_from(CATCH_BY),
+)
+def test_any_small_game_over_the_memory_transport_is_the_simulated_one(
+    seed: int, agents: int, escapee: str, chain: str, catch_by: str
+) -> None:
+    params = make_params(agents=agents, width=18, height=18, max_steps=25, seed=seed,
+                         escapee=escapee, chain=chain, catch_by=catch_by)
+    steps: list[dict[str, Any]] = []
+    bus = MemoryBus()
+    outcome, codes = play_threads(lambda who: bus.transport(), params, game="h1",
+                                  on_cycle=lambda c: steps.append(step_line(c)))
+    expected_result, expected_steps = simulated_steps(params)
+    assert steps == expected_steps
+    assert outcome.result == expected_result
+    assert codes == [0] * agents
