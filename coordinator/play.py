@@ -47,7 +47,7 @@ log = logging.getLogger("chaincatch.play")
 class PlayOptions:
     """How `play` runs its processes (plain values: tests call `play` without a shell)."""
 
-    join_timeout: float | None = None  # None: 30 s + 0.5 s per agent
+    join_timeout: float | None = None  # None: 60 s + 1 s per agent
     deadline: float = 10.0
     agent_argv: tuple[str, ...] = ()  # extra arguments for every agent process
     python: str = sys.executable
@@ -55,7 +55,7 @@ class PlayOptions:
     log_dir: str | None = None  # agents' stderr logs (default: a temporary directory)
 
     def timeout_for(self, agents: int) -> float:
-        return self.join_timeout if self.join_timeout is not None else 30.0 + 0.5 * agents
+        return self.join_timeout if self.join_timeout is not None else 60.0 + 1.0 * agents
 
 
 def free_port(host: str = "127.0.0.1") -> int:

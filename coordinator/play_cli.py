@@ -44,7 +44,7 @@ def add_timing_options(parser: argparse.ArgumentParser) -> None:
     t.add_argument("--deadline", type=float, default=10.0, metavar="S",
                    help="seconds a cycle waits for moves; a late move is a stay (default 10)")
     t.add_argument("--join-timeout", type=float, default=None, metavar="S",
-                   help="seconds to wait for every robot to join (default 30 + 0.5 per agent)")
+                   help="seconds to wait for every robot to join (default 60 + 1 per agent)")
 
 
 @dataclass
