@@ -1,26 +1,24 @@
 """`chaincatch monitor`: the live view of the games on a Zenoh network (web page or terminal).
 
-The structure is the frame-source seam (sources.py): `open_live_source` returns the
-source, `monitor` serves or draws it. The Zenoh source is
-`chaincatch.monitor.zenoh_live.LiveSource(connect=ENDPOINT, game=ID)` with a `frames()`
-iterator and a `close()`; until that module exists the page is served with no game and
-says it is waiting.
+`run` builds the frame source from the Zenoh options (the one config builder,
+protocol/zconfig.py: `--connect ENDPOINT`, default tcp/127.0.0.1:7447, the coordinator's
+default) and `monitor` serves or draws it. Any frame source will do (sources.py): the
+tests pass an in-memory one.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import threading
-import webbrowser
 from typing import TextIO
 
 from chaincatch.monitor.replay_cli import add_page_options
-from chaincatch.monitor.server import MonitorServer, wait_for_stop
-from chaincatch.monitor.sources import FrameSource, IdleSource
+from chaincatch.monitor.server import MonitorServer, serve_until_stopped
+from chaincatch.monitor.sources import FrameSource
 from chaincatch.monitor.terminal import follow
-
-LIVE_MODULE = "chaincatch.monitor.zenoh_live"
+from chaincatch.protocol.zconfig import add_zenoh_options, options_from_args
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -28,36 +26,25 @@ def register(sub: argparse._SubParsersAction) -> None:
         "monitor",
         help="watch live games in a web page on 127.0.0.1 (or in the terminal)",
         description="Follow the games on a Zenoh network: the arena, the chain, the timeline "
-        "of catches, each robot's presence and timings, in a page served on 127.0.0.1.",
+        "of catches, each robot's presence and timings, in a page served on 127.0.0.1. "
+        "Default: a client of tcp/127.0.0.1:7447 (where `chaincatch coordinator` listens); "
+        "for `chaincatch play`, --connect the endpoint it prints.",
     )
-    parser.add_argument("--connect", metavar="ENDPOINT", default=None,
-                        help="Zenoh endpoint of the game's router, e.g. tcp/127.0.0.1:7447")
     parser.add_argument("--game", metavar="ID", default=None,
-                        help="the game to follow first (default: the newest)")
+                        help="follow only this game (default: every game, the newest shown)")
     parser.add_argument("--terminal", action="store_true",
                         help="draw the arena in this terminal instead of serving a page")
     add_page_options(parser)
+    add_zenoh_options(parser)
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    source = open_live_source(args.connect, args.game)
+    from chaincatch.monitor.zenoh_live import open_live_source  # Zenoh only when it runs
+
+    source = open_live_source(options_from_args(args), args.game)
     return monitor(source, port=args.port, terminal=args.terminal, game=args.game,
                    open_browser=args.open_browser)
-
-
-def open_live_source(connect: str | None, game: str | None) -> FrameSource:
-    """The Zenoh live source; an idle one (no game) while it is not built."""
-    try:
-        module = __import__(LIVE_MODULE, fromlist=["LiveSource"])
-    except ModuleNotFoundError as exc:
-        if exc.name != LIVE_MODULE:
-            raise
-        print("chaincatch monitor: the Zenoh live feed is not wired yet; serving no game "
-              "(use `chaincatch replay TRACE` for a recorded one)", file=sys.stderr)
-        return IdleSource()
-    source: FrameSource = module.LiveSource(connect=connect, game=game)
-    return source
 
 
 def monitor(
@@ -72,19 +59,15 @@ def monitor(
     """Serve (or draw in the terminal) the games of `source` until stopped."""
     if terminal:
         return _terminal(source, game, out)
-    with MonitorServer(source=source, port=port) as server:
-        print(f"chaincatch monitor: {server.url}  (Ctrl-C to stop)", file=out, flush=True)
-        if open_browser:
-            webbrowser.open(server.url)
-        wait_for_stop(stop)
-    return 0
+    server = MonitorServer(source=source, port=port)
+    return serve_until_stopped(server, lambda url: f"chaincatch monitor: {url}  (Ctrl-C to stop)",
+                               out, open_browser, stop)
 
 
 def _terminal(source: FrameSource, game: str | None, out: TextIO) -> int:
     try:
-        follow(source.frames(), out, game=game, ansi=out.isatty())
-    except KeyboardInterrupt:
-        pass
+        with contextlib.suppress(KeyboardInterrupt):  # Ctrl-C ends the view: not an error
+            follow(source.frames(), out, game=game, ansi=out.isatty())
     finally:
         close = getattr(source, "close", None)
         if callable(close):

@@ -11,12 +11,11 @@ import argparse
 import contextlib
 import sys
 import threading
-import webbrowser
 from pathlib import Path
 from typing import TextIO
 
 from chaincatch.monitor.replay import ReplaySource, compact_trace, read_trace
-from chaincatch.monitor.server import MonitorServer, wait_for_stop
+from chaincatch.monitor.server import MonitorServer, serve_until_stopped
 from chaincatch.monitor.sources import paced
 from chaincatch.monitor.terminal import follow
 
@@ -69,10 +68,9 @@ def replay(
         with contextlib.suppress(KeyboardInterrupt):  # Ctrl-C ends a replay: not an error
             follow(paced(ReplaySource(trace, game).frames(), speed), out, ansi=out.isatty())
         return 0
-    with MonitorServer(replay=compact_trace(trace, game), port=port) as server:
-        print(f"chaincatch replay: {server.url}  ({trace.last_step} cycles of {game}; "
-              "Ctrl-C to stop)", file=out, flush=True)
-        if open_browser:
-            webbrowser.open(server.url)
-        wait_for_stop(stop)
-    return 0
+    server = MonitorServer(replay=compact_trace(trace, game), port=port)
+    return serve_until_stopped(
+        server,
+        lambda url: f"chaincatch replay: {url}  ({trace.last_step} cycles of {game}; Ctrl-C to stop)",
+        out, open_browser, stop,
+    )

@@ -24,10 +24,12 @@ import logging
 import signal
 import socket
 import threading
+import webbrowser
+from collections.abc import Callable
 from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 from urllib.parse import parse_qs, urlsplit
 
 from chaincatch.monitor.hub import Hub, Outgoing
@@ -232,13 +234,25 @@ def _shut(connection: socket.socket) -> None:
         connection.shutdown(socket.SHUT_RDWR)
 
 
-def wait_for_stop(stop: threading.Event | None = None) -> None:
-    """Block until `stop` is set, Ctrl-C or SIGTERM (from the main thread: the CLI's edge)."""
+def serve_until_stopped(
+    server: MonitorServer,
+    banner: Callable[[str], str],
+    out: TextIO,
+    open_browser: bool = False,
+    stop: threading.Event | None = None,
+) -> int:
+    """Start `server`, print `banner(url)`, serve until `stop`, Ctrl-C or SIGTERM; exit 0.
+
+    Ctrl-C is how a user stops the monitor, not an error: it is taken from the moment the
+    URL is printed until the server has stopped.
+    """
     stop = stop or threading.Event()
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    try:
+    with server, contextlib.suppress(KeyboardInterrupt):
+        print(banner(server.url), file=out, flush=True)
+        if open_browser:
+            webbrowser.open(server.url)
         while not stop.wait(0.5):
             pass
-    except KeyboardInterrupt:
-        pass  # Ctrl-C is how a user stops the monitor: not an error
+    return 0

@@ -4,14 +4,13 @@ A frame source is anything with a ``frames()`` iterator of frame dicts (frames.p
 header, then step frames, then a result, per game, games possibly interleaved and told
 apart by their ``"game"`` key. ``close()``, when present, ends a blocking ``frames()`` from
 another thread. The replay source reads a trace (replay.py); `MemorySource` is the
-in-memory twin that tests and demos push frames into; the Zenoh live source
-(``chaincatch.monitor.zenoh_live.LiveSource``) pushes the same dicts from the state feed.
+in-memory twin that tests and demos push frames into; the live source
+(``zenoh_live.LiveSource``) yields the same dicts from the coordinators' monitor feed.
 """
 
 from __future__ import annotations
 
 import queue
-import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
 from typing import Protocol, runtime_checkable
@@ -48,20 +47,6 @@ class MemorySource:
             if item is None:
                 return
             yield item
-
-
-class IdleSource:
-    """A source with no game (the live feed not wired yet): waits until closed."""
-
-    def __init__(self) -> None:
-        self._closed = threading.Event()
-
-    def close(self) -> None:
-        self._closed.set()
-
-    def frames(self) -> Iterator[Frame]:
-        self._closed.wait()
-        yield from ()
 
 
 def paced(

@@ -12,6 +12,7 @@ import subprocess
 import sys
 from collections import Counter
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 from chaincatch.monitor.browser import CHROMIUM, launch
@@ -19,6 +20,9 @@ from chaincatch.monitor.replay import Trace, compact_trace, read_trace
 from chaincatch.monitor.server import MonitorServer
 from chaincatch.monitor.sources import MemorySource
 from chaincatch.monitor.synthetic import looping_game, synthetic_game
+from chaincatch.monitor.zenoh_live import open_live_source
+from chaincatch.protocol.zconfig import ZenohOptions
+from monitor_cases import play_game
 
 WAIT_MS = 20_000
 
@@ -203,3 +207,24 @@ def test_a_trapped_game_is_flagged(page) -> None:
         page.goto(server.url)
         page.wait_for_selector("#trap", state="visible", timeout=WAIT_MS)
         assert "since cycle 1" in page.inner_text("#trap")
+
+
+@pytest.mark.integration
+def test_the_page_follows_a_real_play_game(page, tmp_path: Path) -> None:
+    with play_game(tmp_path, agents=6, seed=3) as play:
+        source = open_live_source(ZenohOptions(connect=(play.endpoint,)), None)
+        with MonitorServer(source=source) as server:
+            page.goto(server.url)
+            page.wait_for_function("window.chaincatch.view.header !== null", timeout=60_000)
+            assert page.inner_text("#agent-count") == "6"
+            seen = page.evaluate("window.chaincatch.state.step")
+            page.wait_for_function(f"window.chaincatch.state.step > {seen}", timeout=60_000)
+            page.wait_for_selector("#result", state="visible", timeout=100_000)
+            assert play.process.wait(timeout=60) == 0
+            trace = read_trace(play.trace)
+            assert page.evaluate("window.chaincatch.state.positions") == trace.steps[-1]["positions"]
+            assert role_counts(page) == expected_counts(trace.steps[-1]["roles"])
+            assert f"Tc = {trace.result['steps']}" in page.inner_text("#result") or \
+                not trace.result["finished"]
+            presence = page.eval_on_selector_all("#robots td.presence", "c => c.map(x => x.textContent)")
+            assert set(presence) <= {"alive", "missing"} and len(presence) == 6

@@ -8,16 +8,15 @@ import signal
 import subprocess
 import sys
 import threading
-import time
-import types
 import urllib.request
 from pathlib import Path
 
 import pytest
 from chaincatch.monitor import cli as monitor_cli
 from chaincatch.monitor.replay_cli import replay
-from chaincatch.monitor.sources import IdleSource, MemorySource
+from chaincatch.monitor.sources import MemorySource
 from chaincatch.monitor.synthetic import synthetic_game, write_trace
+from monitor_cases import wait_for
 
 from chaincatch.cli import build_parser, main
 
@@ -66,7 +65,7 @@ def test_the_replay_and_monitor_options() -> None:
     args = build_parser("monitor").parse_args(
         ["monitor", "--connect", "tcp/127.0.0.1:7447", "--game", "g1", "--terminal"])
     assert (args.connect, args.game, args.terminal, args.port, args.open_browser) == (
-        "tcp/127.0.0.1:7447", "g1", True, 0, False)
+        ["tcp/127.0.0.1:7447"], "g1", True, 0, False)
     with pytest.raises(SystemExit):
         build_parser("replay").parse_args(["replay", "t.jsonl", "--open", "--no-browser"])
 
@@ -104,9 +103,7 @@ def test_monitor_serves_a_live_source(trace: Path) -> None:
     thread, out, stop = serve_in_thread(monitor_cli.monitor, source=source)
     try:
         url = out.url()
-        deadline = time.monotonic() + 10
-        while not get_json(url + "api/games")["games"] and time.monotonic() < deadline:
-            time.sleep(0.02)
+        wait_for(lambda: get_json(url + "api/games")["games"], "the game list")
         games = get_json(url + "api/games")["games"]
         assert games and games[0]["agents"] == 5
     finally:
@@ -121,26 +118,6 @@ def test_monitor_in_the_terminal_closes_its_source() -> None:
     out = io.StringIO()
     assert monitor_cli.monitor(source, terminal=True, out=out) == 0
     assert "GAME OVER" in out.getvalue()
-
-
-def test_the_live_source_is_the_one_missing_piece(monkeypatch, capsys) -> None:
-    monkeypatch.setattr(monitor_cli, "LIVE_MODULE", "chaincatch.monitor._not_built_yet")
-    assert isinstance(monitor_cli.open_live_source(None, None), IdleSource)
-    assert "not wired yet" in capsys.readouterr().err
-
-    made = {}
-
-    class LiveSource(MemorySource):
-        def __init__(self, connect: str | None, game: str | None) -> None:
-            super().__init__()
-            made.update(connect=connect, game=game)
-
-    fake = types.ModuleType("chaincatch.monitor._fake_live")
-    fake.LiveSource = LiveSource  # type: ignore[attr-defined]
-    monkeypatch.setitem(sys.modules, fake.__name__, fake)
-    monkeypatch.setattr(monitor_cli, "LIVE_MODULE", fake.__name__)
-    assert isinstance(monitor_cli.open_live_source("tcp/127.0.0.1:7447", "g"), LiveSource)
-    assert made == {"connect": "tcp/127.0.0.1:7447", "game": "g"}
 
 
 @pytest.mark.integration

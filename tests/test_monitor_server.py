@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import gzip
 import json
-import time
 import urllib.error
 import urllib.request
 from collections.abc import Iterator
@@ -15,6 +14,7 @@ from chaincatch.monitor.server import MonitorServer
 from chaincatch.monitor.sources import MemorySource
 from chaincatch.monitor.sse_client import EventStream
 from chaincatch.monitor.synthetic import synthetic_game
+from monitor_cases import wait_for
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -28,14 +28,6 @@ def get(url: str, headers: dict[str, str] | None = None) -> tuple[int, dict[str,
     request = urllib.request.Request(url, headers=headers or {})
     with urllib.request.urlopen(request, timeout=10) as response:
         return response.status, dict(response.headers), response.read()
-
-
-def wait_for(condition, what: str, seconds: float = 10.0) -> None:
-    deadline = time.monotonic() + seconds
-    while not condition():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what}")
-        time.sleep(0.01)
 
 
 def until_result(events: Iterator[tuple[str, dict]], limit: int = 100_000) -> list[tuple[str, dict]]:

@@ -1,0 +1,61 @@
+"""Helpers of the monitor tests: bounded waits and a real `chaincatch play` game to follow."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+
+def wait_for(condition: Callable[[], object], what: str, seconds: float = 10.0) -> None:
+    """Poll `condition` until true; fail the test after `seconds`."""
+    deadline = time.monotonic() + seconds
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.01)
+
+
+@dataclass
+class PlayGame:
+    """A `chaincatch play` game running in its own processes, and where to follow it."""
+
+    process: subprocess.Popen
+    endpoint: str
+    trace: Path
+
+
+@contextmanager
+def play_game(tmp_path: Path, agents: int = 4, seed: int = 2, max_steps: int = 400
+              ) -> Iterator[PlayGame]:
+    """Start `chaincatch play` (coordinator + one process per agent); killed on exit if alive."""
+    trace = tmp_path / "play.jsonl"
+    process = subprocess.Popen(
+        [sys.executable, "-m", "chaincatch", "play", "--agents", str(agents), "--seed", str(seed),
+         "--max-steps", str(max_steps), "--trace", str(trace), "--quiet", "--json"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    try:
+        yield PlayGame(process, play_endpoint(process), trace)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait(10)
+        for stream in (process.stdout, process.stderr):
+            if stream is not None:
+                stream.close()
+
+
+def play_endpoint(process: subprocess.Popen) -> str:
+    """The coordinator's endpoint, from play's first lines on stderr."""
+    assert process.stderr is not None
+    for _ in range(50):
+        found = re.search(r" on (tcp/\S+)", process.stderr.readline())
+        if found:
+            return found.group(1)
+    raise AssertionError("chaincatch play printed no endpoint")

@@ -1,0 +1,179 @@
+"""The live source: the coordinators' monitor feed, over the in-memory transport and real Zenoh."""
+
+from __future__ import annotations
+
+import queue
+import threading
+from pathlib import Path
+
+import msgpack
+import pytest
+from chaincatch.monitor.hub import Hub
+from chaincatch.monitor.replay import read_trace
+from chaincatch.monitor.server import MonitorServer
+from chaincatch.monitor.synthetic import synthetic_game
+from chaincatch.monitor.zenoh_live import LiveSource, decode_frame, open_live_source
+from chaincatch.protocol import keys
+from chaincatch.protocol.transport import Asked, MemoryBus, MemoryTransport
+from chaincatch.protocol.zconfig import ZenohOptions
+from monitor_cases import play_game, wait_for
+
+pytestmark = pytest.mark.timeout(120)
+
+
+def game_frames(game: str, **options) -> list[dict]:
+    settings = {"agents": 5, "width": 16, "height": 16, "steps": 20, "catch_every": 5}
+    return [{**frame, "game": game, "v": 1}
+            for frame in synthetic_game(**{**settings, **options})]
+
+
+class FakeCoordinator:
+    """Publishes a game's monitor frames and answers its header query (a thread)."""
+
+    def __init__(self, bus: MemoryBus, frames: list[dict]) -> None:
+        self.link = bus.transport()
+        self.frames = frames
+        self.game = frames[0]["game"]
+        self.inbox: queue.SimpleQueue = queue.SimpleQueue()
+        self.link.serve(keys.monitor_header(self.game), self.inbox)
+        self.thread = threading.Thread(target=self._answer, daemon=True)
+        self.thread.start()
+
+    def _answer(self) -> None:
+        while True:
+            event = self.inbox.get()
+            if not isinstance(event, Asked):
+                return
+            event.answer(msgpack.packb(self.frames[0]))
+
+    def publish(self, frames: list[dict] | None = None) -> None:
+        for frame in self.frames if frames is None else frames:
+            self.link.publish(keys.monitor(self.game), msgpack.packb(frame))
+
+    def stop(self) -> None:
+        self.inbox.put(None)
+
+
+def collect(source: LiveSource, until_results: int = 1) -> tuple[threading.Thread, list[dict]]:
+    """Read `source` in a thread until that many results came (or it is closed)."""
+    seen: list[dict] = []
+
+    def read() -> None:
+        for frame in source.frames():
+            seen.append(frame)
+            if sum(f.get("type") == "result" for f in seen) >= until_results:
+                source.close()
+
+    thread = threading.Thread(target=read)
+    thread.start()
+    return thread, seen
+
+
+def subscribed(bus: MemoryBus, count: int = 1):
+    return lambda: sum(expr.endswith("/monitor") for expr, _, _ in bus.subscribers) >= count
+
+
+def test_a_monitor_started_first_gets_every_frame_in_order() -> None:
+    bus = MemoryBus()
+    coordinator = FakeCoordinator(bus, game_frames("g1"))
+    source = LiveSource(bus.transport())
+    thread, seen = collect(source)
+    wait_for(subscribed(bus), "the subscription")
+    coordinator.publish()
+    thread.join(10)
+    coordinator.stop()
+    expected = [{k: v for k, v in f.items() if k != "v"} for f in coordinator.frames]
+    assert seen == expected
+
+
+def test_a_monitor_started_late_asks_for_the_header() -> None:
+    bus = MemoryBus()
+    coordinator = FakeCoordinator(bus, game_frames("g2"))
+    coordinator.publish(coordinator.frames[:8])  # nobody listens yet
+    source = LiveSource(bus.transport(), game="g2")
+    thread, seen = collect(source)
+    wait_for(subscribed(bus), "the subscription")
+    coordinator.publish(coordinator.frames[8:])
+    thread.join(10)
+    coordinator.stop()
+    assert [f["type"] for f in seen[:2]] == ["header", "step"]
+    assert seen[1]["step"] == 8
+    hub = Hub()
+    assert all(hub.publish_or_count(frame) for frame in seen)
+    assert hub.games["g2"].over
+
+
+def test_several_games_are_told_apart() -> None:
+    bus = MemoryBus()
+    first = FakeCoordinator(bus, game_frames("a", seed=1))
+    second = FakeCoordinator(bus, game_frames("b", seed=2, agents=7))
+    source = LiveSource(bus.transport())
+    thread, seen = collect(source, until_results=2)
+    wait_for(subscribed(bus), "the subscription")
+    for one, two in zip(first.frames, second.frames, strict=False):
+        first.publish([one])
+        second.publish([two])
+    first.publish(first.frames[len(second.frames):])
+    second.publish(second.frames[len(first.frames):])
+    thread.join(10)
+    for coordinator in (first, second):
+        coordinator.stop()
+    assert {f["game"] for f in seen} == {"a", "b"}
+    hub = Hub()
+    assert all(hub.publish_or_count(frame) for frame in seen)
+    assert [g["agents"] for g in hub.game_list()] == [5, 7]
+
+
+def test_junk_on_the_feed_is_counted_and_skipped() -> None:
+    assert decode_frame(b"\xc1not msgpack") is None
+    assert decode_frame(msgpack.packb([1, 2])) is None
+    assert decode_frame(msgpack.packb({"type": "step", "v": 99})) is None
+    bus = MemoryBus()
+    coordinator = FakeCoordinator(bus, game_frames("g3", steps=3))
+    source = LiveSource(bus.transport(), game="g3")
+    thread, seen = collect(source)
+    wait_for(subscribed(bus), "the subscription")
+    coordinator.link.publish(keys.monitor("g3"), b"\xc1junk")
+    coordinator.publish()
+    thread.join(10)
+    coordinator.stop()
+    assert source.rejected == 1 and seen[-1]["type"] == "result"
+
+
+def test_the_server_shows_a_live_game_and_closes_its_source() -> None:
+    bus = MemoryBus()
+    coordinator = FakeCoordinator(bus, game_frames("g4"))
+    link = bus.transport()
+    with MonitorServer(source=LiveSource(link, owns_link=True)) as server:
+        wait_for(subscribed(bus), "the subscription")
+        coordinator.publish()
+        wait_for(lambda: "g4" in server.hub.games and server.hub.games["g4"].over, "the game")
+    coordinator.stop()
+    assert isinstance(link, MemoryTransport) and link.closed
+
+
+def test_a_bad_game_id_is_a_clear_error() -> None:
+    from chaincatch.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="game id"):
+        LiveSource(MemoryBus().transport(), game="a/b")
+
+
+@pytest.mark.integration
+def test_a_real_play_game_is_followed_over_zenoh(tmp_path: Path) -> None:
+    with play_game(tmp_path) as play:
+        source = open_live_source(ZenohOptions(connect=(play.endpoint,)), None)
+        thread, seen = collect(source)
+        assert play.process.wait(timeout=100) == 0
+        thread.join(20)
+        if thread.is_alive():
+            source.close()
+            thread.join(5)
+    trace = read_trace(play.trace)
+    hub = Hub()
+    assert all(hub.publish_or_count(frame) for frame in seen), hub.last_error
+    (record,) = hub.games.values()
+    assert record.header["agents"] == trace.header["agents"]
+    assert record.latest is not None and record.latest["positions"] == trace.steps[-1]["positions"]
+    assert record.result is not None and record.result["steps"] == trace.result["steps"]
+    assert set(record.latest["presence"].values()) <= {"alive", "missing"}
