@@ -43,12 +43,17 @@ def play_game(tmp_path: Path, agents: int = 4, seed: int = 2, max_steps: int = 4
     try:
         yield PlayGame(process, play_endpoint(process), trace)
     finally:
-        if process.poll() is None:
-            process.kill()
-            process.wait(10)
-        for stream in (process.stdout, process.stderr):
-            if stream is not None:
-                stream.close()
+        stop_process(process)
+
+
+def stop_process(process: subprocess.Popen) -> None:
+    """Kill `process` if it still runs, and close its pipes."""
+    if process.poll() is None:
+        process.kill()
+        process.wait(10)
+    for stream in (process.stdout, process.stderr):
+        if stream is not None:
+            stream.close()
 
 
 def play_endpoint(process: subprocess.Popen) -> str:

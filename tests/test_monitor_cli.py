@@ -16,7 +16,7 @@ from chaincatch.monitor import cli as monitor_cli
 from chaincatch.monitor.replay_cli import replay
 from chaincatch.monitor.sources import MemorySource
 from chaincatch.monitor.synthetic import synthetic_game, write_trace
-from monitor_cases import wait_for
+from monitor_cases import stop_process, wait_for
 
 from chaincatch.cli import build_parser, main
 
@@ -135,9 +135,4 @@ def test_the_replay_command_stops_cleanly_on_ctrl_c(trace: Path) -> None:
         process.send_signal(signal.SIGINT)
         assert process.wait(timeout=10) == 0
     finally:
-        if process.poll() is None:
-            process.kill()
-            process.wait(5)
-        for stream in (process.stdout, process.stderr):
-            if stream is not None:
-                stream.close()
+        stop_process(process)
