@@ -36,6 +36,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_timing_options(parser)
     parser.add_argument("--agent-logs", metavar="DIR",
                         help="keep each agent's log in DIR (default: a temporary directory)")
+    parser.add_argument("--hardware", choices=("emulated",), default=None,
+                        help="robots behind an XBee gateway: 'emulated' sends every move through "
+                        "chaincatch gateway and an emulated radio (docs/robots.md)")
     parser.set_defaults(func=run)
 
 
@@ -92,8 +95,13 @@ def run(args: argparse.Namespace) -> int:
     inbox: Inbox = queue.SimpleQueue()
     stop_on_signals(inbox)
     with recording(args, params.max_steps) as recorded:
-        outcome, codes = play(params, placement, options, recorded.on_start, recorded.on_cycle,
-                              inbox)
+        if args.hardware == "emulated":  # gateway/hardware_play.py: gateway and radio too
+            from chaincatch.gateway.hardware_play import play_with_emulated_radio
+            outcome, codes = play_with_emulated_radio(params, placement, options,
+                                                      recorded.on_start, recorded.on_cycle, inbox)
+        else:
+            outcome, codes = play(params, placement, options, recorded.on_start,
+                                  recorded.on_cycle, inbox)
         report(outcome, recorded, args.json)
     failed = {name: code for name, code in codes.items() if code != 0}
     if failed:
