@@ -18,11 +18,11 @@ import pytest
 from chaincatch.monitor.browser import CHROMIUM, launch
 from chaincatch.monitor.replay import Trace, compact_trace, read_trace
 from chaincatch.monitor.server import MonitorServer
-from chaincatch.monitor.sources import MemorySource
+from chaincatch.monitor.sources import MemorySource, paced
 from chaincatch.monitor.synthetic import looping_game, synthetic_game
 from chaincatch.monitor.zenoh_live import open_live_source
 from chaincatch.protocol.zconfig import ZenohOptions
-from monitor_cases import play_game
+from monitor_cases import play_game, wait_for
 
 WAIT_MS = 20_000
 
@@ -228,3 +228,20 @@ def test_the_page_follows_a_real_play_game(page, tmp_path: Path) -> None:
                 not trace.result["finished"]
             presence = page.eval_on_selector_all("#robots td.presence", "c => c.map(x => x.textContent)")
             assert set(presence) <= {"alive", "missing"} and len(presence) == 6
+
+
+def test_a_100_agent_game_at_50_cycles_per_second(page) -> None:
+    game = list(synthetic_game(agents=100, width=75, height=75, steps=100, catch_every=10))
+    with MonitorServer() as server:
+        page.goto(server.url)
+        page.wait_for_function("window.chaincatch.view.mode === 'live'", timeout=WAIT_MS)
+        wait_for(lambda: server.hub.viewers == 1, "the page to subscribe")
+        for frame in paced(game, 50.0):
+            server.hub.publish(frame)
+        page.wait_for_selector("#result", state="visible", timeout=WAIT_MS)
+        view = page.evaluate("({step: window.chaincatch.state.step, drawn: window.chaincatch.view.drawn,"
+                             " received: window.chaincatch.view.received})")
+    assert view["step"] == game[-2]["step"]
+    assert 0 < view["drawn"] <= view["received"] + 2  # one draw per frame at most (+ header, result)
+    events = sum(len(f["catches"]) + len(f["rejected"]) for f in game[1:-1])
+    assert page.locator("#timeline li").count() == events
