@@ -79,6 +79,8 @@ class Bridge:
     health_changed: bool = False
     health_at: float = 0.0
     reports_sent: int = 0
+    radio_resets: int = 0
+    port_losses: int = 0
 
     def __post_init__(self) -> None:
         self.follower = Follower(frozenset(self.gw.link.robots))
@@ -156,10 +158,13 @@ def on_radio(bridge: Bridge, event: GatewayEvent) -> None:
         bridge.health_changed = True
     elif isinstance(event, RadioReset):
         log.warning("the base-station radio reset (modem status %d): resending", event.status)
+        bridge.radio_resets += 1
+        publish_health(bridge)
     elif isinstance(event, PortChanged):
         log.warning("serial port %s%s", "back" if event.up else "lost",
                     f": {event.error}" if event.error else "")
-        bridge.health_changed = True
+        bridge.port_losses += 0 if event.up else 1
+        publish_health(bridge)
 
 
 def publish_report(bridge: Bridge, cycle: int) -> None:
@@ -173,7 +178,7 @@ def health_report(bridge: Bridge) -> HealthReport:
     robots = {name: {k: v for k, v in vars(h).items() if k != "robot"}
               for name, h in bridge.gw.health().items()}
     return HealthReport(bridge.game, bridge.follower.step, bridge.gw.port.is_up, robots,
-                        bridge.rejections.total)
+                        bridge.rejections.total, bridge.radio_resets, bridge.port_losses)
 
 
 def publish_health(bridge: Bridge) -> None:

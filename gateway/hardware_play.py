@@ -145,10 +145,12 @@ def play_with_emulated_radio(
     inbox: Inbox | None = None,
     robots_file: str | None = None,
     hardware: HardwareOptions | None = None,
+    on_ready: Callable[[str, str], None] | None = None,
 ) -> tuple[Outcome, dict[str, int]]:
     """`play` with every move sent through `chaincatch gateway` and the emulated radio.
 
-    The exit codes are the agents' and those of "gateway" and "emulate-radio".
+    The exit codes are the agents' and those of "gateway" and "emulate-radio";
+    `on_ready(game, endpoint)` is called once the gateway is up (tests listen there).
     """
     options, hardware = options or PlayOptions(), hardware or HardwareOptions()
     names = start_game(params, placement).names
@@ -163,7 +165,7 @@ def play_with_emulated_radio(
                                                  codes))
         barrier = HardwareBarrier(hardware.barrier_timeout, robots=robots)
 
-        def on_ready(game: str, endpoint: str, agents: AgentProcesses) -> None:
+        def gateway_up(game: str, endpoint: str, agents: AgentProcesses) -> None:
             link = stack.enter_context(ZenohTransport.open(
                 build_config(ZenohOptions(mode="client", connect=(endpoint,)))))
             barrier.attach(link, game)
@@ -171,9 +173,11 @@ def play_with_emulated_radio(
                                "--game", game, "--connect", endpoint, *hardware.gateway_argv)
             stack.enter_context(gateway_process(argv, logs, codes))
             barrier.wait_for_gateway(hardware.start_timeout)
+            if on_ready is not None:
+                on_ready(game, endpoint)
 
         outcome, agent_codes = play(params, placement, replace(options, barrier=barrier),
-                                    on_start, on_cycle, inbox, on_ready)
+                                    on_start, on_cycle, inbox, gateway_up)
         stack.close()
         print(barrier.stats.line(), file=sys.stderr, flush=True)
     if GATEWAY not in codes:

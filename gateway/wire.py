@@ -88,6 +88,8 @@ class HealthReport:
     port_up: bool
     robots: dict[str, dict[str, Any]]  # robot name -> {counter: int | float | str | bool}
     bad_messages: int = 0  # messages the gateway rejected so far
+    radio_resets: int = 0  # modem status "reset" frames from the base station
+    port_losses: int = 0  # times the serial port disappeared
 
 
 GatewayMessage: TypeAlias = CycleGoal | MovesReport | HealthReport
@@ -102,7 +104,8 @@ def encode(msg: GatewayMessage) -> bytes:
                     failed=[list(f) for f in msg.failed])
     else:
         body.update(cycle=msg.cycle, port_up=msg.port_up, robots=msg.robots,
-                    bad_messages=msg.bad_messages)
+                    bad_messages=msg.bad_messages, radio_resets=msg.radio_resets,
+                    port_losses=msg.port_losses)
     packed: bytes = msgpack.packb(body, use_bin_type=True)
     return packed
 
@@ -181,5 +184,7 @@ def decode_health(raw: bytes, game: str) -> HealthReport:
     port_up = _field(data, "port_up")
     if not isinstance(port_up, bool):
         raise MessageRejected("malformed", "port_up must be true or false")
+    counts = [_int(data.get(k, 0), k, 0, 1 << 62)
+              for k in ("bad_messages", "radio_resets", "port_losses")]
     return HealthReport(game, _int(_field(data, "cycle"), "cycle", 0, 1 << 31), port_up, robots,
-                        _int(data.get("bad_messages", 0), "bad_messages", 0, 1 << 62))
+                        *counts)

@@ -1,0 +1,322 @@
+"""The gateway's Zenoh side without a network: its messages, the follower, the report book,
+the bridge loop on the in-memory transport against the emulated radio, and the barrier."""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager, suppress
+from typing import Any
+
+import msgpack
+import numpy as np
+import pytest
+from chaincatch.coordinator.engine import start_game
+from chaincatch.coordinator.hardware import HardwareBarrier, judge
+from chaincatch.coordinator.rules import Cycle
+from chaincatch.coordinator.trace import header_line
+from chaincatch.gateway.bridge import BridgeSettings, run_bridge
+from chaincatch.gateway.config import radio_config_from_dict
+from chaincatch.gateway.emulator import Emulator, Faults, RadioNetwork, TcpEndpoint
+from chaincatch.gateway.follow import CycleBook, Follower, Moves, Start, catch_up
+from chaincatch.gateway.gateway import Gateway
+from chaincatch.gateway.link import MoveDone, MoveFailed
+from chaincatch.gateway.wire import (
+    CycleGoal,
+    HealthReport,
+    MovesReport,
+    decode_goal,
+    decode_health,
+    decode_report,
+    done_key,
+    encode,
+    goal_key,
+    health_key,
+)
+from chaincatch.protocol import keys
+from chaincatch.protocol.messages import VERSION, MessageRejected
+from chaincatch.protocol.params import make_params
+from chaincatch.protocol.transport import Asked, Inbox, MemoryBus, MemoryTransport, Received, Stop
+from hypothesis import given
+from hypothesis import strategies as st
+
+GAME = "g1"
+
+# --- messages ------------------------------------------------------------------------------
+
+MESSAGES = [
+    (CycleGoal(GAME, 3, ((1, 2), (3, 4))), decode_goal),
+    (CycleGoal(GAME, 0, ()), decode_goal),
+    (MovesReport(GAME, 7, (("a", 1, 2),), (("b", "no-ack"),)), decode_report),
+    (MovesReport(GAME, 0), decode_report),
+    (HealthReport(GAME, 2, True, {"a": {"sent": 3, "last_status": "ok", "unreachable": False}},
+                  1, 2, 3), decode_health),
+]
+
+
+@pytest.mark.parametrize(("msg", "decoder"), MESSAGES)
+def test_every_message_round_trips(msg: Any, decoder: Any) -> None:
+    assert decoder(encode(msg), GAME) == msg
+
+
+BAD = [
+    (b"\xc1", "malformed"),
+    (msgpack.packb({"v": 2, "t": "goal", "game": GAME, "step": 1, "positions": []}), "version"),
+    (msgpack.packb({"v": 1, "t": "goal", "game": "other", "step": 1, "positions": []}),
+     "other-game"),
+    (msgpack.packb({"v": 1, "t": "goal", "game": GAME, "step": -1, "positions": []}),
+     "out-of-range"),
+    (msgpack.packb({"v": 1, "t": "goal", "game": GAME, "step": 1, "positions": [[1]]}),
+     "malformed"),
+    (msgpack.packb({"v": 1, "t": "goal", "game": GAME, "step": True, "positions": []}),
+     "malformed"),
+    (msgpack.packb({"v": 1, "t": "goal", "game": GAME, "positions": []}), "malformed"),
+]
+
+
+@pytest.mark.parametrize(("raw", "reason"), BAD)
+def test_bad_goals_are_rejected_with_their_reason(raw: bytes, reason: str) -> None:
+    with pytest.raises(MessageRejected) as err:
+        decode_goal(raw, GAME)
+    assert err.value.reason == reason
+
+
+@given(st.binary(max_size=200))
+def test_no_bytes_make_a_decoder_raise_anything_but_a_rejection(raw: bytes) -> None:
+    for decoder in (decode_goal, decode_report, decode_health):
+        with suppress(MessageRejected):
+            decoder(raw, GAME)
+
+
+def test_keys_live_in_the_games_namespace() -> None:
+    assert goal_key(GAME) == "chaincatch/g1/gateway/goal"
+    assert keys.matches(f"{keys.prefix(GAME)}/**", done_key(GAME))
+    assert not keys.matches("chaincatch/g2/**", health_key(GAME))
+
+
+# --- the follower --------------------------------------------------------------------------
+
+
+def header(cells: list[tuple[int, int]], width: int = 10, height: int = 10,
+           prefix: str = "r") -> dict[str, Any]:
+    roles = ["catcher"] + ["escapee"] * (len(cells) - 1)
+    return {"type": "header", "width": width, "height": height,
+            "agents": [{"id": i, "name": f"{prefix}{i}", "x": x, "y": y, "role": roles[i]}
+                       for i, (x, y) in enumerate(cells)]}
+
+
+def test_the_header_starts_only_my_robots_once() -> None:
+    follower = Follower(frozenset({"r0", "r2", "nobody"}))
+    start = follower.on_header(header([(1, 1), (2, 2), (3, 3)]))
+    assert start == Start((("r0", 0, 1, 1, "catcher"), ("r2", 2, 3, 3, "escapee")))
+    assert follower.on_header(header([(5, 5), (2, 2), (3, 3)])) is None
+
+
+def test_positions_become_one_cell_moves_and_repeats_nothing() -> None:
+    follower = Follower(frozenset({"r0", "r1"}))
+    follower.on_header(header([(1, 1), (5, 5)]))
+    assert follower.on_positions(1, ((2, 1), (4, 6))) == [Moves(1, {"r0": (1, 0), "r1": (-1, 1)})]
+    assert follower.on_positions(1, ((2, 1), (4, 6))) == []  # the same cycle again
+    assert follower.on_positions(2, ((2, 1), (4, 6))) == [Moves(2, {"r0": (0, 0), "r1": (0, 0)})]
+
+
+def test_missed_cycles_are_caught_up_one_cell_per_cycle() -> None:
+    follower = Follower(frozenset({"r0"}))
+    follower.on_header(header([(1, 1)]))
+    moves = follower.on_positions(3, ((3, 2),))
+    assert moves == [Moves(1, {"r0": (1, 1)}), Moves(2, {"r0": (1, 0)}), Moves(3, {"r0": (0, 0)})]
+    assert follower.off_cell == 0
+    follower.on_positions(4, ((6, 2),))  # three cells in one cycle: the rules never do that
+    assert follower.off_cell == 1
+
+
+@given(st.lists(st.tuples(st.integers(-1, 1), st.integers(-1, 1)), min_size=1, max_size=8))
+def test_catch_up_always_arrives_when_the_rules_were_kept(steps: list[tuple[int, int]]) -> None:
+    x, y = 10, 10
+    for dx, dy in steps:
+        x, y = x + dx, y + dy
+    moves = catch_up({"a": (10, 10)}, {"a": (x, y)}, 1, len(steps))
+    assert [m.cycle for m in moves] == list(range(1, len(steps) + 1))
+    assert (10 + sum(m.moves["a"][0] for m in moves), 10 + sum(m.moves["a"][1] for m in moves)) \
+        == (x, y)
+
+
+def test_bad_frames_are_rejected() -> None:
+    follower = Follower(frozenset({"r0"}))
+    with pytest.raises(MessageRejected):
+        follower.on_header({"type": "header", "agents": [{"id": 3}]})
+    follower.on_header(header([(1, 1)]))
+    with pytest.raises(MessageRejected):
+        follower.on_positions(1, ((1, 1), (2, 2)))  # two positions for one agent
+    with pytest.raises(MessageRejected):
+        follower.on_positions(1, ((99, 1),))
+
+
+# --- the report book -------------------------------------------------------------------------
+
+
+def test_a_cycle_is_reported_once_every_robot_has_its_result() -> None:
+    book = CycleBook(GAME)
+    book.expect(1, ["a", "b"])
+    assert book.note(MoveDone("a", 1, (2, 3))) is None
+    assert book.note(MoveDone("a", 1, (2, 3))) is None  # a second result changes nothing
+    report = book.note(MoveFailed("b", 1, "no-ack"))
+    assert report == MovesReport(GAME, 1, (("a", 2, 3),), (("b", "no-ack"),))
+    assert book.reports[1] == report and book.pending == 0
+    assert book.note(MoveDone("a", 9, (0, 0))) is None  # a cycle never asked for
+
+
+def test_judge_names_the_failed_and_the_missing() -> None:
+    report = MovesReport(GAME, 1, (("a", 1, 1),), (("b", "no-ack"),))
+    assert judge(report, frozenset({"a", "b", "c"})) == ({"b": "no-ack"}, {"c"})
+    assert judge(None, frozenset({"a"})) == ({}, {"a"})
+
+
+# --- the bridge on the in-memory transport, against the emulated radio -----------------------
+
+ROBOTS = radio_config_from_dict({
+    "radio": {"baud": 115200, "status_timeout_s": 0.3, "reply_timeout_s": 0.5,
+              "backoff_s": 0.02, "max_attempts": 2},
+    "robots": {
+        "robot-0": {"driver": "grid", "address16": 1},
+        "robot-1": {"driver": "grid", "address16": 2},
+        "robot-2": {"driver": "grid", "address16": 3},
+    },
+})
+
+
+@contextmanager
+def emulated(faults: Faults | None = None) -> Iterator[str]:
+    network = RadioNetwork(ROBOTS, faults or Faults(), baud=115200)
+    with Emulator(network, TcpEndpoint(0)) as emulator:
+        emulator.start_thread(60)
+        yield emulator.url
+
+
+@contextmanager
+def bridge_thread(faults: Faults | None = None) -> Iterator[tuple[MemoryTransport, list[int]]]:
+    """The bridge loop in a thread on a memory bus; the coordinator's end and the exit code."""
+    bus, inbox, code = MemoryBus(), queue.SimpleQueue(), []  # type: ignore[var-annotated]
+    with emulated(faults) as url, Gateway.open(url, ROBOTS) as gw, bus.transport() as link, \
+            bus.transport() as coordinator:
+        thread = threading.Thread(target=lambda: code.append(
+            run_bridge(link, inbox, gw, BridgeSettings(GAME, join_timeout=20, drain_s=5))))
+        thread.start()
+        try:
+            yield coordinator, code
+        finally:
+            inbox.put(Stop("test over"))
+            thread.join(20)
+    assert not thread.is_alive()
+
+
+def frame(data: dict[str, Any]) -> bytes:
+    return msgpack.packb({**data, "game": GAME, "v": VERSION}, use_bin_type=True)
+
+
+def next_report(feed: Inbox, cycle: int, timeout: float = 10.0) -> MovesReport:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            event = feed.get(timeout=max(deadline - time.monotonic(), 0.01))
+        except queue.Empty:
+            break
+        if isinstance(event, Received):
+            report = decode_report(event.payload, GAME)
+            if report.cycle == cycle:
+                return report
+    raise AssertionError(f"no report of cycle {cycle} within {timeout} s")
+
+
+def test_the_bridge_starts_moves_and_reports_each_cycle() -> None:
+    cells = [(2, 2), (5, 5), (8, 8)]
+    with bridge_thread(Faults(dead=frozenset({"robot-2"}))) as (coordinator, code):
+        feed: Inbox = queue.SimpleQueue()
+        coordinator.subscribe(done_key(GAME), feed)
+        monitor = keys.monitor(GAME)
+        head = header(cells, 20, 20, prefix="robot-")
+        coordinator.publish(monitor, b"not msgpack")  # counted, never fatal
+        coordinator.publish(monitor, frame(head))
+        start = next_report(feed, 0)
+        assert {n for n, *_ in start.done} == {"robot-0", "robot-1"}
+        assert [n for n, _ in start.failed] == ["robot-2"]
+        goal = CycleGoal(GAME, 1, ((3, 2), (5, 4), (7, 8)))  # robot-2 moves: it fails
+        coordinator.publish(goal_key(GAME), encode(goal))
+        report = next_report(feed, 1)
+        assert set(report.done) == {("robot-0", 3, 2), ("robot-1", 5, 4)}
+        assert [n for n, _ in report.failed] == ["robot-2"]
+        coordinator.publish(goal_key(GAME), encode(goal))  # asked again: said again
+        assert next_report(feed, 1) == report
+        step = {"type": "step", "step": 2, "positions": [[4, 2], [5, 3], [7, 8]]}
+        coordinator.publish(monitor, frame(step))
+        # a stay needs no radio: even the unreachable robot-2 "did" it
+        assert set(next_report(feed, 2).done) == {("robot-0", 4, 2), ("robot-1", 5, 3),
+                                                  ("robot-2", 7, 8)}
+    assert code == [0]
+
+
+def test_the_bridge_asks_for_the_header_and_publishes_health() -> None:
+    state = start_game(make_params(agents=3, width=10, height=10, seed=1))
+    with bridge_thread() as (coordinator, _):
+        asked: Inbox = queue.SimpleQueue()
+        coordinator.serve(keys.monitor_header(GAME), asked)
+        health: Inbox = queue.SimpleQueue()
+        coordinator.subscribe(health_key(GAME), health)
+        query = asked.get(timeout=10)
+        assert isinstance(query, Asked)
+        head = {**header_line(state), "game": GAME, "v": VERSION}
+        query.answer(msgpack.packb(head, use_bin_type=True))
+        event = health.get(timeout=10)
+        assert isinstance(event, Received)
+        report = decode_health(event.payload, GAME)
+        assert set(report.robots) == {"robot-0", "robot-1", "robot-2"} and report.port_up
+
+
+# --- the barrier on the in-memory transport ------------------------------------------------
+
+
+def cycle_at(step: int) -> Cycle:
+    state = start_game(make_params(agents=3, width=10, height=10, seed=1))
+    moved = type(state)(state.params, step, np.asarray(state.positions), np.asarray(state.roles),
+                        names=("robot-0", "robot-1", "robot-2"))
+    return Cycle(moved)
+
+
+def test_the_barrier_waits_for_its_cycles_report_and_counts_who_missed_it() -> None:
+    bus = MemoryBus()
+    with bus.transport() as coordinator, bus.transport() as gateway:
+        goals: Inbox = queue.SimpleQueue()
+        gateway.subscribe(goal_key(GAME), goals)
+        barrier = HardwareBarrier(timeout_s=5, robots=["robot-0", "robot-1", "robot-2"])
+        barrier.attach(coordinator, GAME)
+
+        def answer() -> None:
+            event = goals.get(timeout=5)
+            assert isinstance(event, Received)
+            goal = decode_goal(event.payload, GAME)
+            gateway.publish(done_key(GAME), encode(MovesReport(GAME, goal.step - 1)))  # stale
+            gateway.publish(done_key(GAME), b"junk")
+            gateway.publish(done_key(GAME), encode(MovesReport(
+                GAME, goal.step, (("robot-0", 1, 1),), (("robot-1", "no-ack"),))))
+
+        helper = threading.Thread(target=answer)
+        helper.start()
+        barrier(cycle_at(4))
+        helper.join(5)
+    stats = barrier.stats
+    assert (stats.cycles, stats.reported, stats.no_report) == (1, 1, 0)
+    assert stats.failed == {"robot-1": 1} and stats.missing == {"robot-2": 1}
+    assert barrier.rejections.counts == {"malformed": 1}
+
+
+def test_without_a_gateway_the_barrier_gives_up_in_time_and_the_game_goes_on() -> None:
+    bus = MemoryBus()
+    with bus.transport() as coordinator:
+        barrier = HardwareBarrier(timeout_s=0.3, resend_s=0.1, robots=["robot-0"])
+        barrier.attach(coordinator, GAME)
+        started = time.monotonic()
+        barrier(cycle_at(1))
+        assert time.monotonic() - started < 2.0
+    assert barrier.stats.no_report == 1 and barrier.stats.missing == {"robot-0": 1}
