@@ -219,6 +219,7 @@ class MonitorServer:
         if self._httpd is not None:
             self._httpd.shutdown()
             self._httpd.server_close()
+            self._httpd = None  # a second stop does nothing
         for thread in self._threads:
             thread.join(timeout=5.0)
 

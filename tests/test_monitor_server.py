@@ -159,9 +159,10 @@ def test_replay_mode_serves_the_compact_trace_gzipped() -> None:
 
 def test_stopping_closes_the_streams_of_connected_viewers() -> None:
     with MonitorServer() as server, EventStream(server.url + "events", timeout=10) as stream:
-        wait_for(lambda: server.hub.viewers == 1, "the viewer to subscribe")
+        events = stream.events()
+        assert next(events)[0] == "games"
         server.stop()
-        assert [kind for kind, _ in stream.events()] == ["games"]  # then the end of the stream
+        assert list(events) == []  # the stream ends
 
 
 def test_a_port_in_use_is_a_clear_error() -> None:
