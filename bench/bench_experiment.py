@@ -6,8 +6,10 @@ The sample keeps the mix: 100 / SCALE experiments spread over the same 3..100 ag
 every combination, played exactly as the real run plays them (same workers, same
 results.csv). Its time times SCALE is the estimate for the full run.
 
-Because the machine's speed drifts 2-3x between runs, a same-run baseline is printed
-too: the time of one fixed reference game in this process.
+Because the machine's speed drifts 2-3x between runs, and other work shares its cores, a
+same-run baseline is printed too: the time of one fixed reference game in this process;
+and the CPU time of the games (the workers' user + system time), which other load does
+not inflate: CPU time / jobs is what the run would take on free cores.
 
     /work/venv/bin/python bench/bench_experiment.py            # 1/20: 125 games
     /work/venv/bin/python bench/bench_experiment.py --scale 50 --jobs 1
@@ -17,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import resource
 import tempfile
 import time
 from pathlib import Path
@@ -31,28 +34,35 @@ TARGET_SECONDS = 600.0
 REFERENCE = {"agents": 50, "escapee": "k-circle", "chain": "tagging", "seed": 1}
 
 
-def reference_seconds(literal: bool) -> tuple[float, int]:
-    """Wall time and Tc of one fixed game (the same-run baseline)."""
+def reference_seconds(literal: bool) -> tuple[float, float, int]:
+    """Wall time, CPU time and Tc of one fixed game (the same-run baseline)."""
     params = make_params(literal=literal, **REFERENCE)
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     result = simulate(params)
-    return time.perf_counter() - start, int(result["steps"])
+    return time.perf_counter() - start, time.process_time() - cpu, int(result["steps"])
 
 
-def sample_seconds(scale: int, jobs: int, literal: bool) -> tuple[float, int, int]:
-    """Wall time, games and finished games of the scaled run."""
+def children_cpu() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def sample_seconds(scale: int, jobs: int, literal: bool) -> tuple[float, float, int, int]:
+    """Wall time, CPU time of the games, games and finished games of the scaled run."""
     plan = Plan(experiments=max(1, DEFAULT_EXPERIMENTS // scale), literal=literal)
     with tempfile.TemporaryDirectory() as out:
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), children_cpu() + time.process_time()
         summary = execute(plan, Path(out), jobs, progress=True)
         seconds = time.perf_counter() - start
-    return seconds, summary.played, sum(r["finished"] for r in summary.rows)
+        cpu = children_cpu() + time.process_time() - cpu  # workers are reaped by then
+    return seconds, cpu, summary.played, sum(r["finished"] for r in summary.rows)
 
 
 def main(scale: int, jobs: int, literal: bool) -> dict[str, float]:
-    ref, ref_tc = reference_seconds(literal)
-    seconds, games, finished = sample_seconds(scale, jobs, literal)
+    ref, ref_cpu, ref_tc = reference_seconds(literal)
+    seconds, cpu, games, finished = sample_seconds(scale, jobs, literal)
     full = seconds * FULL_GAMES / games
+    free = cpu * FULL_GAMES / games / jobs
     figures = {
         "games": games,
         "finished": finished,
@@ -61,7 +71,11 @@ def main(scale: int, jobs: int, literal: bool) -> dict[str, float]:
         "games_per_second": round(games / seconds, 3),
         "full_run_seconds_estimate": round(full, 1),
         "ratio_to_10_minute_target": round(full / TARGET_SECONDS, 2),
+        "cpu_seconds_per_game": round(cpu / games, 3),
+        "full_run_on_free_cores_estimate": round(free, 1),
+        "ratio_to_target_on_free_cores": round(free / TARGET_SECONDS, 2),
         "reference_game_seconds": round(ref, 3),
+        "reference_game_cpu_seconds": round(ref_cpu, 3),
         "reference_game_tc": ref_tc,
         "full_run_in_reference_games": round(full / ref, 1),
     }
@@ -70,8 +84,10 @@ def main(scale: int, jobs: int, literal: bool) -> dict[str, float]:
         f"{games / seconds:.2f} games/s\n"
         f"full run ({FULL_GAMES} games) estimate: {full:.0f} s = {full / 60:.1f} min, "
         f"{full / TARGET_SECONDS:.2f} x the 10-minute target\n"
-        f"baseline: reference game ({REFERENCE}, Tc {ref_tc}) {ref:.3f} s here; "
-        f"the full run is about {full / ref:.0f} reference games"
+        f"CPU: {cpu / games:.2f} s per game; on {jobs} free cores the full run would take "
+        f"{free:.0f} s = {free / 60:.1f} min, {free / TARGET_SECONDS:.2f} x the target\n"
+        f"baseline: reference game ({REFERENCE}, Tc {ref_tc}) {ref:.3f} s wall, "
+        f"{ref_cpu:.3f} s CPU here; the full run is about {full / ref:.0f} reference games"
     )
     print(json.dumps(figures))
     return figures
