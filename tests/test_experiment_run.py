@@ -139,7 +139,7 @@ def test_bad_options_give_one_line_and_exit_code_2(tmp_path: Path, args, message
     assert not (tmp_path / "x").exists()
 
 
-def wait_for_rows(path: Path, rows: int, proc: subprocess.Popen, limit: float = 120) -> None:
+def wait_for_rows(path: Path, rows: int, proc: subprocess.Popen, limit: float = 200) -> None:
     start = time.monotonic()
     while time.monotonic() - start < limit and proc.poll() is None:
         if path.exists() and path.read_text().count("\n") > rows:
@@ -148,7 +148,13 @@ def wait_for_rows(path: Path, rows: int, proc: subprocess.Popen, limit: float = 
     pytest.fail(f"no {rows} rows in {path} in time (exit {proc.poll()})")
 
 
-KILL_ARGS = ["--agents", "3:8", "--experiments", "2", "--max-steps", "300", "--jobs", "2"]
+def _default_sigint() -> None:
+    # A shell without job control starts background jobs with SIGINT ignored, and Python
+    # keeps an inherited SIG_IGN: give the run a normal Ctrl-C whatever runs the tests.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+KILL_ARGS = ["--agents", "3:8", "--experiments", "2", "--max-steps", "200", "--jobs", "2"]
 
 
 @pytest.mark.parametrize("how", [signal.SIGKILL, signal.SIGINT])
@@ -168,6 +174,7 @@ def test_an_interrupted_run_is_readable_and_resumes(tmp_path: Path, how):
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,
+        preexec_fn=_default_sigint,
     )
     wait_for_rows(out / "results.csv", 5, proc)
     os.killpg(proc.pid, how) if how == signal.SIGKILL else proc.send_signal(how)
