@@ -87,6 +87,12 @@ def add_experiment_options(parser: argparse.ArgumentParser) -> None:
         help="output directory (default runs/experiment)",
     )
     e.add_argument("--quiet", action="store_true", help="no progress bar")
+    e.add_argument(
+        "--report-only",
+        action="store_true",
+        help="play nothing: write table, plots and report from the games done so far "
+        "(an incomplete run is marked as such)",
+    )
     # Shared options that make no sense here: hidden, and refused with a reason if given.
     e.add_argument("--catch-by", help=argparse.SUPPRESS)
     e.add_argument("--scenario", help=argparse.SUPPRESS)
@@ -127,13 +133,13 @@ def run(args: argparse.Namespace) -> int:
     plan = plan_from_args(args)
     jobs = jobs_from_args(args)
     out = Path(args.out)
-    return main(plan, out, jobs, progress=not args.quiet)
+    return main(plan, out, jobs, progress=not args.quiet, play_games=not args.report_only)
 
 
-def main(plan: Plan, out: Path, jobs: int, progress: bool = True) -> int:
+def main(plan: Plan, out: Path, jobs: int, progress: bool = True, play_games: bool = True) -> int:
     """Play the run into `out` and write its outputs; the exit code."""
     try:
-        summary = execute(plan, out, jobs, progress)
+        summary = execute(plan, out, jobs, progress, play_games)
     except Interrupted as stop:
         say(
             f"interrupted: {stop.done} of {stop.total} games are in {out / 'results.csv'}; "
@@ -144,6 +150,10 @@ def main(plan: Plan, out: Path, jobs: int, progress: bool = True) -> int:
         f"{summary.total} games: {summary.played} played now, {summary.skipped} already done; "
         f"writing table, plots and report to {out}"
     )
+    if not summary.rows:
+        raise ConfigError(f"no game of this run is in {out} yet: nothing to report")
+    if len(summary.rows) < summary.total:
+        say(f"only {len(summary.rows)} of {summary.total} games are done: the outputs say so")
     write_outputs(out, plan, summary.rows)
     return 0
 

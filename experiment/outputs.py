@@ -11,7 +11,7 @@ from pathlib import Path
 
 from chaincatch.experiment.plan import Plan
 from chaincatch.experiment.plots import plot_chain, plot_name
-from chaincatch.experiment.report import render_report
+from chaincatch.experiment.report import incomplete_notice, render_report
 from chaincatch.experiment.results import Row, write_atomic
 from chaincatch.experiment.runner import game_params
 from chaincatch.experiment.stats import cell_table
@@ -21,9 +21,13 @@ from chaincatch.experiment.table import render_csv, render_markdown
 def write_outputs(out: Path, plan: Plan, rows: list[Row]) -> None:
     max_steps = game_params(plan.games()[0], plan).max_steps
     cells = cell_table(rows, plan.chains, plan.escapees)
-    write_atomic(out / "table.md", render_markdown(cells, plan.chains, plan.escapees, max_steps))
+    notice = incomplete_notice(len(rows), len(plan.games()))
+    table = render_markdown(cells, plan.chains, plan.escapees, max_steps)
+    write_atomic(out / "table.md", f"{notice}\n{table}" if notice else table)
     write_atomic(out / "table.csv", render_csv(cells, plan.chains, plan.escapees, max_steps))
-    report = render_report(rows, plan.identity(), plan.escapees, plan.chains, max_steps)
+    report = render_report(
+        rows, plan.identity(), plan.escapees, plan.chains, max_steps, len(plan.games())
+    )
     write_atomic(out / "report.md", report)
     for chain in plan.chains:
         plot_chain(rows, chain, plan.escapees, max_steps, out / plot_name(chain))

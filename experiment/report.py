@@ -47,9 +47,11 @@ def render_report(
     escapees: Sequence[str],
     chains: Sequence[str],
     max_steps: int,
+    planned: int,
 ) -> str:
     parts = [
         "# Experiment report\n",
+        incomplete_notice(len(rows), planned),
         summary_section(rows, escapees, chains),
         run_section(rows, run, max_steps),
         factor_section(rows, ESCAPEE, escapees, PAPER_ESCAPEE_ORDER),
@@ -58,6 +60,17 @@ def render_report(
         method_note(max_steps),
     ]
     return "\n".join(parts)
+
+
+def incomplete_notice(done: int, planned: int) -> str:
+    if done >= planned:
+        return ""
+    return (
+        f"**INCOMPLETE RUN: {done} of its {planned} games are done.** Everything below is "
+        "over those games only; a strategy's per-experiment mean then averages over the "
+        "games present, which may not be the same for every strategy. Rerun the same "
+        "command to complete it.\n"
+    )
 
 
 def summary_section(rows: Sequence[Row], escapees: Sequence[str], chains: Sequence[str]) -> str:

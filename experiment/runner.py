@@ -116,15 +116,20 @@ def pending(games: list[Game], rows: list[Row]) -> list[Game]:
     return todo
 
 
-def execute(plan: Plan, out: Path, jobs: int, progress: bool = True) -> Summary:
-    """Play every game of `plan` not yet in DIR/results.csv; raise Interrupted on Ctrl-C."""
+def execute(
+    plan: Plan, out: Path, jobs: int, progress: bool = True, play_games: bool = True
+) -> Summary:
+    """Play every game of `plan` not yet in DIR/results.csv; raise Interrupted on Ctrl-C.
+
+    With `play_games` false, play none: just the rows already there.
+    """
     check_plan(plan)
     out.mkdir(parents=True, exist_ok=True)
     with exclusive(out):
         claim_directory(out, plan)
         games = plan.games()
         rows = done_rows(load_results(out / RESULTS_FILE), games)
-        todo = pending(games, rows)
+        todo = pending(games, rows) if play_games else []
         skipped = len(rows)
         bar = progress_bar(len(games), skipped, progress and bool(todo))
         try:

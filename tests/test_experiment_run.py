@@ -112,6 +112,18 @@ def test_rerun_plays_only_the_missing_games(small_run: Path, tmp_path: Path, cap
     )
 
 
+def test_report_only_plays_nothing_and_marks_an_incomplete_run(small_run: Path, tmp_path: Path):
+    out = tmp_path / "partial"
+    out.mkdir()
+    (out / "run.json").write_bytes((small_run / "run.json").read_bytes())
+    lines = (small_run / "results.csv").read_text().splitlines(keepends=True)
+    (out / "results.csv").write_text("".join(lines[:-3]))
+    assert main(SMALL, out, jobs=1, progress=False, play_games=False) == 0
+    assert len(load_results(out / "results.csv")) == 9
+    assert "INCOMPLETE RUN: 9 of its 12 games" in (out / "report.md").read_text()
+    assert (out / "table.md").read_text().startswith("**INCOMPLETE RUN")
+
+
 def test_other_options_are_refused_in_the_same_directory(small_run: Path):
     done = cli(*SMALL_ARGS, "--out", str(small_run))
     assert done.returncode == 0, done.stderr
