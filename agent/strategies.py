@@ -22,7 +22,7 @@ from chaincatch.protocol.state import CATCHER, CHAIN, ESCAPEE, MOVES, NO_AGENT, 
 TIE_SALT = 0x71E5  # the hash stream of cost ties and random moves
 TIE_EPS = 1e-9  # costs closer than this are a tie
 FAR = np.iinfo(np.int64).max  # a squared distance beyond any arena
-GRID_SEARCH_ABOVE = 30_000  # NND: above this many cell-escapee pairs, search the grid
+GRID_SEARCH_ABOVE = 20_000  # NND: above this many agent-escapee pairs, search the grid
 
 
 class Candidates:
@@ -76,7 +76,7 @@ def catcher_nearest(c: Candidates) -> np.ndarray:
     esc = s.escapees
     if esc.size == 0:
         return np.zeros(c.shape)
-    target, _ = nearest(c.here, s.positions[esc], esc)
+    target, _ = nearest(c.here, s.positions[esc], esc, ids_sorted=True)
     return c.dist(s.positions[target])
 
 
@@ -90,8 +90,8 @@ def random_move(c: Candidates) -> np.ndarray:
 
 def representation_points(s: GameState, here: np.ndarray) -> np.ndarray:
     """Eq 3: the chain member nearest to each escapee (the catcher before the first catch)."""
-    pursuers = s.pursuers
-    rep, _ = nearest(here, s.positions[pursuers], pursuers)
+    pursuers = s.pursuers_by_id
+    rep, _ = nearest(here, s.positions[pursuers], pursuers, ids_sorted=True)
     return s.positions[rep]
 
 
@@ -114,16 +114,26 @@ def nearest_neighbour_distance(c: Candidates, limit: float) -> np.ndarray:
     """
     s = c.state
     esc = s.escapees
-    k, m = c.shape
-    if k * m * esc.size <= GRID_SEARCH_ABOVE:
-        ex, ey = s.positions[esc, 0], s.positions[esc, 1]
-        dx = c.cx[:, :, None] - ex[None, None, :]
-        dy = c.cy[:, :, None] - ey[None, None, :]
-        d2 = np.where(esc[None, None, :] == c.ids[:, None, None], FAR, dx * dx + dy * dy)
-        best = d2.min(axis=2) if esc.size else np.full((k, m), FAR)
+    if c.shape[0] * esc.size <= GRID_SEARCH_ABOVE:
+        best = _pairs_nnd2(c, esc, limit)
     else:
         best = _grid_nnd2(c, limit)
     return np.where(best < limit * limit, np.sqrt(best.astype(np.float64)), np.inf)
+
+
+def _pairs_nnd2(c: Candidates, esc: np.ndarray, limit: float) -> np.ndarray:
+    """Squared NND through the pairs of escapees less than `limit` + 1.5 apart."""
+    best = np.full(c.shape, FAR)
+    fellows = c.state.positions[esc]
+    near = sqdist(c.here[:, None, :], fellows[None, :, :]) <= (limit + 1.5) ** 2
+    near &= esc[None, :] != c.ids[:, None]
+    i, j = np.nonzero(near)  # row-major: sorted by i
+    if i.size:
+        dx = c.cx[i] - fellows[j, 0:1]
+        dy = c.cy[i] - fellows[j, 1:2]
+        starts = np.flatnonzero(np.concatenate(([True], i[1:] != i[:-1])))
+        best[i[starts]] = np.minimum.reduceat(dx * dx + dy * dy, starts, axis=0)
+    return best
 
 
 def _grid_nnd2(c: Candidates, limit: float) -> np.ndarray:

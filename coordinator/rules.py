@@ -13,7 +13,7 @@ import itertools
 from dataclasses import dataclass
 
 import numpy as np
-from chaincatch.protocol.geometry import mix, nearest, pairs_within, sqdist
+from chaincatch.protocol.geometry import BRUTE_FORCE_PAIRS, mix, nearest, pairs_within, sqdist
 from chaincatch.protocol.params import Params
 from chaincatch.protocol.state import CATCHER, CHAIN, ESCAPEE, NO_AGENT, GameState, is_wall
 
@@ -137,11 +137,12 @@ def judge_chain(
 
 
 def catching_members(p: Params, roles: np.ndarray, chain: tuple[int, ...]) -> np.ndarray:
-    """Who may catch: the lone catcher, then the two ends (case 1) or every member (case 2)."""
+    """Who may catch, ascending ids: the lone catcher, then the two ends (case 1) or every
+    member (case 2)."""
     if not chain:
         return np.flatnonzero(roles == CATCHER)
     if p.catch_by == "ends":
-        return np.unique(np.asarray([chain[0], chain[-1]], dtype=np.int64))
+        return np.array(sorted({chain[0], chain[-1]}), dtype=np.int64)
     return np.sort(np.asarray(chain, dtype=np.int64))
 
 
@@ -154,12 +155,14 @@ def find_catches(
     """
     escapees = np.flatnonzero(roles == ESCAPEE)
     hunters = catching_members(p, roles, chain)
-    i, _ = pairs_within(positions[escapees], positions[hunters], float(p.diameter))
-    caught = np.unique(escapees[i])
-    if caught.size == 0:
+    if escapees.size * hunters.size > BRUTE_FORCE_PAIRS:  # only escapees near a hunter
+        i, _ = pairs_within(positions[escapees], positions[hunters], float(p.diameter))
+        escapees = np.unique(escapees[i])
+    if escapees.size == 0:
         return []
-    by, _ = nearest(positions[caught], positions[hunters], hunters)
-    return [(int(b), int(c)) for b, c in zip(by, caught, strict=True)]
+    by, d2 = nearest(positions[escapees], positions[hunters], hunters, ids_sorted=True)
+    within = d2 <= p.diameter * p.diameter
+    return list(zip(by[within].tolist(), escapees[within].tolist(), strict=True))
 
 
 def join(
@@ -184,15 +187,13 @@ def choose_leader(
     if escapees.size == 0:
         return NO_AGENT, NO_AGENT
     candidates = catching_members(p, roles, chain)
-    _, d2 = nearest(positions[candidates], positions[escapees], escapees)
+    targets, d2 = nearest(positions[candidates], positions[escapees], escapees, ids_sorted=True)
     best = int(np.argmin(d2))  # candidates are sorted by id: ties go to the lowest id
-    leader = int(candidates[best])
-    if previous in candidates and previous != leader:
-        prev_d = np.sqrt(d2[np.flatnonzero(candidates == previous)[0]])
-        if prev_d - np.sqrt(d2[best]) <= p.leader_hysteresis:
-            leader = previous
-    target, _ = nearest(positions[leader][None, :], positions[escapees], escapees)
-    return leader, int(target[0])
+    if previous != candidates[best] and previous in candidates:
+        kept = int(np.flatnonzero(candidates == previous)[0])
+        if np.sqrt(d2[kept]) - np.sqrt(d2[best]) <= p.leader_hysteresis:
+            best = kept
+    return int(candidates[best]), int(targets[best])
 
 
 # --- one cycle ----------------------------------------------------------------------

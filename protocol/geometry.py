@@ -65,14 +65,14 @@ def sqdist(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def nearest(
-    points: np.ndarray, refs: np.ndarray, ref_ids: np.ndarray
+    points: np.ndarray, refs: np.ndarray, ref_ids: np.ndarray, ids_sorted: bool = False
 ) -> tuple[np.ndarray, np.ndarray]:
     """For each point, the id of the nearest ref and the squared distance to it.
 
     Ties go to the lowest id (SPEC D6, D10): refs are scanned in increasing id order and
     argmin keeps the first minimum.
     """
-    if ref_ids.size > 1 and np.any(ref_ids[1:] < ref_ids[:-1]):
+    if not ids_sorted and ref_ids.size > 1 and np.any(ref_ids[1:] < ref_ids[:-1]):
         order = np.argsort(ref_ids, kind="stable")
         refs, ref_ids = refs[order], ref_ids[order]
     d2 = sqdist(points[:, None, :], refs[None, :, :])

@@ -78,6 +78,11 @@ class GameState:
             return np.asarray(self.chain, dtype=np.int64)
         return self.ids_with(CATCHER)
 
+    @cached_property
+    def pursuers_by_id(self) -> np.ndarray:
+        """The pursuers in ascending id order (for nearest-agent ties: lowest id)."""
+        return np.sort(self.pursuers)
+
     @property
     def over(self) -> bool:
         return self.escapees.size == 0 or self.step >= self.params.max_steps
