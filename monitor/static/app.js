@@ -51,6 +51,7 @@
     buildRobotRows(header);
     $("#robots").className = "";
     resetTimeline();
+    if (view.mode === "live") setStatus("connected", "ok");
     $("#result").hidden = true;
     showStrategies(header);
     requestDraw();
@@ -89,7 +90,7 @@
     on("step", takeStep);
     on("result", takeResult);
     on("games", (message) => showGames(message.games));
-    eventSource.onopen = () => setStatus("live", "ok");
+    eventSource.onopen = () => setStatus("connected", "ok");
     eventSource.onerror = () => setStatus("reconnecting…", "bad");
   }
 
@@ -110,7 +111,7 @@
       option.selected = g.game === chosen;
       select.append(option);
     }
-    if (!games.length) setStatus("waiting for a game", "");
+    if (!games.length && !view.header) setStatus("waiting for a game", "");
   }
 
   // ---- replay: the whole trace, played here -----------------------------------------------
@@ -235,9 +236,9 @@
     requestAnimationFrame(() => {
       drawPending = false;
       if (!view.header) return;
+      view.drawn += 1;
       drawArena();
       updatePanel();
-      view.drawn += 1;
     });
   }
 
@@ -271,8 +272,8 @@
     drawFloor(ctx, g, header);
     ctx.save();
     ctx.beginPath();
-    ctx.rect(g.ex(0), g.ey(header.height), header.width * g.cell, header.height * g.cell);
-    ctx.clip();  // nothing is drawn beyond the walls (a K circle can reach past them)
+    ctx.rect(g.ex(1), g.ey(header.height - 1), (header.width - 2) * g.cell, (header.height - 2) * g.cell);
+    ctx.clip();  // nothing is drawn over the walls (a K circle can reach past them)
     if (header.params.escapee === "sliding-slope") drawSlopes(ctx, g, header);
     if (K_CIRCLE_STRATEGIES.includes(header.params.escapee)) drawKCircle(ctx, g, header, frame);
     drawChain(ctx, g, header, frame);
@@ -339,23 +340,25 @@
 
   function linkStyle(length, header) {
     const slack = header.params.link_slack || 0;
+    // dashes in units of the line's width
     if (length >= header.r1 && length <= header.r2) return { colour: COLOURS.chain, dash: [] };
     if (length >= header.r1 - slack && length <= header.r2 + slack) {
-      return { colour: COLOURS.stretched, dash: [5, 3] };  // D5: valid only through the slack
+      return { colour: COLOURS.stretched, dash: [2.5, 1.5] };  // D5: valid only through the slack
     }
-    return { colour: COLOURS.broken, dash: [4, 4] };
+    return { colour: COLOURS.broken, dash: [1.6, 1.6] };
   }
 
   function drawChain(ctx, g, header, frame) {
     const chain = frame.chain;
-    ctx.lineWidth = Math.max(2, g.cell * 0.28);
-    ctx.lineCap = "round";
+    const width = Math.max(2, g.cell * 0.28);
+    ctx.lineWidth = width;
     for (let i = 0; i + 1 < chain.length; i += 1) {
       const [x0, y0] = frame.positions[chain[i]];
       const [x1, y1] = frame.positions[chain[i + 1]];
       const style = linkStyle(Math.hypot(x1 - x0, y1 - y0), header);
       ctx.strokeStyle = style.colour;
-      ctx.setLineDash(style.dash.map((d) => d * g.ratio));
+      ctx.lineCap = style.dash.length ? "butt" : "round";  // round caps would fill the gaps
+      ctx.setLineDash(style.dash.map((d) => d * width));
       ctx.beginPath();
       ctx.moveTo(g.cx(x0), g.cy(y0));
       ctx.lineTo(g.cx(x1), g.cy(y1));
