@@ -11,28 +11,39 @@ to a real MonitorServer on 127.0.0.1 and read back over its event stream:
 - push at 50 cycles/s for a few seconds: a viewer that keeps up, and a slow one that
   takes 20 events per second at most; dropped = folded into later frames (their catches
   are kept: checked here);
-- with --browser, the page in headless Chromium at 50 cycles/s: frames received and drawn.
+- with --browser, the page in headless Chromium at 50 cycles/s: frames received and drawn;
+- with --play N ..., the coordinator's cycle time in a `chaincatch play` game of N agents
+  (200 cycles, seed 1), without and with `chaincatch monitor` and one viewer of it running
+  as their own processes (issue 5: the monitor adds less than 5 %).
 
 Every figure is printed with its ratio to the baseline measured in the same run; machines
 are noisy (read the ratios), and no test asserts a time.
 
     python bench/bench_monitor.py [--agents 100] [--rate 50] [--seconds 5] [--browser]
+                                  [--play 10 50]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import signal
+import subprocess
+import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import ExitStack, contextmanager
 from typing import Any
 
+import numpy as np
+from chaincatch.coordinator.play import PlayOptions, play
 from chaincatch.monitor.browser import CHROMIUM, launch
 from chaincatch.monitor.hub import Hub
 from chaincatch.monitor.server import MonitorServer
 from chaincatch.monitor.sse_client import EventStream
 from chaincatch.monitor.synthetic import synthetic_game
+from chaincatch.protocol.params import make_params
 
 
 def make_game(agents: int, steps: int) -> list[dict[str, Any]]:
@@ -92,6 +103,9 @@ def push(game: list[dict[str, Any]], period: float, delays: list[float]) -> tupl
     return rate(len(game), elapsed), seen
 
 
+SKIP = 5  # first cycles of a play game left out (joins settling)
+PLAY_CYCLES = 200
+PLAY_REPEATS = 3
 LOCKSTEP = -1.0  # a period meaning: publish the next frame once every viewer took the last
 
 
@@ -135,12 +149,74 @@ def browser_counts(game: list[dict[str, Any]], period: float) -> dict[str, Any] 
     return counts
 
 
+# --- the coordinator's cycle time with and without a monitor ----------------------------------
+
+
+def viewer(url: str) -> int:
+    """A viewer process (`--viewer URL`): reads the event stream until it ends."""
+    with EventStream(url + "events", timeout=600) as stream:
+        for _ in stream.events():
+            pass
+    return 0
+
+
+@contextmanager
+def monitor_processes(endpoint: str) -> Iterator[None]:
+    """`chaincatch monitor --connect endpoint` and one viewer of it, as separate processes."""
+    monitor = subprocess.Popen(
+        [sys.executable, "-m", "chaincatch", "monitor", "--connect", endpoint, "--port", "0"],
+        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    assert monitor.stdout is not None
+    url = next(w for w in monitor.stdout.readline().split() if w.startswith("http://"))
+    watcher = subprocess.Popen([sys.executable, __file__, "--viewer", url])
+    try:
+        yield
+    finally:
+        monitor.send_signal(signal.SIGINT)
+        for process in (monitor, watcher):
+            try:
+                process.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+        monitor.stdout.close()
+
+
+def play_cycle_ms(agents: int, cycles: int, with_monitor: bool) -> np.ndarray:
+    """Milliseconds between the cycles of one `play` game (the first cycles skipped)."""
+    params = make_params(agents=agents, seed=1, max_steps=cycles + SKIP)
+    marks: list[float] = []
+    with ExitStack() as stack:
+        def on_ready(game: str, endpoint: str, _agents: Any) -> None:
+            if with_monitor:
+                stack.enter_context(monitor_processes(endpoint))
+
+        play(params, on_cycle=lambda _: marks.append(time.perf_counter()), on_ready=on_ready,
+             options=PlayOptions(join_timeout=60 + agents))
+    return np.diff(np.asarray(marks[SKIP:])) * 1e3
+
+
+def report_play(agents: int, cycles: int, repeats: int = PLAY_REPEATS) -> None:
+    """The same game (same seed) without and with a monitor and a viewer watching it,
+    alternated `repeats` times so that the machine's drift falls on both alike."""
+    runs: dict[bool, list[float]] = {False: [], True: []}
+    for _ in range(repeats):
+        for with_monitor in (False, True):
+            runs[with_monitor].append(float(np.median(play_cycle_ms(agents, cycles, with_monitor))))
+    a, b = float(np.median(runs[False])), float(np.median(runs[True]))
+    print(f"  play, {agents} agents, {cycles} cycles x {repeats} runs each: median cycle "
+          f"{a:.2f} ms without the monitor, {b:.2f} ms with it ({b / a - 1:+.1%}; target < 5 %)")
+    print(f"    per run without: {', '.join(f'{x:.2f}' for x in runs[False])} ms; "
+          f"with: {', '.join(f'{x:.2f}' for x in runs[True])} ms")
+
+
 def report(name: str, fps: float, base: float, extra: str = "") -> None:
     print(f"  {name:<44} {fps:>10.0f} frames/s   x{fps / base:6.3f} of baseline  {extra}")
 
 
 def main(agents: int = 100, cycles_per_s: float = 50.0, seconds: float = 5.0,
-         flat_out_frames: int = 1500, browser: bool = False) -> None:
+         flat_out_frames: int = 1500, browser: bool = False, play_agents: list[int] | None = None,
+         ) -> None:
     game = make_game(agents, flat_out_frames)
     steps = game[1:-1]
     catches = sum(len(f["catches"]) for f in steps)
@@ -169,6 +245,8 @@ def main(agents: int = 100, cycles_per_s: float = 50.0, seconds: float = 5.0,
         counts = browser_counts(paced_game, 1.0 / cycles_per_s)
         print(f"    page in Chromium at {cycles_per_s:g} cycles/s: {counts}" if counts
               else "    page: skipped (no /usr/bin/chromium)")
+    for n in play_agents or []:
+        report_play(n, PLAY_CYCLES)
 
 
 if __name__ == "__main__":
@@ -178,5 +256,11 @@ if __name__ == "__main__":
     parser.add_argument("--seconds", type=float, default=5.0, help="length of the paced run")
     parser.add_argument("--frames", type=int, default=1500, help="cycles in the flat-out run")
     parser.add_argument("--browser", action="store_true", help="also measure the page in Chromium")
+    parser.add_argument("--play", type=int, nargs="*", default=[], metavar="N",
+                        help="also time `play` games of N agents without and with a monitor")
+    parser.add_argument("--viewer", metavar="URL", help=argparse.SUPPRESS)  # a child process
     options = parser.parse_args()
-    main(options.agents, options.rate, options.seconds, options.frames, options.browser)
+    if options.viewer:
+        sys.exit(viewer(options.viewer))
+    main(options.agents, options.rate, options.seconds, options.frames, options.browser,
+         options.play)
