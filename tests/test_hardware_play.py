@@ -1,0 +1,78 @@
+"""`chaincatch play --hardware emulated` as users run it: coordinator, agents, gateway, radio.
+
+Real processes on 127.0.0.1 (multicast off), exit codes checked: with no faults the trace
+and the `--json` result are simulate's, byte for byte, and SIGINT stops the whole set.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.integration
+
+CLI = [sys.executable, "-m", "chaincatch"]
+
+CASES = [
+    ["--agents", "5", "--width", "20", "--height", "20", "--seed", "3"],
+    ["--agents", "4", "--width", "20", "--height", "20", "--seed", "2", "--escapee", "naive",
+     "--chain", "variance", "--max-steps", "60"],
+]
+
+
+def run_cli(args: list[str], timeout: float = 240) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=timeout,
+                          check=False)
+
+
+@pytest.mark.parametrize("game", CASES, ids=lambda g: "-".join(g[1::2][:4]))
+def test_a_hardware_game_is_the_game_simulate_plays(tmp_path: Path, game: list[str]) -> None:
+    played = run_cli(["play", "--hardware", "emulated", *game, "--json", "--trace",
+                      str(tmp_path / "hw.jsonl")])
+    assert played.returncode == 0, played.stderr
+    simulated = run_cli(["simulate", *game, "--json", "--trace", str(tmp_path / "sim.jsonl")])
+    assert simulated.returncode == 0, simulated.stderr
+    assert (tmp_path / "hw.jsonl").read_bytes() == (tmp_path / "sim.jsonl").read_bytes()
+    assert played.stdout == simulated.stdout
+    assert json.loads(played.stdout)["finished"]
+    barrier = next(line for line in played.stderr.splitlines() if line.startswith("hardware:"))
+    steps = json.loads(played.stdout)["steps"]
+    assert f"hardware: {steps} cycle(s), {steps} reported, 0 without a report" in barrier
+    assert "failed moves {}, missing results {}" in barrier
+
+
+def _steps(trace: Path) -> int:
+    try:
+        return sum(1 for line in trace.read_text().splitlines() if '"type":"step"' in line)
+    except FileNotFoundError:
+        return 0
+
+
+def test_sigint_stops_a_hardware_game_and_every_process_it_started(tmp_path: Path) -> None:
+    trace = tmp_path / "hw.jsonl"
+    logs = tmp_path / "agents"
+    proc = subprocess.Popen(
+        [*CLI, "play", "--hardware", "emulated", "--agents", "4", "--max-steps", "3000",
+         "--json", "--trace", str(trace), "--agent-logs", str(logs)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and _steps(trace) < 5 and proc.poll() is None:
+            time.sleep(0.1)
+        assert _steps(trace) >= 5
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, err
+    assert "stopped at cycle" in err
+    assert json.loads(out)["finished"] is False
