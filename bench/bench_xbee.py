@@ -8,9 +8,14 @@
    put on the line, the serial line's own limit: 10 bits a byte, both directions at once
    (full duplex), so limit = max(bytes out, bytes in) x 10 / baud. Figures are printed as
    ratios to that limit (1.0 = the line itself is the bottleneck).
+3. With `--game`: a whole game of 6 agents on a 20x20 arena through
+   `play --hardware emulated` (coordinator, agents, `chaincatch gateway` and `emulate-radio`
+   as processes, over Zenoh on 127.0.0.1) at 9600 and 115200 baud: the coordinator's mean
+   wait per cycle for the moves-done report, beside the gateway-only cycle of part 2.
 
     /work/venv/bin/python bench/bench_xbee.py
     /work/venv/bin/python bench/bench_xbee.py --cycles 20
+    /work/venv/bin/python bench/bench_xbee.py --game
 """
 
 from __future__ import annotations
@@ -89,7 +94,25 @@ def cycle_times(baud: int, cycles: int) -> list[tuple[float, float]]:
     return out
 
 
-def main(cycles: int = 10, frames: int = 60_000) -> None:
+def hardware_game(baud: int, seed: int = 3) -> tuple[int, float, float]:
+    """A whole hardware game: (cycles, mean barrier wait per cycle in s, wall time in s)."""
+    from chaincatch.coordinator.hardware import HardwareBarrier
+    from chaincatch.gateway.hardware_play import HardwareOptions, play_with_emulated_radio
+    from chaincatch.protocol.params import make_params
+
+    params = make_params(agents=ROBOTS, width=20, height=20, seed=seed)
+    barrier = HardwareBarrier(timeout_s=30)
+    start = time.perf_counter()
+    outcome, codes = play_with_emulated_radio(params, hardware=HardwareOptions(baud=baud),
+                                              barrier=barrier)
+    wall = time.perf_counter() - start
+    assert all(code == 0 for code in codes.values()), codes
+    stats = barrier.stats
+    assert stats.reported == stats.cycles == outcome.played and stats.missed == 0, stats
+    return outcome.played, stats.wait_s / stats.cycles, wall
+
+
+def main(cycles: int = 10, frames: int = 60_000, game: bool = False) -> None:
     enc, dec, stream = codec_rates(frames)
     print(f"codec (API mode 2): encode {enc:,.0f} frames/s, decode {dec:,.0f} frames/s, "
           f"stream decoder {stream:,.0f} frames/s")
@@ -101,11 +124,20 @@ def main(cycles: int = 10, frames: int = 60_000) -> None:
         measured = statistics.median(t for t, _ in times)
         limit = statistics.median(b for _, b in times)
         print(f"{baud:>7} {measured * 1e3:>12.1f} {limit * 1e3:>14.1f} {measured / limit:>6.2f}")
+    if game:
+        print(f"a whole game, {ROBOTS} agents on 20x20, play --hardware emulated (processes, "
+              "Zenoh on 127.0.0.1):")
+        print(f"{'baud':>7} {'cycles':>7} {'mean wait ms':>13} {'wall s':>7}")
+        for baud in (9600, 115200):
+            played, wait, wall = hardware_game(baud)
+            print(f"{baud:>7} {played:>7} {wait * 1e3:>13.1f} {wall:>7.1f}")
 
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cycles", type=int, default=10)
     parser.add_argument("--frames", type=int, default=60_000)
+    parser.add_argument("--game", action="store_true",
+                        help="also time whole hardware games (processes, Zenoh)")
     args = parser.parse_args()
-    main(args.cycles, args.frames)
+    main(args.cycles, args.frames, args.game)

@@ -146,11 +146,14 @@ def play_with_emulated_radio(
     robots_file: str | None = None,
     hardware: HardwareOptions | None = None,
     on_ready: Callable[[str, str], None] | None = None,
+    barrier: HardwareBarrier | None = None,
 ) -> tuple[Outcome, dict[str, int]]:
     """`play` with every move sent through `chaincatch gateway` and the emulated radio.
 
     The exit codes are the agents' and those of "gateway" and "emulate-radio";
-    `on_ready(game, endpoint)` is called once the gateway is up (tests listen there).
+    `on_ready(game, endpoint)` is called once the gateway is up (tests listen there);
+    `barrier` (default: one waiting `hardware.barrier_timeout` for the robots of the file)
+    keeps its `stats` for the caller.
     """
     options, hardware = options or PlayOptions(), hardware or HardwareOptions()
     names = start_game(params, placement).names
@@ -163,7 +166,8 @@ def play_with_emulated_radio(
         robots = [r.name for r in load_radio_config(robots_file).robots if r.name in names]
         url = stack.enter_context(emulated_radio(robots_file, hardware, options.python, logs,
                                                  codes))
-        barrier = HardwareBarrier(hardware.barrier_timeout, robots=robots)
+        if barrier is None:
+            barrier = HardwareBarrier(hardware.barrier_timeout, robots=robots)
 
         def gateway_up(game: str, endpoint: str, agents: AgentProcesses) -> None:
             link = stack.enter_context(ZenohTransport.open(
