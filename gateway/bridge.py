@@ -104,8 +104,10 @@ def on_received(bridge: Bridge, event: Received) -> None:
               if bridge.follower.started else [])
         return
     frame = unpack(event.payload)
-    if frame.get("v") != VERSION or frame.get("game") != bridge.game:
-        raise MessageRejected("version", "a monitor frame of another version or game")
+    if frame.get("v") != VERSION:
+        raise MessageRejected("version", f"monitor frame of version {frame.get('v')!r}")
+    if frame.get("game") != bridge.game:
+        raise MessageRejected("other-game", f"monitor frame of game {frame.get('game')!r}")
     on_frame(bridge, frame)
 
 
