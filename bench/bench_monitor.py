@@ -5,8 +5,8 @@ to a real MonitorServer on 127.0.0.1 and read back over its event stream:
 
 - baseline: `json.dumps` of the same frames, in this process (the least any push costs);
 - hub: checking, recording and offering each frame to one viewer (no socket);
-- push, as fast as possible: frames per second through the server to one viewer when
-  each frame waits until the viewer took the last (lockstep: every frame delivered), and
+- push, as fast as possible (no send-rate limit): frames per second through the server to
+  one viewer when each frame waits until the viewer took the last (lockstep: every frame delivered), and
   when frames are published flat out (the viewer gets the latest, the rest are folded);
 - push at 50 cycles/s for a few seconds: a viewer that keeps up, and a slow one that
   takes 20 events per second at most; dropped = folded into later frames (their catches
@@ -40,7 +40,7 @@ import numpy as np
 from chaincatch.coordinator.play import PlayOptions, play
 from chaincatch.monitor.browser import CHROMIUM, launch
 from chaincatch.monitor.hub import Hub
-from chaincatch.monitor.server import MonitorServer
+from chaincatch.monitor.server import MAX_SEND_RATE, MonitorServer
 from chaincatch.monitor.sse_client import EventStream
 from chaincatch.monitor.synthetic import synthetic_game
 from chaincatch.protocol.params import make_params
@@ -85,11 +85,13 @@ def read_until_result(url: str, delay: float, seen: dict[str, Any]) -> None:
                 return
 
 
-def push(game: list[dict[str, Any]], period: float, delays: list[float]) -> tuple[float, list[dict]]:
+def push(game: list[dict[str, Any]], period: float, delays: list[float], max_rate: float = 0.0
+         ) -> tuple[float, list[dict]]:
     """Publish the game at one frame per `period` (0: flat out) to viewers reading slowly by
-    `delays`; the publish rate and what each viewer saw."""
+    `delays`, each sent at most `max_rate` times a second (0: no limit); the publish rate and
+    what each viewer saw."""
     seen = [{"steps": 0, "skipped": 0, "catches": 0} for _ in delays]
-    with MonitorServer() as server:
+    with MonitorServer(max_rate=max_rate) as server:
         readers = [threading.Thread(target=read_until_result, args=(server.url, d, s))
                    for d, s in zip(delays, seen, strict=True)]
         for reader in readers:
@@ -233,9 +235,10 @@ def main(agents: int = 100, cycles_per_s: float = 50.0, seconds: float = 5.0,
            f"received {fast['steps']}, folded {fast['skipped']}, catches {fast['catches']}/{catches}")
     paced_game = make_game(agents, int(cycles_per_s * seconds))
     paced_catches = sum(len(f["catches"]) for f in paced_game[1:-1])
-    fps, (fast, slow) = push(paced_game, 1.0 / cycles_per_s, [0.0, 0.05])
+    fps, (fast, slow) = push(paced_game, 1.0 / cycles_per_s, [0.0, 0.05], MAX_SEND_RATE)
     cycles = len(paced_game) - 2
-    report(f"server at {cycles_per_s:g} cycles/s: published", fps, base)
+    report(f"server at {cycles_per_s:g} cycles/s (sends <= {MAX_SEND_RATE:g}/s): published",
+           fps, base)
     print(f"    viewer keeping up: received {fast['steps']}/{cycles}, dropped {fast['skipped']}, "
           f"catches {fast['catches']}/{paced_catches}")
     print(f"    slow viewer (20 events/s): received {slow['steps']}/{cycles}, dropped "

@@ -6,7 +6,8 @@ A small threaded `http.server` on 127.0.0.1 (port 0: any free port) that serves
 - ``/events[?game=ID]``: server-sent events, one per frame (``header``, ``step``,
   ``result``) and ``games`` (the game list). Each viewer reads its own hub subscription,
   so a slow viewer gets the latest cycle with the skipped cycles' events folded in
-  (hub.py), and never a backlog;
+  (hub.py), and never a backlog; and no viewer is sent more than `max_rate` times a
+  second;
 - ``/api/info``: the mode (``live`` or ``replay``); ``/api/games``: the game list;
 - ``/api/replay``: in replay mode, the whole trace in compact form (replay.py).
 
@@ -24,6 +25,7 @@ import logging
 import signal
 import socket
 import threading
+import time
 import webbrowser
 from collections.abc import Callable
 from http import HTTPStatus
@@ -47,6 +49,10 @@ STATIC_FILES = {
     "/style.css": ("style.css", "text/css; charset=utf-8"),
 }
 KEEPALIVE_S = 10.0
+# A viewer gets at most this many sends a second (what a screen shows): a faster game's
+# cycles are folded into the next send, so the cost of a viewer does not grow with the
+# game's speed; a 50 cycles/s game still has every cycle sent.
+MAX_SEND_RATE = 60.0
 # A small kernel buffer for event streams: what a slow viewer cannot take stays in its
 # mailbox, where newer cycles replace it, instead of ageing in a socket buffer.
 EVENT_SEND_BUFFER = 32 * 1024
@@ -113,12 +119,16 @@ class _Handler(BaseHTTPRequestHandler):
         monitor = self.server.monitor
         with hub.subscribe(game) as subscription, monitor.tracking(self.connection):
             self.wfile.write(b"retry: 1000\n\n")
+            due = time.monotonic()
             while True:
+                # at most max_rate sends a second: what comes meanwhile is folded (hub.py)
+                time.sleep(max(0.0, due - time.monotonic()))
                 messages = subscription.take(timeout=KEEPALIVE_S)
                 if messages is None:
                     return
                 body = b"".join(sse_message(m) for m in messages) if messages else b": alive\n\n"
                 self.wfile.write(body)
+                due = time.monotonic() + monitor.send_interval
 
     def log_message(self, format: str, *args: Any) -> None:
         log.debug("%s %s", self.address_string(), format % args)
@@ -149,8 +159,10 @@ class MonitorServer:
         port: int = 0,
         host: str = "127.0.0.1",
         hub: Hub | None = None,
+        max_rate: float = MAX_SEND_RATE,
     ) -> None:
         self.source = source
+        self.send_interval = 1.0 / max_rate if max_rate > 0 else 0.0
         self.hub = hub or Hub()
         self.host, self.port = host, port
         self.mode = "replay" if replay is not None else "live"

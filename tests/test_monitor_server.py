@@ -11,7 +11,7 @@ from collections.abc import Iterator
 import pytest
 from chaincatch.monitor.replay import compact_trace, parse_trace
 from chaincatch.monitor.server import MonitorServer
-from chaincatch.monitor.sources import MemorySource
+from chaincatch.monitor.sources import MemorySource, paced
 from chaincatch.monitor.sse_client import EventStream
 from chaincatch.monitor.synthetic import synthetic_game
 from monitor_cases import wait_for
@@ -96,6 +96,20 @@ def test_a_slow_viewer_gets_fewer_cycles_but_every_catch() -> None:
     assert [c for f in received for c in f["catches"]] == [c for s in steps for c in s["catches"]]
     assert [r for f in received for r in f["rejected"]] == [r for s in steps for r in s["rejected"]]
     assert [kind for kind, _ in seen].count("header") == 1
+
+
+def test_a_fast_game_is_sent_at_most_max_rate_times_a_second() -> None:
+    game = list(synthetic_game(agents=10, width=30, height=30, steps=200, catch_every=10))
+    steps = game[1:-1]
+    with MonitorServer(max_rate=10.0) as server, EventStream(server.url + "events") as stream:
+        wait_for(lambda: server.hub.viewers == 1, "the viewer to subscribe")
+        for frame in paced(game, 400.0):  # 0.5 s or more: at most about 5 sends + 3 at once
+            server.hub.publish(frame)
+        seen = until_result(stream.events())
+    received = [frame for kind, frame in seen if kind == "step"]
+    assert len(received) < len(steps) / 4
+    assert received[-1]["step"] == steps[-1]["step"]
+    assert [c for f in received for c in f["catches"]] == [c for s in steps for c in s["catches"]]
 
 
 def test_a_viewer_joining_late_gets_the_timeline_so_far() -> None:
