@@ -13,7 +13,7 @@ import queue
 
 from chaincatch.agent.node import AgentSettings, run_agent
 from chaincatch.protocol.params import CHAIN_STRATEGIES, ESCAPEE_STRATEGIES
-from chaincatch.protocol.transport import Inbox, stop_on_signals
+from chaincatch.protocol.transport import Inbox, ignore_signals, stop_on_signals
 from chaincatch.protocol.zconfig import (
     ZenohOptions,
     add_zenoh_options,
@@ -69,4 +69,7 @@ def main(settings: AgentSettings, network: ZenohOptions) -> int:
     stop_on_signals(inbox)
     config = build_config(network.with_defaults(connect=[DEFAULT_ENDPOINT]))
     with ZenohTransport.open(config, retry_for=settings.join_timeout) as link:
-        return run_agent(link, inbox, settings)
+        try:
+            return run_agent(link, inbox, settings)
+        finally:
+            ignore_signals()  # leaving now: closing the session must not be interrupted

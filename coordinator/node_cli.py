@@ -20,7 +20,7 @@ from chaincatch.coordinator.play_cli import add_timing_options, recording, repor
 from chaincatch.coordinator.simulate_cli import add_output_options
 from chaincatch.protocol.keys import check_name
 from chaincatch.protocol.params import Params
-from chaincatch.protocol.transport import Inbox, stop_on_signals
+from chaincatch.protocol.transport import Inbox, ignore_signals, stop_on_signals
 from chaincatch.protocol.zconfig import add_zenoh_options, build_config, options_from_args
 from chaincatch.protocol.zenoh_transport import ZenohTransport
 
@@ -81,5 +81,6 @@ def run(args: argparse.Namespace) -> int:
               file=sys.stderr, flush=True)
         recorded.on_start(start)
         outcome = run_coordinator(link, inbox, start, settings, on_cycle=recorded.on_cycle)
+        ignore_signals()
         report(outcome, recorded, args.json)
     return 0

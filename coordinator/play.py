@@ -99,9 +99,10 @@ class AgentProcesses:
     def failed(self) -> dict[str, int]:
         return {name: code for name, code in self.codes.items() if code != 0}
 
-    def stop(self, grace: float = 10.0) -> None:
+    def stop(self, grace: float = 20.0, wait_first: bool = True) -> None:
         """Wait for the agents to leave; SIGINT those that stay, SIGKILL after `grace`."""
-        wait_all(self.procs.values(), grace / 2)
+        if wait_first:
+            wait_all(self.procs.values(), grace / 2)
         for proc in self.procs.values():
             if proc.poll() is None:
                 proc.send_signal(signal.SIGINT)
@@ -137,14 +138,17 @@ def agent_processes(names: Sequence[str], game: str, endpoint: str, options: Pla
     timeout = options.timeout_for(len(names))
     with _log_dir(options.log_dir) as logs:
         agents = AgentProcesses()
+        grace = 20.0 + 0.2 * len(names)  # 100 exits are slow on two busy cores
         try:
             for name in names:
                 agents.start(name, agent_argv(options, name, game, endpoint, timeout),
                              logs / f"{name}.log")
             yield agents
-        finally:
-            agents.stop()
-            report_failures(agents)
+        except BaseException:
+            agents.stop(grace, wait_first=False)  # no game over will come: stop them now
+            raise
+        agents.stop(grace)
+        report_failures(agents)
 
 
 def report_failures(agents: AgentProcesses) -> None:

@@ -10,7 +10,13 @@ import argparse
 import queue
 import sys
 
-from chaincatch.protocol.transport import Inbox, Stop, next_event, stop_on_signals
+from chaincatch.protocol.transport import (
+    Inbox,
+    Stop,
+    ignore_signals,
+    next_event,
+    stop_on_signals,
+)
 from chaincatch.protocol.zconfig import (
     ZenohOptions,
     add_zenoh_options,
@@ -48,4 +54,5 @@ def main(network: ZenohOptions, inbox: Inbox | None = None) -> int:
               flush=True)
         while not isinstance(next_event(inbox, 1.0), Stop):
             continue
+        ignore_signals()
     return 0

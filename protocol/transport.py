@@ -80,6 +80,16 @@ def stop_on_signals(inbox: Inbox) -> None:
     signal.signal(signal.SIGTERM, on_signal)
 
 
+def ignore_signals() -> None:
+    """Once a process is leaving: a late SIGINT or SIGTERM must not kill it mid-exit.
+
+    (Python resets its own handlers to the default at exit, but keeps "ignore": without
+    this, a SIGINT during interpreter shutdown turns a clean exit 0 into death by signal.)
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
+
 class Transport(Protocol):
     """What a node needs of a network. Every method is called from the node's own thread."""
 
