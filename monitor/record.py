@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
 from chaincatch.coordinator.trap import TrapWatch
 from chaincatch.monitor.frames import (
     Frame,
@@ -47,8 +48,8 @@ class FrameTrapWatch:
         state = GameState(
             params=self._params,
             step=frame["step"],
-            positions=frame["positions"],
-            roles=[ROLE_CODES[role] for role in frame["roles"]],
+            positions=np.asarray(frame["positions"], dtype=np.int64),
+            roles=np.asarray([ROLE_CODES[role] for role in frame["roles"]], dtype=np.int8),
             chain=tuple(frame["chain"]),
             leader=_agent_or_none(frame.get("leader")),
             target=_agent_or_none(frame.get("target")),
