@@ -236,7 +236,8 @@ def test_the_gateway_stops_on_sigint_and_gives_up_on_a_game_nobody_plays(tmp_pat
             assert gateway.poll() is None
             gateway.send_signal(signal.SIGINT)
             assert wait_exit(gateway, 10) == 0, (tmp_path / "gw1.log").read_text()
-        with process([*base, "--join-timeout", "1"], tmp_path / "gw2.log") as gateway:
+        with process([*base, "--join-timeout", "1", "--check-ap"], tmp_path / "gw2.log") \
+                as gateway:  # the emulated base station says AP=2, then nobody plays
             assert wait_exit(gateway, 30) == 1
         assert "no coordinator of game 'nobody'" in (tmp_path / "gw2.log").read_text()
         assert radio.stdout is not None
