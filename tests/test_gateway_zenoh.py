@@ -320,3 +320,13 @@ def test_without_a_gateway_the_barrier_gives_up_in_time_and_the_game_goes_on() -
         barrier(cycle_at(1))
         assert time.monotonic() - started < 2.0
     assert barrier.stats.no_report == 1 and barrier.stats.missing == {"robot-0": 1}
+
+
+def test_the_health_map_is_what_the_monitor_reads_as_link_health() -> None:
+    from chaincatch.coordinator.trace import step_line
+    from chaincatch.monitor.frames import check_step
+
+    health = decode_health(encode(MESSAGES[-1][0]), GAME)
+    cycle = cycle_at(1)
+    head = header_line(cycle.state)
+    check_step({**step_line(cycle), "link_health": health.robots}, head)
