@@ -19,7 +19,7 @@ from chaincatch.agent.node_cli import add_node_options, setup_logging
 from chaincatch.gateway.bridge import BridgeSettings, run_bridge
 from chaincatch.gateway.config import load_radio_config
 from chaincatch.gateway.gateway import Gateway
-from chaincatch.protocol.transport import Inbox, stop_on_signals
+from chaincatch.protocol.transport import Inbox, ignore_signals, stop_on_signals
 from chaincatch.protocol.zconfig import (
     ZenohOptions,
     add_zenoh_options,
@@ -74,7 +74,10 @@ def main(port: str, robots: str, settings: BridgeSettings, network: ZenohOptions
             check_api_mode(gw, api_mode)
         print(f"chaincatch gateway: game {settings.game}, {len(config.robots)} robot(s) on "
               f"{port}", file=sys.stderr, flush=True)
-        return run_bridge(link, inbox, gw, settings)
+        try:
+            return run_bridge(link, inbox, gw, settings)
+        finally:
+            ignore_signals()  # leaving now: closing the session must not be interrupted
 
 
 def run(args: argparse.Namespace) -> int:
