@@ -174,3 +174,25 @@ def test_an_agent_without_a_network_gives_up_with_a_clear_error() -> None:
         code, _, err = finish(proc, 60)
     assert code == 1
     assert "cannot open a Zenoh session" in err
+
+
+def test_an_agent_stopped_mid_game_exits_0_and_the_game_goes_on(tmp_path: Path) -> None:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    trace = tmp_path / "t.jsonl"
+    with started("coordinator", "--game", "mid", "--agents", "3", "--max-steps", "400",
+                 "--listen", endpoint, "--trace", str(trace), "--json") as coord, \
+            started("agent", "--robot", "robot-0", "--game", "mid", "--connect", endpoint), \
+            started("agent", "--robot", "robot-1", "--game", "mid", "--connect", endpoint), \
+            started("agent", "--robot", "robot-2", "--game", "mid", "--connect",
+                    endpoint) as leaving:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and (not trace.exists() or
+                                               trace.read_text().count('"step"') < 20):
+            time.sleep(0.05)
+        leaving.send_signal(signal.SIGINT)
+        assert finish(leaving, 30)[0] == 0
+        code, _, err = finish(coord, 120)
+    assert code == 0, err
+    assert "robot robot-2 (id 2) is missing" in err
+    steps = [line for line in trace.read_text().splitlines() if '"type":"step"' in line]
+    assert len(steps) > 25 and '"missed":[2]' in steps[-1]  # it played on without robot-2
