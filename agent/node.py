@@ -69,6 +69,8 @@ class Seat:
     params: Params
     names: tuple[str, ...]
 
+    move_key: str = ""  # where this robot's moves go
+
     @property
     def bounds(self) -> Bounds:
         return Bounds.of(self.params)
@@ -124,7 +126,8 @@ def read_seat(raw: bytes, settings: AgentSettings) -> Seat | None:
         return None
     log.info("robot %s seated as id %d (%s at %d, %d)", reply.name, reply.id, reply.role,
              reply.x, reply.y)
-    return Seat(reply.id, reply.token, reply.params, reply.names)
+    return Seat(reply.id, reply.token, reply.params, reply.names,
+                keys.move(settings.game, reply.id))
 
 
 def answer_state(link: Transport, seat: Seat, settings: AgentSettings, data: dict[str, Any],
@@ -140,7 +143,7 @@ def answer_state(link: Transport, seat: Seat, settings: AgentSettings, data: dic
         took = (time.thread_time_ns() - started) // 1000
         move = MoveMsg(settings.game, msg.cycle, seat.id, seat.token, x, y, took)
         done.cycle, done.payload = msg.cycle, encode(move)
-    link.publish(keys.move(settings.game, seat.id), done.payload)
+    link.publish(seat.move_key, done.payload)
 
 
 def on_feed(link: Transport, seat: Seat, settings: AgentSettings, raw: bytes,
