@@ -6,10 +6,10 @@ endpoint (SPEC section 6: clients see the coordinator's data, and no agent opens
 the others). Agents start in parallel; the join timeout grows with their number, since
 100 Python processes take a while to import numpy and Zenoh on two cores.
 
-Hooks for what comes later: `PlayOptions.barrier` is the coordinator's cycle barrier
-(`--hardware emulated` will pass the XBee gateway's "wait for every move done"), and the
-coordinator's endpoint is printed so that `chaincatch monitor --connect` can follow the
-game (a `--monitor` flag will start the monitor itself).
+Hooks: `PlayOptions.barrier` is the coordinator's cycle barrier (`--hardware emulated`
+passes the XBee gateway's "wait for every move done"); `on_ready(game, endpoint, agents)`
+runs once the agents are started (`--monitor` serves the monitor page from there), and the
+coordinator's endpoint is printed so that `chaincatch monitor --connect` can follow too.
 """
 
 from __future__ import annotations

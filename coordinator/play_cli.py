@@ -19,7 +19,8 @@ from chaincatch.coordinator.rules import Cycle
 from chaincatch.coordinator.simulate_cli import add_output_options, print_result, progress_bar
 from chaincatch.coordinator.trace import TraceWriter
 from chaincatch.protocol.state import GameState
-from chaincatch.protocol.transport import Inbox, stop_on_signals
+from chaincatch.protocol.transport import Inbox, Stop, next_event, stop_on_signals
+from chaincatch.protocol.zconfig import ZenohOptions
 
 from chaincatch.options import add_game_options, game_from_args
 
@@ -36,6 +37,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_timing_options(parser)
     parser.add_argument("--agent-logs", metavar="DIR",
                         help="keep each agent's log in DIR (default: a temporary directory)")
+    parser.add_argument("--monitor", action="store_true",
+                        help="serve the live monitor page on 127.0.0.1 while the game runs, and "
+                        "after it until Ctrl-C")
+    parser.add_argument("--monitor-port", type=int, default=0, metavar="PORT",
+                        help="port of the monitor page (default 0: any free port)")
     parser.add_argument("--hardware", choices=("emulated",), default=None,
                         help="robots behind an XBee gateway: 'emulated' sends every move through "
                         "chaincatch gateway and an emulated radio (docs/robots.md)")
@@ -88,25 +94,62 @@ def report(outcome: Outcome, recorded: Recording, as_json: bool) -> None:
     print_result(outcome.result, as_json)
 
 
+@contextmanager
+def live_monitor(wanted: bool, port: int) -> Iterator[Callable[..., None] | None]:
+    """`--monitor`: a hook for play's `on_ready` that serves the game's monitor page.
+
+    The page reads the coordinator's monitor feed (chaincatch/<game>/monitor) through its
+    own client session; it is stopped when this context ends.
+    """
+    if not wanted:
+        yield None
+        return
+    from chaincatch.monitor.server import MonitorServer
+    from chaincatch.monitor.zenoh_live import open_live_source
+
+    servers: list[MonitorServer] = []
+
+    def attach(game: str, endpoint: str, *_: object) -> None:
+        source = open_live_source(ZenohOptions(connect=(endpoint,)), game)
+        servers.append(MonitorServer(source=source, port=port).start())
+        print(f"chaincatch play: monitor on {servers[-1].url}", file=sys.stderr, flush=True)
+
+    try:
+        yield attach
+    finally:
+        for server in servers:
+            server.stop()
+
+
+def keep_monitor_open(inbox: Inbox) -> None:
+    print("chaincatch play: game over; the monitor stays open until Ctrl-C", file=sys.stderr,
+          flush=True)
+    while not isinstance(next_event(inbox, 1.0), Stop):
+        continue
+
+
 def run(args: argparse.Namespace) -> int:
     params, placement = game_from_args(args)
     options = PlayOptions(join_timeout=args.join_timeout, deadline=args.deadline,
                           log_dir=args.agent_logs)
     inbox: Inbox = queue.SimpleQueue()
     stop_on_signals(inbox)
-    with recording(args, params.max_steps) as recorded:
+    with recording(args, params.max_steps) as recorded, \
+            live_monitor(args.monitor, args.monitor_port) as on_ready:
         if args.hardware == "emulated":  # gateway/hardware_play.py: gateway and radio too
             from chaincatch.gateway.hardware_play import play_with_emulated_radio
             outcome, codes = play_with_emulated_radio(params, placement, options,
-                                                      recorded.on_start, recorded.on_cycle, inbox)
+                                                      recorded.on_start, recorded.on_cycle, inbox,
+                                                      on_ready=on_ready)
         else:
             outcome, codes = play(params, placement, options, recorded.on_start,
-                                  recorded.on_cycle, inbox)
+                                  recorded.on_cycle, inbox, on_ready=on_ready)
         report(outcome, recorded, args.json)
+        if on_ready is not None and not outcome.aborted:
+            keep_monitor_open(inbox)
     failed = {name: code for name, code in codes.items() if code != 0}
     if failed:
         print(f"chaincatch play: {len(failed)} agent(s) exited with an error: {failed}",
               file=sys.stderr)
         return 1
     return 0
-

@@ -87,3 +87,34 @@ def test_play_runs_100_agents_on_this_machine(tmp_path: Path) -> None:
     simulated = run_cli(["simulate", *game, "--trace", str(tmp_path / "s.jsonl")])
     assert simulated.returncode == 0, simulated.stderr
     assert (tmp_path / "p.jsonl").read_bytes() == (tmp_path / "s.jsonl").read_bytes()
+
+
+def test_play_with_monitor_serves_the_game_until_sigint() -> None:
+    import urllib.request
+
+    proc = subprocess.Popen(
+        [*CLI, "play", "--agents", "4", "--seed", "2", "--max-steps", "60", "--monitor",
+         "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    try:
+        assert proc.stderr is not None
+        url = ""
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            line = proc.stderr.readline()
+            if "monitor on " in line:
+                url = line.split("monitor on ", 1)[1].strip()
+            if "stays open" in line:
+                break
+        assert url.startswith("http://127.0.0.1:")
+        with urllib.request.urlopen(url + "api/games", timeout=10) as response:
+            games = json.loads(response.read())["games"]
+        assert len(games) == 1 and games[0]["over"] and games[0]["step"] == 60
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0
+    assert json.loads(out)["agents"] == 4
