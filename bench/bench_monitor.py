@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -34,6 +35,7 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from contextlib import ExitStack, contextmanager
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -154,26 +156,47 @@ def browser_counts(game: list[dict[str, Any]], period: float) -> dict[str, Any] 
 # --- the coordinator's cycle time with and without a monitor ----------------------------------
 
 
-def viewer(url: str) -> int:
-    """A viewer process (`--viewer URL`): reads the event stream until it ends."""
-    with EventStream(url + "events", timeout=600) as stream:
-        for _ in stream.events():
-            pass
-    return 0
+# A viewer process: imports only the stream client, says "ready" once it gets its first
+# event, then reads the stream until it ends (so neither its start nor its imports fall
+# inside the timed game).
+VIEWER = """
+import sys
+from chaincatch.monitor.sse_client import EventStream
+with EventStream(sys.argv[1] + "events", timeout=600) as stream:
+    for number, _ in enumerate(stream.events()):
+        if number == 0:
+            print("ready", flush=True)
+"""
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process so far (Linux /proc; 0 elsewhere)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 @contextmanager
-def monitor_processes(endpoint: str) -> Iterator[None]:
-    """`chaincatch monitor --connect endpoint` and one viewer of it, as separate processes."""
+def monitor_processes(endpoint: str, cpu: list[float] | None = None) -> Iterator[None]:
+    """`chaincatch monitor --connect endpoint` and one viewer of it, as separate processes;
+    the CPU seconds both use while the context runs are appended to `cpu`."""
     monitor = subprocess.Popen(
         [sys.executable, "-m", "chaincatch", "monitor", "--connect", endpoint, "--port", "0"],
         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     assert monitor.stdout is not None
     url = next(w for w in monitor.stdout.readline().split() if w.startswith("http://"))
-    watcher = subprocess.Popen([sys.executable, __file__, "--viewer", url])
+    watcher = subprocess.Popen([sys.executable, "-c", VIEWER, url], stdout=subprocess.PIPE,
+                               text=True)
+    assert watcher.stdout is not None
+    watcher.stdout.readline()  # connected
+    start = cpu_seconds(monitor.pid) + cpu_seconds(watcher.pid)
     try:
         yield
     finally:
+        if cpu is not None:
+            cpu.append(cpu_seconds(monitor.pid) + cpu_seconds(watcher.pid) - start)
         monitor.send_signal(signal.SIGINT)
         for process in (monitor, watcher):
             try:
@@ -182,19 +205,25 @@ def monitor_processes(endpoint: str) -> Iterator[None]:
                 process.kill()
                 process.wait()
         monitor.stdout.close()
+        watcher.stdout.close()
 
 
-def play_cycle_ms(agents: int, cycles: int, with_monitor: bool) -> np.ndarray:
-    """Milliseconds between the cycles of one `play` game (the first cycles skipped)."""
+def play_cycle_ms(agents: int, cycles: int, with_monitor: bool, cpu: list[float] | None = None
+                  ) -> np.ndarray:
+    """Milliseconds between the cycles of one `play` game (the first cycles skipped); with
+    `cpu`, the monitor's and viewer's CPU seconds per second of game are appended to it."""
     params = make_params(agents=agents, seed=1, max_steps=cycles + SKIP)
     marks: list[float] = []
+    used: list[float] = []
     with ExitStack() as stack:
         def on_ready(game: str, endpoint: str, _agents: Any) -> None:
             if with_monitor:
-                stack.enter_context(monitor_processes(endpoint))
+                stack.enter_context(monitor_processes(endpoint, used))
 
         play(params, on_cycle=lambda _: marks.append(time.perf_counter()), on_ready=on_ready,
              options=PlayOptions(join_timeout=60 + agents))
+    if cpu is not None and used and len(marks) > 1:
+        cpu.append(used[0] / (marks[-1] - marks[0]))
     return np.diff(np.asarray(marks[SKIP:])) * 1e3
 
 
@@ -202,14 +231,19 @@ def report_play(agents: int, cycles: int, repeats: int = PLAY_REPEATS) -> None:
     """The same game (same seed) without and with a monitor and a viewer watching it,
     alternated `repeats` times so that the machine's drift falls on both alike."""
     runs: dict[bool, list[float]] = {False: [], True: []}
+    cpu: list[float] = []
     for _ in range(repeats):
         for with_monitor in (False, True):
-            runs[with_monitor].append(float(np.median(play_cycle_ms(agents, cycles, with_monitor))))
+            times = play_cycle_ms(agents, cycles, with_monitor, cpu)
+            runs[with_monitor].append(float(np.median(times)))
     a, b = float(np.median(runs[False])), float(np.median(runs[True]))
     print(f"  play, {agents} agents, {cycles} cycles x {repeats} runs each: median cycle "
           f"{a:.2f} ms without the monitor, {b:.2f} ms with it ({b / a - 1:+.1%}; target < 5 %)")
     print(f"    per run without: {', '.join(f'{x:.2f}' for x in runs[False])} ms; "
           f"with: {', '.join(f'{x:.2f}' for x in runs[True])} ms")
+    if cpu:
+        print(f"    monitor + viewer processes used {float(np.median(cpu)):.1%} of one core "
+              "while the game ran")
 
 
 def report(name: str, fps: float, base: float, extra: str = "") -> None:
@@ -261,9 +295,6 @@ if __name__ == "__main__":
     parser.add_argument("--browser", action="store_true", help="also measure the page in Chromium")
     parser.add_argument("--play", type=int, nargs="*", default=[], metavar="N",
                         help="also time `play` games of N agents without and with a monitor")
-    parser.add_argument("--viewer", metavar="URL", help=argparse.SUPPRESS)  # a child process
     options = parser.parse_args()
-    if options.viewer:
-        sys.exit(viewer(options.viewer))
     main(options.agents, options.rate, options.seconds, options.frames, options.browser,
          options.play)
