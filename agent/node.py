@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from chaincatch.agent.strategies import decide
+from chaincatch.errors import GameError
 from chaincatch.protocol import keys
 from chaincatch.protocol.messages import (
     Bounds,
@@ -39,8 +40,6 @@ from chaincatch.protocol.messages import (
 )
 from chaincatch.protocol.params import Params
 from chaincatch.protocol.transport import Inbox, Presence, Received, Stop, Transport, next_event
-
-from chaincatch.errors import GameError
 
 log = logging.getLogger("chaincatch.agent")
 

@@ -30,6 +30,7 @@ from typing import Any
 import msgpack
 import numpy as np
 import zenoh
+
 from chaincatch.coordinator.engine import start_game
 from chaincatch.coordinator.play import AgentProcesses, PlayOptions, coordinator_session, play
 from chaincatch.protocol import keys

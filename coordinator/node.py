@@ -29,9 +29,11 @@ from typing import Any
 
 import msgpack
 import numpy as np
+
 from chaincatch.coordinator.engine import Record, result_object
 from chaincatch.coordinator.rules import Cycle, apply_cycle
 from chaincatch.coordinator.trace import header_line, step_line
+from chaincatch.errors import GameError
 from chaincatch.protocol import keys
 from chaincatch.protocol.messages import (
     VERSION,
@@ -51,8 +53,6 @@ from chaincatch.protocol.messages import (
 from chaincatch.protocol.state import ROLE_NAMES, GameState
 from chaincatch.protocol.transport import Asked, Event, Inbox, Presence, Received, Stop, Transport
 from chaincatch.protocol.transport import next_event as _next
-
-from chaincatch.errors import GameError
 
 log = logging.getLogger("chaincatch.coordinator")
 

@@ -18,14 +18,13 @@ from chaincatch.coordinator.node import CoordinatorSettings, run_coordinator
 from chaincatch.coordinator.play import PlayOptions
 from chaincatch.coordinator.play_cli import add_timing_options, recording, report
 from chaincatch.coordinator.simulate_cli import add_output_options
+from chaincatch.errors import ConfigError
+from chaincatch.options import add_game_options, game_from_args
 from chaincatch.protocol.keys import check_name
 from chaincatch.protocol.params import Params
 from chaincatch.protocol.transport import Inbox, ignore_signals, stop_on_signals
 from chaincatch.protocol.zconfig import add_zenoh_options, build_config, options_from_args
 from chaincatch.protocol.zenoh_transport import ZenohTransport
-
-from chaincatch.errors import ConfigError
-from chaincatch.options import add_game_options, game_from_args
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 

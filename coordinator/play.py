@@ -32,13 +32,12 @@ from pathlib import Path
 from chaincatch.coordinator.engine import Placement, start_game
 from chaincatch.coordinator.node import Barrier, CoordinatorSettings, Outcome, run_coordinator
 from chaincatch.coordinator.rules import Cycle
+from chaincatch.errors import TransportError
 from chaincatch.protocol.params import Params
 from chaincatch.protocol.state import GameState
 from chaincatch.protocol.transport import Inbox
 from chaincatch.protocol.zconfig import ZenohOptions, build_config
 from chaincatch.protocol.zenoh_transport import ZenohTransport
-
-from chaincatch.errors import TransportError
 
 log = logging.getLogger("chaincatch.play")
 

@@ -18,11 +18,10 @@ from chaincatch.coordinator.play import PlayOptions, play
 from chaincatch.coordinator.rules import Cycle
 from chaincatch.coordinator.simulate_cli import add_output_options, print_result, progress_bar
 from chaincatch.coordinator.trace import TraceWriter
+from chaincatch.options import add_game_options, game_from_args
 from chaincatch.protocol.state import GameState
 from chaincatch.protocol.transport import Inbox, Stop, next_event, stop_on_signals
 from chaincatch.protocol.zconfig import ZenohOptions
-
-from chaincatch.options import add_game_options, game_from_args
 
 
 def register(sub: argparse._SubParsersAction) -> None:

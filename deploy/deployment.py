@@ -37,11 +37,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from chaincatch.errors import ConfigError
 from chaincatch.protocol.keys import check_name
 from chaincatch.protocol.params import CHAIN_STRATEGIES, ESCAPEE_STRATEGIES, make_params
 from chaincatch.protocol.zconfig import MODES, ZenohOptions
-
-from chaincatch.errors import ConfigError
 
 PROCESS_KEYS = {"host", "config", "mode", "connect", "listen", "cfg"}
 COORDINATOR_KEYS = PROCESS_KEYS | {"deadline", "join_timeout", "trace", "json"}

@@ -21,9 +21,8 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 
 from chaincatch.deploy.deployment import Process, load_deployment
-from chaincatch.protocol.transport import Inbox, Stop, next_event, stop_on_signals
-
 from chaincatch.errors import ConfigError
+from chaincatch.protocol.transport import Inbox, Stop, next_event, stop_on_signals
 
 GRACE = 15.0  # seconds between SIGINT and SIGKILL
 

@@ -24,11 +24,11 @@ from dataclasses import dataclass
 from typing import Any, TypeAlias, TypeVar
 
 import msgpack
+
+from chaincatch.errors import ConfigError, ProtocolError
 from chaincatch.protocol.keys import NAME_PATTERN
 from chaincatch.protocol.params import Params
 from chaincatch.protocol.state import NO_AGENT, ROLE_NAMES, GameState
-
-from chaincatch.errors import ConfigError, ProtocolError
 
 VERSION = 1
 MAX_MESSAGE = 1 << 20  # bytes; a state of 1000 agents is about 12 kB

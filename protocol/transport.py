@@ -19,9 +19,8 @@ from dataclasses import dataclass, field
 from types import TracebackType
 from typing import Protocol, TypeAlias
 
-from chaincatch.protocol.keys import matches
-
 from chaincatch.errors import TransportError
+from chaincatch.protocol.keys import matches
 
 
 @dataclass(frozen=True)

@@ -13,9 +13,9 @@ from types import TracebackType
 from typing import Any
 
 import zenoh
-from chaincatch.protocol.transport import Asked, Inbox, Presence, Received
 
 from chaincatch.errors import TransportError
+from chaincatch.protocol.transport import Asked, Inbox, Presence, Received
 
 
 class ZenohTransport:

@@ -7,7 +7,11 @@ from typing import Any
 
 import msgpack
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
 from chaincatch.coordinator.engine import start_game
+from chaincatch.errors import ConfigError
 from chaincatch.protocol import keys
 from chaincatch.protocol.messages import (
     VERSION,
@@ -26,10 +30,6 @@ from chaincatch.protocol.messages import (
     kind_of,
 )
 from chaincatch.protocol.params import make_params
-from hypothesis import given
-from hypothesis import strategies as st
-
-from chaincatch.errors import ConfigError
 
 PARAMS = make_params(agents=4, width=20, height=20, seed=3)
 BOUNDS = Bounds.of(PARAMS)

@@ -8,9 +8,9 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from chaincatch.deploy.deployment import load_deployment, parse_deployment
 
 from chaincatch.cli import main
+from chaincatch.deploy.deployment import load_deployment, parse_deployment
 from chaincatch.errors import ConfigError
 
 LAB = Path(__file__).resolve().parent.parent / "deploy" / "lab.toml"

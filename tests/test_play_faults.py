@@ -15,6 +15,7 @@ import time
 from typing import Any
 
 import pytest
+
 from chaincatch.coordinator.play import AgentProcesses, PlayOptions, agent_argv, play
 from chaincatch.coordinator.rules import Cycle
 from chaincatch.coordinator.trace import step_line

@@ -15,6 +15,9 @@ from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
 from chaincatch.agent.node import AgentSettings, run_agent
 from chaincatch.coordinator.engine import simulate, start_game
 from chaincatch.coordinator.node import CoordinatorSettings, run_coordinator
@@ -24,8 +27,6 @@ from chaincatch.protocol import keys
 from chaincatch.protocol.messages import MoveMsg, encode
 from chaincatch.protocol.params import CATCH_BY, CHAIN_STRATEGIES, ESCAPEE_STRATEGIES, make_params
 from chaincatch.protocol.transport import Inbox, MemoryBus, Stop, Transport
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 Factory = Callable[[str], Transport]  # role ("coordinator" or a robot name) -> transport
 

@@ -6,9 +6,9 @@ import json
 from pathlib import Path
 
 import pytest
-from chaincatch.protocol.zconfig import ZenohOptions, build_config, mode_of
 
 from chaincatch.errors import ConfigError
+from chaincatch.protocol.zconfig import ZenohOptions, build_config, mode_of
 
 
 def get(config: object, key: str) -> object:

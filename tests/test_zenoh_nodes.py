@@ -19,6 +19,7 @@ from typing import Any
 import msgpack
 import pytest
 import zenoh
+
 from chaincatch.coordinator.play import free_port
 from chaincatch.monitor.frames import check_header, check_result, check_step
 from chaincatch.protocol import keys

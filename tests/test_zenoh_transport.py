@@ -12,6 +12,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
 import pytest
+
 from chaincatch.coordinator.play import free_port
 from chaincatch.protocol.transport import (
     Asked,
