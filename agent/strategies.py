@@ -15,7 +15,15 @@ from collections.abc import Callable
 from functools import cached_property
 
 import numpy as np
-from chaincatch.protocol.geometry import mix, nearest, nearest_other_on_grid, sqdist
+
+from chaincatch.protocol.geometry import (
+    SQRT2,
+    fellows_near_on_grid,
+    mix,
+    nearest,
+    nearest_other_on_grid,
+    sqdist,
+)
 from chaincatch.protocol.params import CHAIN_STRATEGIES, ESCAPEE_STRATEGIES, Params
 from chaincatch.protocol.state import CATCHER, CHAIN, ESCAPEE, MOVES, NO_AGENT, GameState
 
@@ -23,6 +31,7 @@ TIE_SALT = 0x71E5  # the hash stream of cost ties and random moves
 TIE_EPS = 1e-9  # costs closer than this are a tie
 FAR = np.iinfo(np.int64).max  # a squared distance beyond any arena
 GRID_SEARCH_ABOVE = 20_000  # NND: above this many agent-escapee pairs, search the grid
+DENSE_CROWD = 0.06  # NND: escapees per free cell above which each cell searches alone
 
 
 class Candidates:
@@ -122,32 +131,50 @@ def nearest_neighbour_distance(c: Candidates, limit: float) -> np.ndarray:
 
 
 def _pairs_nnd2(c: Candidates, esc: np.ndarray, limit: float) -> np.ndarray:
-    """Squared NND through the pairs of escapees less than `limit` + 1.5 apart."""
-    best = np.full(c.shape, FAR)
+    """Squared NND through every pair of escapees less than `limit` + 1.5 apart."""
     fellows = c.state.positions[esc]
     near = sqdist(c.here[:, None, :], fellows[None, :, :]) <= (limit + 1.5) ** 2
     near &= esc[None, :] != c.ids[:, None]
-    i, j = np.nonzero(near)  # row-major: sorted by i
-    if i.size:
-        dx = c.cx[i] - fellows[j, 0:1]
-        dy = c.cy[i] - fellows[j, 1:2]
-        starts = np.flatnonzero(np.concatenate(([True], i[1:] != i[:-1])))
-        best[i[starts]] = np.minimum.reduceat(dx * dx + dy * dy, starts, axis=0)
-    return best
+    i, j = np.nonzero(near)
+    return _nnd2_from_pairs(c, i, esc[j])
 
 
 def _grid_nnd2(c: Candidates, limit: float) -> np.ndarray:
+    """Squared NND through the fellows that the grid search finds near each escapee."""
     s = c.state
-    pad = int(np.ceil(limit)) + 1
+    pad = int(np.ceil(limit)) + 3
     grid = np.full((s.params.width + 2 * pad, s.params.height + 2 * pad), NO_AGENT, np.int64)
     esc = s.escapees
     grid[s.positions[esc, 0] + pad, s.positions[esc, 1] + pad] = esc
-    k, m = c.shape
-    limit2 = int(np.floor(limit * limit))
-    found = nearest_other_on_grid(
-        grid, c.cx.ravel() + pad, c.cy.ravel() + pad, np.repeat(c.ids, m), limit2
+    if esc.size > DENSE_CROWD * (s.params.width - 2) * (s.params.height - 2):
+        # a dense crowd: each candidate cell finds its nearest fellow in a step or two
+        k, m = c.shape
+        found = nearest_other_on_grid(
+            grid,
+            c.cx.ravel() + pad,
+            c.cy.ravel() + pad,
+            np.repeat(c.ids, m),
+            int(np.floor(limit * limit)),
+        )
+        return np.where(found < 0, FAR, found).reshape(k, m)
+    rows, fellow_ids = fellows_near_on_grid(
+        grid, c.here[:, 0] + pad, c.here[:, 1] + pad, c.ids, limit + SQRT2
     )
-    return np.where(found < 0, FAR, found).reshape(k, m)
+    return _nnd2_from_pairs(c, rows, fellow_ids)
+
+
+def _nnd2_from_pairs(c: Candidates, rows: np.ndarray, fellow_ids: np.ndarray) -> np.ndarray:
+    """The minimum squared distance from each candidate cell over its agent's fellows."""
+    best = np.full(c.shape, FAR)
+    if rows.size == 0:
+        return best
+    order = np.argsort(rows, kind="stable")
+    rows, where = rows[order], c.state.positions[fellow_ids[order]]
+    dx = c.cx[rows] - where[:, 0:1]
+    dy = c.cy[rows] - where[:, 1:2]
+    starts = np.flatnonzero(np.concatenate(([True], rows[1:] != rows[:-1])))
+    best[rows[starts]] = np.minimum.reduceat(dx * dx + dy * dy, starts, axis=0)
+    return best
 
 
 def k_circle(c: Candidates) -> np.ndarray:

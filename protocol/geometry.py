@@ -27,7 +27,8 @@ _K = (
 # Below this many pairs, all-pairs distances beat the bucket index (same answers either way).
 BRUTE_FORCE_PAIRS = 40_000
 _NO_HIT = np.iinfo(np.int64).max
-# Squared radii at which the ring search of `nearest_other_on_grid` checks for hits.
+SQRT2 = float(np.sqrt(2.0))
+# Squared radii at which the ring search of `fellows_near_on_grid` checks for hits.
 RING_EDGES = (2, 8, 18, 32, 50, 72, 98, 128, 162, 200, 288, 392, 512)
 
 
@@ -146,6 +147,47 @@ def ring_offsets(limit2: int) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray]
             chunks.append((ox[sel], oy[sel], d2[sel]))
         lo = edge
     return tuple(chunks)
+
+
+def fellows_near_on_grid(
+    grid: np.ndarray, hx: np.ndarray, hy: np.ndarray, exclude: np.ndarray, outer: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs (query row, id) of the marked cells of `grid` that may be nearest to a cell
+    next to each query cell (hx, hy), other than the query's own id `exclude`.
+
+    A neighbour cell is within sqrt 2 of the query cell, so once the nearest mark lies at
+    d1, every mark that can be nearest to a neighbour cell lies within d1 + 2 sqrt 2: the
+    search, in chunks of increasing distance up to `outer`, stops there (the spatial
+    index that lets a 1000-agent cycle avoid all-pairs work). `grid` is padded so that
+    every offset stays inside it; the pairs are a superset, never missing one that counts.
+    """
+    outer2 = int(np.floor(outer * outer))
+    need2 = np.full(hx.shape[0], float(outer2))
+    found = np.zeros(hx.shape[0], dtype=bool)
+    active = np.arange(hx.shape[0])
+    rows, ids = [], []
+    lo = -1
+    for ox, oy, d2 in ring_offsets(outer2):
+        active = active[lo < need2[active]]
+        lo = int(d2[-1])
+        if active.size == 0:
+            break
+        cell_ids = grid[hx[active, None] + ox[None, :], hy[active, None] + oy[None, :]]
+        hit = (cell_ids >= 0) & (cell_ids != exclude[active, None])
+        r, k = np.nonzero(hit)
+        if r.size == 0:
+            continue
+        rows.append(active[r])
+        ids.append(cell_ids[r, k])
+        first = np.where(hit, d2[None, :], _NO_HIT).min(axis=1)
+        new = (first < _NO_HIT) & ~found[active]
+        reach = (np.sqrt(first[new]) + 2 * SQRT2) ** 2
+        need2[active[new]] = np.minimum(need2[active[new]], reach)
+        found[active[new]] = True
+    if not rows:
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, empty
+    return np.concatenate(rows), np.concatenate(ids)
 
 
 def nearest_other_on_grid(

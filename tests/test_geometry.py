@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import numpy as np
+from hypothesis import given
+from hypothesis import strategies as st
+
 from chaincatch.agent import strategies as S
 from chaincatch.coordinator.engine import decide_all, start_game
 from chaincatch.coordinator.rules import apply_cycle
 from chaincatch.protocol.geometry import _pairs_by_buckets, mix, nearest, sqdist
 from chaincatch.protocol.params import make_params
-from hypothesis import given
-from hypothesis import strategies as st
 
 points = st.integers(1, 400).flatmap(
     lambda n: st.lists(st.tuples(st.integers(0, 90), st.integers(0, 90)), min_size=n, max_size=n)
@@ -32,22 +33,24 @@ def test_nearest_breaks_ties_to_the_lowest_id() -> None:
 
 
 @given(st.integers(20, 700), st.integers(0, 2**31), st.sampled_from(["k-circle", "random"]))
-def test_grid_and_all_pairs_nnd_agree(agents, seed, escapee) -> None:
+def test_every_nnd_path_gives_the_all_pairs_answer(agents, seed, escapee) -> None:
     size = int(np.clip(np.sqrt(agents) * 4, 20, 80))
     p = make_params(agents=agents, width=size, height=size, seed=seed, escapee=escapee)
     state = start_game(p)
     for _ in range(5):
         state = apply_cycle(state, decide_all(state)).state
     c = S.Candidates(state, state.escapees)
-    saved = S.GRID_SEARCH_ABOVE
+    answers = []
+    saved = S.GRID_SEARCH_ABOVE, S.DENSE_CROWD
     try:
-        S.GRID_SEARCH_ABOVE = 0
-        by_grid = S.nearest_neighbour_distance(c, p.nsd)
-        S.GRID_SEARCH_ABOVE = 10**15
-        by_pairs = S.nearest_neighbour_distance(c, p.nsd)
+        # all pairs; grid search per escapee (sparse); grid search per cell (dense)
+        for above, dense in ((10**15, 0.06), (0, 10.0), (0, 0.0)):
+            S.GRID_SEARCH_ABOVE, S.DENSE_CROWD = above, dense
+            answers.append(S.nearest_neighbour_distance(c, p.nsd))
     finally:
-        S.GRID_SEARCH_ABOVE = saved
-    assert np.array_equal(by_grid, by_pairs)
+        S.GRID_SEARCH_ABOVE, S.DENSE_CROWD = saved
+    assert np.array_equal(answers[0], answers[1])
+    assert np.array_equal(answers[0], answers[2])
 
 
 def test_draws_depend_on_every_input_and_nothing_else() -> None:
