@@ -77,7 +77,7 @@ def main(scale: int, jobs: int, literal: bool) -> dict[str, float]:
         "reference_game_seconds": round(ref, 3),
         "reference_game_cpu_seconds": round(ref_cpu, 3),
         "reference_game_tc": ref_tc,
-        "full_run_in_reference_games": round(full / ref, 1),
+        "full_run_cpu_in_reference_games": round(cpu * FULL_GAMES / games / ref_cpu, 1),
     }
     print(
         f"sample: {games} games ({finished} finished) on {jobs} jobs in {seconds:.1f} s = "
@@ -87,7 +87,8 @@ def main(scale: int, jobs: int, literal: bool) -> dict[str, float]:
         f"CPU: {cpu / games:.2f} s per game; on {jobs} free cores the full run would take "
         f"{free:.0f} s = {free / 60:.1f} min, {free / TARGET_SECONDS:.2f} x the target\n"
         f"baseline: reference game ({REFERENCE}, Tc {ref_tc}) {ref:.3f} s wall, "
-        f"{ref_cpu:.3f} s CPU here; the full run is about {full / ref:.0f} reference games"
+        f"{ref_cpu:.3f} s CPU here; the full run's CPU is about "
+        f"{cpu * FULL_GAMES / games / ref_cpu:.0f} reference games"
     )
     print(json.dumps(figures))
     return figures
