@@ -16,9 +16,9 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from chaincatch.protocol.params import ESCAPEE_STRATEGIES
 
 from chaincatch.errors import ConfigError
+from chaincatch.protocol.params import ESCAPEE_STRATEGIES
 
 # chain method -> (chain strategy, catch_by)
 CHAIN_METHODS: dict[str, tuple[str, str]] = {

@@ -16,6 +16,7 @@ import matplotlib
 matplotlib.use("Agg")  # before pyplot: no display here
 import matplotlib.pyplot as plt
 import numpy as np
+
 from chaincatch.experiment.results import Row
 from chaincatch.experiment.stats import CHAIN, level_of
 

@@ -14,9 +14,8 @@ import os
 from pathlib import Path
 from typing import Any
 
-from chaincatch.experiment.plan import Game, chain_label
-
 from chaincatch.errors import ConfigError
+from chaincatch.experiment.plan import Game, chain_label
 
 COLUMNS = (
     "experiment",

@@ -26,6 +26,7 @@ from types import FrameType
 from typing import Any
 
 from chaincatch.coordinator.engine import simulate
+from chaincatch.errors import ConfigError
 from chaincatch.experiment.plan import Game, Plan
 from chaincatch.experiment.results import (
     ResultsWriter,
@@ -36,8 +37,6 @@ from chaincatch.experiment.results import (
     write_atomic,
 )
 from chaincatch.protocol.params import Params, make_params
-
-from chaincatch.errors import ConfigError
 
 RUN_FILE = "run.json"
 RESULTS_FILE = "results.csv"

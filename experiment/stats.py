@@ -20,6 +20,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+
 from chaincatch.experiment.plan import chain_label
 from chaincatch.experiment.results import Row
 

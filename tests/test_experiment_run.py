@@ -17,13 +17,13 @@ import time
 from pathlib import Path
 
 import pytest
+
+from chaincatch.errors import ConfigError
 from chaincatch.experiment.cli import main
 from chaincatch.experiment.plan import Plan
 from chaincatch.experiment.results import header_line, load_results, row_key
 from chaincatch.experiment.runner import exclusive, execute
 from chaincatch.experiment.stats import cell_table
-
-from chaincatch.errors import ConfigError
 
 SMALL = Plan(
     agents=(3, 6),

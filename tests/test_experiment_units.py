@@ -5,6 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from chaincatch.errors import ConfigError
 from chaincatch.experiment.plan import (
     CHAIN_METHODS,
     Plan,
@@ -35,10 +39,6 @@ from chaincatch.experiment.stats import (
     worst_first,
 )
 from chaincatch.experiment.table import cell_text
-from hypothesis import given
-from hypothesis import strategies as st
-
-from chaincatch.errors import ConfigError
 
 
 def row(experiment=0, escapee="naive", chain="tagging", catch_by="ends", tc=100, finished=True):
