@@ -88,8 +88,12 @@ class Interrupted(Exception):
     """A Stop event arrived before the agent was seated."""
 
 
-def join_game(link: Transport, inbox: Inbox, settings: AgentSettings,
-              clock: Callable[[], float] = time.monotonic) -> Seat:
+def join_game(
+    link: Transport,
+    inbox: Inbox,
+    settings: AgentSettings,
+    clock: Callable[[], float] = time.monotonic,
+) -> Seat:
     """Ask for a seat until one is given; GameError if refused or nobody answers in time."""
     request = encode(JoinRequest(settings.game, settings.name))
     deadline = clock() + settings.join_timeout
@@ -123,14 +127,22 @@ def read_seat(raw: bytes, settings: AgentSettings) -> Seat | None:
     if reply.name != settings.name:
         log.warning("join reply for %r, not %r", reply.name, settings.name)
         return None
-    log.info("robot %s seated as id %d (%s at %d, %d)", reply.name, reply.id, reply.role,
-             reply.x, reply.y)
-    return Seat(reply.id, reply.token, reply.params, reply.names,
-                keys.move(settings.game, reply.id))
+    log.info(
+        "robot %s seated as id %d (%s at %d, %d)",
+        reply.name,
+        reply.id,
+        reply.role,
+        reply.x,
+        reply.y,
+    )
+    return Seat(
+        reply.id, reply.token, reply.params, reply.names, keys.move(settings.game, reply.id)
+    )
 
 
-def answer_state(link: Transport, seat: Seat, settings: AgentSettings, data: dict[str, Any],
-                 done: Answered) -> None:
+def answer_state(
+    link: Transport, seat: Seat, settings: AgentSettings, data: dict[str, Any], done: Answered
+) -> None:
     """Decide and publish this robot's move for a new state (again for a repeated one)."""
     started = time.thread_time_ns()
     msg = peek(StateMsg, data, seat.bounds)
@@ -145,8 +157,9 @@ def answer_state(link: Transport, seat: Seat, settings: AgentSettings, data: dic
     link.publish(seat.move_key, done.payload)
 
 
-def on_feed(link: Transport, seat: Seat, settings: AgentSettings, raw: bytes,
-            done: Answered) -> bool:
+def on_feed(
+    link: Transport, seat: Seat, settings: AgentSettings, raw: bytes, done: Answered
+) -> bool:
     """Act on a message of the state feed: a state to answer, or game over (True)."""
     kind, data = kind_of(raw)
     check_envelope(data, kind, settings.game)
@@ -158,8 +171,12 @@ def on_feed(link: Transport, seat: Seat, settings: AgentSettings, raw: bytes,
     return False
 
 
-def run_agent(link: Transport, inbox: Inbox, settings: AgentSettings,
-              clock: Callable[[], float] = time.monotonic) -> int:
+def run_agent(
+    link: Transport,
+    inbox: Inbox,
+    settings: AgentSettings,
+    clock: Callable[[], float] = time.monotonic,
+) -> int:
     """Play robot `settings.name` until the game is over or a Stop arrives; the exit code."""
     game = settings.game
     feed = keys.state(game)

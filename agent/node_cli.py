@@ -34,27 +34,43 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--robot", required=True, metavar="NAME", help="this robot's name")
     add_node_options(parser)
-    parser.add_argument("--escapee", choices=ESCAPEE_STRATEGIES,
-                        help="this robot's escapee strategy (default: the game's)")
-    parser.add_argument("--chain", choices=CHAIN_STRATEGIES,
-                        help="this robot's chain strategy (default: the game's)")
+    parser.add_argument(
+        "--escapee",
+        choices=ESCAPEE_STRATEGIES,
+        help="this robot's escapee strategy (default: the game's)",
+    )
+    parser.add_argument(
+        "--chain",
+        choices=CHAIN_STRATEGIES,
+        help="this robot's chain strategy (default: the game's)",
+    )
     add_zenoh_options(parser)
     parser.set_defaults(func=run)
 
 
 def add_node_options(parser: argparse.ArgumentParser, join_timeout: bool = True) -> None:
     """Options every game process shares: the game id, the join timeout, the log level."""
-    parser.add_argument("--game", default=DEFAULT_GAME, metavar="ID",
-                        help=f"game id: the key namespace chaincatch/ID/ (default {DEFAULT_GAME})")
+    parser.add_argument(
+        "--game",
+        default=DEFAULT_GAME,
+        metavar="ID",
+        help=f"game id: the key namespace chaincatch/ID/ (default {DEFAULT_GAME})",
+    )
     if join_timeout:
-        parser.add_argument("--join-timeout", type=float, default=60.0, metavar="S",
-                            help="seconds to wait for the coordinator's answer (default 60)")
+        parser.add_argument(
+            "--join-timeout",
+            type=float,
+            default=60.0,
+            metavar="S",
+            help="seconds to wait for the coordinator's answer (default 60)",
+        )
     parser.add_argument("--verbose", "-v", action="store_true", help="log what happens (INFO)")
 
 
 def setup_logging(verbose: bool) -> None:
-    logging.basicConfig(level=logging.INFO if verbose else logging.WARNING,
-                        format="%(name)s: %(message)s")
+    logging.basicConfig(
+        level=logging.INFO if verbose else logging.WARNING, format="%(name)s: %(message)s"
+    )
 
 
 def run(args: argparse.Namespace) -> int:

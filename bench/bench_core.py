@@ -14,6 +14,7 @@ import argparse
 import time
 
 import numpy as np
+
 from chaincatch.coordinator.engine import decide_all, start_game
 from chaincatch.coordinator.rules import apply_cycle
 from chaincatch.protocol.params import make_params

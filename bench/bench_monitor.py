@@ -39,6 +39,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from chaincatch.coordinator.play import PlayOptions, play
 from chaincatch.monitor.browser import CHROMIUM, launch
 from chaincatch.monitor.hub import Hub
@@ -49,8 +50,9 @@ from chaincatch.protocol.params import make_params
 
 
 def make_game(agents: int, steps: int) -> list[dict[str, Any]]:
-    return list(synthetic_game(agents=agents, width=75, height=75, steps=steps, catch_every=25,
-                               seed=7))
+    return list(
+        synthetic_game(agents=agents, width=75, height=75, steps=steps, catch_every=25, seed=7)
+    )
 
 
 def rate(count: int, seconds: float) -> float:
@@ -87,15 +89,18 @@ def read_until_result(url: str, delay: float, seen: dict[str, Any]) -> None:
                 return
 
 
-def push(game: list[dict[str, Any]], period: float, delays: list[float], max_rate: float = 0.0
-         ) -> tuple[float, list[dict]]:
+def push(
+    game: list[dict[str, Any]], period: float, delays: list[float], max_rate: float = 0.0
+) -> tuple[float, list[dict]]:
     """Publish the game at one frame per `period` (0: flat out) to viewers reading slowly by
     `delays`, each sent at most `max_rate` times a second (0: no limit); the publish rate and
     what each viewer saw."""
     seen = [{"steps": 0, "skipped": 0, "catches": 0} for _ in delays]
     with MonitorServer(max_rate=max_rate) as server:
-        readers = [threading.Thread(target=read_until_result, args=(server.url, d, s))
-                   for d, s in zip(delays, seen, strict=True)]
+        readers = [
+            threading.Thread(target=read_until_result, args=(server.url, d, s))
+            for d, s in zip(delays, seen, strict=True)
+        ]
         for reader in readers:
             reader.start()
         wait_until(lambda: server.hub.viewers == len(delays))
@@ -148,7 +153,8 @@ def browser_counts(game: list[dict[str, Any]], period: float) -> dict[str, Any] 
         counts: dict[str, Any] = page.evaluate(
             "({received: window.chaincatch.view.received, drawn: window.chaincatch.view.drawn,"
             " skipped: window.chaincatch.view.skipped,"
-            " events: document.querySelectorAll('#timeline li').length})")
+            " events: document.querySelectorAll('#timeline li').length})"
+        )
         browser.close()
     return counts
 
@@ -184,11 +190,15 @@ def monitor_processes(endpoint: str, cpu: list[float] | None = None) -> Iterator
     the CPU seconds both use while the context runs are appended to `cpu`."""
     monitor = subprocess.Popen(
         [sys.executable, "-m", "chaincatch", "monitor", "--connect", endpoint, "--port", "0"],
-        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
     assert monitor.stdout is not None
     url = next(w for w in monitor.stdout.readline().split() if w.startswith("http://"))
-    watcher = subprocess.Popen([sys.executable, "-c", VIEWER, url], stdout=subprocess.PIPE,
-                               text=True)
+    watcher = subprocess.Popen(
+        [sys.executable, "-c", VIEWER, url], stdout=subprocess.PIPE, text=True
+    )
     assert watcher.stdout is not None
     watcher.stdout.readline()  # connected
     start = cpu_seconds(monitor.pid) + cpu_seconds(watcher.pid)
@@ -208,20 +218,26 @@ def monitor_processes(endpoint: str, cpu: list[float] | None = None) -> Iterator
         watcher.stdout.close()
 
 
-def play_cycle_ms(agents: int, cycles: int, with_monitor: bool, cpu: list[float] | None = None
-                  ) -> np.ndarray:
+def play_cycle_ms(
+    agents: int, cycles: int, with_monitor: bool, cpu: list[float] | None = None
+) -> np.ndarray:
     """Milliseconds between the cycles of one `play` game (the first cycles skipped); with
     `cpu`, the monitor's and viewer's CPU seconds per second of game are appended to it."""
     params = make_params(agents=agents, seed=1, max_steps=cycles + SKIP)
     marks: list[float] = []
     used: list[float] = []
     with ExitStack() as stack:
+
         def on_ready(game: str, endpoint: str, _agents: Any) -> None:
             if with_monitor:
                 stack.enter_context(monitor_processes(endpoint, used))
 
-        play(params, on_cycle=lambda _: marks.append(time.perf_counter()), on_ready=on_ready,
-             options=PlayOptions(join_timeout=60 + agents))
+        play(
+            params,
+            on_cycle=lambda _: marks.append(time.perf_counter()),
+            on_ready=on_ready,
+            options=PlayOptions(join_timeout=60 + agents),
+        )
     if cpu is not None and used and len(marks) > 1:
         cpu.append(used[0] / (marks[-1] - marks[0]))
     return np.diff(np.asarray(marks[SKIP:])) * 1e3
@@ -237,51 +253,80 @@ def report_play(agents: int, cycles: int, repeats: int = PLAY_REPEATS) -> None:
             times = play_cycle_ms(agents, cycles, with_monitor, cpu)
             runs[with_monitor].append(float(np.median(times)))
     a, b = float(np.median(runs[False])), float(np.median(runs[True]))
-    print(f"  play, {agents} agents, {cycles} cycles x {repeats} runs each: median cycle "
-          f"{a:.2f} ms without the monitor, {b:.2f} ms with it ({b / a - 1:+.1%}; target < 5 %)")
-    print(f"    per run without: {', '.join(f'{x:.2f}' for x in runs[False])} ms; "
-          f"with: {', '.join(f'{x:.2f}' for x in runs[True])} ms")
+    print(
+        f"  play, {agents} agents, {cycles} cycles x {repeats} runs each: median cycle "
+        f"{a:.2f} ms without the monitor, {b:.2f} ms with it ({b / a - 1:+.1%}; target < 5 %)"
+    )
+    print(
+        f"    per run without: {', '.join(f'{x:.2f}' for x in runs[False])} ms; "
+        f"with: {', '.join(f'{x:.2f}' for x in runs[True])} ms"
+    )
     if cpu:
-        print(f"    monitor + viewer processes used {float(np.median(cpu)):.1%} of one core "
-              "while the game ran")
+        print(
+            f"    monitor + viewer processes used {float(np.median(cpu)):.1%} of one core "
+            "while the game ran"
+        )
 
 
 def report(name: str, fps: float, base: float, extra: str = "") -> None:
     print(f"  {name:<44} {fps:>10.0f} frames/s   x{fps / base:6.3f} of baseline  {extra}")
 
 
-def main(agents: int = 100, cycles_per_s: float = 50.0, seconds: float = 5.0,
-         flat_out_frames: int = 1500, browser: bool = False, play_agents: list[int] | None = None,
-         ) -> None:
+def main(
+    agents: int = 100,
+    cycles_per_s: float = 50.0,
+    seconds: float = 5.0,
+    flat_out_frames: int = 1500,
+    browser: bool = False,
+    play_agents: list[int] | None = None,
+) -> None:
     game = make_game(agents, flat_out_frames)
     steps = game[1:-1]
     catches = sum(len(f["catches"]) for f in steps)
     base = baseline_fps(steps)
-    print(f"monitor benchmark: {agents} agents, {len(steps)} cycles, {catches} catches, "
-          f"{len(json.dumps(steps[0]))} bytes per step frame")
+    print(
+        f"monitor benchmark: {agents} agents, {len(steps)} cycles, {catches} catches, "
+        f"{len(json.dumps(steps[0]))} bytes per step frame"
+    )
     report("baseline: json.dumps of each frame", base, base)
     report("hub: check + record + offer to one viewer", hub_fps(game), base)
     fps, (fast,) = push(game, LOCKSTEP, [0.0])
-    report("server, every frame delivered (lockstep)", fps, base,
-           f"received {fast['steps']}/{len(steps)}, catches {fast['catches']}/{catches}")
+    report(
+        "server, every frame delivered (lockstep)",
+        fps,
+        base,
+        f"received {fast['steps']}/{len(steps)}, catches {fast['catches']}/{catches}",
+    )
     fps, (fast,) = push(game, 0.0, [0.0])
-    report("server, published flat out", fps, base,
-           f"received {fast['steps']}, folded {fast['skipped']}, catches {fast['catches']}/{catches}")
+    report(
+        "server, published flat out",
+        fps,
+        base,
+        f"received {fast['steps']}, folded {fast['skipped']}, catches {fast['catches']}/{catches}",
+    )
     paced_game = make_game(agents, int(cycles_per_s * seconds))
     paced_catches = sum(len(f["catches"]) for f in paced_game[1:-1])
     fps, (fast, slow) = push(paced_game, 1.0 / cycles_per_s, [0.0, 0.05], MAX_SEND_RATE)
     cycles = len(paced_game) - 2
-    report(f"server at {cycles_per_s:g} cycles/s (sends <= {MAX_SEND_RATE:g}/s): published",
-           fps, base)
-    print(f"    viewer keeping up: received {fast['steps']}/{cycles}, dropped {fast['skipped']}, "
-          f"catches {fast['catches']}/{paced_catches}")
-    print(f"    slow viewer (20 events/s): received {slow['steps']}/{cycles}, dropped "
-          f"{slow['skipped']} ({slow['skipped'] / max(cycles, 1):.0%}), "
-          f"catches {slow['catches']}/{paced_catches}")
+    report(
+        f"server at {cycles_per_s:g} cycles/s (sends <= {MAX_SEND_RATE:g}/s): published", fps, base
+    )
+    print(
+        f"    viewer keeping up: received {fast['steps']}/{cycles}, dropped {fast['skipped']}, "
+        f"catches {fast['catches']}/{paced_catches}"
+    )
+    print(
+        f"    slow viewer (20 events/s): received {slow['steps']}/{cycles}, dropped "
+        f"{slow['skipped']} ({slow['skipped'] / max(cycles, 1):.0%}), "
+        f"catches {slow['catches']}/{paced_catches}"
+    )
     if browser:
         counts = browser_counts(paced_game, 1.0 / cycles_per_s)
-        print(f"    page in Chromium at {cycles_per_s:g} cycles/s: {counts}" if counts
-              else "    page: skipped (no /usr/bin/chromium)")
+        print(
+            f"    page in Chromium at {cycles_per_s:g} cycles/s: {counts}"
+            if counts
+            else "    page: skipped (no /usr/bin/chromium)"
+        )
     for n in play_agents or []:
         report_play(n, PLAY_CYCLES)
 
@@ -293,8 +338,15 @@ if __name__ == "__main__":
     parser.add_argument("--seconds", type=float, default=5.0, help="length of the paced run")
     parser.add_argument("--frames", type=int, default=1500, help="cycles in the flat-out run")
     parser.add_argument("--browser", action="store_true", help="also measure the page in Chromium")
-    parser.add_argument("--play", type=int, nargs="*", default=[], metavar="N",
-                        help="also time `play` games of N agents without and with a monitor")
+    parser.add_argument(
+        "--play",
+        type=int,
+        nargs="*",
+        default=[],
+        metavar="N",
+        help="also time `play` games of N agents without and with a monitor",
+    )
     options = parser.parse_args()
-    main(options.agents, options.rate, options.seconds, options.frames, options.browser,
-         options.play)
+    main(
+        options.agents, options.rate, options.seconds, options.frames, options.browser, options.play
+    )

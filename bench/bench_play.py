@@ -49,8 +49,9 @@ def echo(endpoint: str, index: int) -> int:
     config = build_config(ZenohOptions(connect=(endpoint,)))
     with zenoh.open(config) as session:
         sub = session.declare_subscriber("bench/state", zenoh.handlers.FifoChannel(1024))
-        pub = session.declare_publisher(f"bench/reply/{index}", express=True,
-                                        congestion_control=zenoh.CongestionControl.BLOCK)
+        pub = session.declare_publisher(
+            f"bench/reply/{index}", express=True, congestion_control=zenoh.CongestionControl.BLOCK
+        )
         session.liveliness().declare_token(f"bench/alive/{index}")
         for sample in sub:
             payload = sample.payload.to_bytes()
@@ -62,8 +63,9 @@ def echo(endpoint: str, index: int) -> int:
 
 @contextmanager
 def echoes(endpoint: str, n: int) -> Iterator[list[subprocess.Popen[bytes]]]:
-    procs = [subprocess.Popen([sys.executable, __file__, "--echo", endpoint, str(i)])
-             for i in range(n)]
+    procs = [
+        subprocess.Popen([sys.executable, __file__, "--echo", endpoint, str(i)]) for i in range(n)
+    ]
     try:
         yield procs
     finally:
@@ -81,12 +83,15 @@ def raw_round(n: int, rounds: int, payload: bytes) -> np.ndarray:
     alive: queue.SimpleQueue[str] = queue.SimpleQueue()
     with coordinator_session() as (link, endpoint):
         session = link.session
-        sub = session.declare_subscriber("bench/reply/*",
-                                         lambda s: replies.put(s.payload.to_bytes()))
+        sub = session.declare_subscriber(
+            "bench/reply/*", lambda s: replies.put(s.payload.to_bytes())
+        )
         tokens = session.liveliness().declare_subscriber(
-            "bench/alive/*", lambda s: alive.put(str(s.key_expr)), history=True)
-        pub = session.declare_publisher("bench/state", express=True,
-                                        congestion_control=zenoh.CongestionControl.BLOCK)
+            "bench/alive/*", lambda s: alive.put(str(s.key_expr)), history=True
+        )
+        pub = session.declare_publisher(
+            "bench/state", express=True, congestion_control=zenoh.CongestionControl.BLOCK
+        )
         with echoes(endpoint, n):
             ready: set[str] = set()
             while len(ready) < n:  # a token may come twice (history and live)
@@ -121,11 +126,16 @@ def play_cycles(n: int, cycles: int) -> tuple[np.ndarray, np.ndarray, np.ndarray
     def on_ready(game: str, endpoint: str, agents: AgentProcesses) -> None:
         session = zenoh.open(build_config(ZenohOptions(connect=(endpoint,))))
         sub = session.declare_subscriber(
-            keys.monitor(game), lambda s: frames.append(msgpack.unpackb(s.payload.to_bytes())))
+            keys.monitor(game), lambda s: frames.append(msgpack.unpackb(s.payload.to_bytes()))
+        )
         sessions.append((sub, session))
 
-    play(params, on_cycle=lambda c: marks.append(time.perf_counter()), on_ready=on_ready,
-         options=PlayOptions(join_timeout=60 + n))
+    play(
+        params,
+        on_cycle=lambda c: marks.append(time.perf_counter()),
+        on_ready=on_ready,
+        options=PlayOptions(join_timeout=60 + n),
+    )
     for sub, session in sessions:
         sub.undeclare()
         session.close()
@@ -145,19 +155,26 @@ def ms(a: np.ndarray, q: float) -> float:
 
 def main(agent_counts: list[int], cycles: int) -> int:
     cores = os.cpu_count() or 1
-    print(f"{'N':>4} {'raw med':>8} {'raw p99':>8} {'play med':>9} {'play p99':>9} "
-          f"{'dec/agent':>9} {'dec wall':>9} {'ratio':>6} {'target':>7}  ok")
+    print(
+        f"{'N':>4} {'raw med':>8} {'raw p99':>8} {'play med':>9} {'play p99':>9} "
+        f"{'dec/agent':>9} {'dec wall':>9} {'ratio':>6} {'target':>7}  ok"
+    )
     for n in agent_counts:
         raw = raw_round(n, cycles, state_payload(n))
         cycle, decisions, sums = play_cycles(n, cycles)
         decision_wall = float(np.median(sums)) / cores if sums.size else 0.0
         target = 2 * ms(raw, 50) + decision_wall
-        print(f"{n:>4} {ms(raw, 50):8.2f} {ms(raw, 99):8.2f} {ms(cycle, 50):9.2f} "
-              f"{ms(cycle, 99):9.2f} {float(np.median(decisions)):9.2f} {decision_wall:9.2f} "
-              f"{ms(cycle, 50) / ms(raw, 50):6.2f} {target:7.2f}  "
-              f"{'yes' if ms(cycle, 50) <= target else 'no'}", flush=True)
-    print("times in ms; dec/agent: median decision of one agent (decode + decide); dec wall: "
-          f"the agents' decisions of one cycle on {cores} cores; target = 2 x raw med + dec wall")
+        print(
+            f"{n:>4} {ms(raw, 50):8.2f} {ms(raw, 99):8.2f} {ms(cycle, 50):9.2f} "
+            f"{ms(cycle, 99):9.2f} {float(np.median(decisions)):9.2f} {decision_wall:9.2f} "
+            f"{ms(cycle, 50) / ms(raw, 50):6.2f} {target:7.2f}  "
+            f"{'yes' if ms(cycle, 50) <= target else 'no'}",
+            flush=True,
+        )
+    print(
+        "times in ms; dec/agent: median decision of one agent (decode + decide); dec wall: "
+        f"the agents' decisions of one cycle on {cores} cores; target = 2 x raw med + dec wall"
+    )
     return 0
 
 

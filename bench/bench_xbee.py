@@ -60,7 +60,7 @@ def codec_rates(n: int) -> tuple[float, float, float]:
     decoder = xbee.StreamDecoder()
     start = time.perf_counter()
     for i in range(0, len(stream), 64):  # as a serial port delivers it: in reads of 64 bytes
-        decoder.feed(stream[i:i + 64])
+        decoder.feed(stream[i : i + 64])
     stream_rate = decoder.stats.frames / (time.perf_counter() - start)
     assert decoder.stats.frames == len(frames)
     return encode_rate, decode_rate, stream_rate
@@ -103,8 +103,9 @@ def hardware_game(baud: int, seed: int = 3) -> tuple[int, float, float]:
     params = make_params(agents=ROBOTS, width=20, height=20, seed=seed)
     barrier = HardwareBarrier(timeout_s=30)
     start = time.perf_counter()
-    outcome, codes = play_with_emulated_radio(params, hardware=HardwareOptions(baud=baud),
-                                              barrier=barrier)
+    outcome, codes = play_with_emulated_radio(
+        params, hardware=HardwareOptions(baud=baud), barrier=barrier
+    )
     wall = time.perf_counter() - start
     assert all(code == 0 for code in codes.values()), codes
     stats = barrier.stats
@@ -114,19 +115,25 @@ def hardware_game(baud: int, seed: int = 3) -> tuple[int, float, float]:
 
 def main(cycles: int = 10, frames: int = 60_000, game: bool = False) -> None:
     enc, dec, stream = codec_rates(frames)
-    print(f"codec (API mode 2): encode {enc:,.0f} frames/s, decode {dec:,.0f} frames/s, "
-          f"stream decoder {stream:,.0f} frames/s")
+    print(
+        f"codec (API mode 2): encode {enc:,.0f} frames/s, decode {dec:,.0f} frames/s, "
+        f"stream decoder {stream:,.0f} frames/s"
+    )
     print(f"one cycle, {ROBOTS} robots (grid firmware), through the emulated radio on a pty:")
-    print(f"{'baud':>7} {'measured ms':>12} {'line limit ms':>14} {'ratio':>6}  (median of "
-          f"{cycles} cycles; limit = max(bytes out, bytes in) x 10 / baud)")
+    print(
+        f"{'baud':>7} {'measured ms':>12} {'line limit ms':>14} {'ratio':>6}  (median of "
+        f"{cycles} cycles; limit = max(bytes out, bytes in) x 10 / baud)"
+    )
     for baud in (9600, 115200):
         times = cycle_times(baud, cycles)
         measured = statistics.median(t for t, _ in times)
         limit = statistics.median(b for _, b in times)
         print(f"{baud:>7} {measured * 1e3:>12.1f} {limit * 1e3:>14.1f} {measured / limit:>6.2f}")
     if game:
-        print(f"a whole game, {ROBOTS} agents on 20x20, play --hardware emulated (processes, "
-              "Zenoh on 127.0.0.1):")
+        print(
+            f"a whole game, {ROBOTS} agents on 20x20, play --hardware emulated (processes, "
+            "Zenoh on 127.0.0.1):"
+        )
         print(f"{'baud':>7} {'cycles':>7} {'mean wait ms':>13} {'wall s':>7}")
         for baud in (9600, 115200):
             played, wait, wall = hardware_game(baud)
@@ -137,7 +144,8 @@ if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cycles", type=int, default=10)
     parser.add_argument("--frames", type=int, default=60_000)
-    parser.add_argument("--game", action="store_true",
-                        help="also time whole hardware games (processes, Zenoh)")
+    parser.add_argument(
+        "--game", action="store_true", help="also time whole hardware games (processes, Zenoh)"
+    )
     args = parser.parse_args()
     main(args.cycles, args.frames, args.game)

@@ -23,6 +23,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
 from chaincatch.coordinator.rules import Cycle
+from chaincatch.errors import GameError
 from chaincatch.gateway.wire import (
     CycleGoal,
     MovesReport,
@@ -34,8 +35,6 @@ from chaincatch.gateway.wire import (
 )
 from chaincatch.protocol.messages import MessageRejected, Rejections
 from chaincatch.protocol.transport import Event, Inbox, Presence, Received, Transport, next_event
-
-from chaincatch.errors import GameError
 
 log = logging.getLogger("chaincatch.hardware")
 
@@ -59,9 +58,11 @@ class BarrierStats:
 
     def line(self) -> str:
         mean_ms = 1000 * self.wait_s / self.cycles if self.cycles else 0.0
-        return (f"hardware: {self.cycles} cycle(s), {self.reported} reported, "
-                f"{self.no_report} without a report, failed moves {dict(self.failed)}, "
-                f"missing results {dict(self.missing)}, mean wait {mean_ms:.1f} ms")
+        return (
+            f"hardware: {self.cycles} cycle(s), {self.reported} reported, "
+            f"{self.no_report} without a report, failed moves {dict(self.failed)}, "
+            f"missing results {dict(self.missing)}, mean wait {mean_ms:.1f} ms"
+        )
 
 
 def judge(report: MovesReport | None, expected: frozenset[str]) -> tuple[dict[str, str], set[str]]:
@@ -75,8 +76,13 @@ def judge(report: MovesReport | None, expected: frozenset[str]) -> tuple[dict[st
 class HardwareBarrier:
     """The barrier of one game; `attach` it to a transport before the first cycle."""
 
-    def __init__(self, timeout_s: float = 10.0, resend_s: float = 0.5,
-                 robots: Iterable[str] | None = None, clock: Clock = time.monotonic) -> None:
+    def __init__(
+        self,
+        timeout_s: float = 10.0,
+        resend_s: float = 0.5,
+        robots: Iterable[str] | None = None,
+        clock: Clock = time.monotonic,
+    ) -> None:
         self.timeout_s, self.resend_s, self.clock = timeout_s, resend_s, clock
         self.expected = frozenset(robots or ())  # empty: whoever the gateway reports on
         self.stats = BarrierStats()
@@ -98,8 +104,10 @@ class HardwareBarrier:
             event = next_event(self.inbox, deadline - self.clock())
             if isinstance(event, Presence) and event.alive:
                 return
-        raise GameError(f"no gateway of game {self.game!r} appeared within {timeout_s:g} s; "
-                        "start chaincatch gateway with the same --game and --connect")
+        raise GameError(
+            f"no gateway of game {self.game!r} appeared within {timeout_s:g} s; "
+            "start chaincatch gateway with the same --game and --connect"
+        )
 
     def __call__(self, cycle: Cycle) -> None:
         if self.link is None:
@@ -143,14 +151,21 @@ class HardwareBarrier:
         failed, missing = judge(report, expected)
         if report is None:
             self.stats.no_report += 1
-            log.warning("cycle %d: no moves-done report from the gateway within %g s; the "
-                        "game goes on", step, self.timeout_s)
+            log.warning(
+                "cycle %d: no moves-done report from the gateway within %g s; the game goes on",
+                step,
+                self.timeout_s,
+            )
         else:
             self.stats.reported += 1
         for robot, reason in sorted(failed.items()):
             self.stats.failed[robot] += 1
-            log.warning("cycle %d: robot %s did not finish its move (%s); the game goes on",
-                        step, robot, reason)
+            log.warning(
+                "cycle %d: robot %s did not finish its move (%s); the game goes on",
+                step,
+                robot,
+                reason,
+            )
         for robot in sorted(missing):
             self.stats.missing[robot] += 1
         if missing and report is not None:

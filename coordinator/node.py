@@ -214,7 +214,9 @@ def on_query(node: Coordinator, event: Asked) -> None:
 def seat_reply(node: Coordinator, name: str) -> JoinReply | JoinRefused:
     if name not in node.roster.ids:
         known = ", ".join(node.roster.names[:10])
-        return JoinRefused(node.game, name, f"no robot {name!r} in this game (robots: {known}, ...)")
+        return JoinRefused(
+            node.game, name, f"no robot {name!r} in this game (robots: {known}, ...)"
+        )
     if node.over:
         return JoinRefused(node.game, name, "the game is over")
     robot, token = node.roster.seat(name)
@@ -222,8 +224,16 @@ def seat_reply(node: Coordinator, name: str) -> JoinReply | JoinRefused:
     log.info("robot %s seated as id %d", name, robot)
     role = ROLE_NAMES[int(node.state.roles[robot])]
     return JoinReply(
-        node.game, name, robot, token, node.state.step + 1, x, y, role,
-        node.state.params, node.state.names,
+        node.game,
+        name,
+        robot,
+        token,
+        node.state.step + 1,
+        x,
+        y,
+        role,
+        node.state.params,
+        node.state.names,
     )
 
 
@@ -235,18 +245,28 @@ def on_presence(node: Coordinator, event: Presence) -> None:
     node.roster.set_alive(name, event.alive)
     now = node.roster.ids[name] in node.roster.present()
     if was and not now and not node.over:
-        log.warning("robot %s (id %d) is missing since cycle %d: its moves count as missed",
-                    name, node.roster.ids[name], node.box.cycle)
+        log.warning(
+            "robot %s (id %d) is missing since cycle %d: its moves count as missed",
+            name,
+            node.roster.ids[name],
+            node.box.cycle,
+        )
     elif now and not was and node.state.step > 0:
-        log.warning("robot %s (id %d) is back at cycle %d", name, node.roster.ids[name],
-                    node.box.cycle)
+        log.warning(
+            "robot %s (id %d) is back at cycle %d", name, node.roster.ids[name], node.box.cycle
+        )
 
 
 # --- waiting --------------------------------------------------------------------------------
 
 
-def wait_until(node: Coordinator, done: Callable[[], bool], seconds: float,
-               tick: Callable[[], None] | None = None, every: float = 1.0) -> bool:
+def wait_until(
+    node: Coordinator,
+    done: Callable[[], bool],
+    seconds: float,
+    tick: Callable[[], None] | None = None,
+    every: float = 1.0,
+) -> bool:
     """Handle events until `done()` or `seconds` passed; `tick()` runs every `every` s."""
     deadline = node.clock() + seconds
     next_tick = node.clock() + every if tick is not None else deadline
@@ -268,7 +288,9 @@ def wait_for_robots(node: Coordinator) -> None:
     timeout = node.settings.join_timeout
     if not wait_until(node, lambda: not node.roster.missing(), timeout):
         missing = node.roster.missing()
-        shown = ", ".join(missing[:20]) + (f" and {len(missing) - 20} more" if len(missing) > 20 else "")
+        shown = ", ".join(missing[:20]) + (
+            f" and {len(missing) - 20} more" if len(missing) > 20 else ""
+        )
         raise GameError(
             f"{len(missing)} robot(s) did not join within {timeout:g} s: {shown}; start their "
             "agents (chaincatch agent --robot NAME) or raise --join-timeout"
@@ -296,8 +318,13 @@ def play_cycle(node: Coordinator) -> Cycle:
     decide while the coordinator writes.
     """
     state, present = node.state, node.roster.present
-    wait_until(node, lambda: node.box.complete(present()), node.settings.deadline,
-               tick=lambda: send_state(node), every=node.settings.resend)
+    wait_until(
+        node,
+        lambda: node.box.complete(present()),
+        node.settings.deadline,
+        tick=lambda: send_state(node),
+        every=node.settings.resend,
+    )
     targets, missed = node.box.targets(state)
     cycle = apply_cycle(state, targets, missed=missed)
     if node.settings.barrier is not None:
@@ -349,9 +376,13 @@ class Outcome:
 
 
 @contextmanager
-def coordinator_node(link: Transport, inbox: Inbox, start: GameState,
-                     settings: CoordinatorSettings, clock: Clock = time.monotonic
-                     ) -> Iterator[Coordinator]:
+def coordinator_node(
+    link: Transport,
+    inbox: Inbox,
+    start: GameState,
+    settings: CoordinatorSettings,
+    clock: Clock = time.monotonic,
+) -> Iterator[Coordinator]:
     """The coordinator's subscriptions, queryables and token, on `link`, for one game."""
     node = Coordinator(link, inbox, settings, start, clock)
     game = settings.game
@@ -406,5 +437,10 @@ def finish(node: Coordinator, result: dict[str, Any], aborted: bool) -> None:
     send_over()
     publish_frame(node, {"type": "result", **result, "game": node.game, "v": VERSION})
     with suppress(Stopped):  # a second stop while the agents leave: leave now
-        wait_until(node, lambda: not node.roster.present(), node.settings.linger,
-                   tick=send_over, every=node.settings.resend)
+        wait_until(
+            node,
+            lambda: not node.roster.present(),
+            node.settings.linger,
+            tick=send_over,
+            every=node.settings.resend,
+        )

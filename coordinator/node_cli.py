@@ -37,8 +37,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         "elsewhere (chaincatch agent --robot NAME).",
     )
     add_game_options(parser)
-    parser.add_argument("--robots", metavar="NAMES",
-                        help="comma-separated robot names in id order (default robot-0, ...)")
+    parser.add_argument(
+        "--robots",
+        metavar="NAMES",
+        help="comma-separated robot names in id order (default robot-0, ...)",
+    )
     add_node_options(parser, join_timeout=False)
     add_timing_options(parser)
     add_output_options(parser)
@@ -46,8 +49,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=run)
 
 
-def with_names(params: Params, placement: Placement | None, robots: str | None
-               ) -> Placement | None:
+def with_names(params: Params, placement: Placement | None, robots: str | None) -> Placement | None:
     """The placement with the robots' names from `--robots` (if given)."""
     if not robots:
         return placement
@@ -68,16 +70,22 @@ def run(args: argparse.Namespace) -> int:
     params, placement = game_from_args(args)
     start = start_game(params, with_names(params, placement, args.robots))
     settings = CoordinatorSettings(
-        args.game, join_timeout=PlayOptions(args.join_timeout).timeout_for(params.agents),
+        args.game,
+        join_timeout=PlayOptions(args.join_timeout).timeout_for(params.agents),
         deadline=args.deadline,
     )
     network = options_from_args(args).with_defaults(listen=[DEFAULT_LISTEN])
     inbox: Inbox = queue.SimpleQueue()
     stop_on_signals(inbox)
-    with ZenohTransport.open(build_config(network), retry_for=settings.join_timeout) as link, \
-            recording(args, params.max_steps) as recorded:
-        print(f"chaincatch coordinator: game {args.game}, waiting for {params.agents} robots",
-              file=sys.stderr, flush=True)
+    with (
+        ZenohTransport.open(build_config(network), retry_for=settings.join_timeout) as link,
+        recording(args, params.max_steps) as recorded,
+    ):
+        print(
+            f"chaincatch coordinator: game {args.game}, waiting for {params.agents} robots",
+            file=sys.stderr,
+            flush=True,
+        )
         recorded.on_start(start)
         outcome = run_coordinator(link, inbox, start, settings, on_cycle=recorded.on_cycle)
         ignore_signals()

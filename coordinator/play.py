@@ -122,17 +122,30 @@ def wait_all(procs: Iterable[subprocess.Popen[bytes]], seconds: float) -> None:
             continue
 
 
-def agent_argv(options: PlayOptions, name: str, game: str, endpoint: str,
-               timeout: float) -> list[str]:
+def agent_argv(
+    options: PlayOptions, name: str, game: str, endpoint: str, timeout: float
+) -> list[str]:
     return [
-        options.python, "-m", "chaincatch", "agent", "--robot", name, "--game", game,
-        "--connect", endpoint, "--join-timeout", f"{timeout:g}", *options.agent_argv,
+        options.python,
+        "-m",
+        "chaincatch",
+        "agent",
+        "--robot",
+        name,
+        "--game",
+        game,
+        "--connect",
+        endpoint,
+        "--join-timeout",
+        f"{timeout:g}",
+        *options.agent_argv,
     ]
 
 
 @contextmanager
-def agent_processes(names: Sequence[str], game: str, endpoint: str, options: PlayOptions
-                    ) -> Iterator[AgentProcesses]:
+def agent_processes(
+    names: Sequence[str], game: str, endpoint: str, options: PlayOptions
+) -> Iterator[AgentProcesses]:
     """One agent process per robot name, started at once; all of them stopped on exit."""
     timeout = options.timeout_for(len(names))
     with _log_dir(options.log_dir) as logs:
@@ -140,8 +153,9 @@ def agent_processes(names: Sequence[str], game: str, endpoint: str, options: Pla
         grace = 20.0 + 0.2 * len(names)  # 100 exits are slow on two busy cores
         try:
             for name in names:
-                agents.start(name, agent_argv(options, name, game, endpoint, timeout),
-                             logs / f"{name}.log")
+                agents.start(
+                    name, agent_argv(options, name, game, endpoint, timeout), logs / f"{name}.log"
+                )
             yield agents
         except BaseException:
             agents.stop(grace, wait_first=False)  # no game over will come: stop them now
@@ -198,7 +212,9 @@ def play(
     inbox = inbox if inbox is not None else queue.SimpleQueue()
     game = new_game_id()
     settings = CoordinatorSettings(
-        game, join_timeout=options.timeout_for(params.agents), deadline=options.deadline,
+        game,
+        join_timeout=options.timeout_for(params.agents),
+        deadline=options.deadline,
         barrier=options.barrier,
     )
     with coordinator_session() as (link, endpoint):

@@ -34,25 +34,50 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_game_options(parser)
     add_output_options(parser)
     add_timing_options(parser)
-    parser.add_argument("--agent-logs", metavar="DIR",
-                        help="keep each agent's log in DIR (default: a temporary directory)")
-    parser.add_argument("--monitor", action="store_true",
-                        help="serve the live monitor page on 127.0.0.1 while the game runs, and "
-                        "after it until Ctrl-C")
-    parser.add_argument("--monitor-port", type=int, default=0, metavar="PORT",
-                        help="port of the monitor page (default 0: any free port)")
-    parser.add_argument("--hardware", choices=("emulated",), default=None,
-                        help="robots behind an XBee gateway: 'emulated' sends every move through "
-                        "chaincatch gateway and an emulated radio (docs/robots.md)")
+    parser.add_argument(
+        "--agent-logs",
+        metavar="DIR",
+        help="keep each agent's log in DIR (default: a temporary directory)",
+    )
+    parser.add_argument(
+        "--monitor",
+        action="store_true",
+        help="serve the live monitor page on 127.0.0.1 while the game runs, and "
+        "after it until Ctrl-C",
+    )
+    parser.add_argument(
+        "--monitor-port",
+        type=int,
+        default=0,
+        metavar="PORT",
+        help="port of the monitor page (default 0: any free port)",
+    )
+    parser.add_argument(
+        "--hardware",
+        choices=("emulated",),
+        default=None,
+        help="robots behind an XBee gateway: 'emulated' sends every move through "
+        "chaincatch gateway and an emulated radio (docs/robots.md)",
+    )
     parser.set_defaults(func=run)
 
 
 def add_timing_options(parser: argparse.ArgumentParser) -> None:
     t = parser.add_argument_group("timing")
-    t.add_argument("--deadline", type=float, default=10.0, metavar="S",
-                   help="seconds a cycle waits for moves; a late move is a stay (default 10)")
-    t.add_argument("--join-timeout", type=float, default=None, metavar="S",
-                   help="seconds to wait for every robot to join (default 60 + 1 per agent)")
+    t.add_argument(
+        "--deadline",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="seconds a cycle waits for moves; a late move is a stay (default 10)",
+    )
+    t.add_argument(
+        "--join-timeout",
+        type=float,
+        default=None,
+        metavar="S",
+        help="seconds to wait for every robot to join (default 60 + 1 per agent)",
+    )
 
 
 @dataclass
@@ -121,34 +146,56 @@ def live_monitor(wanted: bool, port: int) -> Iterator[Callable[..., None] | None
 
 
 def keep_monitor_open(inbox: Inbox) -> None:
-    print("chaincatch play: game over; the monitor stays open until Ctrl-C", file=sys.stderr,
-          flush=True)
+    print(
+        "chaincatch play: game over; the monitor stays open until Ctrl-C",
+        file=sys.stderr,
+        flush=True,
+    )
     while not isinstance(next_event(inbox, 1.0), Stop):
         continue
 
 
 def run(args: argparse.Namespace) -> int:
     params, placement = game_from_args(args)
-    options = PlayOptions(join_timeout=args.join_timeout, deadline=args.deadline,
-                          log_dir=args.agent_logs)
+    options = PlayOptions(
+        join_timeout=args.join_timeout, deadline=args.deadline, log_dir=args.agent_logs
+    )
     inbox: Inbox = queue.SimpleQueue()
     stop_on_signals(inbox)
-    with recording(args, params.max_steps) as recorded, \
-            live_monitor(args.monitor, args.monitor_port) as on_ready:
+    with (
+        recording(args, params.max_steps) as recorded,
+        live_monitor(args.monitor, args.monitor_port) as on_ready,
+    ):
         if args.hardware == "emulated":  # gateway/hardware_play.py: gateway and radio too
             from chaincatch.gateway.hardware_play import play_with_emulated_radio
-            outcome, codes = play_with_emulated_radio(params, placement, options,
-                                                      recorded.on_start, recorded.on_cycle, inbox,
-                                                      on_ready=on_ready)
+
+            outcome, codes = play_with_emulated_radio(
+                params,
+                placement,
+                options,
+                recorded.on_start,
+                recorded.on_cycle,
+                inbox,
+                on_ready=on_ready,
+            )
         else:
-            outcome, codes = play(params, placement, options, recorded.on_start,
-                                  recorded.on_cycle, inbox, on_ready=on_ready)
+            outcome, codes = play(
+                params,
+                placement,
+                options,
+                recorded.on_start,
+                recorded.on_cycle,
+                inbox,
+                on_ready=on_ready,
+            )
         report(outcome, recorded, args.json)
         if on_ready is not None and not outcome.aborted:
             keep_monitor_open(inbox)
     failed = {name: code for name, code in codes.items() if code != 0}
     if failed:
-        print(f"chaincatch play: {len(failed)} agent(s) exited with an error: {failed}",
-              file=sys.stderr)
+        print(
+            f"chaincatch play: {len(failed)} agent(s) exited with an error: {failed}",
+            file=sys.stderr,
+        )
         return 1
     return 0

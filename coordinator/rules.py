@@ -13,6 +13,7 @@ import itertools
 from dataclasses import dataclass
 
 import numpy as np
+
 from chaincatch.protocol.geometry import BRUTE_FORCE_PAIRS, mix, nearest, pairs_within, sqdist
 from chaincatch.protocol.params import Params
 from chaincatch.protocol.state import CATCHER, CHAIN, ESCAPEE, NO_AGENT, GameState, is_wall

@@ -24,9 +24,8 @@ from pathlib import Path
 from typing import Any
 
 from chaincatch.coordinator.engine import Placement
-from chaincatch.protocol.state import CATCHER, ESCAPEE
-
 from chaincatch.errors import ScenarioError
+from chaincatch.protocol.state import CATCHER, ESCAPEE
 
 START_ROLES = {"catcher": CATCHER, "escapee": ESCAPEE}
 

@@ -11,7 +11,6 @@ from typing import Any
 from chaincatch.coordinator.engine import play_game
 from chaincatch.coordinator.rules import Cycle
 from chaincatch.coordinator.trace import TraceWriter
-
 from chaincatch.options import add_game_options, game_from_args
 
 

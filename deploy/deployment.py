@@ -109,8 +109,11 @@ def game_argv(table: dict[str, Any], agents: int) -> list[str]:
     """The game's parameters as `chaincatch coordinator` options (checked by make_params)."""
     if "agents" in table:
         raise ConfigError("[game] must not set agents: the game has one agent per [[robots]]")
-    make_params(literal=bool(table.get("literal", False)), agents=agents,
-                **{k: v for k, v in table.items() if k != "literal"})
+    make_params(
+        literal=bool(table.get("literal", False)),
+        agents=agents,
+        **{k: v for k, v in table.items() if k != "literal"},
+    )
     out: list[str] = []
     for key, value in table.items():
         flag = "--" + key.replace("_", "-")
@@ -131,11 +134,12 @@ def _only(table: dict[str, Any], allowed: set[str], where: str) -> None:
         )
 
 
-def _network(table: dict[str, Any], hosts: dict[str, Any], base: Path, where: str
-             ) -> tuple[str, ZenohOptions]:
+def _network(
+    table: dict[str, Any], hosts: dict[str, Any], base: Path, where: str
+) -> tuple[str, ZenohOptions]:
     host = table.get("host")
     if not isinstance(host, str) or not host:
-        raise ConfigError(f"{where} needs host = \"NAME\" (the machine it runs on)")
+        raise ConfigError(f'{where} needs host = "NAME" (the machine it runs on)')
     defaults = hosts.get(host, {})
     _only(defaults, PROCESS_KEYS - {"host"}, f"[hosts.{host}]")
     merged = {**defaults, **{k: v for k, v in table.items() if k in PROCESS_KEYS}}
@@ -144,7 +148,10 @@ def _network(table: dict[str, Any], hosts: dict[str, Any], base: Path, where: st
         raise ConfigError(f"{where}: mode {mode!r} is not one of {', '.join(MODES)}")
     config = str(base / merged["config"]) if merged.get("config") else None
     return host, ZenohOptions(
-        config, mode, _strings(merged, "connect", where), _strings(merged, "listen", where),
+        config,
+        mode,
+        _strings(merged, "connect", where),
+        _strings(merged, "listen", where),
         _strings(merged, "cfg", where),
     )
 
@@ -164,8 +171,14 @@ def _router(table: dict[str, Any], hosts: dict[str, Any], base: Path) -> Process
     return Process("router", "router", host, ("router", *net.argv()))
 
 
-def _coordinator(table: dict[str, Any], hosts: dict[str, Any], base: Path, game: str,
-                 names: tuple[str, ...], game_args: list[str]) -> Process:
+def _coordinator(
+    table: dict[str, Any],
+    hosts: dict[str, Any],
+    base: Path,
+    game: str,
+    names: tuple[str, ...],
+    game_args: list[str],
+) -> Process:
     _only(table, COORDINATOR_KEYS, "[coordinator]")
     host, net = _network(table, hosts, base, "[coordinator]")
     argv = ["coordinator", "--game", game, "--robots", ",".join(names), *game_args]
@@ -186,6 +199,8 @@ def _agent(table: dict[str, Any], hosts: dict[str, Any], base: Path, game: str) 
     for key, choices in (("escapee", ESCAPEE_STRATEGIES), ("chain", CHAIN_STRATEGIES)):
         if key in table:
             if table[key] not in choices:
-                raise ConfigError(f"{where}: {key} {table[key]!r} is not one of {', '.join(choices)}")
+                raise ConfigError(
+                    f"{where}: {key} {table[key]!r} is not one of {', '.join(choices)}"
+                )
             argv += ["--" + key, table[key]]
     return Process("agent", name, host, (*argv, *net.argv()))

@@ -35,8 +35,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         "puts on this host, and wait for them.",
     )
     parser.add_argument("file", metavar="FILE", help="the deployment file (see deploy/lab.toml)")
-    parser.add_argument("--host", default=None,
-                        help="which host of the file this is (default: this machine's hostname)")
+    parser.add_argument(
+        "--host",
+        default=None,
+        help="which host of the file this is (default: this machine's hostname)",
+    )
     parser.add_argument("--dry-run", action="store_true", help="print the commands, run nothing")
     parser.set_defaults(func=run)
 

@@ -27,6 +27,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+from chaincatch.errors import GameError
 from chaincatch.gateway.follow import CycleBook, Follower, Moves, Start, read_positions
 from chaincatch.gateway.gateway import Gateway, GatewayEvent, PortChanged
 from chaincatch.gateway.link import LinkHealth, MoveDone, MoveFailed, RadioReset
@@ -42,8 +43,6 @@ from chaincatch.gateway.wire import (
 from chaincatch.protocol import keys
 from chaincatch.protocol.messages import VERSION, MessageRejected, Rejections, unpack
 from chaincatch.protocol.transport import Inbox, Received, Stop, Transport, next_event
-
-from chaincatch.errors import GameError
 
 log = logging.getLogger("chaincatch.gateway")
 
@@ -100,8 +99,12 @@ def on_received(bridge: Bridge, event: Received) -> None:
         goal = decode_goal(event.payload, bridge.game)
         if goal.step <= bridge.follower.step and goal.step in bridge.book.reports:
             publish_report(bridge, goal.step)  # the barrier asks again: say it again
-        apply(bridge, bridge.follower.on_positions(goal.step, goal.positions)
-              if bridge.follower.started else [])
+        apply(
+            bridge,
+            bridge.follower.on_positions(goal.step, goal.positions)
+            if bridge.follower.started
+            else [],
+        )
         return
     frame = unpack(event.payload)
     if frame.get("v") != VERSION:
@@ -151,8 +154,9 @@ def ask_header(bridge: Bridge) -> None:
 def on_radio(bridge: Bridge, event: GatewayEvent) -> None:
     if isinstance(event, MoveDone | MoveFailed):
         if isinstance(event, MoveFailed):
-            log.warning("robot %s: move of cycle %d failed: %s", event.robot, event.cycle,
-                        event.reason)
+            log.warning(
+                "robot %s: move of cycle %d failed: %s", event.robot, event.cycle, event.reason
+            )
         report = bridge.book.note(event)
         if report is not None:
             publish_report(bridge, report.cycle)
@@ -163,8 +167,11 @@ def on_radio(bridge: Bridge, event: GatewayEvent) -> None:
         bridge.radio_resets += 1
         publish_health(bridge)
     elif isinstance(event, PortChanged):
-        log.warning("serial port %s%s", "back" if event.up else "lost",
-                    f": {event.error}" if event.error else "")
+        log.warning(
+            "serial port %s%s",
+            "back" if event.up else "lost",
+            f": {event.error}" if event.error else "",
+        )
         bridge.port_losses += 0 if event.up else 1
         publish_health(bridge)
 
@@ -177,10 +184,19 @@ def publish_report(bridge: Bridge, cycle: int) -> None:
 
 
 def health_report(bridge: Bridge) -> HealthReport:
-    robots = {name: {k: v for k, v in vars(h).items() if k != "robot"}
-              for name, h in bridge.gw.health().items()}
-    return HealthReport(bridge.game, bridge.follower.step, bridge.gw.port.is_up, robots,
-                        bridge.rejections.total, bridge.radio_resets, bridge.port_losses)
+    robots = {
+        name: {k: v for k, v in vars(h).items() if k != "robot"}
+        for name, h in bridge.gw.health().items()
+    }
+    return HealthReport(
+        bridge.game,
+        bridge.follower.step,
+        bridge.gw.port.is_up,
+        robots,
+        bridge.rejections.total,
+        bridge.radio_resets,
+        bridge.port_losses,
+    )
 
 
 def publish_health(bridge: Bridge) -> None:
@@ -215,8 +231,13 @@ def finished(bridge: Bridge) -> bool:
     return bridge.gw.link.idle() or bridge.clock() - bridge.over_at > bridge.settings.drain_s
 
 
-def run_bridge(link: Transport, inbox: Inbox, gw: Gateway, settings: BridgeSettings,
-               clock: Clock = time.monotonic) -> int:
+def run_bridge(
+    link: Transport,
+    inbox: Inbox,
+    gw: Gateway,
+    settings: BridgeSettings,
+    clock: Clock = time.monotonic,
+) -> int:
     """Follow game `settings.game` with the robots behind `gw` until it ends or a Stop."""
     game = settings.game
     bridge = Bridge(link, gw, settings, clock)
@@ -227,9 +248,11 @@ def run_bridge(link: Transport, inbox: Inbox, gw: Gateway, settings: BridgeSetti
     while handle_inbox(bridge, inbox) and not finished(bridge):
         if not bridge.follower.started and clock() >= next_ask:
             if clock() > deadline:
-                raise GameError(f"no coordinator of game {game!r} answered within "
-                                f"{settings.join_timeout:g} s; start it, check --game and "
-                                "--connect")
+                raise GameError(
+                    f"no coordinator of game {game!r} answered within "
+                    f"{settings.join_timeout:g} s; start it, check --game and "
+                    "--connect"
+                )
             ask_header(bridge)
             next_ask = clock() + settings.ask_every
         for event in gw.poll():
@@ -249,7 +272,9 @@ def summary(bridge: Bridge) -> str:
     done = sum(h.moves_done for h in health)
     failed = sum(h.moves_failed for h in health)
     rejected = dict(bridge.rejections.counts)
-    return (f"gateway: game {bridge.game}, {bridge.follower.step} cycle(s) followed, "
-            f"{bridge.reports_sent} report(s) sent, {done} move(s) done, {failed} failed, "
-            f"{bridge.rejections.total} message(s) rejected{f' {rejected}' if rejected else ''}, "
-            f"decoder {bridge.gw.decoder_stats}")
+    return (
+        f"gateway: game {bridge.game}, {bridge.follower.step} cycle(s) followed, "
+        f"{bridge.reports_sent} report(s) sent, {done} move(s) done, {failed} failed, "
+        f"{bridge.rejections.total} message(s) rejected{f' {rejected}' if rejected else ''}, "
+        f"decoder {bridge.gw.decoder_stats}"
+    )

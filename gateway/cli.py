@@ -16,6 +16,7 @@ import queue
 import sys
 
 from chaincatch.agent.node_cli import add_node_options, setup_logging
+from chaincatch.errors import ConfigError
 from chaincatch.gateway.bridge import BridgeSettings, run_bridge
 from chaincatch.gateway.config import load_radio_config
 from chaincatch.gateway.gateway import Gateway
@@ -28,24 +29,43 @@ from chaincatch.protocol.zconfig import (
 )
 from chaincatch.protocol.zenoh_transport import ZenohTransport
 
-from chaincatch.errors import ConfigError
-
 DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("gateway", help="the XBee gateway: the game's moves to the robots' radio",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--port", required=True, metavar="URL",
-                   help="the base station's serial port: /dev/ttyUSB0, a pty, socket://HOST:PORT")
+    p = sub.add_parser(
+        "gateway",
+        help="the XBee gateway: the game's moves to the robots' radio",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "--port",
+        required=True,
+        metavar="URL",
+        help="the base station's serial port: /dev/ttyUSB0, a pty, socket://HOST:PORT",
+    )
     p.add_argument("--robots", required=True, metavar="FILE", help="robot config file (TOML)")
     p.add_argument("--baud", type=int, default=None, help="serial speed (default: the file's)")
-    p.add_argument("--api-mode", type=int, choices=(1, 2), default=2,
-                   help="the base station's ATAP (default 2, escaped)")
-    p.add_argument("--check-ap", action="store_true",
-                   help="ask the base station for ATAP first and refuse a wrong API mode")
-    p.add_argument("--drain", type=float, default=10.0, metavar="S",
-                   help="after game over: seconds the robots may take to finish (default 10)")
+    p.add_argument(
+        "--api-mode",
+        type=int,
+        choices=(1, 2),
+        default=2,
+        help="the base station's ATAP (default 2, escaped)",
+    )
+    p.add_argument(
+        "--check-ap",
+        action="store_true",
+        help="ask the base station for ATAP first and refuse a wrong API mode",
+    )
+    p.add_argument(
+        "--drain",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="after game over: seconds the robots may take to finish (default 10)",
+    )
     add_node_options(p)
     add_zenoh_options(p)
     p.set_defaults(func=run)
@@ -54,26 +74,43 @@ def register(sub: argparse._SubParsersAction) -> None:
 def check_api_mode(gw: Gateway, api_mode: int) -> None:
     answer = gw.at_command("AP")
     if answer is None:
-        raise ConfigError(f"the radio on {gw.port.url} did not answer ATAP: check the port, "
-                          "the baud (--baud) and that the module is in API mode")
+        raise ConfigError(
+            f"the radio on {gw.port.url} did not answer ATAP: check the port, "
+            "the baud (--baud) and that the module is in API mode"
+        )
     if answer.value != bytes([api_mode]):
-        raise ConfigError(f"the base station is in API mode {answer.value.hex() or '?'}, not "
-                          f"{api_mode}: set ATAP {api_mode} with XCTU (or pass --api-mode)")
+        raise ConfigError(
+            f"the base station is in API mode {answer.value.hex() or '?'}, not "
+            f"{api_mode}: set ATAP {api_mode} with XCTU (or pass --api-mode)"
+        )
 
 
-def main(port: str, robots: str, settings: BridgeSettings, network: ZenohOptions, *,
-         baud: int | None = None, api_mode: int = 2, check_ap: bool = False) -> int:
+def main(
+    port: str,
+    robots: str,
+    settings: BridgeSettings,
+    network: ZenohOptions,
+    *,
+    baud: int | None = None,
+    api_mode: int = 2,
+    check_ap: bool = False,
+) -> int:
     """Run the gateway of game `settings.game` for the robots of file `robots` on `port`."""
     config = load_radio_config(robots)
     inbox: Inbox = queue.SimpleQueue()
     stop_on_signals(inbox)
     zconfig = build_config(network.with_defaults(connect=[DEFAULT_CONNECT]))
-    with Gateway.open(port, config, baud=baud, escaped=api_mode == 2) as gw, \
-            ZenohTransport.open(zconfig, retry_for=settings.join_timeout) as link:
+    with (
+        Gateway.open(port, config, baud=baud, escaped=api_mode == 2) as gw,
+        ZenohTransport.open(zconfig, retry_for=settings.join_timeout) as link,
+    ):
         if check_ap:
             check_api_mode(gw, api_mode)
-        print(f"chaincatch gateway: game {settings.game}, {len(config.robots)} robot(s) on "
-              f"{port}", file=sys.stderr, flush=True)
+        print(
+            f"chaincatch gateway: game {settings.game}, {len(config.robots)} robot(s) on {port}",
+            file=sys.stderr,
+            flush=True,
+        )
         try:
             return run_bridge(link, inbox, gw, settings)
         finally:
@@ -83,5 +120,12 @@ def main(port: str, robots: str, settings: BridgeSettings, network: ZenohOptions
 def run(args: argparse.Namespace) -> int:
     setup_logging(args.verbose)
     settings = BridgeSettings(args.game, join_timeout=args.join_timeout, drain_s=args.drain)
-    return main(args.port, args.robots, settings, options_from_args(args), baud=args.baud,
-                api_mode=args.api_mode, check_ap=args.check_ap)
+    return main(
+        args.port,
+        args.robots,
+        settings,
+        options_from_args(args),
+        baud=args.baud,
+        api_mode=args.api_mode,
+        check_ap=args.check_ap,
+    )

@@ -34,9 +34,8 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Literal, cast
 
-from chaincatch.gateway.drivers import DRIVER_NAMES, Calibration, DriverName
-
 from chaincatch.errors import ConfigError
+from chaincatch.gateway.drivers import DRIVER_NAMES, Calibration, DriverName
 
 FrameFlavour = Literal["series1", "zigbee"]
 FRAME_FLAVOURS: tuple[FrameFlavour, ...] = ("series1", "zigbee")
@@ -142,10 +141,11 @@ def _robot(name: str, table: Any) -> RobotConfig:
         raise ConfigError(f"robots.{name} must be a table, e.g. [robots.{name}]")
     _reject_unknown(f"robots.{name}", table, _ROBOT_KEYS)
     if "driver" not in table:
-        raise ConfigError(f"robots.{name} needs driver = \"firebird\" or \"grid\"")
+        raise ConfigError(f'robots.{name} needs driver = "firebird" or "grid"')
     addresses = {
         key: parse_address(f"robots.{name}.{key}", table[key], bits)
-        for key, bits in (("address64", 64), ("address16", 16)) if key in table
+        for key, bits in (("address64", 64), ("address16", 16))
+        if key in table
     }
     return RobotConfig(
         name=name,
@@ -168,7 +168,7 @@ def radio_config_from_dict(data: dict[str, Any]) -> RadioConfig:
     _check_unique_addresses(robots)
     frames = radio.get("frames", "series1")
     if frames not in FRAME_FLAVOURS:
-        raise ConfigError(f"[radio] frames = {frames!r}: use \"series1\" or \"zigbee\"")
+        raise ConfigError(f'[radio] frames = {frames!r}: use "series1" or "zigbee"')
     policy_keys = {f.name for f in fields(RetryPolicy)}
     try:
         policy = RetryPolicy(**{k: v for k, v in radio.items() if k in policy_keys})

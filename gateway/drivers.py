@@ -46,9 +46,8 @@ import struct
 from dataclasses import dataclass, field, fields
 from typing import Any, ClassVar, Literal, Self, cast
 
-from chaincatch.protocol.state import ROLE_NAMES
-
 from chaincatch.errors import ConfigError, ProtocolError
+from chaincatch.protocol.state import ROLE_NAMES
 
 HEADINGS = ((1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1))
 
@@ -168,12 +167,17 @@ class GridStart:
     def __post_init__(self) -> None:
         if self.role not in ROLE_CODES:
             raise ProtocolError(f"role {self.role!r} is not one of {', '.join(ROLE_NAMES)}")
-        _check_fields(robot_id=(self.robot_id, 255), x=(self.x, 0xFFFF), y=(self.y, 0xFFFF),
-                      heading=(self.heading, 7))
+        _check_fields(
+            robot_id=(self.robot_id, 255),
+            x=(self.x, 0xFFFF),
+            y=(self.y, 0xFFFF),
+            heading=(self.heading, 7),
+        )
 
     def body(self) -> bytes:
-        return struct.pack(self.LAYOUT, self.robot_id, self.x, self.y, ROLE_CODES[self.role],
-                           self.heading)
+        return struct.pack(
+            self.LAYOUT, self.robot_id, self.x, self.y, ROLE_CODES[self.role], self.heading
+        )
 
     @classmethod
     def from_body(cls, body: bytes) -> Self:

@@ -168,8 +168,9 @@ class VirtualGrid:
         return self.model.x, self.model.y
 
 
-def make_robot(config: RobotConfig, faults: Faults,
-               split: Callable[[bytes], list[bytes]]) -> VirtualFirebird | VirtualGrid:
+def make_robot(
+    config: RobotConfig, faults: Faults, split: Callable[[bytes], list[bytes]]
+) -> VirtualFirebird | VirtualGrid:
     if config.driver == "firebird":
         return VirtualFirebird(config)
     return VirtualGrid(config, faults.grid_move_s, split)
@@ -192,8 +193,9 @@ class NetworkStats:
 class RadioNetwork:
     """The base-station XBee (API mode 2) and the robots behind it, without I/O."""
 
-    def __init__(self, config: RadioConfig, faults: Faults = Faults(), baud: int = 9600,
-                 escaped: bool = True) -> None:
+    def __init__(
+        self, config: RadioConfig, faults: Faults = Faults(), baud: int = 9600, escaped: bool = True
+    ) -> None:
         self.config, self.faults, self.escaped = config, faults, escaped
         self.byte_time_s = BITS_PER_BYTE / baud
         self.rng = random.Random(faults.seed)
@@ -218,7 +220,7 @@ class RadioNetwork:
             arrived = start + (i + 1) * self.byte_time_s
             if arrived < self._deaf_until:
                 continue  # the module is rebooting: what it is sent is lost
-            for frame in self.decoder.feed(data[i:i + 1]):
+            for frame in self.decoder.feed(data[i : i + 1]):
                 self.stats.frames_from_host += 1
                 self._handle(frame, arrived)
 
@@ -267,8 +269,13 @@ class RadioNetwork:
         if isinstance(frame, ATCommand):
             self._answer_at(frame, at)
         elif isinstance(frame, TransmitRequest):
-            self._transmit(self._by64.get(frame.dest64, self._by16.get(frame.dest16)),
-                           frame.frame_id, frame.data, at, zigbee=True)
+            self._transmit(
+                self._by64.get(frame.dest64, self._by16.get(frame.dest16)),
+                frame.frame_id,
+                frame.data,
+                at,
+                zigbee=True,
+            )
         elif isinstance(frame, TX64Request):
             self._transmit(self._by64.get(frame.dest64), frame.frame_id, frame.data, at)
         elif isinstance(frame, TX16Request):
@@ -286,15 +293,18 @@ class RadioNetwork:
         value = values.get(frame.command) if not frame.parameter else b""
         status = 0 if value is not None else 2  # 2: invalid command
         if frame.frame_id:
-            self._send_to_host(ATResponse(frame.frame_id, frame.command, status, value or b""),
-                               at)
+            self._send_to_host(ATResponse(frame.frame_id, frame.command, status, value or b""), at)
 
-    def _transmit(self, name: str | None, frame_id: int, data: bytes, at: float,
-                  zigbee: bool = False) -> None:
+    def _transmit(
+        self, name: str | None, frame_id: int, data: bytes, at: float, zigbee: bool = False
+    ) -> None:
         robot = self.robots.get(name) if name else None
         arrive = at + self.faults.latency_s
-        delivered = robot is not None and robot.config.name not in self.faults.dead and (
-            self.rng.random() >= self.faults.tx_fail)
+        delivered = (
+            robot is not None
+            and robot.config.name not in self.faults.dead
+            and (self.rng.random() >= self.faults.tx_fail)
+        )
         if delivered and robot is not None:
             self.stats.delivered += 1
             for sent_at, answer in robot.receive(data, arrive):
@@ -304,14 +314,17 @@ class RadioNetwork:
         if frame_id:
             status = TX_SUCCESS if delivered else TX_NO_ACK
             ack_at = arrive + self.faults.latency_s
-            ack: AnyFrame = (TransmitStatus(frame_id, status, 0xFFFE) if zigbee
-                             else TXStatus(frame_id, status))
+            ack: AnyFrame = (
+                TransmitStatus(frame_id, status, 0xFFFE) if zigbee else TXStatus(frame_id, status)
+            )
             self._send_to_host(ack, ack_at)
 
     def _from_robot(self, robot: RobotConfig, data: bytes, at: float) -> None:
         frame: AnyFrame
         if self.config.frames == "zigbee":
-            frame = ReceivePacket(robot.address64 or UNKNOWN_64, data, robot.address16 or UNKNOWN_16)
+            frame = ReceivePacket(
+                robot.address64 or UNKNOWN_64, data, robot.address16 or UNKNOWN_16
+            )
         elif robot.address16 is not None:
             frame = RX16Packet(robot.address16, data, rssi=40)
         else:
@@ -512,8 +525,13 @@ class Schedule:
 class Emulator:
     """A `RadioNetwork` on an `Endpoint`; a context manager. `serve` runs its loop."""
 
-    def __init__(self, network: RadioNetwork, endpoint: Endpoint,
-                 schedule: Schedule = Schedule(), clock: Callable[[], float] | None = None) -> None:
+    def __init__(
+        self,
+        network: RadioNetwork,
+        endpoint: Endpoint,
+        schedule: Schedule = Schedule(),
+        clock: Callable[[], float] | None = None,
+    ) -> None:
         self.network, self.endpoint, self.schedule = network, endpoint, schedule
         self.clock = clock or time.monotonic
         self.stop = threading.Event()
@@ -527,8 +545,12 @@ class Emulator:
     def __enter__(self) -> Emulator:
         return self
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
         self.stop.set()
         if self._thread is not None:
             self._thread.join(timeout=5)
@@ -537,9 +559,11 @@ class Emulator:
     def serve(self, max_s: float | None = None) -> None:
         """The loop: until `stop` is set or `max_s` has passed."""
         t0 = self.clock()
-        script = sorted([(t0 + t, "reset") for t in self.schedule.reset_at_s]
-                        + [(t0 + t, "unplug") for t in self.schedule.unplug_at_s]
-                        + [(t0 + t, "reboot " + name) for t, name in self.schedule.reboot_at_s])
+        script = sorted(
+            [(t0 + t, "reset") for t in self.schedule.reset_at_s]
+            + [(t0 + t, "unplug") for t in self.schedule.unplug_at_s]
+            + [(t0 + t, "reboot " + name) for t, name in self.schedule.reboot_at_s]
+        )
         while not self.stop.is_set() and (max_s is None or self.clock() - t0 < max_s):
             now = self.clock()
             while script and script[0][0] <= now:
@@ -547,8 +571,9 @@ class Emulator:
                 script = self._scripted(what, now, script)
             self._pump(now, self._wait_s(now, script))
 
-    def _scripted(self, what: str, now: float,
-                  script: list[tuple[float, str]]) -> list[tuple[float, str]]:
+    def _scripted(
+        self, what: str, now: float, script: list[tuple[float, str]]
+    ) -> list[tuple[float, str]]:
         if what == "reset":
             self.network.reset(now)
         elif what == "unplug":
@@ -562,8 +587,11 @@ class Emulator:
         return script
 
     def _wait_s(self, now: float, script: list[tuple[float, str]]) -> float:
-        times = [t for t in (self.network.next_output_at(),
-                             script[0][0] if script else None) if t is not None]
+        times = [
+            t
+            for t in (self.network.next_output_at(), script[0][0] if script else None)
+            if t is not None
+        ]
         return min([0.01, *[max(0.0, t - now) for t in times]])
 
     def _pump(self, now: float, wait_s: float) -> None:
@@ -588,13 +616,14 @@ class Emulator:
         pos = 0
         while pos < len(data):
             size = self._rng.randrange(1, 6)
-            self.endpoint.write(data[pos:pos + size])
+            self.endpoint.write(data[pos : pos + size])
             pos += size
 
     def start_thread(self, max_s: float = 120.0) -> threading.Thread:
         """Serve in a daemon thread (for tests and benchmarks); `stop.set()` ends it."""
-        thread = threading.Thread(target=self.serve, args=(max_s,), daemon=True,
-                                  name="emulated-radio")
+        thread = threading.Thread(
+            target=self.serve, args=(max_s,), daemon=True, name="emulated-radio"
+        )
         thread.start()
         self._thread = thread
         return thread

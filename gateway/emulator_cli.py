@@ -13,6 +13,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from types import FrameType
 
+from chaincatch.errors import ConfigError
 from chaincatch.gateway.config import load_radio_config
 from chaincatch.gateway.emulator import (
     Emulator,
@@ -24,42 +25,94 @@ from chaincatch.gateway.emulator import (
     TcpEndpoint,
 )
 
-from chaincatch.errors import ConfigError
-
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("emulate-radio", help="an emulated XBee radio with virtual robots",
-                       description=__doc__)
+    p = sub.add_parser(
+        "emulate-radio", help="an emulated XBee radio with virtual robots", description=__doc__
+    )
     p.add_argument("--robots", required=True, metavar="FILE", help="robot config file (TOML)")
     where = p.add_mutually_exclusive_group()
     where.add_argument("--pty", action="store_true", help="serve on a pty pair (default)")
-    where.add_argument("--tcp", type=int, metavar="PORT",
-                       help="serve on 127.0.0.1:PORT instead (0: any free port)")
+    where.add_argument(
+        "--tcp", type=int, metavar="PORT", help="serve on 127.0.0.1:PORT instead (0: any free port)"
+    )
     p.add_argument("--baud", type=int, default=None, help="serial speed (default: the file's)")
     p.add_argument("--api-mode", type=int, choices=(1, 2), default=2, help="XBee API mode")
     p.add_argument("--latency", type=float, default=0.0, metavar="S", help="air time per packet")
-    p.add_argument("--loss", type=float, default=0.0, metavar="P",
-                   help="probability that a frame to the gateway is lost")
-    p.add_argument("--tx-fail", type=float, default=0.0, metavar="P",
-                   help="probability that a transmission fails (status NO_ACK)")
-    p.add_argument("--noise", type=float, default=0.0, metavar="P",
-                   help="probability of noise bytes before a frame")
-    p.add_argument("--corrupt", type=float, default=0.0, metavar="P",
-                   help="probability that a frame has a bad checksum")
+    p.add_argument(
+        "--loss",
+        type=float,
+        default=0.0,
+        metavar="P",
+        help="probability that a frame to the gateway is lost",
+    )
+    p.add_argument(
+        "--tx-fail",
+        type=float,
+        default=0.0,
+        metavar="P",
+        help="probability that a transmission fails (status NO_ACK)",
+    )
+    p.add_argument(
+        "--noise",
+        type=float,
+        default=0.0,
+        metavar="P",
+        help="probability of noise bytes before a frame",
+    )
+    p.add_argument(
+        "--corrupt",
+        type=float,
+        default=0.0,
+        metavar="P",
+        help="probability that a frame has a bad checksum",
+    )
     p.add_argument("--split", action="store_true", help="write in small random pieces")
-    p.add_argument("--grid-move", type=float, default=0.0, metavar="S",
-                   help="time a grid robot takes for one move")
-    p.add_argument("--dead", action="append", default=[], metavar="NAME",
-                   help="a robot that never answers (repeatable)")
-    p.add_argument("--reset-at", type=float, action="append", default=[], metavar="S",
-                   help="radio reset (modem status) this many seconds in (repeatable)")
-    p.add_argument("--unplug-at", type=float, action="append", default=[], metavar="S",
-                   help="unplug the port this many seconds in (repeatable)")
+    p.add_argument(
+        "--grid-move",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="time a grid robot takes for one move",
+    )
+    p.add_argument(
+        "--dead",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="a robot that never answers (repeatable)",
+    )
+    p.add_argument(
+        "--reset-at",
+        type=float,
+        action="append",
+        default=[],
+        metavar="S",
+        help="radio reset (modem status) this many seconds in (repeatable)",
+    )
+    p.add_argument(
+        "--unplug-at",
+        type=float,
+        action="append",
+        default=[],
+        metavar="S",
+        help="unplug the port this many seconds in (repeatable)",
+    )
     p.add_argument("--unplug-for", type=float, default=0.5, metavar="S")
-    p.add_argument("--reboot", action="append", default=[], metavar="NAME@S",
-                   help="grid robot NAME reboots S seconds in (repeatable)")
-    p.add_argument("--duration", type=float, default=None, metavar="S",
-                   help="stop after this many seconds (default: until SIGINT/SIGTERM)")
+    p.add_argument(
+        "--reboot",
+        action="append",
+        default=[],
+        metavar="NAME@S",
+        help="grid robot NAME reboots S seconds in (repeatable)",
+    )
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        metavar="S",
+        help="stop after this many seconds (default: until SIGINT/SIGTERM)",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=run)
 
@@ -97,9 +150,16 @@ def _stop_on_signals(emulator: Emulator) -> Iterator[None]:
             signal.signal(sig, handler)
 
 
-def main(robots: str, *, tcp: int | None = None, baud: int | None = None, escaped: bool = True,
-         faults: Faults | None = None, schedule: Schedule | None = None,
-         duration_s: float | None = None) -> int:
+def main(
+    robots: str,
+    *,
+    tcp: int | None = None,
+    baud: int | None = None,
+    escaped: bool = True,
+    faults: Faults | None = None,
+    schedule: Schedule | None = None,
+    duration_s: float | None = None,
+) -> int:
     """Serve an emulated radio for the robots of `robots` (a config file path)."""
     faults, schedule = faults or Faults(), schedule or Schedule()
     config = load_radio_config(robots)
@@ -128,7 +188,15 @@ def _reboots(values: list[str]) -> tuple[tuple[float, str], ...]:
 
 
 def run(args: argparse.Namespace) -> int:
-    schedule = Schedule(tuple(args.reset_at), tuple(args.unplug_at), args.unplug_for,
-                        _reboots(args.reboot))
-    return main(args.robots, tcp=args.tcp, baud=args.baud, escaped=args.api_mode == 2,
-                faults=faults_from_args(args), schedule=schedule, duration_s=args.duration)
+    schedule = Schedule(
+        tuple(args.reset_at), tuple(args.unplug_at), args.unplug_for, _reboots(args.reboot)
+    )
+    return main(
+        args.robots,
+        tcp=args.tcp,
+        baud=args.baud,
+        escaped=args.api_mode == 2,
+        faults=faults_from_args(args),
+        schedule=schedule,
+        duration_s=args.duration,
+    )

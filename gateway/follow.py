@@ -63,14 +63,18 @@ def read_header(frame: Mapping[str, Any]) -> tuple[Arena, tuple[StartInfo, ...]]
     try:
         width, height = int(frame["width"]), int(frame["height"])
         agents = list(frame["agents"])
-        starts = tuple((str(a["name"]), int(a["id"]), int(a["x"]), int(a["y"]), str(a["role"]))
-                       for a in agents)
+        starts = tuple(
+            (str(a["name"]), int(a["id"]), int(a["x"]), int(a["y"]), str(a["role"])) for a in agents
+        )
     except (KeyError, TypeError, ValueError) as exc:
         raise MessageRejected("malformed", f"game header without a usable {exc}") from None
     for i, (name, robot_id, x, y, role) in enumerate(starts):
         if robot_id != i or not (0 <= x < width and 0 <= y < height) or role not in ROLE_NAMES:
-            raise MessageRejected("out-of-range", f"header agent {name!r} (id {robot_id}) is "
-                                  f"not id {i} in the arena with a known role")
+            raise MessageRejected(
+                "out-of-range",
+                f"header agent {name!r} (id {robot_id}) is "
+                f"not id {i} in the arena with a known role",
+            )
     return Arena(width, height, tuple(s[0] for s in starts)), starts
 
 
@@ -87,14 +91,16 @@ def read_positions(frame: Mapping[str, Any], arena: Arena) -> tuple[int, tuple[C
 
 def check_positions(cells: tuple[Cell, ...], arena: Arena) -> None:
     if len(cells) != len(arena.names):
-        raise MessageRejected("out-of-range", f"{len(cells)} positions for "
-                              f"{len(arena.names)} agents")
+        raise MessageRejected(
+            "out-of-range", f"{len(cells)} positions for {len(arena.names)} agents"
+        )
     if not all(0 <= x < arena.width and 0 <= y < arena.height for x, y in cells):
         raise MessageRejected("out-of-range", "a position outside the arena")
 
 
-def catch_up(before: Mapping[str, Cell], after: Mapping[str, Cell], first: int, last: int
-             ) -> list[Moves]:
+def catch_up(
+    before: Mapping[str, Cell], after: Mapping[str, Cell], first: int, last: int
+) -> list[Moves]:
     """Moves for cycles first..last that take each robot from `before` to `after`.
 
     One cell per cycle toward the target (the rules move a robot at most one cell per

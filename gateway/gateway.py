@@ -49,8 +49,14 @@ StartInfo = tuple[str, int, int, int, str]  # name, id, x, y, role
 class Gateway:
     """A `RadioLink` driven over a `ReopeningPort`; a context manager."""
 
-    def __init__(self, port: ReopeningPort, config: RadioConfig, *, escaped: bool = True,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        port: ReopeningPort,
+        config: RadioConfig,
+        *,
+        escaped: bool = True,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         self.port, self.config, self._clock = port, config, clock
         self.link = RadioLink(config)
         self.decoder = StreamDecoder(escaped)
@@ -60,8 +66,15 @@ class Gateway:
         self._was_up = False
 
     @classmethod
-    def open(cls, url: str, config: RadioConfig, *, baud: int | None = None,
-             escaped: bool = True, clock: Callable[[], float] = time.monotonic) -> Gateway:
+    def open(
+        cls,
+        url: str,
+        config: RadioConfig,
+        *,
+        baud: int | None = None,
+        escaped: bool = True,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> Gateway:
         """Open the port at `url` (TransportError if it cannot be opened at all)."""
         port = ReopeningPort(url, baud or config.baud, clock=clock)
         port.open_strict()
@@ -72,8 +85,12 @@ class Gateway:
     def __enter__(self) -> Gateway:
         return self
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
         self.close()
 
     def close(self) -> None:
@@ -118,8 +135,12 @@ class Gateway:
             del self.moves[next(iter(self.moves))]
         return events
 
-    def run_until(self, done: Callable[[Gateway], bool], timeout_s: float,
-                  on_event: Callable[[GatewayEvent], None] | None = None) -> bool:
+    def run_until(
+        self,
+        done: Callable[[Gateway], bool],
+        timeout_s: float,
+        on_event: Callable[[GatewayEvent], None] | None = None,
+    ) -> bool:
         """Poll until `done(self)` or `timeout_s`; whether `done` came true."""
         deadline = self._clock() + timeout_s
         while self._clock() < deadline:
@@ -130,8 +151,9 @@ class Gateway:
                 return True
         return done(self)
 
-    def wait_cycle(self, cycle: int, timeout_s: float,
-                   robots: Iterable[str] | None = None) -> dict[str, MoveDone | MoveFailed]:
+    def wait_cycle(
+        self, cycle: int, timeout_s: float, robots: Iterable[str] | None = None
+    ) -> dict[str, MoveDone | MoveFailed]:
         """Poll until every robot (default: all) has its result for `cycle`, or the timeout.
 
         A robot without a result by then is missing from the answer: the coordinator
@@ -141,8 +163,9 @@ class Gateway:
         self.run_until(lambda gw: all((n, cycle) in gw.moves for n in names), timeout_s)
         return {n: self.moves[(n, cycle)] for n in names if (n, cycle) in self.moves}
 
-    def at_command(self, command: str, parameter: bytes = b"",
-                   timeout_s: float = 1.0) -> ATResponse | None:
+    def at_command(
+        self, command: str, parameter: bytes = b"", timeout_s: float = 1.0
+    ) -> ATResponse | None:
         """Ask the base-station module itself (e.g. "AP", "MY"); None if it does not answer."""
         frame_id = self.link.frame_ids.allocate("AT " + command, self._clock())
         self.port.write(encode(ATCommand(frame_id, command, parameter), self.escaped))

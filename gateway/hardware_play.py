@@ -30,14 +30,13 @@ from chaincatch.coordinator.hardware import HardwareBarrier
 from chaincatch.coordinator.node import Outcome
 from chaincatch.coordinator.play import AgentProcesses, PlayOptions, play
 from chaincatch.coordinator.rules import Cycle
+from chaincatch.errors import GameError, TransportError
 from chaincatch.gateway.config import load_radio_config
 from chaincatch.protocol.params import Params
 from chaincatch.protocol.state import GameState
 from chaincatch.protocol.transport import Inbox
 from chaincatch.protocol.zconfig import ZenohOptions, build_config
 from chaincatch.protocol.zenoh_transport import ZenohTransport
-
-from chaincatch.errors import GameError, TransportError
 
 log = logging.getLogger("chaincatch.hardware")
 
@@ -58,9 +57,15 @@ class HardwareOptions:
 
 def robots_toml(names: Sequence[str], baud: int = 115200) -> str:
     """A robot config file with one grid robot per name (16-bit addresses 1, 2, ...)."""
-    lines = ["# written by chaincatch play --hardware emulated", "[radio]",
-             'frames = "series1"', f"baud = {int(baud)}", "status_timeout_s = 0.5",
-             "reply_timeout_s = 1.0", ""]
+    lines = [
+        "# written by chaincatch play --hardware emulated",
+        "[radio]",
+        'frames = "series1"',
+        f"baud = {int(baud)}",
+        "status_timeout_s = 0.5",
+        "reply_timeout_s = 1.0",
+        "",
+    ]
     for i, name in enumerate(names):
         lines += [f'[robots."{name}"]', 'driver = "grid"', f"address16 = {i + 1}", ""]
     return "\n".join(lines)
@@ -95,14 +100,23 @@ def read_url(proc: subprocess.Popen[bytes], timeout_s: float) -> str:
 
 
 @contextmanager
-def emulated_radio(robots_file: str, hardware: HardwareOptions, python: str, logs: Path,
-                   codes: dict[str, int]) -> Iterator[str]:
+def emulated_radio(
+    robots_file: str, hardware: HardwareOptions, python: str, logs: Path, codes: dict[str, int]
+) -> Iterator[str]:
     """`chaincatch emulate-radio` on a free 127.0.0.1 port; its URL. Stopped on exit."""
-    argv = python_argv(python, EMULATOR, "--robots", robots_file, "--tcp", "0",
-                       "--baud", str(hardware.baud), *hardware.emulator_argv)
+    argv = python_argv(
+        python,
+        EMULATOR,
+        "--robots",
+        robots_file,
+        "--tcp",
+        "0",
+        "--baud",
+        str(hardware.baud),
+        *hardware.emulator_argv,
+    )
     with (logs / f"{EMULATOR}.log").open("wb") as err:
-        proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                                stderr=err)
+        proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=err)
     try:
         yield read_url(proc, hardware.start_timeout)
     finally:
@@ -112,12 +126,14 @@ def emulated_radio(robots_file: str, hardware: HardwareOptions, python: str, log
 
 
 @contextmanager
-def gateway_process(argv: list[str], logs: Path, codes: dict[str, int]
-                    ) -> Iterator[subprocess.Popen[bytes]]:
+def gateway_process(
+    argv: list[str], logs: Path, codes: dict[str, int]
+) -> Iterator[subprocess.Popen[bytes]]:
     """`chaincatch gateway`; on exit it may finish the game (it leaves on game over)."""
     with (logs / f"{GATEWAY}.log").open("wb") as err:
-        proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                stderr=err)
+        proc = subprocess.Popen(
+            argv, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=err
+        )
     try:
         yield proc
     finally:
@@ -164,24 +180,44 @@ def play_with_emulated_radio(
             robots_file = str(logs / "robots.toml")
             Path(robots_file).write_text(robots_toml(names, hardware.baud), encoding="utf-8")
         robots = [r.name for r in load_radio_config(robots_file).robots if r.name in names]
-        url = stack.enter_context(emulated_radio(robots_file, hardware, options.python, logs,
-                                                 codes))
+        url = stack.enter_context(
+            emulated_radio(robots_file, hardware, options.python, logs, codes)
+        )
         if barrier is None:
             barrier = HardwareBarrier(hardware.barrier_timeout, robots=robots)
 
         def gateway_up(game: str, endpoint: str, agents: AgentProcesses) -> None:
-            link = stack.enter_context(ZenohTransport.open(
-                build_config(ZenohOptions(mode="client", connect=(endpoint,)))))
+            link = stack.enter_context(
+                ZenohTransport.open(build_config(ZenohOptions(mode="client", connect=(endpoint,))))
+            )
             barrier.attach(link, game)
-            argv = python_argv(options.python, GATEWAY, "--port", url, "--robots", robots_file,
-                               "--game", game, "--connect", endpoint, *hardware.gateway_argv)
+            argv = python_argv(
+                options.python,
+                GATEWAY,
+                "--port",
+                url,
+                "--robots",
+                robots_file,
+                "--game",
+                game,
+                "--connect",
+                endpoint,
+                *hardware.gateway_argv,
+            )
             stack.enter_context(gateway_process(argv, logs, codes))
             barrier.wait_for_gateway(hardware.start_timeout)
             if on_ready is not None:
                 on_ready(game, endpoint)
 
-        outcome, agent_codes = play(params, placement, replace(options, barrier=barrier),
-                                    on_start, on_cycle, inbox, gateway_up)
+        outcome, agent_codes = play(
+            params,
+            placement,
+            replace(options, barrier=barrier),
+            on_start,
+            on_cycle,
+            inbox,
+            gateway_up,
+        )
         stack.close()
         print(barrier.stats.line(), file=sys.stderr, flush=True)
     if GATEWAY not in codes:

@@ -23,6 +23,7 @@ from collections import deque
 from collections.abc import Iterable
 from dataclasses import dataclass, field, replace
 
+from chaincatch.errors import ConfigError, GameError, ProtocolError
 from chaincatch.gateway.config import FrameFlavour, RadioConfig, RetryPolicy, RobotConfig
 from chaincatch.gateway.drivers import (
     STOP,
@@ -52,8 +53,6 @@ from chaincatch.protocol.xbee import (
     TXStatus,
     tx_status_name,
 )
-
-from chaincatch.errors import ConfigError, GameError, ProtocolError
 
 START_CYCLE = 0  # the job that carries the start packet
 
@@ -228,8 +227,10 @@ class RobotLink:
     replies: GridStreamDecoder = field(default_factory=GridStreamDecoder)
 
     def count(self, **changes: int | str | bool) -> None:
-        values = {k: getattr(self.health, k) + v if isinstance(v, int) and not isinstance(v, bool)
-                  else v for k, v in changes.items()}
+        values = {
+            k: getattr(self.health, k) + v if isinstance(v, int) and not isinstance(v, bool) else v
+            for k, v in changes.items()
+        }
         self.health = replace(self.health, **values)  # type: ignore[arg-type]
 
     def start_job(self, robot_id: int, x: int, y: int, role: str) -> Job:
@@ -249,8 +250,9 @@ class RobotLink:
         x, y = self.confirmed_cell
         self.start = replace(self.start, x=x, y=y)
         reply = (GridStarted.TYPE, self.robot_id, 0)
-        return Job(START_CYCLE, (Transmission(encode_grid(self.start)),), (x, y), reply,
-                   silent=True)
+        return Job(
+            START_CYCLE, (Transmission(encode_grid(self.start)),), (x, y), reply, silent=True
+        )
 
     def move_job(self, cycle: int, dx: int, dy: int) -> Job:
         if dx not in (-1, 0, 1) or dy not in (-1, 0, 1):
@@ -268,8 +270,11 @@ class RobotLink:
         self.heading = plan.heading
         times = [c.at_s for c in plan.commands]
         gaps = [t - prev for prev, t in zip([0.0, *times], times, strict=False)]
-        return Job(cycle, tuple(Transmission(c.command, gap)
-                                for c, gap in zip(plan.commands, gaps, strict=True)), cell)
+        return Job(
+            cycle,
+            tuple(Transmission(c.command, gap) for c, gap in zip(plan.commands, gaps, strict=True)),
+            cell,
+        )
 
 
 # --- the link ------------------------------------------------------------------------------
@@ -282,8 +287,10 @@ class RadioLink:
         self.config = config
         self.policy: RetryPolicy = config.policy
         self.frames: FrameFlavour = config.frames
-        self.robots = {r.name: RobotLink(r, health=LinkHealth(r.name), heading=r.heading)
-                       for r in config.robots}
+        self.robots = {
+            r.name: RobotLink(r, health=LinkHealth(r.name), heading=r.heading)
+            for r in config.robots
+        }
         self.frame_ids = FrameIds()
         self.port_up = True
         self.stray_frames = 0  # statuses for no transmission, RX from unknown senders
@@ -364,8 +371,9 @@ class RadioLink:
         return out
 
     def health(self) -> dict[str, LinkHealth]:
-        return {name: replace(link.health, queued=len(link.queue)) for name, link in
-                self.robots.items()}
+        return {
+            name: replace(link.health, queued=len(link.queue)) for name, link in self.robots.items()
+        }
 
     def next_deadline(self) -> float | None:
         """The earliest time `tick` has something to do, None when every robot is idle."""
@@ -410,8 +418,9 @@ class RadioLink:
             if flight.phase == WAIT_STATUS:
                 self._retire(flight, now)
                 flight.uncertain = True  # it may have arrived, with its status lost
-            self._attempt_failed(link, flight, "no status" if flight.phase == WAIT_STATUS
-                                 else "no reply", now)
+            self._attempt_failed(
+                link, flight, "no status" if flight.phase == WAIT_STATUS else "no reply", now
+            )
             if link.in_flight is flight:
                 return
 
@@ -441,8 +450,11 @@ class RadioLink:
         owner = self.frame_ids.owner(frame_id)
         link = self.robots.get(owner) if owner else None
         flight = link.in_flight if link else None
-        if link is None or flight is None or flight.phase != WAIT_STATUS or (
-            flight.frame_id != frame_id
+        if (
+            link is None
+            or flight is None
+            or flight.phase != WAIT_STATUS
+            or (flight.frame_id != frame_id)
         ):
             if self.frame_ids.is_retired(frame_id, now):
                 self.late_statuses += 1
@@ -471,8 +483,9 @@ class RadioLink:
     def _retire(self, flight: InFlight, now: float) -> None:
         self.frame_ids.retire(flight.frame_id, now + 2 * self.policy.status_timeout_s)
 
-    def _attempt_failed(self, link: RobotLink, flight: InFlight, reason: str, now: float,
-                        counted: bool = False) -> None:
+    def _attempt_failed(
+        self, link: RobotLink, flight: InFlight, reason: str, now: float, counted: bool = False
+    ) -> None:
         if not counted:
             link.count(failures=1, last_status=reason)
         flight.attempts += 1
@@ -494,8 +507,10 @@ class RadioLink:
         flight = link.in_flight
         if link.config.driver == "firebird":
             # The stock firmware echoes every byte: an echo is as good as a lost status.
-            if flight is not None and flight.phase == WAIT_STATUS and (
-                flight.job.transmissions[flight.step].payload in data
+            if (
+                flight is not None
+                and flight.phase == WAIT_STATUS
+                and (flight.job.transmissions[flight.step].payload in data)
             ):
                 self._retire(flight, now)
                 self._delivered(link, flight, now)
@@ -503,8 +518,10 @@ class RadioLink:
         for message in link.replies.feed(data):
             if isinstance(message, GridHello):
                 self._on_hello(link)
-            elif flight is not None and flight.job.reply is not None and (
-                reply_key(message) == flight.job.reply
+            elif (
+                flight is not None
+                and flight.job.reply is not None
+                and (reply_key(message) == flight.job.reply)
             ):
                 assert isinstance(message, GridStarted | GridDone)
                 flight.reply_cell = (message.x, message.y)
@@ -561,8 +578,9 @@ class RadioLink:
             self._outgoing.append(self._frame_for(link.config, 0, STOP))
         self._finish(link, flight.job, reason)
 
-    def _finish(self, link: RobotLink, job: Job, failure: str | None,
-                cell: tuple[int, int] | None = None) -> None:
+    def _finish(
+        self, link: RobotLink, job: Job, failure: str | None, cell: tuple[int, int] | None = None
+    ) -> None:
         flight = link.in_flight
         if flight is not None and flight.job is job:
             if flight.phase == WAIT_STATUS:

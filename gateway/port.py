@@ -45,10 +45,17 @@ class ReopeningPort:
     gateway when it went down or came back.
     """
 
-    def __init__(self, url: str, baud: int = 9600, *, backoff_s: float = 0.05,
-                 backoff_max_s: float = 2.0, opener: Opener = serial.serial_for_url,
-                 clock: Callable[[], float] = time.monotonic,
-                 sleep: Callable[[float], None] = time.sleep) -> None:
+    def __init__(
+        self,
+        url: str,
+        baud: int = 9600,
+        *,
+        backoff_s: float = 0.05,
+        backoff_max_s: float = 2.0,
+        opener: Opener = serial.serial_for_url,
+        clock: Callable[[], float] = time.monotonic,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
         self.url, self.baud = url, baud
         self.backoff_s, self.backoff_max_s = backoff_s, backoff_max_s
         self._opener, self._clock, self._sleep = opener, clock, sleep
@@ -64,8 +71,12 @@ class ReopeningPort:
     def __enter__(self) -> ReopeningPort:
         return self
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
         self.close()
 
     @property
@@ -88,8 +99,9 @@ class ReopeningPort:
         if now < self._retry_at:
             return False
         try:
-            self._port = self._opener(self.url, baudrate=self.baud, timeout=READ_TIMEOUT_S,
-                                      write_timeout=2.0)
+            self._port = self._opener(
+                self.url, baudrate=self.baud, timeout=READ_TIMEOUT_S, write_timeout=2.0
+            )
         except (serial.SerialException, OSError, ValueError) as exc:
             self.last_error = str(exc)
             self._retry_at = now + self._delay

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from typing import Any, TypeAlias
 
 import msgpack
+
 from chaincatch.protocol import keys
 from chaincatch.protocol.messages import (
     MAX_AGENTS,
@@ -100,12 +101,18 @@ def encode(msg: GatewayMessage) -> bytes:
     if isinstance(msg, CycleGoal):
         body.update(step=msg.step, positions=[list(p) for p in msg.positions])
     elif isinstance(msg, MovesReport):
-        body.update(cycle=msg.cycle, done=[list(d) for d in msg.done],
-                    failed=[list(f) for f in msg.failed])
+        body.update(
+            cycle=msg.cycle, done=[list(d) for d in msg.done], failed=[list(f) for f in msg.failed]
+        )
     else:
-        body.update(cycle=msg.cycle, port_up=msg.port_up, robots=msg.robots,
-                    bad_messages=msg.bad_messages, radio_resets=msg.radio_resets,
-                    port_losses=msg.port_losses)
+        body.update(
+            cycle=msg.cycle,
+            port_up=msg.port_up,
+            robots=msg.robots,
+            bad_messages=msg.bad_messages,
+            radio_resets=msg.radio_resets,
+            port_losses=msg.port_losses,
+        )
     packed: bytes = msgpack.packb(body, use_bin_type=True)
     return packed
 
@@ -179,12 +186,15 @@ def decode_health(raw: bytes, game: str) -> HealthReport:
     for name, counters in robots.items():
         _name(name, "health robot")
         if not isinstance(counters, dict) or not all(
-                isinstance(k, str) and isinstance(v, HEALTH_VALUE) for k, v in counters.items()):
+            isinstance(k, str) and isinstance(v, HEALTH_VALUE) for k, v in counters.items()
+        ):
             raise MessageRejected("malformed", f"health of {name} must map names to scalars")
     port_up = _field(data, "port_up")
     if not isinstance(port_up, bool):
         raise MessageRejected("malformed", "port_up must be true or false")
-    counts = [_int(data.get(k, 0), k, 0, 1 << 62)
-              for k in ("bad_messages", "radio_resets", "port_losses")]
-    return HealthReport(game, _int(_field(data, "cycle"), "cycle", 0, 1 << 31), port_up, robots,
-                        *counts)
+    counts = [
+        _int(data.get(k, 0), k, 0, 1 << 62) for k in ("bad_messages", "radio_resets", "port_losses")
+    ]
+    return HealthReport(
+        game, _int(_field(data, "cycle"), "cycle", 0, 1 << 31), port_up, robots, *counts
+    )

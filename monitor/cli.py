@@ -30,10 +30,17 @@ def register(sub: argparse._SubParsersAction) -> None:
         "Default: a client of tcp/127.0.0.1:7447 (where `chaincatch coordinator` listens); "
         "for `chaincatch play`, --connect the endpoint it prints.",
     )
-    parser.add_argument("--game", metavar="ID", default=None,
-                        help="follow only this game (default: every game, the newest shown)")
-    parser.add_argument("--terminal", action="store_true",
-                        help="draw the arena in this terminal instead of serving a page")
+    parser.add_argument(
+        "--game",
+        metavar="ID",
+        default=None,
+        help="follow only this game (default: every game, the newest shown)",
+    )
+    parser.add_argument(
+        "--terminal",
+        action="store_true",
+        help="draw the arena in this terminal instead of serving a page",
+    )
     add_page_options(parser)
     add_zenoh_options(parser)
     parser.set_defaults(func=run)
@@ -43,8 +50,13 @@ def run(args: argparse.Namespace) -> int:
     from chaincatch.monitor.zenoh_live import open_live_source  # Zenoh only when it runs
 
     source = open_live_source(options_from_args(args), args.game)
-    return monitor(source, port=args.port, terminal=args.terminal, game=args.game,
-                   open_browser=args.open_browser)
+    return monitor(
+        source,
+        port=args.port,
+        terminal=args.terminal,
+        game=args.game,
+        open_browser=args.open_browser,
+    )
 
 
 def monitor(
@@ -60,8 +72,9 @@ def monitor(
     if terminal:
         return _terminal(source, game, out)
     server = MonitorServer(source=source, port=port)
-    return serve_until_stopped(server, lambda url: f"chaincatch monitor: {url}  (Ctrl-C to stop)",
-                               out, open_browser, stop)
+    return serve_until_stopped(
+        server, lambda url: f"chaincatch monitor: {url}  (Ctrl-C to stop)", out, open_browser, stop
+    )
 
 
 def _terminal(source: FrameSource, game: str | None, out: TextIO) -> int:

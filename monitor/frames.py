@@ -147,8 +147,14 @@ def _check_positions(positions: list[Any], n: int, header: Mapping[str, Any], st
     width, height = header["width"], header["height"]
     for agent, cell in enumerate(positions):
         # one fast test per agent (a 100-agent game at 50 cycles/s); the details on failure
-        if (type(cell) is list and len(cell) == 2 and type(cell[0]) is int
-                and type(cell[1]) is int and 0 <= cell[0] < width and 0 <= cell[1] < height):
+        if (
+            type(cell) is list
+            and len(cell) == 2
+            and type(cell[0]) is int
+            and type(cell[1]) is int
+            and 0 <= cell[0] < width
+            and 0 <= cell[1] < height
+        ):
             continue
         if not isinstance(cell, list) or len(cell) != 2:
             raise ProtocolError(f"step {step} agent {agent}: a position is [x, y], got {cell!r}")

@@ -18,10 +18,9 @@ from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
 
+from chaincatch.errors import ProtocolError
 from chaincatch.monitor.frames import Frame, frame_type, game_of, merge_steps
 from chaincatch.monitor.record import GameRecord, start_record
-
-from chaincatch.errors import ProtocolError
 
 GAMES = "games"  # the kind of the game-list message (not a trace frame)
 

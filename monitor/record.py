@@ -13,7 +13,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
 from chaincatch.coordinator.trap import TrapWatch
+from chaincatch.errors import ChainCatchError, ProtocolError
 from chaincatch.monitor.frames import (
     Frame,
     check_header,
@@ -24,8 +26,6 @@ from chaincatch.monitor.frames import (
 )
 from chaincatch.protocol.params import Params
 from chaincatch.protocol.state import NO_AGENT, ROLE_CODES, GameState
-
-from chaincatch.errors import ChainCatchError, ProtocolError
 
 
 class FrameTrapWatch:

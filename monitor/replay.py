@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from chaincatch.errors import ProtocolError
 from chaincatch.monitor.frames import (
     ROLES,
     Frame,
@@ -24,8 +25,6 @@ from chaincatch.monitor.frames import (
     check_step,
 )
 from chaincatch.monitor.record import FrameTrapWatch
-
-from chaincatch.errors import ProtocolError
 
 COMPACT_VERSION = 1
 STEP_KEYS = ("type", "step", "positions", "roles", "chain", "game")

@@ -30,26 +30,47 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("trace", metavar="TRACE", help="the trace file (JSON Lines)")
     add_page_options(parser)
     parser.add_argument("--terminal", action="store_true", help="play it in this terminal instead")
-    parser.add_argument("--speed", type=float, default=25.0,
-                        help="--terminal: cycles per second (default 25; 0: as fast as possible)")
+    parser.add_argument(
+        "--speed",
+        type=float,
+        default=25.0,
+        help="--terminal: cycles per second (default 25; 0: as fast as possible)",
+    )
     parser.set_defaults(func=run)
 
 
 def add_page_options(parser: argparse.ArgumentParser) -> None:
     """--port and --open/--no-browser, shared with `chaincatch monitor`."""
-    parser.add_argument("--port", type=int, default=0,
-                        help="port on 127.0.0.1 for the page (default 0: any free port)")
+    parser.add_argument(
+        "--port",
+        type=int,
+        default=0,
+        help="port on 127.0.0.1 for the page (default 0: any free port)",
+    )
     browser = parser.add_mutually_exclusive_group()
-    browser.add_argument("--open", dest="open_browser", action="store_true",
-                         help="open the page in the default web browser")
-    browser.add_argument("--no-browser", dest="open_browser", action="store_false",
-                         help="only print the page's URL (the default)")
+    browser.add_argument(
+        "--open",
+        dest="open_browser",
+        action="store_true",
+        help="open the page in the default web browser",
+    )
+    browser.add_argument(
+        "--no-browser",
+        dest="open_browser",
+        action="store_false",
+        help="only print the page's URL (the default)",
+    )
     parser.set_defaults(open_browser=False)
 
 
 def run(args: argparse.Namespace) -> int:
-    return replay(args.trace, port=args.port, open_browser=args.open_browser,
-                  terminal=args.terminal, speed=args.speed)
+    return replay(
+        args.trace,
+        port=args.port,
+        open_browser=args.open_browser,
+        terminal=args.terminal,
+        speed=args.speed,
+    )
 
 
 def replay(
@@ -71,6 +92,10 @@ def replay(
     server = MonitorServer(replay=compact_trace(trace, game), port=port)
     return serve_until_stopped(
         server,
-        lambda url: f"chaincatch replay: {url}  ({trace.last_step} cycles of {game}; Ctrl-C to stop)",
-        out, open_browser, stop,
+        lambda url: (
+            f"chaincatch replay: {url}  ({trace.last_step} cycles of {game}; Ctrl-C to stop)"
+        ),
+        out,
+        open_browser,
+        stop,
     )

@@ -10,11 +10,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from chaincatch.errors import ConfigError
 from chaincatch.monitor.browser import CHROMIUM, launch
 from chaincatch.monitor.replay import compact_trace, read_trace
 from chaincatch.monitor.server import MonitorServer
-
-from chaincatch.errors import ConfigError
 
 
 def screenshot(trace_path: Path, out: Path, cycle: int | None, width: int, height: int) -> Path:
@@ -25,8 +24,10 @@ def screenshot(trace_path: Path, out: Path, cycle: int | None, width: int, heigh
 
     trace = read_trace(trace_path)
     cycle = trace.last_step // 2 if cycle is None else cycle
-    with MonitorServer(replay=compact_trace(trace, trace_path.stem)) as server, \
-            sync_playwright() as playwright:
+    with (
+        MonitorServer(replay=compact_trace(trace, trace_path.stem)) as server,
+        sync_playwright() as playwright,
+    ):
         browser = launch(playwright)
         page = browser.new_page(viewport={"width": width, "height": height})
         page.goto(server.url)

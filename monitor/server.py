@@ -34,10 +34,9 @@ from pathlib import Path
 from typing import Any, TextIO
 from urllib.parse import parse_qs, urlsplit
 
+from chaincatch.errors import TransportError
 from chaincatch.monitor.hub import Hub, Outgoing
 from chaincatch.monitor.sources import FrameSource
-
-from chaincatch.errors import TransportError
 
 log = logging.getLogger("chaincatch.monitor")
 

@@ -33,7 +33,9 @@ class EventStream:
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, self.receive_buffer)
         sock.settimeout(self.timeout)
         sock.connect((self.host, self.port))
-        request = f"GET {self.target} HTTP/1.1\r\nHost: {self.host}\r\nAccept: text/event-stream\r\n\r\n"
+        request = (
+            f"GET {self.target} HTTP/1.1\r\nHost: {self.host}\r\nAccept: text/event-stream\r\n\r\n"
+        )
         sock.sendall(request.encode())
         self._socket, self._file = sock, sock.makefile("rb")
         self._read_head()

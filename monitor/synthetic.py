@@ -27,12 +27,24 @@ def synthetic_header(agents: int, width: int, height: int, seed: int, escapee: s
     inner = [(x, y) for x in range(1, width - 1) for y in range(1, height - 1)]
     cells = rng.sample(inner, agents)
     return {
-        "type": "header", "version": 1, "seed": seed, "width": width, "height": height,
-        "diameter": params.diameter, "r1": params.r1, "r2": params.r2,
-        "max_steps": params.max_steps, "params": params.to_dict(),
+        "type": "header",
+        "version": 1,
+        "seed": seed,
+        "width": width,
+        "height": height,
+        "diameter": params.diameter,
+        "r1": params.r1,
+        "r2": params.r2,
+        "max_steps": params.max_steps,
+        "params": params.to_dict(),
         "agents": [
-            {"id": i, "name": f"robot-{i}", "x": x, "y": y,
-             "role": "catcher" if i == 0 else "escapee"}
+            {
+                "id": i,
+                "name": f"robot-{i}",
+                "x": x,
+                "y": y,
+                "role": "catcher" if i == 0 else "escapee",
+            }
             for i, (x, y) in enumerate(cells)
         ],
     }
@@ -43,8 +55,10 @@ def random_walk(positions: list[list[int]], width: int, height: int, rng: random
     taken = {tuple(p) for p in positions}
     for cell in positions:
         free = [
-            (cell[0] + dx, cell[1] + dy) for dx, dy in NEIGHBOURS
-            if 0 < cell[0] + dx < width - 1 and 0 < cell[1] + dy < height - 1
+            (cell[0] + dx, cell[1] + dy)
+            for dx, dy in NEIGHBOURS
+            if 0 < cell[0] + dx < width - 1
+            and 0 < cell[1] + dy < height - 1
             and (cell[0] + dx, cell[1] + dy) not in taken
         ]
         if free:
@@ -55,6 +69,7 @@ def random_walk(positions: list[list[int]], width: int, height: int, rng: random
 
 def _nearest(positions: list[list[int]], source: int, candidates: list[int]) -> int:
     sx, sy = positions[source]
+
     def squared(i: int) -> tuple[int, int]:
         return (positions[i][0] - sx) ** 2 + (positions[i][1] - sy) ** 2, i
 
@@ -128,8 +143,18 @@ def looping_game(cycles: int = 40, seed: int = 4) -> list[Frame]:
     back = [[x + (1 if x < 6 else -1), y] for x, y in there]
     roles = [a["role"] for a in header["agents"]]
     steps = [
-        {"type": "step", "step": k, "positions": back if k % 2 else there, "roles": roles,
-         "chain": [], "catches": [], "rejected": [], "missed": [], "leader": 0, "target": 1}
+        {
+            "type": "step",
+            "step": k,
+            "positions": back if k % 2 else there,
+            "roles": roles,
+            "chain": [],
+            "catches": [],
+            "rejected": [],
+            "missed": [],
+            "leader": 0,
+            "target": 1,
+        }
         for k in range(1, cycles + 1)
     ]
     return [header, *steps]
@@ -140,9 +165,14 @@ def _step_frame(game: _Game, step: int, catch_every: int, extras: bool) -> Frame
     halfway = step % catch_every == catch_every // 2
     rejected = [game.reject(step)] if halfway and game.escapees() else []
     frame: Frame = {
-        "type": "step", "step": step, "positions": [list(p) for p in game.positions],
-        "roles": list(game.roles), "chain": list(game.chain), "catches": catches,
-        "rejected": rejected, "missed": [],
+        "type": "step",
+        "step": step,
+        "positions": [list(p) for p in game.positions],
+        "roles": list(game.roles),
+        "chain": list(game.chain),
+        "catches": catches,
+        "rejected": rejected,
+        "missed": [],
     }
     if extras:
         _add_extras(frame, game, step)
@@ -166,12 +196,19 @@ def _result(game: _Game, step: int) -> Frame:
     params = game.header["params"]
     finished = not game.escapees()
     return {
-        "type": "result", "finished": finished,
+        "type": "result",
+        "finished": finished,
         "steps": game.catches[-1]["step"] if finished else params["max_steps"],
-        "agents": len(game.roles), "escapee": params["escapee"], "chain": params["chain"],
-        "catch_by": params["catch_by"], "seed": game.header["seed"],
-        "catches": game.catches, "rejected_catches": game.rejected,
-        "chain_order": game.chain, "missed_moves": 0, "params": params,
+        "agents": len(game.roles),
+        "escapee": params["escapee"],
+        "chain": params["chain"],
+        "catch_by": params["catch_by"],
+        "seed": game.header["seed"],
+        "catches": game.catches,
+        "rejected_catches": game.rejected,
+        "chain_order": game.chain,
+        "missed_moves": 0,
+        "params": params,
     }
 
 

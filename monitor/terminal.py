@@ -69,8 +69,10 @@ def agent_chars(record: GameRecord) -> dict[int, str]:
 
 def _start_frame(header: Frame) -> Frame:
     return {
-        "step": 0, "positions": [[a["x"], a["y"]] for a in header["agents"]],
-        "roles": [a["role"] for a in header["agents"]], "chain": [],
+        "step": 0,
+        "positions": [[a["x"], a["y"]] for a in header["agents"]],
+        "roles": [a["role"] for a in header["agents"]],
+        "chain": [],
     }
 
 

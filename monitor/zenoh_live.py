@@ -16,14 +16,14 @@ import queue
 from collections.abc import Iterator
 
 import msgpack
+
+from chaincatch.errors import ChainCatchError
 from chaincatch.monitor.frames import Frame
 from chaincatch.protocol import keys
 from chaincatch.protocol.messages import VERSION
 from chaincatch.protocol.transport import Inbox, Received, Stop, Transport, next_event
 from chaincatch.protocol.zconfig import ZenohOptions, build_config
 from chaincatch.protocol.zenoh_transport import ZenohTransport
-
-from chaincatch.errors import ChainCatchError
 
 log = logging.getLogger("chaincatch.monitor")
 
@@ -85,8 +85,9 @@ class LiveSource:
         frame = decode_frame(payload)
         if frame is None:
             self.rejected += 1
-            log.warning("monitor: a payload on the monitor feed is not a frame of version %d",
-                        VERSION)
+            log.warning(
+                "monitor: a payload on the monitor feed is not a frame of version %d", VERSION
+            )
             return
         game = frame.get("game")
         if frame.get("type") == "header" and isinstance(game, str):
@@ -108,8 +109,9 @@ class LiveSource:
             yield frame
 
 
-def open_live_source(options: ZenohOptions, game: str | None, retry_for: float = 10.0
-                     ) -> LiveSource:
+def open_live_source(
+    options: ZenohOptions, game: str | None, retry_for: float = 10.0
+) -> LiveSource:
     """A LiveSource on its own Zenoh session (default: a client of tcp/127.0.0.1:7447)."""
     network = options.with_defaults(connect=[DEFAULT_CONNECT])
     link = ZenohTransport.open(build_config(network), retry_for=retry_for)
@@ -118,4 +120,3 @@ def open_live_source(options: ZenohOptions, game: str | None, retry_for: float =
     except ChainCatchError:
         link.close()
         raise
-

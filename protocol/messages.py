@@ -413,11 +413,15 @@ def _events(data: dict[str, Any], bounds: Bounds | None) -> EventsMsg:
     rejected = []
     for item in _list(data, "rejected", MAX_AGENTS):
         if not isinstance(item, list) or len(item) != 3:
-            raise MessageRejected("malformed", f"a rejected catch is [by, caught, reason], got {item!r}")
+            raise MessageRejected(
+                "malformed", f"a rejected catch is [by, caught, reason], got {item!r}"
+            )
         by, caught = _pair(item[:2], last)
         rejected.append((by, caught, _str({"reason": item[2]}, "reason")))
     missed = _ints(_list(data, "missed", MAX_AGENTS), "missed", 0, last)
-    return EventsMsg(data["game"], _int(data, "cycle", 1, 1 << 31), catches, tuple(rejected), missed)
+    return EventsMsg(
+        data["game"], _int(data, "cycle", 1, 1 << 31), catches, tuple(rejected), missed
+    )
 
 
 def _over(data: dict[str, Any], bounds: Bounds | None) -> GameOverMsg:

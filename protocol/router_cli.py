@@ -50,8 +50,11 @@ def main(network: ZenohOptions, inbox: Inbox | None = None) -> int:
         stop_on_signals(inbox)
     options = network.with_defaults(listen=[DEFAULT_LISTEN], mode="router")
     with ZenohTransport.open(build_config(options)):
-        print(f"chaincatch router: listening on {', '.join(options.listen)}", file=sys.stderr,
-              flush=True)
+        print(
+            f"chaincatch router: listening on {', '.join(options.listen)}",
+            file=sys.stderr,
+            flush=True,
+        )
         while not isinstance(next_event(inbox, 1.0), Stop):
             continue
         ignore_signals()

@@ -14,6 +14,7 @@ from functools import cached_property, lru_cache
 from typing import Any
 
 import numpy as np
+
 from chaincatch.protocol.params import Params
 
 CATCHER, ESCAPEE, CHAIN = 0, 1, 2

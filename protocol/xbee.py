@@ -126,8 +126,15 @@ class TransmitRequest:
         _check_payload(self.data, MAX_TRANSMIT_PAYLOAD)
 
     def frame_data(self) -> bytes:
-        head = struct.pack(">BBQHBB", self.FRAME_TYPE, self.frame_id, self.dest64, self.dest16,
-                           self.radius, self.options)
+        head = struct.pack(
+            ">BBQHBB",
+            self.FRAME_TYPE,
+            self.frame_id,
+            self.dest64,
+            self.dest16,
+            self.radius,
+            self.options,
+        )
         return head + self.data
 
     @classmethod
@@ -151,13 +158,23 @@ class TransmitStatus:
     def __post_init__(self) -> None:
         _check_frame_id(self.frame_id)
         _check_range("16-bit address", self.dest16, 0, 0xFFFF)
-        for name, value in (("status", self.status), ("retry count", self.retries),
-                            ("discovery status", self.discovery)):
+        for name, value in (
+            ("status", self.status),
+            ("retry count", self.retries),
+            ("discovery status", self.discovery),
+        ):
             _check_range(name, value, 0, 255)
 
     def frame_data(self) -> bytes:
-        return struct.pack(">BBHBBB", self.FRAME_TYPE, self.frame_id, self.dest16,
-                           self.retries, self.status, self.discovery)
+        return struct.pack(
+            ">BBHBBB",
+            self.FRAME_TYPE,
+            self.frame_id,
+            self.dest16,
+            self.retries,
+            self.status,
+            self.discovery,
+        )
 
     @classmethod
     def from_frame_data(cls, data: bytes) -> Self:
@@ -397,13 +414,33 @@ class TXStatus:
 
 
 AnyFrame = (
-    TransmitRequest | TransmitStatus | ReceivePacket | ATCommand | ATResponse | ModemStatus
-    | TX64Request | TX16Request | RX64Packet | RX16Packet | TXStatus
+    TransmitRequest
+    | TransmitStatus
+    | ReceivePacket
+    | ATCommand
+    | ATResponse
+    | ModemStatus
+    | TX64Request
+    | TX16Request
+    | RX64Packet
+    | RX16Packet
+    | TXStatus
 )
 FRAME_CLASSES: dict[int, type[AnyFrame]] = {
     cls.FRAME_TYPE: cls
-    for cls in (TransmitRequest, TransmitStatus, ReceivePacket, ATCommand, ATResponse,
-                ModemStatus, TX64Request, TX16Request, RX64Packet, RX16Packet, TXStatus)
+    for cls in (
+        TransmitRequest,
+        TransmitStatus,
+        ReceivePacket,
+        ATCommand,
+        ATResponse,
+        ModemStatus,
+        TX64Request,
+        TX16Request,
+        RX64Packet,
+        RX16Packet,
+        TXStatus,
+    )
 }
 
 
@@ -490,8 +527,11 @@ class StreamDecoder:
 
     escaped: bool = True
     _buffer: bytearray = field(default_factory=bytearray, repr=False)
-    _counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(
-        ("frames", "noise_bytes", "bad_checksum", "bad_length", "invalid"), 0))
+    _counts: dict[str, int] = field(
+        default_factory=lambda: dict.fromkeys(
+            ("frames", "noise_bytes", "bad_checksum", "bad_length", "invalid"), 0
+        )
+    )
 
     @property
     def stats(self) -> DecoderStats:
@@ -521,8 +561,9 @@ class StreamDecoder:
         del self._buffer[:pos]
         return frames
 
-    def _settle(self, outcome: int, start: int, end: int, data: bytes,
-                frames: list[AnyFrame]) -> int:
+    def _settle(
+        self, outcome: int, start: int, end: int, data: bytes, frames: list[AnyFrame]
+    ) -> int:
         """Count the outcome of one scanned frame; the position where the hunt goes on."""
         if outcome == _OK:
             try:

@@ -43,8 +43,7 @@ class ZenohOptions:
         A config file is taken as it is: no default endpoint is added to it.
         """
         if self.config or self.connect or self.listen:
-            return ZenohOptions(self.config, self.mode or mode, self.connect, self.listen,
-                                self.cfg)
+            return ZenohOptions(self.config, self.mode or mode, self.connect, self.listen, self.cfg)
         return ZenohOptions(None, self.mode or mode, tuple(connect), tuple(listen), self.cfg)
 
     def argv(self) -> list[str]:
@@ -67,15 +66,26 @@ def add_zenoh_options(parser: argparse.ArgumentParser) -> None:
     z.add_argument("--config", metavar="FILE", help="Zenoh config file (JSON5), read first")
     z.add_argument("--mode", choices=MODES, help="session mode (default: see docs/deploy.md)")
     z.add_argument(
-        "--connect", "-e", metavar="ENDPOINT", action="append", default=[],
+        "--connect",
+        "-e",
+        metavar="ENDPOINT",
+        action="append",
+        default=[],
         help="endpoint to connect to, e.g. tcp/192.0.2.1:7447 (repeatable)",
     )
     z.add_argument(
-        "--listen", "-l", metavar="ENDPOINT", action="append", default=[],
+        "--listen",
+        "-l",
+        metavar="ENDPOINT",
+        action="append",
+        default=[],
         help="endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)",
     )
     z.add_argument(
-        "--cfg", metavar="KEY:VALUE", action="append", default=[],
+        "--cfg",
+        metavar="KEY:VALUE",
+        action="append",
+        default=[],
         help="any Zenoh config key, VALUE in JSON5, applied last (repeatable)",
     )
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+
 from chaincatch.protocol.params import Params, make_params
 from chaincatch.protocol.state import CATCHER, CHAIN, ESCAPEE, NO_AGENT, GameState
 

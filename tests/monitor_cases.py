@@ -31,14 +31,31 @@ class PlayGame:
 
 
 @contextmanager
-def play_game(tmp_path: Path, agents: int = 4, seed: int = 2, max_steps: int = 400
-              ) -> Iterator[PlayGame]:
+def play_game(
+    tmp_path: Path, agents: int = 4, seed: int = 2, max_steps: int = 400
+) -> Iterator[PlayGame]:
     """Start `chaincatch play` (coordinator + one process per agent); killed on exit if alive."""
     trace = tmp_path / "play.jsonl"
     process = subprocess.Popen(
-        [sys.executable, "-m", "chaincatch", "play", "--agents", str(agents), "--seed", str(seed),
-         "--max-steps", str(max_steps), "--trace", str(trace), "--quiet", "--json"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        [
+            sys.executable,
+            "-m",
+            "chaincatch",
+            "play",
+            "--agents",
+            str(agents),
+            "--seed",
+            str(seed),
+            "--max-steps",
+            str(max_steps),
+            "--trace",
+            str(trace),
+            "--quiet",
+            "--json",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
     )
     try:
         yield PlayGame(process, play_endpoint(process), trace)

@@ -12,6 +12,7 @@ import itertools
 
 import numpy as np
 import pytest
+
 from chaincatch.agent.strategies import decide
 from chaincatch.coordinator.engine import start_game
 from chaincatch.coordinator.rules import apply_cycle

@@ -10,10 +10,10 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from chaincatch.gateway.config import load_radio_config, radio_config_from_dict
-from chaincatch.gateway.gateway import Gateway
 
 from chaincatch.errors import ConfigError
+from chaincatch.gateway.config import load_radio_config, radio_config_from_dict
+from chaincatch.gateway.gateway import Gateway
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "deploy" / "robots.example.toml"
 
@@ -75,13 +75,23 @@ def test_an_unknown_robot_name_is_refused() -> None:
 
 
 @pytest.mark.timeout(30)
-@pytest.mark.parametrize(("where", "stop"), [(["--tcp", "0"], signal.SIGINT),
-                                             (["--pty"], signal.SIGTERM)])
+@pytest.mark.parametrize(
+    ("where", "stop"), [(["--tcp", "0"], signal.SIGINT), (["--pty"], signal.SIGTERM)]
+)
 def test_emulate_radio_prints_its_url_serves_and_stops_on_a_signal(
     where: list[str], stop: signal.Signals
 ) -> None:
-    cmd = [sys.executable, "-m", "chaincatch", "emulate-radio", "--robots", str(EXAMPLE),
-           "--baud", "115200", *where]
+    cmd = [
+        sys.executable,
+        "-m",
+        "chaincatch",
+        "emulate-radio",
+        "--robots",
+        str(EXAMPLE),
+        "--baud",
+        "115200",
+        *where,
+    ]
     with subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) as proc:
         try:
             assert proc.stdout is not None
@@ -102,8 +112,18 @@ def test_emulate_radio_prints_its_url_serves_and_stops_on_a_signal(
 
 
 def test_emulate_radio_refuses_a_bad_probability(tmp_path: Path) -> None:
-    cmd = [sys.executable, "-m", "chaincatch", "emulate-radio", "--robots", str(EXAMPLE),
-           "--loss", "1.5", "--duration", "0.1"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "chaincatch",
+        "emulate-radio",
+        "--robots",
+        str(EXAMPLE),
+        "--loss",
+        "1.5",
+        "--duration",
+        "0.1",
+    ]
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=30, check=False)
     assert done.returncode == 2
     assert "not a probability" in done.stderr

@@ -6,6 +6,10 @@ import itertools
 import math
 
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from chaincatch.errors import ConfigError, ProtocolError
 from chaincatch.gateway import drivers
 from chaincatch.gateway.drivers import (
     BACK,
@@ -26,10 +30,6 @@ from chaincatch.gateway.drivers import (
     firebird_move,
 )
 from chaincatch.protocol.state import MOVES
-from hypothesis import given
-from hypothesis import strategies as st
-
-from chaincatch.errors import ConfigError, ProtocolError
 
 CAL = Calibration(cell_cm=5.0, speed_cm_s=20.0, turn_deg_s=90.0, settle_s=0.1)
 
@@ -69,8 +69,7 @@ def test_a_move_behind_the_robot_drives_backwards_without_turning() -> None:
 
 
 def test_without_reverse_a_move_behind_is_a_half_turn() -> None:
-    cal = Calibration(cell_cm=5.0, speed_cm_s=20.0, turn_deg_s=90.0, settle_s=0.0,
-                      reverse=False)
+    cal = Calibration(cell_cm=5.0, speed_cm_s=20.0, turn_deg_s=90.0, settle_s=0.0, reverse=False)
     assert schedule(-1, 0, 0, cal) == [(0.0, LEFT), (2.0, STOP), (2.0, FORWARD), (2.25, STOP)]
     assert firebird_move(-1, 0, 0, cal).heading == 4
 
@@ -80,8 +79,7 @@ def test_staying_sends_nothing() -> None:
 
 
 @given(st.integers(0, 7), st.sampled_from([tuple(m) for m in MOVES[:8]]))
-def test_every_move_ends_stopped_facing_along_the_move(heading: int,
-                                                       move: tuple[int, int]) -> None:
+def test_every_move_ends_stopped_facing_along_the_move(heading: int, move: tuple[int, int]) -> None:
     plan = firebird_move(*move, heading, CAL)
     assert plan.commands[-1].command == STOP
     assert [c.at_s for c in plan.commands] == sorted(c.at_s for c in plan.commands)
@@ -133,16 +131,23 @@ def test_grid_round_trip(message: drivers.GridMessage) -> None:
 
 
 def test_grid_layout_is_the_documented_one() -> None:
-    assert encode_grid(GridStart(3, 10, 300, "escapee", 2)) == bytes.fromhex("c101" "03000a012c0102" "c1")
-    assert encode_grid(GridMove(3, 258, -1, 1)) == bytes.fromhex("c102" "030102ff01" "f7")
-    assert encode_grid(GridDone(3, 258, 10, 300)) == bytes.fromhex("c182" "030102000a012c" "40")
+    assert encode_grid(GridStart(3, 10, 300, "escapee", 2)) == bytes.fromhex("c10103000a012c0102c1")
+    assert encode_grid(GridMove(3, 258, -1, 1)) == bytes.fromhex("c102030102ff01f7")
+    assert encode_grid(GridDone(3, 258, 10, 300)) == bytes.fromhex("c182030102000a012c40")
     assert len(encode_grid(GridStarted(1, 2, 3))) == 8
 
 
 @pytest.mark.parametrize(
     "raw",
-    [b"", b"\xc1", b"\x00\x01" + bytes(8), bytes.fromhex("c1ff00"), bytes.fromhex("c102030102ff01f4"),
-     bytes.fromhex("c102030102ff01"), bytes.fromhex("c101030000000003" "00f9")],
+    [
+        b"",
+        b"\xc1",
+        b"\x00\x01" + bytes(8),
+        bytes.fromhex("c1ff00"),
+        bytes.fromhex("c102030102ff01f4"),
+        bytes.fromhex("c102030102ff01"),
+        bytes.fromhex("c10103000000000300f9"),
+    ],
 )
 def test_bad_grid_messages_raise_protocol_error(raw: bytes) -> None:
     with pytest.raises(ProtocolError):
@@ -151,18 +156,27 @@ def test_bad_grid_messages_raise_protocol_error(raw: bytes) -> None:
 
 @pytest.mark.parametrize(
     "make",
-    [lambda: GridMove(1, 1, 2, 0), lambda: GridMove(1, 70000, 0, 1), lambda: GridStart(1, 1, 1, "x"),
-     lambda: GridStart(256, 1, 1, "chain"), lambda: GridDone(1, 1, -1, 0)],
+    [
+        lambda: GridMove(1, 1, 2, 0),
+        lambda: GridMove(1, 70000, 0, 1),
+        lambda: GridStart(1, 1, 1, "x"),
+        lambda: GridStart(256, 1, 1, "chain"),
+        lambda: GridDone(1, 1, -1, 0),
+    ],
 )
 def test_bad_grid_fields_are_refused(make: object) -> None:
     with pytest.raises(ProtocolError):
         make()  # type: ignore[operator]
 
 
-@given(st.lists(st.sampled_from(GRID_MESSAGES), max_size=6), st.binary(max_size=20),
-       st.lists(st.integers(0, 200), max_size=10))
-def test_grid_stream_reassembles_replies_split_anywhere(messages: list[drivers.GridMessage],
-                                                        garbage: bytes, cuts: list[int]) -> None:
+@given(
+    st.lists(st.sampled_from(GRID_MESSAGES), max_size=6),
+    st.binary(max_size=20),
+    st.lists(st.integers(0, 200), max_size=10),
+)
+def test_grid_stream_reassembles_replies_split_anywhere(
+    messages: list[drivers.GridMessage], garbage: bytes, cuts: list[int]
+) -> None:
     stream = garbage.replace(b"\xc1", b"") + b"".join(encode_grid(m) for m in messages)
     decoder = GridStreamDecoder()
     points = sorted({c % (len(stream) + 1) for c in cuts} | {0, len(stream)})

@@ -12,6 +12,8 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 
 import pytest
+
+from chaincatch.errors import TransportError
 from chaincatch.gateway.config import RadioConfig, radio_config_from_dict
 from chaincatch.gateway.emulator import (
     Emulator,
@@ -28,8 +30,6 @@ from chaincatch.gateway.emulator import (
 from chaincatch.gateway.gateway import Gateway, GatewayEvent, PortChanged
 from chaincatch.gateway.link import MoveDone, MoveFailed, RadioReset
 
-from chaincatch.errors import TransportError
-
 pytestmark = pytest.mark.timeout(60)
 
 BAUD = 115200
@@ -39,24 +39,45 @@ NO_FAULTS = Faults()
 
 
 def config(**radio: float) -> RadioConfig:
-    return radio_config_from_dict({
-        "radio": {"frames": "series1", "baud": BAUD, "status_timeout_s": 0.25,
-                  "reply_timeout_s": 0.25, "backoff_s": 0.01, "backoff_max_s": 0.05,
-                  "max_attempts": 10, **radio},
-        "robots": {
-            "fb": {"driver": "firebird", "address16": "0001",
-                   "calibration": {"cell_cm": 5.0, "speed_cm_s": 100.0, "turn_deg_s": 900.0,
-                                   "settle_s": 0.0, "tolerance_s": 0.2}},
-            "g1": {"driver": "grid", "address64": "0013A20040000002"},
-            "g2": {"driver": "grid", "address16": "0003"},
-        },
-    })
+    return radio_config_from_dict(
+        {
+            "radio": {
+                "frames": "series1",
+                "baud": BAUD,
+                "status_timeout_s": 0.25,
+                "reply_timeout_s": 0.25,
+                "backoff_s": 0.01,
+                "backoff_max_s": 0.05,
+                "max_attempts": 10,
+                **radio,
+            },
+            "robots": {
+                "fb": {
+                    "driver": "firebird",
+                    "address16": "0001",
+                    "calibration": {
+                        "cell_cm": 5.0,
+                        "speed_cm_s": 100.0,
+                        "turn_deg_s": 900.0,
+                        "settle_s": 0.0,
+                        "tolerance_s": 0.2,
+                    },
+                },
+                "g1": {"driver": "grid", "address64": "0013A20040000002"},
+                "g2": {"driver": "grid", "address16": "0003"},
+            },
+        }
+    )
 
 
 @contextmanager
-def radio(kind: str, cfg: RadioConfig, faults: Faults = NO_FAULTS,
-          schedule: Schedule | None = None,
-          escaped: bool = True) -> Iterator[tuple[Emulator, Gateway]]:
+def radio(
+    kind: str,
+    cfg: RadioConfig,
+    faults: Faults = NO_FAULTS,
+    schedule: Schedule | None = None,
+    escaped: bool = True,
+) -> Iterator[tuple[Emulator, Gateway]]:
     network = RadioNetwork(cfg, faults, BAUD, escaped)
     place_robots(network, [(n, x, y) for n, _, x, y, _ in STARTS])
     endpoint: Endpoint = PtyEndpoint() if kind == "pty" else TcpEndpoint()
@@ -95,8 +116,12 @@ class Game:
         return {(e.robot, e.cycle): e for e in ends}
 
 
-def expected(start: tuple[int, int], results: dict[tuple[str, int], MoveDone | MoveFailed],
-             name: str, cycles: int) -> tuple[int, int]:
+def expected(
+    start: tuple[int, int],
+    results: dict[tuple[str, int], MoveDone | MoveFailed],
+    name: str,
+    cycles: int,
+) -> tuple[int, int]:
     x, y = start
     for cycle in range(1, cycles + 1):
         if isinstance(results[(name, cycle)], MoveDone):
@@ -111,8 +136,11 @@ def check_grid_exactly_once(emulator: Emulator, game: Game, cycles: int) -> None
     for name, _, x, y, _ in STARTS[1:]:
         robot = emulator.network.robots[name]
         assert isinstance(robot, VirtualGrid)
-        done = [c for c in range(1, cycles + 1) if isinstance(results[(name, c)], MoveDone)
-                and TOUR[(c - 1) % len(TOUR)] != (0, 0)]
+        done = [
+            c
+            for c in range(1, cycles + 1)
+            if isinstance(results[(name, c)], MoveDone) and TOUR[(c - 1) % len(TOUR)] != (0, 0)
+        ]
         failed = [c for c in range(cycles + 1) if isinstance(results[(name, c)], MoveFailed)]
         assert len(done) <= robot.model.moves_executed <= len(done) + len(failed), name
         if not failed:
@@ -176,7 +204,8 @@ def test_the_port_disappears_mid_game_and_comes_back(kind: str) -> None:
 
 def test_a_dead_robot_is_reported_failed_and_the_game_goes_on() -> None:
     with radio("pty", config(max_attempts=2), Faults(dead=frozenset({"g2"}))) as (
-        _emulator, gateway
+        _emulator,
+        gateway,
     ):
         game = Game(gateway)
         game.play(2)

@@ -11,6 +11,9 @@ import dataclasses
 from collections import Counter
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
 from chaincatch.gateway.config import RadioConfig, radio_config_from_dict
 from chaincatch.gateway.drivers import GridDone, encode_grid
 from chaincatch.gateway.emulator import Faults, RadioNetwork, VirtualFirebird, VirtualGrid
@@ -24,24 +27,35 @@ from chaincatch.gateway.link import (
 )
 from chaincatch.protocol import xbee
 from chaincatch.protocol.xbee import ModemStatus, StreamDecoder, TXStatus, encode
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
-FAST_FIREBIRD = {"cell_cm": 5.0, "speed_cm_s": 100.0, "turn_deg_s": 900.0, "settle_s": 0.0,
-                 "tolerance_s": 0.02}
+FAST_FIREBIRD = {
+    "cell_cm": 5.0,
+    "speed_cm_s": 100.0,
+    "turn_deg_s": 900.0,
+    "settle_s": 0.0,
+    "tolerance_s": 0.02,
+}
 TOUR = [(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1), (0, 0), (1, 0)]
 
 
 def config(frames: str = "series1", **radio: float) -> RadioConfig:
-    return radio_config_from_dict({
-        "radio": {"frames": frames, "status_timeout_s": 0.2, "reply_timeout_s": 0.2,
-                  "backoff_s": 0.01, "backoff_max_s": 0.05, **radio},
-        "robots": {
-            "fb": {"driver": "firebird", "address16": "0001", "calibration": FAST_FIREBIRD},
-            "g1": {"driver": "grid", "address64": "0013A20040000002"},
-            "g2": {"driver": "grid", "address64": "0013A20040000003", "address16": "0003"},
-        },
-    })
+    return radio_config_from_dict(
+        {
+            "radio": {
+                "frames": frames,
+                "status_timeout_s": 0.2,
+                "reply_timeout_s": 0.2,
+                "backoff_s": 0.01,
+                "backoff_max_s": 0.05,
+                **radio,
+            },
+            "robots": {
+                "fb": {"driver": "firebird", "address16": "0001", "calibration": FAST_FIREBIRD},
+                "g1": {"driver": "grid", "address64": "0013A20040000002"},
+                "g2": {"driver": "grid", "address64": "0013A20040000003", "address16": "0003"},
+            },
+        }
+    )
 
 
 NO_FAULTS = Faults()
@@ -178,8 +192,7 @@ def test_a_dead_robot_is_reported_unreachable_and_comes_back() -> None:
     assert isinstance(results[("g1", 2)], MoveFailed)
     assert all(isinstance(results[(n, c)], MoveDone) for n in ("fb", "g2") for c in range(3))
     assert sim.link.health()["g1"].unreachable
-    assert any(isinstance(e, LinkHealth) and e.robot == "g1" and e.unreachable
-               for e in sim.events)
+    assert any(isinstance(e, LinkHealth) and e.robot == "g1" and e.unreachable for e in sim.events)
     sim.net.faults = dataclasses.replace(sim.net.faults, dead=frozenset())
     sim.link.start_game([STARTS[1]], sim.now)
     sim.run_until_idle()
@@ -283,8 +296,9 @@ def test_a_rebooted_grid_robot_gets_its_start_again_and_the_game_goes_on() -> No
     model = grid_model(sim, "g1").model
     assert model.started and done.cell == (model.x, model.y)
     assert sim.link.health()["g1"].restarts == 1
-    assert [e.cycle for e in sim.events if isinstance(e, MoveDone | MoveFailed)
-            and e.robot == "g1"].count(0) == 1  # the start again reports nothing
+    assert [
+        e.cycle for e in sim.events if isinstance(e, MoveDone | MoveFailed) and e.robot == "g1"
+    ].count(0) == 1  # the start again reports nothing
 
 
 def test_a_bad_move_is_reported_failed_not_raised() -> None:

@@ -2,17 +2,22 @@
 
 from __future__ import annotations
 
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
 from chaincatch.gateway.config import radio_config_from_dict
 from chaincatch.gateway.drivers import GridMove, GridStart, encode_grid
 from chaincatch.gateway.emulator import BITS_PER_BYTE, RESET_TIME_S, Faults, RadioNetwork
 from chaincatch.protocol import xbee
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
-CONFIG = radio_config_from_dict({"robots": {
-    "fb": {"driver": "firebird", "address16": 1},
-    "g1": {"driver": "grid", "address64": "0013A20040000002"},
-}})
+CONFIG = radio_config_from_dict(
+    {
+        "robots": {
+            "fb": {"driver": "firebird", "address16": 1},
+            "g1": {"driver": "grid", "address64": "0013A20040000002"},
+        }
+    }
+)
 
 
 def drain(net: RadioNetwork, until: float) -> list[xbee.AnyFrame]:
@@ -58,8 +63,12 @@ def test_a_reset_loses_what_was_queued_is_deaf_then_says_so() -> None:
 
 
 def test_zigbee_frames_get_zigbee_answers() -> None:
-    cfg = radio_config_from_dict({"radio": {"frames": "zigbee"}, "robots": {
-        "g1": {"driver": "grid", "address64": "0013A20040000002"}}})
+    cfg = radio_config_from_dict(
+        {
+            "radio": {"frames": "zigbee"},
+            "robots": {"g1": {"driver": "grid", "address64": "0013A20040000002"}},
+        }
+    )
     net = RadioNetwork(cfg, Faults(split_replies=0.0), baud=115200)
     start = encode_grid(GridStart(1, 3, 4, "escapee"))
     net.from_host(xbee.encode(xbee.TransmitRequest(9, 0x0013A20040000002, start)), 0.0)
@@ -68,16 +77,28 @@ def test_zigbee_frames_get_zigbee_answers() -> None:
     assert frames[1] == xbee.TransmitStatus(9, 0, xbee.UNKNOWN_16)
 
 
-host_frames = st.lists(st.one_of(
-    st.builds(xbee.TX16Request, st.integers(0, 255), st.sampled_from([1, 2, 77]),
-              st.binary(max_size=40)),
-    st.builds(xbee.TX64Request, st.integers(0, 255),
-              st.sampled_from([0x0013A20040000002, 5]),
-              st.one_of(st.binary(max_size=30),
-                        st.just(encode_grid(GridStart(1, 3, 4, "chain"))),
-                        st.just(encode_grid(GridMove(1, 1, 1, 0))))),
-    st.builds(xbee.ATCommand, st.integers(0, 255), st.sampled_from(["AP", "MY", "ZZ"])),
-), max_size=12)
+host_frames = st.lists(
+    st.one_of(
+        st.builds(
+            xbee.TX16Request,
+            st.integers(0, 255),
+            st.sampled_from([1, 2, 77]),
+            st.binary(max_size=40),
+        ),
+        st.builds(
+            xbee.TX64Request,
+            st.integers(0, 255),
+            st.sampled_from([0x0013A20040000002, 5]),
+            st.one_of(
+                st.binary(max_size=30),
+                st.just(encode_grid(GridStart(1, 3, 4, "chain"))),
+                st.just(encode_grid(GridMove(1, 1, 1, 0))),
+            ),
+        ),
+        st.builds(xbee.ATCommand, st.integers(0, 255), st.sampled_from(["AP", "MY", "ZZ"])),
+    ),
+    max_size=12,
+)
 
 
 @settings(max_examples=100, deadline=None)
@@ -85,11 +106,12 @@ host_frames = st.lists(st.one_of(
 def test_whatever_the_host_sends_the_network_never_raises(
     frames: list[xbee.AnyFrame], noise: bytes, loss: float
 ) -> None:
-    net = RadioNetwork(CONFIG, Faults(loss=loss, corrupt=0.2, noise=0.2, tx_fail=0.2, seed=1),
-                       baud=115200)
+    net = RadioNetwork(
+        CONFIG, Faults(loss=loss, corrupt=0.2, noise=0.2, tx_fail=0.2, seed=1), baud=115200
+    )
     stream = noise + b"".join(xbee.encode(f) for f in frames)
     for i in range(0, len(stream), 7):
-        net.from_host(stream[i:i + 7], i * 1e-4)
+        net.from_host(stream[i : i + 7], i * 1e-4)
     decoder = xbee.StreamDecoder()
     decoder.feed(net.to_host(100.0))
     assert decoder.stats.frames + decoder.stats.dropped >= 0

@@ -6,9 +6,9 @@ import itertools
 
 import pytest
 import serial
-from chaincatch.gateway.port import ReopeningPort
 
 from chaincatch.errors import TransportError
+from chaincatch.gateway.port import ReopeningPort
 
 
 class FakeSerial:
@@ -60,8 +60,14 @@ def test_open_failures_back_off_exponentially_then_succeed() -> None:
             raise serial.SerialException(f"could not open port {url}")
         return ports[0]
 
-    port = ReopeningPort("/dev/ttyUSB9", opener=opener, clock=clock, sleep=clock.sleep,
-                         backoff_s=0.1, backoff_max_s=0.3)
+    port = ReopeningPort(
+        "/dev/ttyUSB9",
+        opener=opener,
+        clock=clock,
+        sleep=clock.sleep,
+        backoff_s=0.1,
+        backoff_max_s=0.3,
+    )
     for _ in range(200):
         if port.read():
             break
@@ -81,8 +87,9 @@ def test_a_port_lost_mid_read_is_reported_down_and_reopened() -> None:
     def opener(url: str, **kwargs: object) -> FakeSerial:
         return ports.pop(0)
 
-    with ReopeningPort("socket://127.0.0.1:9", opener=opener, clock=clock,
-                       sleep=clock.sleep, backoff_s=0.05) as port:
+    with ReopeningPort(
+        "socket://127.0.0.1:9", opener=opener, clock=clock, sleep=clock.sleep, backoff_s=0.05
+    ) as port:
         assert port.read() == b"ab"
         assert port.read() == b""
         assert not port.is_up and port.losses == 1 and first.closed

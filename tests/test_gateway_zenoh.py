@@ -13,6 +13,9 @@ from typing import Any
 import msgpack
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
 from chaincatch.coordinator.engine import start_game
 from chaincatch.coordinator.hardware import HardwareBarrier, judge
 from chaincatch.coordinator.rules import Cycle
@@ -39,8 +42,6 @@ from chaincatch.protocol import keys
 from chaincatch.protocol.messages import VERSION, MessageRejected
 from chaincatch.protocol.params import make_params
 from chaincatch.protocol.transport import Asked, Inbox, MemoryBus, MemoryTransport, Received, Stop
-from hypothesis import given
-from hypothesis import strategies as st
 
 GAME = "g1"
 
@@ -51,8 +52,12 @@ MESSAGES = [
     (CycleGoal(GAME, 0, ()), decode_goal),
     (MovesReport(GAME, 7, (("a", 1, 2),), (("b", "no-ack"),)), decode_report),
     (MovesReport(GAME, 0), decode_report),
-    (HealthReport(GAME, 2, True, {"a": {"sent": 3, "last_status": "ok", "unreachable": False}},
-                  1, 2, 3), decode_health),
+    (
+        HealthReport(
+            GAME, 2, True, {"a": {"sent": 3, "last_status": "ok", "unreachable": False}}, 1, 2, 3
+        ),
+        decode_health,
+    ),
 ]
 
 
@@ -64,14 +69,22 @@ def test_every_message_round_trips(msg: Any, decoder: Any) -> None:
 BAD = [
     (b"\xc1", "malformed"),
     (msgpack.packb({"v": 2, "t": "goal", "game": GAME, "step": 1, "positions": []}), "version"),
-    (msgpack.packb({"v": 1, "t": "goal", "game": "other", "step": 1, "positions": []}),
-     "other-game"),
-    (msgpack.packb({"v": 1, "t": "goal", "game": GAME, "step": -1, "positions": []}),
-     "out-of-range"),
-    (msgpack.packb({"v": 1, "t": "goal", "game": GAME, "step": 1, "positions": [[1]]}),
-     "malformed"),
-    (msgpack.packb({"v": 1, "t": "goal", "game": GAME, "step": True, "positions": []}),
-     "malformed"),
+    (
+        msgpack.packb({"v": 1, "t": "goal", "game": "other", "step": 1, "positions": []}),
+        "other-game",
+    ),
+    (
+        msgpack.packb({"v": 1, "t": "goal", "game": GAME, "step": -1, "positions": []}),
+        "out-of-range",
+    ),
+    (
+        msgpack.packb({"v": 1, "t": "goal", "game": GAME, "step": 1, "positions": [[1]]}),
+        "malformed",
+    ),
+    (
+        msgpack.packb({"v": 1, "t": "goal", "game": GAME, "step": True, "positions": []}),
+        "malformed",
+    ),
     (msgpack.packb({"v": 1, "t": "goal", "game": GAME, "positions": []}), "malformed"),
 ]
 
@@ -99,12 +112,19 @@ def test_keys_live_in_the_games_namespace() -> None:
 # --- the follower --------------------------------------------------------------------------
 
 
-def header(cells: list[tuple[int, int]], width: int = 10, height: int = 10,
-           prefix: str = "r") -> dict[str, Any]:
+def header(
+    cells: list[tuple[int, int]], width: int = 10, height: int = 10, prefix: str = "r"
+) -> dict[str, Any]:
     roles = ["catcher"] + ["escapee"] * (len(cells) - 1)
-    return {"type": "header", "width": width, "height": height,
-            "agents": [{"id": i, "name": f"{prefix}{i}", "x": x, "y": y, "role": roles[i]}
-                       for i, (x, y) in enumerate(cells)]}
+    return {
+        "type": "header",
+        "width": width,
+        "height": height,
+        "agents": [
+            {"id": i, "name": f"{prefix}{i}", "x": x, "y": y, "role": roles[i]}
+            for i, (x, y) in enumerate(cells)
+        ],
+    }
 
 
 def test_the_header_starts_only_my_robots_once() -> None:
@@ -139,8 +159,10 @@ def test_catch_up_always_arrives_when_the_rules_were_kept(steps: list[tuple[int,
         x, y = x + dx, y + dy
     moves = catch_up({"a": (10, 10)}, {"a": (x, y)}, 1, len(steps))
     assert [m.cycle for m in moves] == list(range(1, len(steps) + 1))
-    assert (10 + sum(m.moves["a"][0] for m in moves), 10 + sum(m.moves["a"][1] for m in moves)) \
-        == (x, y)
+    assert (10 + sum(m.moves["a"][0] for m in moves), 10 + sum(m.moves["a"][1] for m in moves)) == (
+        x,
+        y,
+    )
 
 
 def test_bad_frames_are_rejected() -> None:
@@ -176,15 +198,22 @@ def test_judge_names_the_failed_and_the_missing() -> None:
 
 # --- the bridge on the in-memory transport, against the emulated radio -----------------------
 
-ROBOTS = radio_config_from_dict({
-    "radio": {"baud": 115200, "status_timeout_s": 0.3, "reply_timeout_s": 0.5,
-              "backoff_s": 0.02, "max_attempts": 2},
-    "robots": {
-        "robot-0": {"driver": "grid", "address16": 1},
-        "robot-1": {"driver": "grid", "address16": 2},
-        "robot-2": {"driver": "grid", "address16": 3},
-    },
-})
+ROBOTS = radio_config_from_dict(
+    {
+        "radio": {
+            "baud": 115200,
+            "status_timeout_s": 0.3,
+            "reply_timeout_s": 0.5,
+            "backoff_s": 0.02,
+            "max_attempts": 2,
+        },
+        "robots": {
+            "robot-0": {"driver": "grid", "address16": 1},
+            "robot-1": {"driver": "grid", "address16": 2},
+            "robot-2": {"driver": "grid", "address16": 3},
+        },
+    }
+)
 
 
 @contextmanager
@@ -199,10 +228,17 @@ def emulated(faults: Faults | None = None) -> Iterator[str]:
 def bridge_thread(faults: Faults | None = None) -> Iterator[tuple[MemoryTransport, list[int]]]:
     """The bridge loop in a thread on a memory bus; the coordinator's end and the exit code."""
     bus, inbox, code = MemoryBus(), queue.SimpleQueue(), []  # type: ignore[var-annotated]
-    with emulated(faults) as url, Gateway.open(url, ROBOTS) as gw, bus.transport() as link, \
-            bus.transport() as coordinator:
-        thread = threading.Thread(target=lambda: code.append(
-            run_bridge(link, inbox, gw, BridgeSettings(GAME, join_timeout=20, drain_s=5))))
+    with (
+        emulated(faults) as url,
+        Gateway.open(url, ROBOTS) as gw,
+        bus.transport() as link,
+        bus.transport() as coordinator,
+    ):
+        thread = threading.Thread(
+            target=lambda: code.append(
+                run_bridge(link, inbox, gw, BridgeSettings(GAME, join_timeout=20, drain_s=5))
+            )
+        )
         thread.start()
         try:
             yield coordinator, code
@@ -252,8 +288,11 @@ def test_the_bridge_starts_moves_and_reports_each_cycle() -> None:
         step = {"type": "step", "step": 2, "positions": [[4, 2], [5, 3], [7, 8]]}
         coordinator.publish(monitor, frame(step))
         # a stay needs no radio: even the unreachable robot-2 "did" it
-        assert set(next_report(feed, 2).done) == {("robot-0", 4, 2), ("robot-1", 5, 3),
-                                                  ("robot-2", 7, 8)}
+        assert set(next_report(feed, 2).done) == {
+            ("robot-0", 4, 2),
+            ("robot-1", 5, 3),
+            ("robot-2", 7, 8),
+        }
     assert code == [0]
 
 
@@ -279,8 +318,13 @@ def test_the_bridge_asks_for_the_header_and_publishes_health() -> None:
 
 def cycle_at(step: int) -> Cycle:
     state = start_game(make_params(agents=3, width=10, height=10, seed=1))
-    moved = type(state)(state.params, step, np.asarray(state.positions), np.asarray(state.roles),
-                        names=("robot-0", "robot-1", "robot-2"))
+    moved = type(state)(
+        state.params,
+        step,
+        np.asarray(state.positions),
+        np.asarray(state.roles),
+        names=("robot-0", "robot-1", "robot-2"),
+    )
     return Cycle(moved)
 
 
@@ -298,8 +342,12 @@ def test_the_barrier_waits_for_its_cycles_report_and_counts_who_missed_it() -> N
             goal = decode_goal(event.payload, GAME)
             gateway.publish(done_key(GAME), encode(MovesReport(GAME, goal.step - 1)))  # stale
             gateway.publish(done_key(GAME), b"junk")
-            gateway.publish(done_key(GAME), encode(MovesReport(
-                GAME, goal.step, (("robot-0", 1, 1),), (("robot-1", "no-ack"),))))
+            gateway.publish(
+                done_key(GAME),
+                encode(
+                    MovesReport(GAME, goal.step, (("robot-0", 1, 1),), (("robot-1", "no-ack"),))
+                ),
+            )
 
         helper = threading.Thread(target=answer)
         helper.start()

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+
 from chaincatch.coordinator.engine import simulate
 from chaincatch.coordinator.play import PlayOptions, free_port
 from chaincatch.coordinator.rules import Cycle
@@ -50,12 +51,12 @@ NAMES = [f"robot-{i}" for i in range(4)]
 
 
 @contextmanager
-def process(args: list[str], log: Path, stdout: int | None = subprocess.DEVNULL
-            ) -> Iterator[subprocess.Popen[bytes]]:
+def process(
+    args: list[str], log: Path, stdout: int | None = subprocess.DEVNULL
+) -> Iterator[subprocess.Popen[bytes]]:
     """A chaincatch command; SIGINT (SIGKILL after 10 s) when the block ends."""
     with log.open("wb") as err:
-        proc = subprocess.Popen([*CLI, *args], stdin=subprocess.DEVNULL, stdout=stdout,
-                                stderr=err)
+        proc = subprocess.Popen([*CLI, *args], stdin=subprocess.DEVNULL, stdout=stdout, stderr=err)
     try:
         yield proc
     finally:
@@ -64,8 +65,9 @@ def process(args: list[str], log: Path, stdout: int | None = subprocess.DEVNULL
 
 def listen(endpoint: str, game: str) -> tuple[ZenohTransport, Inbox]:
     """A client session on `endpoint` with the gateway's report and health in one inbox."""
-    link = ZenohTransport.open(build_config(ZenohOptions(mode="client", connect=(endpoint,))),
-                               retry_for=10)
+    link = ZenohTransport.open(
+        build_config(ZenohOptions(mode="client", connect=(endpoint,))), retry_for=10
+    )
     inbox: Inbox = queue.SimpleQueue()
     link.subscribe(done_key(game), inbox)
     link.subscribe(health_key(game), inbox)
@@ -120,30 +122,80 @@ def test_the_gateway_follows_a_coordinators_game_and_delivers_every_move(tmp_pat
     game, endpoint = "gw-follow", f"tcp/127.0.0.1:{free_port()}"
     robots = tmp_path / "robots.toml"
     robots.write_text(robots_toml(NAMES, 115200) + "\n", encoding="utf-8")
-    text = robots.read_text().replace("reply_timeout_s = 1.0", "reply_timeout_s = 1.0\n"
-                                      "queue_limit = 200")  # the game outruns the robots here
+    text = robots.read_text().replace(
+        "reply_timeout_s = 1.0", "reply_timeout_s = 1.0\nqueue_limit = 200"
+    )  # the game outruns the robots here
     robots.write_text(text, encoding="utf-8")
     trace = tmp_path / "trace.jsonl"
-    game_args = ["--agents", "4", "--width", "20", "--height", "20", "--seed", "4",
-                 "--max-steps", "60"]
+    game_args = [
+        "--agents",
+        "4",
+        "--width",
+        "20",
+        "--height",
+        "20",
+        "--seed",
+        "4",
+        "--max-steps",
+        "60",
+    ]
     with ExitStack() as stack:
-        router = stack.enter_context(process(["router", "--listen", endpoint],
-                                             tmp_path / "router.log"))
-        coordinator = stack.enter_context(process(
-            ["coordinator", *game_args, "--game", game, "--connect", endpoint, "--trace",
-             str(trace), "--json"], tmp_path / "coordinator.log"))
+        router = stack.enter_context(
+            process(["router", "--listen", endpoint], tmp_path / "router.log")
+        )
+        coordinator = stack.enter_context(
+            process(
+                [
+                    "coordinator",
+                    *game_args,
+                    "--game",
+                    game,
+                    "--connect",
+                    endpoint,
+                    "--trace",
+                    str(trace),
+                    "--json",
+                ],
+                tmp_path / "coordinator.log",
+            )
+        )
         link, inbox = listen(endpoint, game)
         stack.enter_context(link)
-        radio = stack.enter_context(process(["emulate-radio", "--robots", str(robots), "--tcp",
-                                             "0"], tmp_path / "radio.log", subprocess.PIPE))
+        radio = stack.enter_context(
+            process(
+                ["emulate-radio", "--robots", str(robots), "--tcp", "0"],
+                tmp_path / "radio.log",
+                subprocess.PIPE,
+            )
+        )
         url = read_url(radio, 30)
-        gateway = stack.enter_context(process(
-            ["gateway", "--port", url, "--robots", str(robots), "--game", game, "--connect",
-             endpoint, "--verbose"], tmp_path / "gateway.log"))
+        gateway = stack.enter_context(
+            process(
+                [
+                    "gateway",
+                    "--port",
+                    url,
+                    "--robots",
+                    str(robots),
+                    "--game",
+                    game,
+                    "--connect",
+                    endpoint,
+                    "--verbose",
+                ],
+                tmp_path / "gateway.log",
+            )
+        )
         wait_for_gateway(link, game)  # else a fast game may be over before it listens
-        agents = [stack.enter_context(process(
-            ["agent", "--robot", name, "--game", game, "--connect", endpoint],
-            tmp_path / f"{name}.log")) for name in NAMES]
+        agents = [
+            stack.enter_context(
+                process(
+                    ["agent", "--robot", name, "--game", game, "--connect", endpoint],
+                    tmp_path / f"{name}.log",
+                )
+            )
+            for name in NAMES
+        ]
         assert wait_exit(coordinator, 120) == 0, (tmp_path / "coordinator.log").read_text()
         assert wait_exit(gateway, 60) == 0, (tmp_path / "gateway.log").read_text()
         assert all(wait_exit(agent, 30) == 0 for agent in agents)
@@ -161,14 +213,16 @@ def test_the_gateway_follows_a_coordinators_game_and_delivers_every_move(tmp_pat
     for cycle, report in reports.items():
         assert report.failed == ()
         assert sorted(report.done) == sorted(
-            (name, *positions[cycle][i]) for i, name in enumerate(NAMES))
+            (name, *positions[cycle][i]) for i, name in enumerate(NAMES)
+        )
     health = [h for h in seen if isinstance(h, HealthReport)]
     assert health and health[-1].port_up and set(health[-1].robots) == set(NAMES)
     assert sum(h["moves_done"] for h in health[-1].robots.values()) == 4 * len(positions)
 
 
 def test_faults_mid_game_are_survived_and_an_unreachable_robot_does_not_stop_the_game(
-        tmp_path: Path) -> None:
+    tmp_path: Path,
+) -> None:
     """Resets and unplugs during the game: every move is done exactly once or reported failed.
 
     A grid robot reports the cell it stands on, so a move executed twice (a retry after a
@@ -193,10 +247,12 @@ def test_faults_mid_game_are_survived_and_an_unreachable_robot_does_not_stop_the
     def on_ready(game: str, endpoint: str) -> None:
         opened.append((game, *listen(endpoint, game)))
 
-    hardware = HardwareOptions(emulator_argv=tuple(faults), log_dir=str(tmp_path),
-                               barrier_timeout=10)
-    outcome, codes = play_with_emulated_radio(params, None, PlayOptions(), on_start, on_cycle,
-                                              hardware=hardware, on_ready=on_ready)
+    hardware = HardwareOptions(
+        emulator_argv=tuple(faults), log_dir=str(tmp_path), barrier_timeout=10
+    )
+    outcome, codes = play_with_emulated_radio(
+        params, None, PlayOptions(), on_start, on_cycle, hardware=hardware, on_ready=on_ready
+    )
     game, link, inbox = opened[0]
     time.sleep(0.2)
     seen = drain(inbox, game)
@@ -226,18 +282,31 @@ def test_the_gateway_stops_on_sigint_and_gives_up_on_a_game_nobody_plays(tmp_pat
     robots = tmp_path / "robots.toml"
     robots.write_text(robots_toml(NAMES, 115200), encoding="utf-8")
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    with process(["emulate-radio", "--robots", str(robots), "--tcp", "0"],
-                 tmp_path / "radio.log", subprocess.PIPE) as radio:
+    with process(
+        ["emulate-radio", "--robots", str(robots), "--tcp", "0"],
+        tmp_path / "radio.log",
+        subprocess.PIPE,
+    ) as radio:
         url = read_url(radio, 30)
-        base = ["gateway", "--port", url, "--robots", str(robots), "--game", "nobody",
-                "--listen", endpoint]
+        base = [
+            "gateway",
+            "--port",
+            url,
+            "--robots",
+            str(robots),
+            "--game",
+            "nobody",
+            "--listen",
+            endpoint,
+        ]
         with process(base, tmp_path / "gw1.log") as gateway:
             time.sleep(3)
             assert gateway.poll() is None
             gateway.send_signal(signal.SIGINT)
             assert wait_exit(gateway, 10) == 0, (tmp_path / "gw1.log").read_text()
-        with process([*base, "--join-timeout", "1", "--check-ap"], tmp_path / "gw2.log") \
-                as gateway:  # the emulated base station says AP=2, then nobody plays
+        with process(
+            [*base, "--join-timeout", "1", "--check-ap"], tmp_path / "gw2.log"
+        ) as gateway:  # the emulated base station says AP=2, then nobody plays
             assert wait_exit(gateway, 30) == 1
         assert "no coordinator of game 'nobody'" in (tmp_path / "gw2.log").read_text()
         assert radio.stdout is not None

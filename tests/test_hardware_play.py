@@ -21,20 +21,36 @@ CLI = [sys.executable, "-m", "chaincatch"]
 
 CASES = [
     ["--agents", "5", "--width", "20", "--height", "20", "--seed", "3"],
-    ["--agents", "4", "--width", "20", "--height", "20", "--seed", "2", "--escapee", "naive",
-     "--chain", "variance", "--max-steps", "60"],
+    [
+        "--agents",
+        "4",
+        "--width",
+        "20",
+        "--height",
+        "20",
+        "--seed",
+        "2",
+        "--escapee",
+        "naive",
+        "--chain",
+        "variance",
+        "--max-steps",
+        "60",
+    ],
 ]
 
 
 def run_cli(args: list[str], timeout: float = 240) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=timeout,
-                          check=False)
+    return subprocess.run(
+        [*CLI, *args], capture_output=True, text=True, timeout=timeout, check=False
+    )
 
 
 @pytest.mark.parametrize("game", CASES, ids=lambda g: "-".join(g[1::2][:4]))
 def test_a_hardware_game_is_the_game_simulate_plays(tmp_path: Path, game: list[str]) -> None:
-    played = run_cli(["play", "--hardware", "emulated", *game, "--json", "--trace",
-                      str(tmp_path / "hw.jsonl")])
+    played = run_cli(
+        ["play", "--hardware", "emulated", *game, "--json", "--trace", str(tmp_path / "hw.jsonl")]
+    )
     assert played.returncode == 0, played.stderr
     simulated = run_cli(["simulate", *game, "--json", "--trace", str(tmp_path / "sim.jsonl")])
     assert simulated.returncode == 0, simulated.stderr
@@ -58,9 +74,24 @@ def test_sigint_stops_a_hardware_game_and_every_process_it_started(tmp_path: Pat
     trace = tmp_path / "hw.jsonl"
     logs = tmp_path / "agents"
     proc = subprocess.Popen(
-        [*CLI, "play", "--hardware", "emulated", "--agents", "4", "--max-steps", "3000",
-         "--json", "--trace", str(trace), "--agent-logs", str(logs)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        [
+            *CLI,
+            "play",
+            "--hardware",
+            "emulated",
+            "--agents",
+            "4",
+            "--max-steps",
+            "3000",
+            "--json",
+            "--trace",
+            str(trace),
+            "--agent-logs",
+            str(logs),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
     )
     try:
         deadline = time.monotonic() + 120

@@ -149,18 +149,53 @@ def test_decoding_random_bytes_never_crashes(raw: bytes, kind: Any) -> None:
 
 
 plain = st.recursive(
-    st.none() | st.booleans() | st.integers(-(2**63), 2**64 - 1) | st.floats() | st.text(max_size=8)
+    st.none()
+    | st.booleans()
+    | st.integers(-(2**63), 2**64 - 1)
+    | st.floats()
+    | st.text(max_size=8)
     | st.binary(max_size=8),
-    lambda inner: st.lists(inner, max_size=5) | st.dictionaries(st.text(max_size=6), inner, max_size=5),
+    lambda inner: (
+        st.lists(inner, max_size=5) | st.dictionaries(st.text(max_size=6), inner, max_size=5)
+    ),
     max_leaves=20,
 )
 
 
-@given(st.sampled_from(TABLE), st.sampled_from(["id", "x", "y", "cycle", "roles", "positions",
-       "chain", "leader", "grace", "params", "names", "token", "name", "result", "catches",
-       "rejected", "missed", "step", "aborted", "reason", "target", "decide_us", "role"]), plain)
-def test_a_message_with_any_field_replaced_is_decoded_or_rejected(msg: Any, key: str,
-                                                                  value: Any) -> None:
+@given(
+    st.sampled_from(TABLE),
+    st.sampled_from(
+        [
+            "id",
+            "x",
+            "y",
+            "cycle",
+            "roles",
+            "positions",
+            "chain",
+            "leader",
+            "grace",
+            "params",
+            "names",
+            "token",
+            "name",
+            "result",
+            "catches",
+            "rejected",
+            "missed",
+            "step",
+            "aborted",
+            "reason",
+            "target",
+            "decide_us",
+            "role",
+        ]
+    ),
+    plain,
+)
+def test_a_message_with_any_field_replaced_is_decoded_or_rejected(
+    msg: Any, key: str, value: Any
+) -> None:
     raw = body(msg, **{key: value})
     try:
         back = decode(type(msg), raw, GAME, BOUNDS)

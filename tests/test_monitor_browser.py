@@ -15,6 +15,8 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from monitor_cases import play_game, wait_for
+
 from chaincatch.monitor.browser import CHROMIUM, launch
 from chaincatch.monitor.replay import Trace, compact_trace, read_trace
 from chaincatch.monitor.server import MonitorServer
@@ -22,21 +24,24 @@ from chaincatch.monitor.sources import MemorySource, paced
 from chaincatch.monitor.synthetic import looping_game, synthetic_game
 from chaincatch.monitor.zenoh_live import open_live_source
 from chaincatch.protocol.zconfig import ZenohOptions
-from monitor_cases import play_game, wait_for
 
 WAIT_MS = 20_000
 
 pytestmark = [
     pytest.mark.browser,
     pytest.mark.timeout(180),
-    pytest.mark.skipif(not CHROMIUM.exists(),
-                       reason="needs Debian's chromium at /usr/bin/chromium (apt-get install chromium)"),
+    pytest.mark.skipif(
+        not CHROMIUM.exists(),
+        reason="needs Debian's chromium at /usr/bin/chromium (apt-get install chromium)",
+    ),
 ]
 
 
 @pytest.fixture(scope="module")
 def browser() -> Iterator[object]:
-    sync_api = pytest.importorskip("playwright.sync_api", reason="needs playwright (pip install playwright)")
+    sync_api = pytest.importorskip(
+        "playwright.sync_api", reason="needs playwright (pip install playwright)"
+    )
     with sync_api.sync_playwright() as playwright:
         chromium = launch(playwright)
         yield chromium
@@ -47,9 +52,21 @@ def browser() -> Iterator[object]:
 def real_trace(tmp_path_factory: pytest.TempPathFactory) -> Trace:
     path = tmp_path_factory.mktemp("replay") / "seed1.jsonl"
     subprocess.run(
-        [sys.executable, "-m", "chaincatch", "simulate", "--seed", "1", "--agents", "10",
-         "--trace", str(path)],
-        check=True, timeout=120, stdout=subprocess.DEVNULL,
+        [
+            sys.executable,
+            "-m",
+            "chaincatch",
+            "simulate",
+            "--seed",
+            "1",
+            "--agents",
+            "10",
+            "--trace",
+            str(path),
+        ],
+        check=True,
+        timeout=120,
+        stdout=subprocess.DEVNULL,
     )
     return read_trace(path)
 
@@ -69,20 +86,24 @@ def page(browser):
 def replay_page(page, real_trace: Trace):
     with MonitorServer(replay=compact_trace(real_trace, "seed1")) as server:
         page.goto(server.url)
-        page.wait_for_function("window.chaincatch && window.chaincatch.replay.frames.length > 1",
-                               timeout=WAIT_MS)
+        page.wait_for_function(
+            "window.chaincatch && window.chaincatch.replay.frames.length > 1", timeout=WAIT_MS
+        )
         yield page
 
 
 def role_counts(page) -> dict[str, int]:
-    return {role: int(page.inner_text(f'.count[data-role="{role}"]'))
-            for role in ("catcher", "escapee", "chain")}
+    return {
+        role: int(page.inner_text(f'.count[data-role="{role}"]'))
+        for role in ("catcher", "escapee", "chain")
+    }
 
 
 def seek(page, cycle: int) -> None:
     page.locator("#slider").fill(str(cycle))
-    page.wait_for_function(f"document.querySelector('#cycle').textContent === '{cycle}'",
-                           timeout=WAIT_MS)
+    page.wait_for_function(
+        f"document.querySelector('#cycle').textContent === '{cycle}'", timeout=WAIT_MS
+    )
 
 
 def expected_counts(roles: list[str]) -> dict[str, int]:
@@ -96,7 +117,9 @@ def test_replay_shows_every_agent_with_its_role(replay_page, real_trace: Trace) 
     assert role_counts(replay_page) == {"catcher": 1, "escapee": 9, "chain": 0}
     rows = replay_page.locator("#robots tbody tr")
     assert rows.count() == 10
-    assert [rows.nth(i).get_attribute("data-role") for i in range(10)] == [a["role"] for a in agents]
+    assert [rows.nth(i).get_attribute("data-role") for i in range(10)] == [
+        a["role"] for a in agents
+    ]
     assert replay_page.locator("#replay-controls").is_visible()
 
 
@@ -111,7 +134,8 @@ def test_the_slider_shows_the_positions_of_cycle_k(replay_page, real_trace: Trac
         assert state["positions"] == step["positions"]
         assert state["roles"] == step["roles"] and state["chain"] == step["chain"]
         cells = replay_page.eval_on_selector_all(
-            "#robots tbody tr", "rows => rows.map(r => [Number(r.dataset.x), Number(r.dataset.y)])")
+            "#robots tbody tr", "rows => rows.map(r => [Number(r.dataset.x), Number(r.dataset.y)])"
+        )
         assert cells == step["positions"]
         assert role_counts(replay_page) == expected_counts(step["roles"])
         catches = sum(1 for s in real_trace.steps[:k] for _ in s["catches"] + s["rejected"])
@@ -151,16 +175,26 @@ def test_a_timeline_entry_takes_the_replay_to_its_cycle(replay_page, real_trace:
 
 
 def test_a_live_game_appears_moves_on_and_ends(page) -> None:
-    game = list(synthetic_game(agents=20, width=40, height=40, steps=120, catch_every=12,
-                               extras=True, escapee="sliding-slope"))
+    game = list(
+        synthetic_game(
+            agents=20,
+            width=40,
+            height=40,
+            steps=120,
+            catch_every=12,
+            extras=True,
+            escapee="sliding-slope",
+        )
+    )
     source = MemorySource()
     with MonitorServer(source=source) as server:
         page.goto(server.url)
         page.wait_for_function("window.chaincatch.view.mode === 'live'", timeout=WAIT_MS)
         for frame in game[:11]:
             source.push(frame)
-        page.wait_for_function("document.querySelector('#cycle').textContent === '10'",
-                               timeout=WAIT_MS)
+        page.wait_for_function(
+            "document.querySelector('#cycle').textContent === '10'", timeout=WAIT_MS
+        )
         assert page.inner_text("#agent-count") == "20"
         for frame in game[11:]:
             source.push(frame)
@@ -175,7 +209,9 @@ def test_a_live_game_appears_moves_on_and_ends(page) -> None:
 
 
 def _check_robot_columns(page, last: dict) -> None:
-    presence = page.eval_on_selector_all("#robots td.presence", "cells => cells.map(c => c.textContent)")
+    presence = page.eval_on_selector_all(
+        "#robots td.presence", "cells => cells.map(c => c.textContent)"
+    )
     assert presence == [last["presence"][f"robot-{i}"] for i in range(len(presence))]
     decision = page.inner_text('#robots tr[data-agent-id="0"] td.decision')
     assert decision.endswith("ms")
@@ -184,22 +220,28 @@ def _check_robot_columns(page, last: dict) -> None:
 
 def test_the_page_lets_the_user_choose_among_games(page) -> None:
     first = list(synthetic_game(agents=6, width=20, height=20, steps=5))
-    second = [{**f, "game": "arena-2"} for f in synthetic_game(agents=9, width=30, height=30, steps=5)]
+    second = [
+        {**f, "game": "arena-2"} for f in synthetic_game(agents=9, width=30, height=30, steps=5)
+    ]
     with MonitorServer() as server:
         for frame in first + second:
             server.hub.publish(frame)
         page.goto(server.url)
-        page.wait_for_function("document.querySelectorAll('#game option').length === 2",
-                               timeout=WAIT_MS)
-        page.wait_for_function("document.querySelector('#agent-count').textContent === '9'",
-                               timeout=WAIT_MS)  # the newest game first
+        page.wait_for_function(
+            "document.querySelectorAll('#game option').length === 2", timeout=WAIT_MS
+        )
+        page.wait_for_function(
+            "document.querySelector('#agent-count').textContent === '9'", timeout=WAIT_MS
+        )  # the newest game first
         assert page.eval_on_selector("#game", "select => select.value") == "arena-2"
         page.select_option("#game", "game")
-        page.wait_for_function("document.querySelector('#agent-count').textContent === '6'",
-                               timeout=WAIT_MS)
+        page.wait_for_function(
+            "document.querySelector('#agent-count').textContent === '6'", timeout=WAIT_MS
+        )
         page.select_option("#game", "arena-2")
-        page.wait_for_function("document.querySelector('#agent-count').textContent === '9'",
-                               timeout=WAIT_MS)
+        page.wait_for_function(
+            "document.querySelector('#agent-count').textContent === '9'", timeout=WAIT_MS
+        )
 
 
 def test_a_trapped_game_is_flagged(page) -> None:
@@ -222,11 +264,17 @@ def test_the_page_follows_a_real_play_game(page, tmp_path: Path) -> None:
             page.wait_for_selector("#result", state="visible", timeout=100_000)
             assert play.process.wait(timeout=60) == 0
             trace = read_trace(play.trace)
-            assert page.evaluate("window.chaincatch.state.positions") == trace.steps[-1]["positions"]
+            assert (
+                page.evaluate("window.chaincatch.state.positions") == trace.steps[-1]["positions"]
+            )
             assert role_counts(page) == expected_counts(trace.steps[-1]["roles"])
-            assert f"Tc = {trace.result['steps']}" in page.inner_text("#result") or \
-                not trace.result["finished"]
-            presence = page.eval_on_selector_all("#robots td.presence", "c => c.map(x => x.textContent)")
+            assert (
+                f"Tc = {trace.result['steps']}" in page.inner_text("#result")
+                or not trace.result["finished"]
+            )
+            presence = page.eval_on_selector_all(
+                "#robots td.presence", "c => c.map(x => x.textContent)"
+            )
             assert set(presence) <= {"alive", "missing"} and len(presence) == 6
 
 
@@ -239,9 +287,13 @@ def test_a_100_agent_game_at_50_cycles_per_second(page) -> None:
         for frame in paced(game, 50.0):
             server.hub.publish(frame)
         page.wait_for_selector("#result", state="visible", timeout=WAIT_MS)
-        view = page.evaluate("({step: window.chaincatch.state.step, drawn: window.chaincatch.view.drawn,"
-                             " received: window.chaincatch.view.received})")
+        view = page.evaluate(
+            "({step: window.chaincatch.state.step, drawn: window.chaincatch.view.drawn,"
+            " received: window.chaincatch.view.received})"
+        )
     assert view["step"] == game[-2]["step"]
-    assert 0 < view["drawn"] <= view["received"] + 2  # one draw per frame at most (+ header, result)
+    assert (
+        0 < view["drawn"] <= view["received"] + 2
+    )  # one draw per frame at most (+ header, result)
     events = sum(len(f["catches"]) + len(f["rejected"]) for f in game[1:-1])
     assert page.locator("#timeline li").count() == events

@@ -12,21 +12,23 @@ import urllib.request
 from pathlib import Path
 
 import pytest
+from monitor_cases import stop_process, wait_for
+
+from chaincatch.cli import build_parser, main
 from chaincatch.monitor import cli as monitor_cli
 from chaincatch.monitor.replay_cli import replay
 from chaincatch.monitor.sources import MemorySource
 from chaincatch.monitor.synthetic import synthetic_game, write_trace
-from monitor_cases import stop_process, wait_for
-
-from chaincatch.cli import build_parser, main
 
 pytestmark = pytest.mark.timeout(60)
 
 
 @pytest.fixture
 def trace(tmp_path: Path) -> Path:
-    return write_trace(tmp_path / "game.jsonl", synthetic_game(agents=5, width=16, height=16,
-                                                               steps=30, catch_every=10))
+    return write_trace(
+        tmp_path / "game.jsonl",
+        synthetic_game(agents=5, width=16, height=16, steps=30, catch_every=10),
+    )
 
 
 class Output(io.StringIO):
@@ -61,11 +63,21 @@ def get_json(url: str) -> dict:
 def test_the_replay_and_monitor_options() -> None:
     args = build_parser("replay").parse_args(["replay", "t.jsonl", "--port", "8123", "--open"])
     assert (args.trace, args.port, args.open_browser, args.func.__module__) == (
-        "t.jsonl", 8123, True, "chaincatch.monitor.replay_cli")
+        "t.jsonl",
+        8123,
+        True,
+        "chaincatch.monitor.replay_cli",
+    )
     args = build_parser("monitor").parse_args(
-        ["monitor", "--connect", "tcp/127.0.0.1:7447", "--game", "g1", "--terminal"])
+        ["monitor", "--connect", "tcp/127.0.0.1:7447", "--game", "g1", "--terminal"]
+    )
     assert (args.connect, args.game, args.terminal, args.port, args.open_browser) == (
-        ["tcp/127.0.0.1:7447"], "g1", True, 0, False)
+        ["tcp/127.0.0.1:7447"],
+        "g1",
+        True,
+        0,
+        False,
+    )
     with pytest.raises(SystemExit):
         build_parser("replay").parse_args(["replay", "t.jsonl", "--open", "--no-browser"])
 
@@ -124,7 +136,9 @@ def test_monitor_in_the_terminal_closes_its_source() -> None:
 def test_the_replay_command_stops_cleanly_on_ctrl_c(trace: Path) -> None:
     process = subprocess.Popen(
         [sys.executable, "-m", "chaincatch", "replay", str(trace), "--port", "0"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
     )
     try:
         assert process.stdout is not None

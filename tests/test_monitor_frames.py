@@ -5,14 +5,14 @@ from __future__ import annotations
 import copy
 
 import pytest
-from chaincatch.monitor.frames import check_header, check_step, frame_type, merge_steps
-from chaincatch.monitor.hub import Hub
-from chaincatch.monitor.record import start_record
-from chaincatch.monitor.synthetic import looping_game, synthetic_game
 from hypothesis import given
 from hypothesis import strategies as st
 
 from chaincatch.errors import ProtocolError
+from chaincatch.monitor.frames import check_header, check_step, frame_type, merge_steps
+from chaincatch.monitor.hub import Hub
+from chaincatch.monitor.record import start_record
+from chaincatch.monitor.synthetic import looping_game, synthetic_game
 
 GAME = list(synthetic_game(agents=6, width=20, height=20, steps=40, catch_every=8, extras=True))
 HEADER, STEPS, RESULT = GAME[0], GAME[1:-1], GAME[-1]

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import msgpack
 import pytest
+from monitor_cases import play_game, wait_for
+
 from chaincatch.monitor.hub import Hub
 from chaincatch.monitor.replay import read_trace
 from chaincatch.monitor.server import MonitorServer
@@ -16,15 +18,13 @@ from chaincatch.monitor.zenoh_live import LiveSource, decode_frame, open_live_so
 from chaincatch.protocol import keys
 from chaincatch.protocol.transport import Asked, MemoryBus, MemoryTransport
 from chaincatch.protocol.zconfig import ZenohOptions
-from monitor_cases import play_game, wait_for
 
 pytestmark = pytest.mark.timeout(120)
 
 
 def game_frames(game: str, **options) -> list[dict]:
     settings = {"agents": 5, "width": 16, "height": 16, "steps": 20, "catch_every": 5}
-    return [{**frame, "game": game, "v": 1}
-            for frame in synthetic_game(**{**settings, **options})]
+    return [{**frame, "game": game, "v": 1} for frame in synthetic_game(**{**settings, **options})]
 
 
 class FakeCoordinator:
@@ -113,8 +113,8 @@ def test_several_games_are_told_apart() -> None:
     for one, two in zip(first.frames, second.frames, strict=False):
         first.publish([one])
         second.publish([two])
-    first.publish(first.frames[len(second.frames):])
-    second.publish(second.frames[len(first.frames):])
+    first.publish(first.frames[len(second.frames) :])
+    second.publish(second.frames[len(first.frames) :])
     thread.join(10)
     for coordinator in (first, second):
         coordinator.stop()

@@ -6,6 +6,9 @@ import json
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
 from chaincatch.monitor.replay import (
     ReplaySource,
     TraceError,
@@ -17,8 +20,6 @@ from chaincatch.monitor.replay import (
     read_trace,
 )
 from chaincatch.monitor.synthetic import looping_game, synthetic_game, write_trace
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 GAME = list(synthetic_game(agents=5, width=16, height=16, steps=30, catch_every=6))
 LINES = [json.dumps(frame) for frame in GAME]
@@ -82,7 +83,10 @@ def test_the_compact_form_round_trips_and_is_small() -> None:
     compact = compact_trace(trace)
     assert expand_compact(compact) == trace.steps
     assert all(isinstance(move, str) for move in compact["moves"])
-    assert len(json.dumps(compact["moves"])) < len(json.dumps([s["positions"] for s in trace.steps])) / 4
+    assert (
+        len(json.dumps(compact["moves"]))
+        < len(json.dumps([s["positions"] for s in trace.steps])) / 4
+    )
 
 
 def test_a_jump_is_sent_as_whole_positions() -> None:

@@ -9,12 +9,13 @@ import urllib.request
 from collections.abc import Iterator
 
 import pytest
+from monitor_cases import wait_for
+
 from chaincatch.monitor.replay import compact_trace, parse_trace
 from chaincatch.monitor.server import MonitorServer
 from chaincatch.monitor.sources import MemorySource, paced
 from chaincatch.monitor.sse_client import EventStream
 from chaincatch.monitor.synthetic import synthetic_game
-from monitor_cases import wait_for
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -30,7 +31,9 @@ def get(url: str, headers: dict[str, str] | None = None) -> tuple[int, dict[str,
         return response.status, dict(response.headers), response.read()
 
 
-def until_result(events: Iterator[tuple[str, dict]], limit: int = 100_000) -> list[tuple[str, dict]]:
+def until_result(
+    events: Iterator[tuple[str, dict]], limit: int = 100_000
+) -> list[tuple[str, dict]]:
     seen = []
     for kind, frame in events:
         seen.append((kind, frame))
@@ -39,8 +42,9 @@ def until_result(events: Iterator[tuple[str, dict]], limit: int = 100_000) -> li
     return seen
 
 
-@pytest.mark.parametrize(("path", "kind"), [("/", "text/html"), ("/app.js", "javascript"),
-                                             ("/style.css", "text/css")])
+@pytest.mark.parametrize(
+    ("path", "kind"), [("/", "text/html"), ("/app.js", "javascript"), ("/style.css", "text/css")]
+)
 def test_the_page_and_its_files_are_served(path: str, kind: str) -> None:
     with MonitorServer() as server:
         status, headers, body = get(server.url.rstrip("/") + path)
@@ -83,8 +87,10 @@ def test_the_stream_carries_header_steps_and_result() -> None:
 def test_a_slow_viewer_gets_fewer_cycles_but_every_catch() -> None:
     game = list(synthetic_game(agents=100, width=75, height=75, steps=1500, catch_every=40))
     steps = game[1:-1]
-    with MonitorServer() as server, \
-            EventStream(server.url + "events", receive_buffer=4096) as stream:
+    with (
+        MonitorServer() as server,
+        EventStream(server.url + "events", receive_buffer=4096) as stream,
+    ):
         wait_for(lambda: server.hub.viewers == 1, "the viewer to subscribe")
         for frame in game:  # the viewer reads nothing meanwhile
             server.hub.publish(frame)
@@ -144,8 +150,10 @@ def test_bad_frames_are_counted_and_the_feed_goes_on() -> None:
     game = small_game()
     source = MemorySource([game[0], {"type": "step"}, "junk", {"type": "warp"}, *game[1:]])
     with MonitorServer(source=source) as server:
-        wait_for(lambda: server.hub.games.get("game") is not None
-                 and server.hub.games["game"].over, "the game to end")
+        wait_for(
+            lambda: server.hub.games.get("game") is not None and server.hub.games["game"].over,
+            "the game to end",
+        )
         info = json.loads(get(server.url + "api/info")[2])
     assert info["rejected_frames"] == 3 and info["last_error"]
 

@@ -77,8 +77,14 @@ def test_ansi_colours_only_decorate() -> None:
 def test_follow_draws_at_most_fps_and_always_the_end() -> None:
     ticks = iter(i * 0.01 for i in range(10_000))  # 10 ms per clock read
     out = io.StringIO()
-    hub = follow(GAME, out, fps=5, ansi=False, size=lambda: SimpleNamespace(columns=80, lines=30),
-                 clock=lambda: next(ticks))
+    hub = follow(
+        GAME,
+        out,
+        fps=5,
+        ansi=False,
+        size=lambda: SimpleNamespace(columns=80, lines=30),
+        clock=lambda: next(ticks),
+    )
     screens = out.getvalue().split("\n\n")
     assert len([s for s in screens if s.strip()]) < len(GAME) / 2
     assert "GAME OVER" in screens[-2] or "GAME OVER" in out.getvalue().rsplit("cycle", 1)[-1]

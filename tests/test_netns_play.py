@@ -82,7 +82,7 @@ listen = ["tcp/0.0.0.0:7447"]
 host = "{A}"
 connect = ["tcp/10.77.1.1:7447"]
 join_timeout = 90
-trace = "{tmp / 'net.jsonl'}"
+trace = "{tmp / "net.jsonl"}"
 
 [hosts.{B}]
 connect = ["tcp/10.77.1.1:7447"]
@@ -96,14 +96,26 @@ connect = ["tcp/10.77.2.1:7447"]
     return path
 
 
-def test_a_game_across_three_namespaces_equals_simulate(namespaces: None, tmp_path: Path
-                                                        ) -> None:
+def test_a_game_across_three_namespaces_equals_simulate(namespaces: None, tmp_path: Path) -> None:
     plan = deployment(tmp_path)
     procs = {
         ns: subprocess.Popen(
-            ["ip", "netns", "exec", ns, sys.executable, "-m", "chaincatch", "launch", str(plan),
-             "--host", ns],
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+            [
+                "ip",
+                "netns",
+                "exec",
+                ns,
+                sys.executable,
+                "-m",
+                "chaincatch",
+                "launch",
+                str(plan),
+                "--host",
+                ns,
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
         )
         for ns in (A, B, C)
     }
@@ -122,10 +134,26 @@ def test_a_game_across_three_namespaces_equals_simulate(namespaces: None, tmp_pa
                     proc.wait()
     assert {ns: p.returncode for ns, p in procs.items()} == {A: 0, B: 0, C: 0}, outputs
     simulated = subprocess.run(
-        [sys.executable, "-m", "chaincatch", "simulate", "--agents", "6", "--seed", "3",
-         "--max-steps", "150", "--escapee", "k-circle-rotation", "--trace",
-         str(tmp_path / "sim.jsonl")],
-        capture_output=True, text=True, timeout=120, check=False,
+        [
+            sys.executable,
+            "-m",
+            "chaincatch",
+            "simulate",
+            "--agents",
+            "6",
+            "--seed",
+            "3",
+            "--max-steps",
+            "150",
+            "--escapee",
+            "k-circle-rotation",
+            "--trace",
+            str(tmp_path / "sim.jsonl"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
     )
     assert simulated.returncode == 0, simulated.stderr
     assert (tmp_path / "net.jsonl").read_bytes() == (tmp_path / "sim.jsonl").read_bytes()

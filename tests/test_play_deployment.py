@@ -27,11 +27,26 @@ def test_the_example_deployment_puts_each_process_on_its_host() -> None:
     assert plan.hosts() == ["base", "pi-a", "pi-b"]
     assert [p.role for p in plan.on("base")] == ["router", "coordinator"]
     coordinator = plan.on("base")[1].argv
-    assert coordinator[:5] == ("coordinator", "--game", "lab", "--robots", "fb1,fb2,fb3,fb4,fb5,fb6")
+    assert coordinator[:5] == (
+        "coordinator",
+        "--game",
+        "lab",
+        "--robots",
+        "fb1,fb2,fb3,fb4,fb5,fb6",
+    )
     assert "--seed" in coordinator and "--connect" in coordinator
     fb3 = next(p for p in plan.on("pi-a") if p.name == "fb3").argv
-    assert fb3 == ("agent", "--robot", "fb3", "--game", "lab", "--escapee", "k-circle-rotation",
-                   "--connect", "tcp/192.168.1.10:7447")
+    assert fb3 == (
+        "agent",
+        "--robot",
+        "fb3",
+        "--game",
+        "lab",
+        "--escapee",
+        "k-circle-rotation",
+        "--connect",
+        "tcp/192.168.1.10:7447",
+    )
     fb4 = plan.on("pi-b")[0].argv
     assert fb4[-2] == "--config" and fb4[-1].endswith("deploy/configs/client.json5")
 

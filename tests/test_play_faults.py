@@ -27,8 +27,9 @@ KILL_AT, RESTART_AT = 20, 40
 VICTIM = "robot-3"
 
 
-def test_a_killed_agent_is_missed_then_rejoins_with_its_id(caplog: pytest.LogCaptureFixture
-                                                           ) -> None:
+def test_a_killed_agent_is_missed_then_rejoins_with_its_id(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
     caplog.set_level(logging.WARNING, logger="chaincatch.coordinator")
     params = make_params(agents=5, seed=11, max_steps=600, width=40, height=40)
     options = PlayOptions(deadline=5.0)
@@ -64,8 +65,8 @@ def test_a_killed_agent_is_missed_then_rejoins_with_its_id(caplog: pytest.LogCap
     back = len(missed) - missed[::-1].index(True) + 1  # first cycle played again
     assert KILL_AT < first_missed <= KILL_AT + 2
     assert RESTART_AT < back < len(steps), "the restarted agent never played"
-    assert not any(missed[back - 1:]), "after rejoining it misses no move"
-    assert all(missed[first_missed - 1:back - 1])
+    assert not any(missed[back - 1 :]), "after rejoining it misses no move"
+    assert all(missed[first_missed - 1 : back - 1])
     assert codes[VICTIM] == -signal.SIGKILL
     assert all(code == 0 for name, code in codes.items() if name != VICTIM)
     assert [p.returncode for p in restarted] == [0]

@@ -78,8 +78,13 @@ class AgentThread:
         return self.code
 
 
-def play_threads(network: Factory, params: Any, game: str = "t1",
-                 on_cycle: Callable[[Cycle], None] | None = None, **coord: Any) -> Any:
+def play_threads(
+    network: Factory,
+    params: Any,
+    game: str = "t1",
+    on_cycle: Callable[[Cycle], None] | None = None,
+    **coord: Any,
+) -> Any:
     start = start_game(params)
     settings = CoordinatorSettings(game, join_timeout=20.0, **coord)
     inbox: Inbox = queue.SimpleQueue()
@@ -213,12 +218,24 @@ def test_the_cycle_barrier_runs_between_moves_and_the_next_state() -> None:
 def test_any_small_game_over_the_memory_transport_is_the_simulated_one(
     seed: int, agents: int, escapee: str, chain: str, catch_by: str
 ) -> None:
-    params = make_params(agents=agents, width=18, height=18, max_steps=25, seed=seed,
-                         escapee=escapee, chain=chain, catch_by=catch_by)
+    params = make_params(
+        agents=agents,
+        width=18,
+        height=18,
+        max_steps=25,
+        seed=seed,
+        escapee=escapee,
+        chain=chain,
+        catch_by=catch_by,
+    )
     steps: list[dict[str, Any]] = []
     bus = MemoryBus()
-    outcome, codes = play_threads(lambda who: bus.transport(), params, game="h1",
-                                  on_cycle=lambda c: steps.append(step_line(c)))
+    outcome, codes = play_threads(
+        lambda who: bus.transport(),
+        params,
+        game="h1",
+        on_cycle=lambda c: steps.append(step_line(c)),
+    )
     expected_result, expected_steps = simulated_steps(params)
     assert steps == expected_steps
     assert outcome.result == expected_result

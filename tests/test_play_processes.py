@@ -22,19 +22,55 @@ CLI = [sys.executable, "-m", "chaincatch"]
 
 
 def run_cli(args: list[str], timeout: float = 240) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=timeout,
-                          check=False)
+    return subprocess.run(
+        [*CLI, *args], capture_output=True, text=True, timeout=timeout, check=False
+    )
 
 
 CASES = [
     ["--agents", "6", "--seed", "1", "--max-steps", "150"],
-    ["--agents", "5", "--seed", "2", "--escapee", "naive", "--chain", "variance",
-     "--catch-by", "any", "--max-steps", "120", "--width", "30", "--height", "30"],
+    [
+        "--agents",
+        "5",
+        "--seed",
+        "2",
+        "--escapee",
+        "naive",
+        "--chain",
+        "variance",
+        "--catch-by",
+        "any",
+        "--max-steps",
+        "120",
+        "--width",
+        "30",
+        "--height",
+        "30",
+    ],
     ["--agents", "8", "--seed", "3", "--escapee", "k-circle-rotation", "--max-steps", "100"],
-    ["--agents", "4", "--seed", "4", "--escapee", "random", "--chain", "random",
-     "--max-steps", "80"],
-    ["--agents", "6", "--seed", "5", "--escapee", "sliding-slope", "--literal",
-     "--max-steps", "100"],
+    [
+        "--agents",
+        "4",
+        "--seed",
+        "4",
+        "--escapee",
+        "random",
+        "--chain",
+        "random",
+        "--max-steps",
+        "80",
+    ],
+    [
+        "--agents",
+        "6",
+        "--seed",
+        "5",
+        "--escapee",
+        "sliding-slope",
+        "--literal",
+        "--max-steps",
+        "100",
+    ],
 ]
 
 
@@ -53,7 +89,9 @@ def test_play_stops_cleanly_on_sigint(tmp_path: Path) -> None:
     trace = tmp_path / "play.jsonl"
     proc = subprocess.Popen(
         [*CLI, "play", "--agents", "4", "--max-steps", "3000", "--json", "--trace", str(trace)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
     )
     try:
         deadline = time.monotonic() + 60
@@ -93,8 +131,10 @@ def test_play_with_monitor_serves_the_game_until_sigint() -> None:
     import urllib.request
 
     proc = subprocess.Popen(
-        [*CLI, "play", "--agents", "4", "--seed", "2", "--max-steps", "60", "--monitor",
-         "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        [*CLI, "play", "--agents", "4", "--seed", "2", "--max-steps", "60", "--monitor", "--json"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
     )
     try:
         assert proc.stderr is not None

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import numpy as np
+from hypothesis import given
+from hypothesis import strategies as st
+
 from chaincatch.coordinator.engine import cycles, simulate, start_game
 from chaincatch.coordinator.rules import judge_chain
 from chaincatch.coordinator.trace import step_line
 from chaincatch.protocol.params import CATCH_BY, CHAIN_STRATEGIES, ESCAPEE_STRATEGIES, make_params
 from chaincatch.protocol.state import CATCHER, CHAIN, ESCAPEE, is_wall
-from hypothesis import given
-from hypothesis import strategies as st
 
 games = st.builds(
     lambda agents, size, d, esc, chain, by, seed, literal, stay: make_params(

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from gamecases import state, stay
+
 from chaincatch.coordinator.rules import (
     CONFLICT_SALT,
     apply_cycle,
@@ -12,7 +14,6 @@ from chaincatch.coordinator.rules import (
 )
 from chaincatch.protocol.geometry import mix
 from chaincatch.protocol.state import CATCHER, CHAIN, ESCAPEE
-from gamecases import state, stay
 
 
 def test_catch_at_exactly_d_and_not_beyond() -> None:

@@ -6,9 +6,10 @@ import math
 
 import numpy as np
 import pytest
+from gamecases import state
+
 from chaincatch.agent import strategies as S
 from chaincatch.protocol.state import MOVES
-from gamecases import state
 
 
 def costs_of(fn, s, agent: int) -> dict[tuple[int, int], float]:

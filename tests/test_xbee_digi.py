@@ -7,7 +7,6 @@ from typing import Any
 import pytest
 
 digi_packets = pytest.importorskip("digi.xbee.packets.common")
-from chaincatch.protocol import xbee  # noqa: E402
 from digi.xbee.models.address import XBee16BitAddress, XBee64BitAddress  # noqa: E402
 from digi.xbee.models.mode import OperatingMode  # noqa: E402
 from digi.xbee.models.status import (  # noqa: E402
@@ -19,6 +18,8 @@ from digi.xbee.models.status import (  # noqa: E402
 from digi.xbee.packets import common, raw  # noqa: E402
 from digi.xbee.packets.base import XBeePacket  # noqa: E402
 from digi.xbee.packets.factory import build_frame  # noqa: E402
+
+from chaincatch.protocol import xbee  # noqa: E402
 
 A64 = 0x0013A20040A1B27E
 SPECIAL = bytes((0x7E, 0x7D, 0x11, 0x13))
@@ -37,36 +38,58 @@ def to_digi(frame: xbee.AnyFrame, mode: OperatingMode) -> Any:
     m = {"op_mode": mode}
     match frame:
         case xbee.TransmitRequest():
-            return common.TransmitPacket(frame.frame_id, a64(frame.dest64), a16(frame.dest16),
-                                         frame.radius, frame.options, bytearray(frame.data), **m)
+            return common.TransmitPacket(
+                frame.frame_id,
+                a64(frame.dest64),
+                a16(frame.dest16),
+                frame.radius,
+                frame.options,
+                bytearray(frame.data),
+                **m,
+            )
         case xbee.TransmitStatus():
             return common.TransmitStatusPacket(
-                frame.frame_id, a16(frame.dest16), frame.retries,
-                TransmitStatus.get(frame.status), DiscoveryStatus.get(frame.discovery), **m)
+                frame.frame_id,
+                a16(frame.dest16),
+                frame.retries,
+                TransmitStatus.get(frame.status),
+                DiscoveryStatus.get(frame.discovery),
+                **m,
+            )
         case xbee.ReceivePacket():
-            return common.ReceivePacket(a64(frame.source64), a16(frame.source16), frame.options,
-                                        bytearray(frame.data), **m)
+            return common.ReceivePacket(
+                a64(frame.source64), a16(frame.source16), frame.options, bytearray(frame.data), **m
+            )
         case xbee.ATCommand():
-            return common.ATCommPacket(frame.frame_id, frame.command,
-                                       bytearray(frame.parameter) or None, **m)
+            return common.ATCommPacket(
+                frame.frame_id, frame.command, bytearray(frame.parameter) or None, **m
+            )
         case xbee.ATResponse():
-            return common.ATCommResponsePacket(frame.frame_id, frame.command,
-                                               ATCommandStatus.get(frame.status),
-                                               bytearray(frame.value) or None, **m)
+            return common.ATCommResponsePacket(
+                frame.frame_id,
+                frame.command,
+                ATCommandStatus.get(frame.status),
+                bytearray(frame.value) or None,
+                **m,
+            )
         case xbee.ModemStatus():
             return common.ModemStatusPacket(ModemStatus.get(frame.status), **m)
         case xbee.TX64Request():
-            return raw.TX64Packet(frame.frame_id, a64(frame.dest64), frame.options,
-                                  bytearray(frame.data), **m)
+            return raw.TX64Packet(
+                frame.frame_id, a64(frame.dest64), frame.options, bytearray(frame.data), **m
+            )
         case xbee.TX16Request():
-            return raw.TX16Packet(frame.frame_id, a16(frame.dest16), frame.options,
-                                  bytearray(frame.data), **m)
+            return raw.TX16Packet(
+                frame.frame_id, a16(frame.dest16), frame.options, bytearray(frame.data), **m
+            )
         case xbee.RX64Packet():
-            return raw.RX64Packet(a64(frame.source64), frame.rssi, frame.options,
-                                  bytearray(frame.data), **m)
+            return raw.RX64Packet(
+                a64(frame.source64), frame.rssi, frame.options, bytearray(frame.data), **m
+            )
         case xbee.RX16Packet():
-            return raw.RX16Packet(a16(frame.source16), frame.rssi, frame.options,
-                                  bytearray(frame.data), **m)
+            return raw.RX16Packet(
+                a16(frame.source16), frame.rssi, frame.options, bytearray(frame.data), **m
+            )
         case xbee.TXStatus():
             return raw.TXStatusPacket(frame.frame_id, TransmitStatus.get(frame.status), **m)
     raise AssertionError(f"no digi-xbee twin for {frame!r}")
@@ -105,8 +128,9 @@ def test_the_table_covers_every_frame_type() -> None:
 
 @pytest.mark.parametrize(("escaped", "mode"), MODES, ids=["api2", "api1"])
 @pytest.mark.parametrize("frame", FRAMES, ids=lambda f: type(f).__name__)
-def test_digi_parses_the_frames_we_build(frame: xbee.AnyFrame, escaped: bool,
-                                         mode: OperatingMode) -> None:
+def test_digi_parses_the_frames_we_build(
+    frame: xbee.AnyFrame, escaped: bool, mode: OperatingMode
+) -> None:
     ours = xbee.encode(frame, escaped)
     twin = to_digi(frame, mode)
     # digi-xbee unescapes while it reads the port, then parses the unescaped frame.
@@ -121,8 +145,9 @@ def test_digi_parses_the_frames_we_build(frame: xbee.AnyFrame, escaped: bool,
 
 @pytest.mark.parametrize(("escaped", "mode"), MODES, ids=["api2", "api1"])
 @pytest.mark.parametrize("frame", FRAMES, ids=lambda f: type(f).__name__)
-def test_we_parse_the_frames_digi_builds(frame: xbee.AnyFrame, escaped: bool,
-                                         mode: OperatingMode) -> None:
+def test_we_parse_the_frames_digi_builds(
+    frame: xbee.AnyFrame, escaped: bool, mode: OperatingMode
+) -> None:
     theirs = bytes(to_digi(frame, mode).output(escaped=escaped))
     assert xbee.decode(theirs, escaped) == frame
     decoder = xbee.StreamDecoder(escaped)
@@ -140,10 +165,11 @@ def test_digi_checksum_and_escaping_agree_on_every_special_byte() -> None:
 @pytest.mark.timeout(30)
 def test_digi_as_the_host_talks_to_our_emulated_base_station_over_a_real_pty() -> None:
     """digi-xbee's own serial reader and writer, API mode 2, against our emulator on a pty."""
+    from digi.xbee.serial import XBeeSerialPort
+
     from chaincatch.gateway.config import radio_config_from_dict
     from chaincatch.gateway.drivers import GridStart, GridStarted, decode_grid, encode_grid
     from chaincatch.gateway.emulator import Emulator, Faults, PtyEndpoint, RadioNetwork
-    from digi.xbee.serial import XBeeSerialPort
 
     cfg = radio_config_from_dict({"robots": {"g": {"driver": "grid", "address16": "7E11"}}})
     network = RadioNetwork(cfg, Faults(split_replies=0.0), baud=115200)
@@ -154,8 +180,11 @@ def test_digi_as_the_host_talks_to_our_emulated_base_station_over_a_real_pty() -
         port.open()
         try:
             start = encode_grid(GridStart(4, 7, 126, "catcher"))  # 126 = 7E: escaped
-            port.write_frame(raw.TX16Packet(0x13, a16(0x7E11), 0, bytearray(start),
-                                            op_mode=mode).output(escaped=True))
+            port.write_frame(
+                raw.TX16Packet(0x13, a16(0x7E11), 0, bytearray(start), op_mode=mode).output(
+                    escaped=True
+                )
+            )
             got = []
             for _ in range(20):
                 frame = port.wait_for_frame(mode)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import pytest
+
+from chaincatch.errors import ProtocolError
 from chaincatch.protocol import xbee
 from chaincatch.protocol.xbee import (
     ATCommand,
@@ -20,8 +22,6 @@ from chaincatch.protocol.xbee import (
     decode_frame_data,
     encode,
 )
-
-from chaincatch.errors import ProtocolError
 
 ADDR64 = 0x0013A20040A1B27E  # ends in 7E: escaped in mode 2
 SPECIAL = bytes((0x7E, 0x7D, 0x11, 0x13))

@@ -5,10 +5,11 @@ from __future__ import annotations
 import itertools
 import struct
 
-from chaincatch.protocol import xbee
-from chaincatch.protocol.xbee import StreamDecoder, encode
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
+
+from chaincatch.protocol import xbee
+from chaincatch.protocol.xbee import StreamDecoder, encode
 
 frame_ids = st.integers(0, 255)
 addr64 = st.integers(0, 2**64 - 1)
@@ -48,8 +49,9 @@ def with_checksum(raw_unescaped: bytes, escaped: bool) -> bytes:
 
 @settings(max_examples=150, deadline=None)
 @given(st.lists(frames, max_size=8), modes, st.lists(st.integers(0, 10_000), max_size=30))
-def test_split_at_any_byte_gives_the_same_frames(items: list[xbee.AnyFrame], escaped: bool,
-                                                 cuts: list[int]) -> None:
+def test_split_at_any_byte_gives_the_same_frames(
+    items: list[xbee.AnyFrame], escaped: bool, cuts: list[int]
+) -> None:
     stream = b"".join(encode(f, escaped) for f in items)
     decoder = StreamDecoder(escaped)
     assert feed_in_pieces(decoder, stream, cuts) == items
@@ -68,8 +70,9 @@ def test_every_single_split_point(frame: xbee.AnyFrame, escaped: bool) -> None:
 
 @settings(max_examples=150, deadline=None)
 @given(st.lists(st.tuples(quiet_noise, frames), max_size=8), modes, quiet_noise)
-def test_noise_between_frames_is_counted_and_skipped(items: list[tuple[bytes, xbee.AnyFrame]],
-                                                     escaped: bool, tail: bytes) -> None:
+def test_noise_between_frames_is_counted_and_skipped(
+    items: list[tuple[bytes, xbee.AnyFrame]], escaped: bool, tail: bytes
+) -> None:
     stream = b"".join(noise + encode(f, escaped) for noise, f in items) + tail
     decoder = StreamDecoder(escaped)
     assert decoder.feed(stream) == [f for _, f in items]
@@ -104,14 +107,24 @@ def coincidental(raw: bytes, length: int) -> bool:
 
     `raw` is the unescaped damaged frame followed by what comes after it on the line.
     """
-    data = raw[3:3 + length]
+    data = raw[3 : 3 + length]
     return len(raw) >= length + 4 and xbee.checksum(data) == raw[3 + length]
 
 
 @settings(max_examples=200, deadline=None)
-@given(st.lists(st.tuples(frames, st.sampled_from(["ok", "checksum", "length"]),
-                          st.integers(1, 255), st.integers(0, 400)), min_size=1, max_size=8),
-       modes)
+@given(
+    st.lists(
+        st.tuples(
+            frames,
+            st.sampled_from(["ok", "checksum", "length"]),
+            st.integers(1, 255),
+            st.integers(0, 400),
+        ),
+        min_size=1,
+        max_size=8,
+    ),
+    modes,
+)
 def test_bad_checksums_and_lengths_are_dropped_and_counted(
     items: list[tuple[xbee.AnyFrame, str, int, int]], escaped: bool
 ) -> None:
@@ -132,7 +145,7 @@ def test_bad_checksums_and_lengths_are_dropped_and_counted(
     tail = padding + encode(sentinel, escaped)
     for i, (frame, damage, _, length) in enumerate(items):
         own = corrupt_length(frame, False, length)
-        after = b"" if escaped else b"".join(segments[i + 1:]) + tail
+        after = b"" if escaped else b"".join(segments[i + 1 :]) + tail
         assume(damage != "length" or not coincidental(own + after, length))
     decoder = StreamDecoder(escaped)
     decoded = decoder.feed(b"".join(segments) + tail)

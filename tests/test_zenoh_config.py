@@ -26,10 +26,12 @@ def test_multicast_is_off_and_the_mode_follows_the_endpoints() -> None:
 
 
 def test_cfg_overrides_come_last() -> None:
-    config = build_config(ZenohOptions(
-        connect=("tcp/127.0.0.1:1",),
-        cfg=("scouting/multicast/enabled:true", 'mode:"peer"', "transport/link/tx/lease:3000"),
-    ))
+    config = build_config(
+        ZenohOptions(
+            connect=("tcp/127.0.0.1:1",),
+            cfg=("scouting/multicast/enabled:true", 'mode:"peer"', "transport/link/tx/lease:3000"),
+        )
+    )
     assert get(config, "scouting/multicast/enabled") is True
     assert mode_of(config) == "peer"
     assert get(config, "transport/link/tx/lease") == 3000
@@ -43,8 +45,10 @@ def test_a_bad_cfg_says_how_to_write_it(item: str) -> None:
 
 def test_a_config_file_is_read_first(tmp_path: Path) -> None:
     path = tmp_path / "z.json5"
-    path.write_text('{ mode: "client", scouting: { multicast: { enabled: true } },'
-                    ' connect: { endpoints: ["tcp/127.0.0.1:9"] } }')
+    path.write_text(
+        '{ mode: "client", scouting: { multicast: { enabled: true } },'
+        ' connect: { endpoints: ["tcp/127.0.0.1:9"] } }'
+    )
     config = build_config(ZenohOptions(config=str(path)))
     assert mode_of(config) == "client"
     assert get(config, "scouting/multicast/enabled") is True  # the file says so
@@ -72,5 +76,17 @@ def test_defaults_apply_only_when_no_endpoint_is_given() -> None:
 
 def test_options_survive_the_command_line() -> None:
     options = ZenohOptions("f.json5", "client", ("tcp/a:1", "tcp/b:2"), ("tcp/c:3",), ("k:1",))
-    assert options.argv() == ["--config", "f.json5", "--mode", "client", "--connect", "tcp/a:1",
-                              "--connect", "tcp/b:2", "--listen", "tcp/c:3", "--cfg", "k:1"]
+    assert options.argv() == [
+        "--config",
+        "f.json5",
+        "--mode",
+        "client",
+        "--connect",
+        "tcp/a:1",
+        "--connect",
+        "tcp/b:2",
+        "--listen",
+        "tcp/c:3",
+        "--cfg",
+        "k:1",
+    ]

@@ -33,8 +33,9 @@ CLI = [sys.executable, "-m", "chaincatch"]
 @contextmanager
 def started(*args: str) -> Iterator[subprocess.Popen[str]]:
     """A chaincatch command; SIGINT (then SIGKILL) if it is still running at the end."""
-    proc = subprocess.Popen([*CLI, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+    proc = subprocess.Popen(
+        [*CLI, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     try:
         yield proc
     finally:
@@ -72,23 +73,59 @@ def test_two_games_share_one_router(tmp_path: Path) -> None:
         agents = []
         with contextmanager_all() as stack:
             for game, options in games.items():
-                coords[game] = stack(started(
-                    "coordinator", "--game", game, "--agents", "3", "--max-steps", "60",
-                    *options, "--connect", endpoint, "--trace", str(tmp_path / f"{game}.jsonl"),
-                    "--json"))
+                coords[game] = stack(
+                    started(
+                        "coordinator",
+                        "--game",
+                        game,
+                        "--agents",
+                        "3",
+                        "--max-steps",
+                        "60",
+                        *options,
+                        "--connect",
+                        endpoint,
+                        "--trace",
+                        str(tmp_path / f"{game}.jsonl"),
+                        "--json",
+                    )
+                )
             for game in games:
                 for i in range(3):
-                    agents.append(stack(started("agent", "--robot", f"robot-{i}", "--game",
-                                                game, "--connect", endpoint)))
+                    agents.append(
+                        stack(
+                            started(
+                                "agent",
+                                "--robot",
+                                f"robot-{i}",
+                                "--game",
+                                game,
+                                "--connect",
+                                endpoint,
+                            )
+                        )
+                    )
             results = {game: finish(proc) for game, proc in coords.items()}
             codes = [finish(proc)[0] for proc in agents]
     assert codes == [0] * 6
     for game, options in games.items():
         code, _out, err = results[game]
         assert code == 0, err
-        sim = subprocess.run([*CLI, "simulate", "--agents", "3", "--max-steps", "60", *options,
-                              "--trace", str(tmp_path / "sim.jsonl")], capture_output=True,
-                             check=True)
+        sim = subprocess.run(
+            [
+                *CLI,
+                "simulate",
+                "--agents",
+                "3",
+                "--max-steps",
+                "60",
+                *options,
+                "--trace",
+                str(tmp_path / "sim.jsonl"),
+            ],
+            capture_output=True,
+            check=True,
+        )
         assert sim.returncode == 0
         assert (tmp_path / f"{game}.jsonl").read_bytes() == (tmp_path / "sim.jsonl").read_bytes()
 
@@ -105,15 +142,29 @@ def test_the_monitor_feed_carries_frames_the_monitor_accepts() -> None:
     frames: list[dict[str, Any]] = []
     with router() as endpoint:
         config = build_config(ZenohOptions(connect=(endpoint,)))
-        with zenoh.open(config) as session, \
-                started("coordinator", "--game", "mon", "--agents", "3", "--max-steps", "20",
-                        "--connect", endpoint) as coord:
+        with (
+            zenoh.open(config) as session,
+            started(
+                "coordinator",
+                "--game",
+                "mon",
+                "--agents",
+                "3",
+                "--max-steps",
+                "20",
+                "--connect",
+                endpoint,
+            ) as coord,
+        ):
             sub = session.declare_subscriber(
-                keys.monitor("mon"), lambda s: frames.append(msgpack.unpackb(s.payload.to_bytes())))
+                keys.monitor("mon"), lambda s: frames.append(msgpack.unpackb(s.payload.to_bytes()))
+            )
             header = ask_header(session)
-            with started("agent", "--robot", "robot-0", "--game", "mon", "--connect", endpoint), \
-                    started("agent", "--robot", "robot-1", "--game", "mon", "--connect", endpoint), \
-                    started("agent", "--robot", "robot-2", "--game", "mon", "--connect", endpoint):
+            with (
+                started("agent", "--robot", "robot-0", "--game", "mon", "--connect", endpoint),
+                started("agent", "--robot", "robot-1", "--game", "mon", "--connect", endpoint),
+                started("agent", "--robot", "robot-2", "--game", "mon", "--connect", endpoint),
+            ):
                 code, _, err = finish(coord)
             sub.undeclare()
     assert code == 0, err
@@ -142,10 +193,21 @@ def ask_header(session: zenoh.Session) -> dict[str, Any]:
 
 def test_the_coordinator_names_the_robots_that_did_not_come() -> None:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    with started("coordinator", "--game", "late", "--agents", "3", "--listen", endpoint,
-                 "--join-timeout", "3") as coord, \
-            started("agent", "--robot", "robot-0", "--game", "late", "--connect", endpoint), \
-            started("agent", "--robot", "robot-1", "--game", "late", "--connect", endpoint):
+    with (
+        started(
+            "coordinator",
+            "--game",
+            "late",
+            "--agents",
+            "3",
+            "--listen",
+            endpoint,
+            "--join-timeout",
+            "3",
+        ) as coord,
+        started("agent", "--robot", "robot-0", "--game", "late", "--connect", endpoint),
+        started("agent", "--robot", "robot-1", "--game", "late", "--connect", endpoint),
+    ):
         code, _, err = finish(coord, 60)
     assert code == 1
     assert "did not join within 3 s: robot-2;" in err
@@ -153,15 +215,34 @@ def test_the_coordinator_names_the_robots_that_did_not_come() -> None:
 
 def test_an_unknown_robot_is_refused_and_a_waiting_agent_stops_on_sigterm() -> None:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    with started("coordinator", "--game", "ref", "--agents", "2", "--listen", endpoint,
-                 "--join-timeout", "60"):
-        with started("agent", "--robot", "stranger", "--game", "ref", "--connect",
-                     endpoint) as stranger:
+    with started(
+        "coordinator",
+        "--game",
+        "ref",
+        "--agents",
+        "2",
+        "--listen",
+        endpoint,
+        "--join-timeout",
+        "60",
+    ):
+        with started(
+            "agent", "--robot", "stranger", "--game", "ref", "--connect", endpoint
+        ) as stranger:
             code, _, err = finish(stranger, 60)
         assert code == 1
         assert "refused a seat: no robot 'stranger'" in err
-        with started("agent", "--robot", "robot-0", "--game", "other", "--connect",
-                     endpoint, "--join-timeout", "60") as waiting:
+        with started(
+            "agent",
+            "--robot",
+            "robot-0",
+            "--game",
+            "other",
+            "--connect",
+            endpoint,
+            "--join-timeout",
+            "60",
+        ) as waiting:
             time.sleep(2.0)
             assert waiting.poll() is None, "it waits for its coordinator"
             waiting.send_signal(signal.SIGTERM)
@@ -170,8 +251,9 @@ def test_an_unknown_robot_is_refused_and_a_waiting_agent_stops_on_sigterm() -> N
 
 def test_an_agent_without_a_network_gives_up_with_a_clear_error() -> None:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    with started("agent", "--robot", "robot-0", "--connect", endpoint,
-                 "--join-timeout", "1") as proc:
+    with started(
+        "agent", "--robot", "robot-0", "--connect", endpoint, "--join-timeout", "1"
+    ) as proc:
         code, _, err = finish(proc, 60)
     assert code == 1
     assert "cannot open a Zenoh session" in err
@@ -180,15 +262,29 @@ def test_an_agent_without_a_network_gives_up_with_a_clear_error() -> None:
 def test_an_agent_stopped_mid_game_exits_0_and_the_game_goes_on(tmp_path: Path) -> None:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     trace = tmp_path / "t.jsonl"
-    with started("coordinator", "--game", "mid", "--agents", "3", "--max-steps", "400",
-                 "--listen", endpoint, "--trace", str(trace), "--json") as coord, \
-            started("agent", "--robot", "robot-0", "--game", "mid", "--connect", endpoint), \
-            started("agent", "--robot", "robot-1", "--game", "mid", "--connect", endpoint), \
-            started("agent", "--robot", "robot-2", "--game", "mid", "--connect",
-                    endpoint) as leaving:
+    with (
+        started(
+            "coordinator",
+            "--game",
+            "mid",
+            "--agents",
+            "3",
+            "--max-steps",
+            "400",
+            "--listen",
+            endpoint,
+            "--trace",
+            str(trace),
+            "--json",
+        ) as coord,
+        started("agent", "--robot", "robot-0", "--game", "mid", "--connect", endpoint),
+        started("agent", "--robot", "robot-1", "--game", "mid", "--connect", endpoint),
+        started("agent", "--robot", "robot-2", "--game", "mid", "--connect", endpoint) as leaving,
+    ):
         deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and (not trace.exists() or
-                                               trace.read_text().count('"step"') < 20):
+        while time.monotonic() < deadline and (
+            not trace.exists() or trace.read_text().count('"step"') < 20
+        ):
             time.sleep(0.05)
         leaving.send_signal(signal.SIGINT)
         assert finish(leaving, 30)[0] == 0

@@ -95,8 +95,9 @@ def test_a_query_is_answered_from_the_servers_loop(network: Callable[[], Transpo
     server.serve("chaincatch/g/join", inbox)
     settle()
     answers: list[list[bytes]] = []
-    thread = threading.Thread(target=lambda: answers.append(
-        asker.ask("chaincatch/g/join", b"who", 5.0)))
+    thread = threading.Thread(
+        target=lambda: answers.append(asker.ask("chaincatch/g/join", b"who", 5.0))
+    )
     thread.start()
     asked = wait_for(inbox, Asked)
     assert isinstance(asked, Asked) and asked.payload == b"who"
@@ -105,8 +106,7 @@ def test_a_query_is_answered_from_the_servers_loop(network: Callable[[], Transpo
     assert answers == [[b"you"]]
 
 
-def test_tokens_have_history_and_go_with_their_transport(network: Callable[[], Transport]
-                                                         ) -> None:
+def test_tokens_have_history_and_go_with_their_transport(network: Callable[[], Transport]) -> None:
     watcher, robot = network(), network()
     robot.announce("chaincatch/g/alive/fb1")
     settle()
