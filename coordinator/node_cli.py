@@ -14,6 +14,7 @@ import sys
 
 from chaincatch.agent.node_cli import add_node_options, setup_logging
 from chaincatch.coordinator.engine import Placement, random_start, start_game
+from chaincatch.coordinator.hardware import HardwareBarrier
 from chaincatch.coordinator.node import CoordinatorSettings, run_coordinator
 from chaincatch.coordinator.play import PlayOptions
 from chaincatch.coordinator.play_cli import add_timing_options, recording, report
@@ -44,6 +45,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     add_node_options(parser, join_timeout=False)
     add_timing_options(parser)
+    hw = parser.add_argument_group("robots")
+    hw.add_argument(
+        "--hardware",
+        action="store_true",
+        help="robots behind a `chaincatch gateway`: wait each cycle for their moves done",
+    )
+    hw.add_argument(
+        "--hardware-timeout",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="seconds a cycle waits for the gateway's moves-done report (default 10)",
+    )
     add_output_options(parser)
     add_zenoh_options(parser)
     parser.set_defaults(func=run)
@@ -69,10 +83,12 @@ def run(args: argparse.Namespace) -> int:
         args.agents = len(args.robots.split(","))
     params, placement = game_from_args(args)
     start = start_game(params, with_names(params, placement, args.robots))
+    barrier = HardwareBarrier(args.hardware_timeout, robots=start.names) if args.hardware else None
     settings = CoordinatorSettings(
         args.game,
         join_timeout=PlayOptions(args.join_timeout).timeout_for(params.agents),
         deadline=args.deadline,
+        barrier=barrier,
     )
     network = options_from_args(args).with_defaults(listen=[DEFAULT_LISTEN])
     inbox: Inbox = queue.SimpleQueue()
@@ -86,8 +102,13 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
             flush=True,
         )
+        if barrier is not None:
+            barrier.attach(link, args.game)
+            barrier.wait_for_gateway(settings.join_timeout)
         recorded.on_start(start)
         outcome = run_coordinator(link, inbox, start, settings, on_cycle=recorded.on_cycle)
         ignore_signals()
         report(outcome, recorded, args.json)
+    if barrier is not None:
+        print(barrier.stats.line(), file=sys.stderr, flush=True)
     return 0
