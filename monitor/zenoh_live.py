@@ -7,6 +7,10 @@ and result lines, plus "game", "v", presence and decision times) on
 game or to every game, asks the headers of the games already running (a monitor may start
 late), and yields the frames in order. A payload that is not a frame is counted and
 skipped; the hub checks the rest. `close()` ends `frames()` from any thread.
+
+Where robots play behind an XBee gateway, its link-health reports
+(``chaincatch/<game>/gateway/health``, gateway/wire.py) are merged into the game's next
+step frames as ``link_health``, each robot's counters as the gateway last reported them.
 """
 
 from __future__ import annotations
@@ -18,9 +22,10 @@ from collections.abc import Iterator
 import msgpack
 
 from chaincatch.errors import ChainCatchError
+from chaincatch.gateway.wire import decode_health, health_key
 from chaincatch.monitor.frames import Frame
 from chaincatch.protocol import keys
-from chaincatch.protocol.messages import VERSION
+from chaincatch.protocol.messages import VERSION, MessageRejected
 from chaincatch.protocol.transport import Inbox, Received, Stop, Transport, next_event
 from chaincatch.protocol.zconfig import ZenohOptions, build_config
 from chaincatch.protocol.zenoh_transport import ZenohTransport
@@ -54,11 +59,16 @@ class LiveSource:
         self.rejected = 0
         self._inbox: Inbox = queue.SimpleQueue()
         self._headers: dict[str, Frame] = {}
+        self._health: dict[str, dict[str, object]] = {}  # game -> robot -> counters
         self._asked: set[str] = set()  # games whose header was asked (once each)
 
     @property
     def feed_key(self) -> str:
         return keys.monitor(self.game) if self.game else f"{keys.ROOT}/*/monitor"
+
+    @property
+    def health_key(self) -> str:
+        return health_key(self.game) if self.game else f"{keys.ROOT}/*/gateway/health"
 
     def header_key(self, game: str | None) -> str:
         return keys.monitor_header(game) if game else f"{keys.ROOT}/*/monitor/header"
@@ -66,13 +76,16 @@ class LiveSource:
     def frames(self) -> Iterator[Frame]:
         """Headers of the games already running, then every frame as it comes, until closed."""
         self.link.subscribe(self.feed_key, self._inbox)
+        self.link.subscribe(self.health_key, self._inbox)
         try:
             yield from self._asked_headers(self.game)
             while True:
                 event = next_event(self._inbox, POLL_S)
                 if isinstance(event, Stop):
                     return
-                if isinstance(event, Received):
+                if isinstance(event, Received) and event.key.endswith("/gateway/health"):
+                    self._health_report(event.key, event.payload)
+                elif isinstance(event, Received):
                     yield from self._received(event.payload)
         finally:
             if self.owns_link:
@@ -97,7 +110,23 @@ class LiveSource:
         elif isinstance(game, str) and game not in self._headers and game not in self._asked:
             self._asked.add(game)
             yield from self._asked_headers(game)  # a game that began before we listened
-        yield frame
+        yield self._with_health(frame)
+
+    def _health_report(self, key: str, payload: bytes) -> None:
+        game = key.split("/")[1] if key.count("/") >= 3 else ""
+        try:
+            report = decode_health(payload, game)
+        except MessageRejected as exc:
+            self.rejected += 1
+            log.warning("monitor: a gateway health report was rejected: %s", exc)
+            return
+        self._health[game] = dict(report.robots)
+
+    def _with_health(self, frame: Frame) -> Frame:
+        health = self._health.get(str(frame.get("game")))
+        if health and frame.get("type") == "step" and "link_health" not in frame:
+            frame["link_health"] = health
+        return frame
 
     def _asked_headers(self, game: str | None) -> Iterator[Frame]:
         for payload in self.link.ask(self.header_key(game), b"", ASK_TIMEOUT_S):

@@ -177,3 +177,28 @@ def test_a_real_play_game_is_followed_over_zenoh(tmp_path: Path) -> None:
     assert record.latest is not None and record.latest["positions"] == trace.steps[-1]["positions"]
     assert record.result is not None and record.result["steps"] == trace.result["steps"]
     assert set(record.latest["presence"].values()) <= {"alive", "missing"}
+
+
+def test_the_gateways_link_health_is_merged_into_the_next_step_frames() -> None:
+    from chaincatch.gateway.wire import HealthReport, encode, health_key
+
+    bus = MemoryBus()
+    frames = game_frames("g5")
+    coordinator = FakeCoordinator(bus, frames)
+    source = LiveSource(bus.transport())
+    thread, seen = collect(source)
+    wait_for(subscribed(bus), "the subscription")
+    coordinator.publish(frames[:3])
+    wait_for(lambda: len(seen) >= 3, "the first frames")
+    counters = {"sent": 4, "acked": 3, "unreachable": False}
+    report = HealthReport("g5", 2, True, {"robot-1": counters})
+    coordinator.link.publish(health_key("g5"), encode(report))
+    coordinator.link.publish(health_key("g5"), b"\x00junk")
+    wait_for(lambda: source.rejected >= 1, "the junk report")
+    coordinator.publish(frames[3:])
+    thread.join(10)
+    coordinator.stop()
+    steps = [f for f in seen if f.get("type") == "step"]
+    assert all("link_health" not in f for f in steps[:2])
+    assert steps[-1]["link_health"] == {"robot-1": counters}
+    assert source.rejected == 1
