@@ -29,6 +29,7 @@ from chaincatch.protocol.state import CATCHER, CHAIN, ESCAPEE, MOVES, NO_AGENT, 
 
 TIE_SALT = 0x71E5  # the hash stream of cost ties and random moves
 TIE_EPS = 1e-9  # costs closer than this are a tie
+NO_DRAW = np.iinfo(np.uint64).max
 FAR = np.iinfo(np.int64).max  # a squared distance beyond any arena
 GRID_SEARCH_ABOVE = 20_000  # NND: above this many agent-escapee pairs, search the grid
 DENSE_CROWD = 0.06  # NND: escapees per free cell above which each cell searches alone
@@ -133,10 +134,12 @@ def nearest_neighbour_distance(c: Candidates, limit: float) -> np.ndarray:
 def _pairs_nnd2(c: Candidates, esc: np.ndarray, limit: float) -> np.ndarray:
     """Squared NND through every pair of escapees less than `limit` + 1.5 apart."""
     fellows = c.state.positions[esc]
-    near = sqdist(c.here[:, None, :], fellows[None, :, :]) <= (limit + 1.5) ** 2
+    dx = c.here[:, 0:1] - fellows[None, :, 0]
+    dy = c.here[:, 1:2] - fellows[None, :, 1]
+    near = dx * dx + dy * dy <= (limit + 1.5) ** 2
     near &= esc[None, :] != c.ids[:, None]
-    i, j = np.nonzero(near)
-    return _nnd2_from_pairs(c, i, esc[j])
+    i, j = np.nonzero(near)  # row-major: sorted by i
+    return _nnd2_from_pairs(c, i, esc[j], rows_sorted=True)
 
 
 def _grid_nnd2(c: Candidates, limit: float) -> np.ndarray:
@@ -163,13 +166,17 @@ def _grid_nnd2(c: Candidates, limit: float) -> np.ndarray:
     return _nnd2_from_pairs(c, rows, fellow_ids)
 
 
-def _nnd2_from_pairs(c: Candidates, rows: np.ndarray, fellow_ids: np.ndarray) -> np.ndarray:
+def _nnd2_from_pairs(
+    c: Candidates, rows: np.ndarray, fellow_ids: np.ndarray, rows_sorted: bool = False
+) -> np.ndarray:
     """The minimum squared distance from each candidate cell over its agent's fellows."""
     best = np.full(c.shape, FAR)
     if rows.size == 0:
         return best
-    order = np.argsort(rows, kind="stable")
-    rows, where = rows[order], c.state.positions[fellow_ids[order]]
+    if not rows_sorted:
+        order = np.argsort(rows, kind="stable")
+        rows, fellow_ids = rows[order], fellow_ids[order]
+    where = c.state.positions[fellow_ids]
     dx = c.cx[rows] - where[:, 0:1]
     dy = c.cy[rows] - where[:, 1:2]
     starts = np.flatnonzero(np.concatenate(([True], rows[1:] != rows[:-1])))
@@ -345,10 +352,10 @@ def choose(c: Candidates, cost: np.ndarray) -> np.ndarray:
     s = c.state
     cost = np.where(c.blocked, np.inf, cost)
     best = cost.min(axis=1, keepdims=True)
-    tied = (cost <= best + TIE_EPS) & np.isfinite(cost)
+    tied = cost <= best + TIE_EPS
     draw = mix(s.params.seed, s.step + 1, c.ids, TIE_SALT, cost.shape[1])
-    pick = np.argmin(np.where(tied, draw, np.iinfo(np.uint64).max), axis=1)
-    stuck = ~tied.any(axis=1)
+    pick = np.argmin(np.where(tied, draw, NO_DRAW), axis=1)
+    stuck = np.isinf(best[:, 0])  # every cell blocked: stay
     rows = np.arange(cost.shape[0])
     cells = np.empty_like(c.here)
     cells[:, 0] = c.cx[rows, pick]

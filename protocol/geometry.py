@@ -51,8 +51,14 @@ def mix(seed: int, step: int, agents: np.ndarray, salt: int, width: int) -> np.n
     """(len(agents), width) uint64 draws, a pure function of every argument."""
     head = _splitmix(_splitmix(_splitmix(seed & 0xFFFFFFFFFFFFFFFF) ^ step) ^ salt)
     ids = np.asarray(agents, dtype=np.uint64)[:, None] * _K[3]
+    return _finalize((ids + np.uint64(head)) ^ _columns(width))
+
+
+@lru_cache(maxsize=8)
+def _columns(width: int) -> np.ndarray:
     cols = np.arange(1, width + 1, dtype=np.uint64)[None, :] * _GOLDEN
-    return _finalize((ids + np.uint64(head)) ^ cols)
+    cols.setflags(write=False)
+    return cols
 
 
 def sqdist(a: np.ndarray, b: np.ndarray) -> np.ndarray:
