@@ -2,8 +2,10 @@
 
 Prints the median and p90 cycle time for 10, 100 and 1000 agents, agent-steps per second,
 and each as a ratio to a baseline measured in the same run: numpy's all-pairs distances
-for 100 agents x 9 cells (about 0.3 ms on the 2-core reference machine). Machines are
-noisy: read the ratios, and never assert a time in a test.
+for 100 agents x 9 candidate cells each (issue 2 quotes about 0.3 ms for it on the 2-core
+reference machine, and sets its targets there: 0.5 ms for a 100-agent cycle, 10 ms for a
+1000-agent one, i.e. about 1.7x and 33x the baseline). Machines are noisy: read the
+ratios, and never assert a time in a test.
 
     python bench/bench_core.py [--cycles 200] [--escapee k-circle] [--chain tagging]
 """
@@ -19,19 +21,24 @@ from chaincatch.coordinator.engine import decide_all, start_game
 from chaincatch.coordinator.rules import apply_cycle
 from chaincatch.protocol.params import make_params
 
-TARGETS_MS = {100: 0.5, 1000: 10.0}
+REFERENCE_BASELINE_MS = 0.3
+TARGETS_MS = {100: 0.5, 1000: 10.0}  # where the baseline takes REFERENCE_BASELINE_MS
+# (agents, arena side): 1000 agents on the default arena, and on 237 x 237, the density of
+# 100 agents on 75 x 75
+RUNS = [(10, 75), (100, 75), (1000, 75), (1000, 237)]
 
 
 def baseline_ms(repeats: int = 300) -> float:
-    """Median time of numpy all-pairs distances, 100 agents x 9 candidate cells."""
+    """Median time of numpy all-pairs distances, 100 agents x 9 candidate cells each."""
     rng = np.random.default_rng(0)
-    cells = rng.integers(1, 74, size=(900, 2)).astype(np.float64)
-    agents = rng.integers(1, 74, size=(100, 2)).astype(np.float64)
+    cx, cy = (rng.integers(1, 74, size=900).astype(np.float64) for _ in range(2))
+    ax, ay = (rng.integers(1, 74, size=100).astype(np.float64) for _ in range(2))
     times = []
     for _ in range(repeats):
         t = time.perf_counter()
-        d = cells[:, None, :] - agents[None, :, :]
-        np.sqrt((d * d).sum(axis=2)).min(axis=1)
+        dx = cx[:, None] - ax[None, :]
+        dy = cy[:, None] - ay[None, :]
+        np.sqrt((dx * dx + dy * dy).min(axis=1))
         times.append(time.perf_counter() - t)
     return float(np.median(times)) * 1e3
 
@@ -59,23 +66,24 @@ def cycle_times_ms(agents: int, size: int, cycles: int, escapee: str, chain: str
 
 def main(cycles: int, escapee: str, chain: str) -> None:
     base = baseline_ms()
-    print(f"baseline: numpy all-pairs distances, 100 agents x 9 cells: {base:.3f} ms")
+    print(
+        f"baseline: numpy all-pairs distances, 100 agents x 9 cells: {base:.3f} ms "
+        f"(reference machine: {REFERENCE_BASELINE_MS} ms)"
+    )
     print(f"{escapee} escapees, {chain} chain; {cycles} cycles each")
     print(
         f"{'agents':>7} {'arena':>8} {'median ms':>10} {'p90 ms':>8} {'x baseline':>11} "
-        f"{'agent-steps/s':>14} {'target ms':>10}"
+        f"{'agent-steps/s':>14} {'target, x baseline':>19}"
     )
-    runs = [(10, 75), (100, 75), (1000, 75), (1000, 237)]
-    for agents, size in runs:
-        t = cycle_times_ms(
-            agents, size, cycles if agents < 1000 else max(cycles // 4, 20), escapee, chain
-        )
+    for agents, size in RUNS:
+        n = cycles if agents < 1000 else max(cycles // 4, 20)
+        t = cycle_times_ms(agents, size, n, escapee, chain)
         med = float(np.median(t))
         target = TARGETS_MS.get(agents)
+        goal = f"<= {target / REFERENCE_BASELINE_MS:.1f}" if target else "-"
         print(
             f"{agents:>7} {size:>4}x{size:<3} {med:>10.3f} {np.percentile(t, 90):>8.3f} "
-            f"{med / base:>11.2f} {agents / med * 1e3:>14,.0f} "
-            f"{(f'{target:.1f}' if target else '-'):>10}"
+            f"{med / base:>11.2f} {agents / med * 1e3:>14,.0f} {goal:>19}"
         )
 
 
