@@ -22,9 +22,9 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from types import TracebackType
 from typing import TypeAlias
 
+from chaincatch.closing import Closing
 from chaincatch.gateway.config import RadioConfig
 from chaincatch.gateway.link import Event, LinkHealth, MoveDone, MoveFailed, RadioLink
 from chaincatch.gateway.port import ReopeningPort
@@ -46,7 +46,7 @@ GatewayEvent: TypeAlias = Event | PortChanged
 StartInfo = tuple[str, int, int, int, str]  # name, id, x, y, role
 
 
-class Gateway:
+class Gateway(Closing):
     """A `RadioLink` driven over a `ReopeningPort`; a context manager."""
 
     def __init__(
@@ -81,17 +81,6 @@ class Gateway:
         gateway = cls(port, config, escaped=escaped, clock=clock)
         gateway._was_up = True
         return gateway
-
-    def __enter__(self) -> Gateway:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
     def close(self) -> None:
         self.port.close()

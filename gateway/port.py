@@ -11,11 +11,11 @@ from __future__ import annotations
 import contextlib
 import time
 from collections.abc import Callable
-from types import TracebackType
 from typing import Any, Protocol
 
 import serial
 
+from chaincatch.closing import Closing
 from chaincatch.errors import TransportError
 
 READ_TIMEOUT_S = 0.005
@@ -38,7 +38,7 @@ class SerialLike(Protocol):
 Opener = Callable[..., Any]
 
 
-class ReopeningPort:
+class ReopeningPort(Closing):
     """A serial port that survives being unplugged; a context manager.
 
     `read`/`write` return b"" / False while the port is down; `changed()` tells the
@@ -67,17 +67,6 @@ class ReopeningPort:
         self.bytes_read = 0
         self.bytes_written = 0
         self.last_error = ""
-
-    def __enter__(self) -> ReopeningPort:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
     @property
     def is_up(self) -> bool:

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from types import TracebackType
 from typing import Protocol, TypeAlias
 
+from chaincatch.closing import Closing
 from chaincatch.errors import TransportError
 from chaincatch.protocol.keys import matches
 
@@ -138,24 +139,13 @@ class MemoryBus:
                 inbox.put(Presence(key, alive))
 
 
-class MemoryTransport:
+class MemoryTransport(Closing):
     """One node's end of a `MemoryBus`; `close()` (or `crash()`) drops its token and routes."""
 
     def __init__(self, bus: MemoryBus) -> None:
         self.bus = bus
         self.closed = False
         self.published = 0
-
-    def __enter__(self) -> MemoryTransport:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
     def _check_open(self) -> None:
         if self.closed:

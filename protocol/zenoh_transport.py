@@ -9,16 +9,16 @@ state or move would change the game) and express (no batching delay).
 from __future__ import annotations
 
 import time
-from types import TracebackType
 from typing import Any
 
 import zenoh
 
+from chaincatch.closing import Closing
 from chaincatch.errors import TransportError
 from chaincatch.protocol.transport import Asked, Inbox, Presence, Received
 
 
-class ZenohTransport:
+class ZenohTransport(Closing):
     """A Zenoh session as a `Transport`; a context manager (the session closes on exit)."""
 
     def __init__(self, session: zenoh.Session) -> None:
@@ -40,17 +40,6 @@ class ZenohTransport:
                         "and that the router or coordinator is running"
                     ) from None
                 time.sleep(0.2)
-
-    def __enter__(self) -> ZenohTransport:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
     def close(self) -> None:
         if self.session.is_closed():
