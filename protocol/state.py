@@ -88,12 +88,6 @@ class GameState:
     def over(self) -> bool:
         return self.escapees.size == 0 or self.step >= self.params.max_steps
 
-    def occupancy(self) -> np.ndarray:
-        """(width, height) int32 grid: the id in each cell, -1 where free."""
-        grid = np.full((self.params.width, self.params.height), NO_AGENT, dtype=np.int32)
-        grid[self.positions[:, 0], self.positions[:, 1]] = np.arange(self.n, dtype=np.int32)
-        return grid
-
     @cached_property
     def blocked_grid(self) -> np.ndarray:
         """(width, height) bool grid: wall (D1) or occupied at this snapshot (D3)."""
@@ -112,18 +106,6 @@ class GameState:
             and self.target == other.target
             and self.grace == other.grace
         )
-
-    def to_wire(self) -> dict[str, Any]:
-        """Plain values (for msgpack): what an agent needs to decide, nothing more."""
-        return {
-            "step": self.step,
-            "positions": self.positions.ravel().tolist(),
-            "roles": self.roles.tolist(),
-            "chain": list(self.chain),
-            "leader": self.leader,
-            "target": self.target,
-            "grace": sorted([list(link) for link in self.grace]),
-        }
 
     @classmethod
     def from_wire(
