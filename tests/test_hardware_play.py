@@ -7,13 +7,12 @@ and the `--json` result are simulate's, byte for byte, and SIGINT stops the whol
 from __future__ import annotations
 
 import json
-import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
+from process_cases import interrupt_after_steps
 
 pytestmark = pytest.mark.integration
 
@@ -63,17 +62,10 @@ def test_a_hardware_game_is_the_game_simulate_plays(tmp_path: Path, game: list[s
     assert "failed moves {}, missing results {}" in barrier
 
 
-def _steps(trace: Path) -> int:
-    try:
-        return sum(1 for line in trace.read_text().splitlines() if '"type":"step"' in line)
-    except FileNotFoundError:
-        return 0
-
-
 def test_sigint_stops_a_hardware_game_and_every_process_it_started(tmp_path: Path) -> None:
     trace = tmp_path / "hw.jsonl"
     logs = tmp_path / "agents"
-    proc = subprocess.Popen(
+    code, out, err = interrupt_after_steps(
         [
             *CLI,
             "play",
@@ -89,21 +81,8 @@ def test_sigint_stops_a_hardware_game_and_every_process_it_started(tmp_path: Pat
             "--agent-logs",
             str(logs),
         ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
+        trace,
     )
-    try:
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline and _steps(trace) < 5 and proc.poll() is None:
-            time.sleep(0.1)
-        assert _steps(trace) >= 5
-        proc.send_signal(signal.SIGINT)
-        out, err = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    assert proc.returncode == 0, err
+    assert code == 0, err
     assert "stopped at cycle" in err
     assert json.loads(out)["finished"] is False

@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 import pytest
+from process_cases import interrupt_after_steps
 
 pytestmark = pytest.mark.integration
 
@@ -87,34 +88,15 @@ def test_play_writes_the_trace_and_result_of_simulate(tmp_path: Path, game: list
 
 def test_play_stops_cleanly_on_sigint(tmp_path: Path) -> None:
     trace = tmp_path / "play.jsonl"
-    proc = subprocess.Popen(
+    code, out, err = interrupt_after_steps(
         [*CLI, "play", "--agents", "4", "--max-steps", "3000", "--json", "--trace", str(trace)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
+        trace,
     )
-    try:
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and _steps(trace) < 5:
-            time.sleep(0.1)
-        assert _steps(trace) >= 5, "the game did not start"
-        proc.send_signal(signal.SIGINT)
-        out, err = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    assert proc.returncode == 0, err
+    assert code == 0, err
     result = json.loads(out)
     assert result["finished"] is False
     assert "stopped at cycle" in err
     assert trace.read_text().splitlines()[-1].startswith('{"type":"result"')
-
-
-def _steps(trace: Path) -> int:
-    if not trace.exists():
-        return 0
-    return trace.read_text().count('"type":"step"')
 
 
 @pytest.mark.skipif(os.environ.get("CHAINCATCH_SKIP_SLOW") == "1", reason="slow test skipped")
