@@ -219,7 +219,7 @@ def apply_cycle(state: GameState, targets: np.ndarray, missed: tuple[int, ...] =
             continue
         new_chain = join(positions, chain, by, caught)
         if p.join_grace:
-            grace = grace | {link_key(*pair) for pair in links_of(new_chain)} - set(links_of(chain))
+            grace = grace | (set(links_of(new_chain)) - set(links_of(chain)))  # the new link
         chain = new_chain
         roles[list(chain)] = CHAIN
         catches.append(Catch(step, by, caught))
