@@ -96,19 +96,18 @@ def cycle_times(baud: int, cycles: int) -> list[tuple[float, float]]:
 
 def hardware_game(baud: int, seed: int = 3) -> tuple[int, float, float]:
     """A whole hardware game: (cycles, mean barrier wait per cycle in s, wall time in s)."""
-    from chaincatch.coordinator.hardware import HardwareBarrier
     from chaincatch.gateway.hardware_play import HardwareOptions, play_with_emulated_radio
     from chaincatch.protocol.params import make_params
 
     params = make_params(agents=ROBOTS, width=20, height=20, seed=seed)
-    barrier = HardwareBarrier(timeout_s=30)
     start = time.perf_counter()
     outcome, codes = play_with_emulated_radio(
-        params, hardware=HardwareOptions(baud=baud), barrier=barrier
+        params, hardware=HardwareOptions(baud=baud, barrier_timeout=30)
     )
     wall = time.perf_counter() - start
     assert all(code == 0 for code in codes.values()), codes
-    stats = barrier.stats
+    stats = outcome.robots
+    assert stats is not None
     assert stats.reported == stats.cycles == outcome.played and stats.missed == 0, stats
     return outcome.played, stats.wait_s / stats.cycles, wall
 

@@ -12,9 +12,11 @@ Everything arrives through one inbox read by one loop (`_wait`); `handle` is the
 place where an event changes the coordinator's view. A bad message is rejected, counted
 and logged (`Rejections`), never fatal. The clock is injected, so tests can drive it.
 
-The hook for robots (hardware mode): `barrier(cycle)` is called after each cycle's moves
-are applied and before the next state is published; the XBee gateway's barrier waits
-there, with its own timeout, until every robot reports "move done".
+Hardware mode (robots behind an XBee gateway, `settings.hardware`): the coordinator first
+waits for the gateway's liveliness token, then after each cycle's moves are applied and
+before the next state is published, it publishes the cycle's `CycleGoal` and waits for the
+gateway's `MovesReport` of that cycle (coordinator/hardware.py). Both waits are conditions
+of the same loop: joins, presence changes and Ctrl-C are handled while it waits.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ import msgpack
 import numpy as np
 
 from chaincatch.coordinator.engine import Record, result_object
+from chaincatch.coordinator.hardware import BarrierStats, HardwareSettings
 from chaincatch.coordinator.rules import Cycle, apply_cycle
 from chaincatch.coordinator.trace import header_line, step_line
 from chaincatch.errors import GameError
@@ -38,6 +41,7 @@ from chaincatch.protocol import keys
 from chaincatch.protocol.messages import (
     VERSION,
     Bounds,
+    CycleGoal,
     EventsMsg,
     GameOverMsg,
     JoinRefused,
@@ -45,6 +49,7 @@ from chaincatch.protocol.messages import (
     JoinRequest,
     MessageRejected,
     MoveMsg,
+    MovesReport,
     Rejections,
     StateMsg,
     decode,
@@ -56,7 +61,6 @@ from chaincatch.protocol.transport import next_event as _next
 
 log = logging.getLogger("chaincatch.coordinator")
 
-Barrier = Callable[[Cycle], None]
 Clock = Callable[[], float]
 
 
@@ -69,7 +73,7 @@ class CoordinatorSettings:
     deadline: float = 10.0  # seconds a cycle waits for moves; generous: no move is late
     resend: float = 0.5  # the state is published again this often while moves are missing
     linger: float = 3.0  # after game over: seconds to wait for the agents to leave
-    barrier: Barrier | None = None  # hardware mode: wait for "move done" (see module doc)
+    hardware: HardwareSettings | None = None  # robots: wait for "move done" (module doc)
 
 
 @dataclass
@@ -162,6 +166,10 @@ class Coordinator:
     over: bool = False
     state_bytes: bytes = b""  # the open cycle's state message
     decisions: dict[int, int] = field(default_factory=dict)  # last cycle's decide_us by id
+    gateway_up: bool = False  # hardware mode: the gateway's token is alive
+    awaiting: int | None = None  # hardware mode: the cycle whose report the loop waits for
+    report: MovesReport | None = None  # ... and that report, once it came
+    robots: BarrierStats = field(default_factory=BarrierStats)
 
     def __post_init__(self) -> None:
         self.roster = Roster(self.state.names)
@@ -169,6 +177,8 @@ class Coordinator:
         self.bounds = Bounds.of(self.state.params)
         self.header = {**header_line(self.state), "game": self.settings.game, "v": VERSION}
         self.keys_moves = keys.moves(self.settings.game)
+        self.done_key = keys.gateway_done(self.settings.game)
+        self.gateway_key = keys.gateway_alive(self.settings.game)
 
     @property
     def game(self) -> str:
@@ -183,11 +193,17 @@ def handle(node: Coordinator, event: Event) -> None:
         raise Stopped(event.reason)
     try:
         if isinstance(event, Received):
-            on_move(node, event)
+            if event.key == node.done_key:
+                on_report(node, event)
+            else:
+                on_move(node, event)
         elif isinstance(event, Asked):
             on_query(node, event)
         elif isinstance(event, Presence):
-            on_presence(node, event)
+            if event.key == node.gateway_key:
+                on_gateway(node, event)
+            else:
+                on_presence(node, event)
     except MessageRejected as exc:
         node.rejections.note(exc, event.key)
 
@@ -257,6 +273,24 @@ def on_presence(node: Coordinator, event: Presence) -> None:
         )
 
 
+def on_report(node: Coordinator, event: Received) -> None:
+    """The gateway's moves-done report: kept if it is the one the loop waits for."""
+    report = decode(MovesReport, event.payload, node.game)
+    if report.cycle != node.awaiting:
+        if report.failed:
+            log.warning("gateway: cycle %d (late): failed %s", report.cycle, dict(report.failed))
+        return
+    node.report = report
+
+
+def on_gateway(node: Coordinator, event: Presence) -> None:
+    if node.gateway_up and not event.alive:
+        log.warning("the gateway left at cycle %d: its robots stand still", node.box.cycle)
+    elif event.alive and not node.gateway_up:
+        log.info("the gateway is here")
+    node.gateway_up = event.alive
+
+
 # --- waiting --------------------------------------------------------------------------------
 
 
@@ -297,6 +331,34 @@ def wait_for_robots(node: Coordinator) -> None:
         )
 
 
+def wait_for_gateway(node: Coordinator) -> None:
+    """Hardware mode: block until the gateway's token is seen, or GameError."""
+    timeout = node.settings.join_timeout
+    if not wait_until(node, lambda: node.gateway_up, timeout):
+        raise GameError(
+            f"no gateway of game {node.game!r} appeared within {timeout:g} s; "
+            "start chaincatch gateway with the same --game and --connect"
+        )
+
+
+def await_robots(node: Coordinator, cycle: Cycle) -> None:
+    """Hardware mode: publish the cycle's goal, handle events until the gateway reports it."""
+    hardware = node.settings.hardware
+    assert hardware is not None
+    started, step = node.clock(), cycle.state.step
+    positions = tuple(map(tuple, cycle.state.positions.tolist()))
+    goal = encode(CycleGoal(node.game, step, positions))
+    node.awaiting, node.report = step, None
+
+    def send_goal() -> None:
+        node.link.publish(keys.gateway_goal(node.game), goal)
+
+    send_goal()
+    wait_until(node, lambda: node.report is not None, hardware.timeout, send_goal, hardware.resend)
+    node.awaiting = None
+    node.robots.record(step, node.report, hardware, node.clock() - started)
+
+
 # --- one cycle ------------------------------------------------------------------------------
 
 
@@ -327,8 +389,8 @@ def play_cycle(node: Coordinator) -> Cycle:
     )
     targets, missed = node.box.targets(state)
     cycle = apply_cycle(state, targets, missed=missed)
-    if node.settings.barrier is not None:
-        node.settings.barrier(cycle)
+    if node.settings.hardware is not None:
+        await_robots(node, cycle)
     node.state, node.decisions = cycle.state, node.box.decide_us
     if not node.state.over:
         open_cycle(node)
@@ -373,6 +435,7 @@ class Outcome:
     aborted: bool
     rejected: dict[str, int]
     played: int  # cycles played
+    robots: BarrierStats | None = None  # hardware mode: what the robots' reports said
 
 
 @contextmanager
@@ -390,6 +453,9 @@ def coordinator_node(
     link.serve(keys.join(game), inbox)
     link.serve(keys.monitor_header(game), inbox)
     link.watch(keys.all_alive(game), inbox)
+    if settings.hardware is not None:
+        link.subscribe(keys.gateway_done(game), inbox)
+        link.watch(keys.gateway_alive(game), inbox)
     link.announce(keys.coordinator(game))
     yield node
 
@@ -408,6 +474,8 @@ def run_coordinator(
         record = Record()
         aborted = False
         try:
+            if settings.hardware is not None:
+                wait_for_gateway(node)
             wait_for_robots(node)
             if not node.state.over:
                 open_cycle(node)
@@ -422,7 +490,8 @@ def run_coordinator(
             aborted = True
         result = result_object(node.state, record)
         finish(node, result, aborted)
-        return Outcome(result, aborted, dict(node.rejections.counts), node.state.step)
+        robots = node.robots if settings.hardware is not None else None
+        return Outcome(result, aborted, dict(node.rejections.counts), node.state.step, robots)
 
 
 def finish(node: Coordinator, result: dict[str, Any], aborted: bool) -> None:

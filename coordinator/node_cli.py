@@ -14,7 +14,7 @@ import sys
 
 from chaincatch.agent.node_cli import add_node_options, setup_logging
 from chaincatch.coordinator.engine import Placement, random_start, start_game
-from chaincatch.coordinator.hardware import HardwareBarrier
+from chaincatch.coordinator.hardware import HardwareSettings
 from chaincatch.coordinator.node import CoordinatorSettings, run_coordinator
 from chaincatch.coordinator.play import PlayOptions
 from chaincatch.coordinator.play_cli import add_timing_options, recording, report
@@ -83,12 +83,16 @@ def run(args: argparse.Namespace) -> int:
         args.agents = len(args.robots.split(","))
     params, placement = game_from_args(args)
     start = start_game(params, with_names(params, placement, args.robots))
-    barrier = HardwareBarrier(args.hardware_timeout, robots=start.names) if args.hardware else None
+    hardware = (
+        HardwareSettings(args.hardware_timeout, robots=frozenset(start.names))
+        if args.hardware
+        else None
+    )
     settings = CoordinatorSettings(
         args.game,
         join_timeout=PlayOptions(args.join_timeout).timeout_for(params.agents),
         deadline=args.deadline,
-        barrier=barrier,
+        hardware=hardware,
     )
     network = options_from_args(args).with_defaults(listen=[DEFAULT_LISTEN])
     inbox: Inbox = queue.SimpleQueue()
@@ -102,13 +106,10 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
             flush=True,
         )
-        if barrier is not None:
-            barrier.attach(link, args.game)
-            barrier.wait_for_gateway(settings.join_timeout)
         recorded.on_start(start)
         outcome = run_coordinator(link, inbox, start, settings, on_cycle=recorded.on_cycle)
         ignore_signals()
         report(outcome, recorded, args.json)
-    if barrier is not None:
-        print(barrier.stats.line(), file=sys.stderr, flush=True)
+    if outcome.robots is not None:
+        print(outcome.robots.line(), file=sys.stderr, flush=True)
     return 0

@@ -6,8 +6,8 @@ endpoint (SPEC section 6: clients see the coordinator's data, and no agent opens
 the others). Agents start in parallel; the join timeout grows with their number, since
 100 Python processes take a while to import numpy and Zenoh on two cores.
 
-Hooks: `PlayOptions.barrier` is the coordinator's cycle barrier (`--hardware emulated`
-passes the XBee gateway's "wait for every move done"); `on_ready(game, endpoint, agents)`
+Hooks: `PlayOptions.hardware` makes the coordinator wait each cycle for the XBee gateway's
+"every move done" (`--hardware emulated`); `on_ready(game, endpoint, agents)`
 runs once the agents are started (`--monitor` serves the monitor page from there), and the
 coordinator's endpoint is printed so that `chaincatch monitor --connect` can follow too.
 """
@@ -30,7 +30,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from chaincatch.coordinator.engine import Placement, start_game
-from chaincatch.coordinator.node import Barrier, CoordinatorSettings, Outcome, run_coordinator
+from chaincatch.coordinator.hardware import HardwareSettings
+from chaincatch.coordinator.node import CoordinatorSettings, Outcome, run_coordinator
 from chaincatch.coordinator.rules import Cycle
 from chaincatch.errors import TransportError
 from chaincatch.protocol.params import Params
@@ -50,7 +51,7 @@ class PlayOptions:
     deadline: float = 10.0
     agent_argv: tuple[str, ...] = ()  # extra arguments for every agent process
     python: str = sys.executable
-    barrier: Barrier | None = None  # the hardware hook (see the module doc)
+    hardware: HardwareSettings | None = None  # robots behind a gateway (see the module doc)
     log_dir: str | None = None  # agents' stderr logs (default: a temporary directory)
 
     def timeout_for(self, agents: int) -> float:
@@ -215,7 +216,7 @@ def play(
         game,
         join_timeout=options.timeout_for(params.agents),
         deadline=options.deadline,
-        barrier=options.barrier,
+        hardware=options.hardware,
     )
     with coordinator_session() as (link, endpoint):
         print(f"chaincatch play: game {game} on {endpoint}", file=sys.stderr)

@@ -31,17 +31,17 @@ from chaincatch.errors import GameError
 from chaincatch.gateway.follow import CycleBook, Follower, Moves, Start, read_positions
 from chaincatch.gateway.gateway import Gateway, GatewayEvent, PortChanged
 from chaincatch.gateway.link import LinkHealth, MoveDone, MoveFailed, RadioReset
-from chaincatch.gateway.wire import (
-    HealthReport,
-    alive_key,
-    decode_goal,
-    done_key,
-    encode,
-    goal_key,
-    health_key,
-)
 from chaincatch.protocol import keys
-from chaincatch.protocol.messages import VERSION, MessageRejected, Rejections, unpack
+from chaincatch.protocol.messages import (
+    VERSION,
+    CycleGoal,
+    HealthReport,
+    MessageRejected,
+    Rejections,
+    decode,
+    encode,
+    unpack,
+)
 from chaincatch.protocol.transport import Inbox, Received, Stop, Transport, next_event
 
 log = logging.getLogger("chaincatch.gateway")
@@ -95,8 +95,8 @@ class Bridge:
 
 def on_received(bridge: Bridge, event: Received) -> None:
     """A goal or a monitor frame; MessageRejected when it is bad."""
-    if event.key == goal_key(bridge.game):
-        goal = decode_goal(event.payload, bridge.game)
+    if event.key == keys.gateway_goal(bridge.game):
+        goal = decode(CycleGoal, event.payload, bridge.game)
         if goal.step <= bridge.follower.step and goal.step in bridge.book.reports:
             publish_report(bridge, goal.step)  # the barrier asks again: say it again
         apply(
@@ -178,7 +178,7 @@ def on_radio(bridge: Bridge, event: GatewayEvent) -> None:
 
 def publish_report(bridge: Bridge, cycle: int) -> None:
     report = bridge.book.reports[cycle]
-    bridge.link.publish(done_key(bridge.game), encode(report))
+    bridge.link.publish(keys.gateway_done(bridge.game), encode(report))
     bridge.reports_sent += 1
     publish_health(bridge)
 
@@ -200,7 +200,7 @@ def health_report(bridge: Bridge) -> HealthReport:
 
 
 def publish_health(bridge: Bridge) -> None:
-    bridge.link.publish(health_key(bridge.game), encode(health_report(bridge)))
+    bridge.link.publish(keys.gateway_health(bridge.game), encode(health_report(bridge)))
     bridge.health_changed, bridge.health_at = False, bridge.clock()
 
 
@@ -242,8 +242,8 @@ def run_bridge(
     game = settings.game
     bridge = Bridge(link, gw, settings, clock)
     link.subscribe(keys.monitor(game), inbox)
-    link.subscribe(goal_key(game), inbox)
-    link.announce(alive_key(game))
+    link.subscribe(keys.gateway_goal(game), inbox)
+    link.announce(keys.gateway_alive(game))
     deadline, next_ask = clock() + settings.join_timeout, clock()
     while handle_inbox(bridge, inbox) and not finished(bridge):
         if not bridge.follower.started and clock() >= next_ask:

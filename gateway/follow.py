@@ -22,8 +22,7 @@ from typing import Any
 
 from chaincatch.gateway.gateway import StartInfo
 from chaincatch.gateway.link import MoveDone, MoveFailed
-from chaincatch.gateway.wire import MovesReport
-from chaincatch.protocol.messages import MessageRejected
+from chaincatch.protocol.messages import MessageRejected, MovesReport
 from chaincatch.protocol.state import ROLE_NAMES
 
 Cell = tuple[int, int]

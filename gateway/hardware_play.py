@@ -3,8 +3,8 @@
 `play_with_emulated_radio` is `coordinator.play.play` with robots: it writes a robot config
 for the game's agents (grid robots, our own firmware, unless a file is given), starts
 `chaincatch emulate-radio` on a 127.0.0.1 TCP port (it prints the URL), and once the agents
-run, `chaincatch gateway` for the game on the coordinator's endpoint; the coordinator's
-`HardwareBarrier` (coordinator/hardware.py) then waits every cycle for the gateway's
+run, `chaincatch gateway` for the game on the coordinator's endpoint; the coordinator, in
+hardware mode (coordinator/hardware.py), waits for the gateway, then every cycle for its
 moves-done report. Every process is real, every link loopback; each is stopped with
 SIGINT (SIGKILL only after a grace period) and its exit code returned beside the agents'.
 
@@ -26,7 +26,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from chaincatch.coordinator.engine import Placement, start_game
-from chaincatch.coordinator.hardware import HardwareBarrier
+from chaincatch.coordinator.hardware import HardwareSettings
 from chaincatch.coordinator.node import Outcome
 from chaincatch.coordinator.play import AgentProcesses, PlayOptions, play
 from chaincatch.coordinator.rules import Cycle
@@ -35,8 +35,6 @@ from chaincatch.gateway.config import load_radio_config
 from chaincatch.protocol.params import Params
 from chaincatch.protocol.state import GameState
 from chaincatch.protocol.transport import Inbox
-from chaincatch.protocol.zconfig import ZenohOptions, build_config
-from chaincatch.protocol.zenoh_transport import ZenohTransport
 
 log = logging.getLogger("chaincatch.hardware")
 
@@ -49,7 +47,7 @@ class HardwareOptions:
 
     baud: int = 115200
     barrier_timeout: float = 10.0  # seconds a cycle waits for the moves-done report
-    start_timeout: float = 30.0  # seconds for the emulator's URL and the gateway's token
+    start_timeout: float = 30.0  # seconds for the emulator's URL
     emulator_argv: tuple[str, ...] = ()  # faults: e.g. ("--reset-at", "2", "--tx-fail", "0.1")
     gateway_argv: tuple[str, ...] = ()
     log_dir: str | None = None  # the gateway's and the emulator's logs (default: temporary)
@@ -162,14 +160,12 @@ def play_with_emulated_radio(
     robots_file: str | None = None,
     hardware: HardwareOptions | None = None,
     on_ready: Callable[[str, str], None] | None = None,
-    barrier: HardwareBarrier | None = None,
 ) -> tuple[Outcome, dict[str, int]]:
     """`play` with every move sent through `chaincatch gateway` and the emulated radio.
 
     The exit codes are the agents' and those of "gateway" and "emulate-radio";
-    `on_ready(game, endpoint)` is called once the gateway is up (tests listen there);
-    `barrier` (default: one waiting `hardware.barrier_timeout` for the robots of the file)
-    keeps its `stats` for the caller.
+    `on_ready(game, endpoint)` is called once the gateway is started (tests listen there);
+    the outcome's `robots` counts what the gateway's reports said.
     """
     options, hardware = options or PlayOptions(), hardware or HardwareOptions()
     names = start_game(params, placement).names
@@ -183,14 +179,9 @@ def play_with_emulated_radio(
         url = stack.enter_context(
             emulated_radio(robots_file, hardware, options.python, logs, codes)
         )
-        if barrier is None:
-            barrier = HardwareBarrier(hardware.barrier_timeout, robots=robots)
+        waiting = HardwareSettings(hardware.barrier_timeout, robots=frozenset(robots))
 
         def gateway_up(game: str, endpoint: str, agents: AgentProcesses) -> None:
-            link = stack.enter_context(
-                ZenohTransport.open(build_config(ZenohOptions(mode="client", connect=(endpoint,))))
-            )
-            barrier.attach(link, game)
             argv = python_argv(
                 options.python,
                 GATEWAY,
@@ -205,21 +196,21 @@ def play_with_emulated_radio(
                 *hardware.gateway_argv,
             )
             stack.enter_context(gateway_process(argv, logs, codes))
-            barrier.wait_for_gateway(hardware.start_timeout)
             if on_ready is not None:
                 on_ready(game, endpoint)
 
         outcome, agent_codes = play(
             params,
             placement,
-            replace(options, barrier=barrier),
+            replace(options, hardware=waiting),
             on_start,
             on_cycle,
             inbox,
             gateway_up,
         )
         stack.close()
-        print(barrier.stats.line(), file=sys.stderr, flush=True)
+        if outcome.robots is not None:
+            print(outcome.robots.line(), file=sys.stderr, flush=True)
     if GATEWAY not in codes:
         raise GameError("the gateway never started: see the log above")
     return outcome, {**agent_codes, **codes}

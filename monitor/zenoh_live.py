@@ -9,7 +9,7 @@ late), and yields the frames in order. A payload that is not a frame is counted 
 skipped; the hub checks the rest. `close()` ends `frames()` from any thread.
 
 Where robots play behind an XBee gateway, its link-health reports
-(``chaincatch/<game>/gateway/health``, gateway/wire.py) are merged into the game's next
+(``chaincatch/<game>/gateway/health``, a `HealthReport` of protocol/messages.py) are merged into the game's next
 step frames as ``link_health``, each robot's counters as the gateway last reported them.
 """
 
@@ -22,10 +22,9 @@ from collections.abc import Iterator
 import msgpack
 
 from chaincatch.errors import ChainCatchError
-from chaincatch.gateway.wire import decode_health, health_key
 from chaincatch.monitor.frames import Frame
 from chaincatch.protocol import keys
-from chaincatch.protocol.messages import VERSION, MessageRejected
+from chaincatch.protocol.messages import VERSION, HealthReport, MessageRejected, decode
 from chaincatch.protocol.transport import Inbox, Received, Stop, Transport, next_event
 from chaincatch.protocol.zconfig import ZenohOptions, build_config
 from chaincatch.protocol.zenoh_transport import ZenohTransport
@@ -68,7 +67,7 @@ class LiveSource:
 
     @property
     def health_key(self) -> str:
-        return health_key(self.game) if self.game else f"{keys.ROOT}/*/gateway/health"
+        return keys.gateway_health(self.game) if self.game else f"{keys.ROOT}/*/gateway/health"
 
     def header_key(self, game: str | None) -> str:
         return keys.monitor_header(game) if game else f"{keys.ROOT}/*/monitor/header"
@@ -115,7 +114,7 @@ class LiveSource:
     def _health_report(self, key: str, payload: bytes) -> None:
         game = key.split("/")[1] if key.count("/") >= 3 else ""
         try:
-            report = decode_health(payload, game)
+            report = decode(HealthReport, payload, game)
         except MessageRejected as exc:
             self.rejected += 1
             log.warning("monitor: a gateway health report was rejected: %s", exc)

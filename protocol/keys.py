@@ -11,6 +11,10 @@ other's data. `docs/protocol.md` lists every key with the message it carries:
     chaincatch/<game>/monitor/header     queryable (coordinator): the header frame again
     chaincatch/<game>/alive/<name>       liveliness token of each robot's agent process
     chaincatch/<game>/coordinator        liveliness token of the coordinator
+    chaincatch/<game>/gateway/goal       coordinator -> gateway: CycleGoal, each cycle (hardware)
+    chaincatch/<game>/gateway/done       gateway -> coordinator, monitor: MovesReport per cycle
+    chaincatch/<game>/gateway/health     gateway -> monitor: HealthReport (each robot's link)
+    chaincatch/<game>/gateway/alive      liveliness token of the gateway
 """
 
 from __future__ import annotations
@@ -76,6 +80,22 @@ def all_alive(game: str) -> str:
 
 def coordinator(game: str) -> str:
     return f"{prefix(game)}/coordinator"
+
+
+def gateway_goal(game: str) -> str:
+    return f"{prefix(game)}/gateway/goal"
+
+
+def gateway_done(game: str) -> str:
+    return f"{prefix(game)}/gateway/done"
+
+
+def gateway_health(game: str) -> str:
+    return f"{prefix(game)}/gateway/health"
+
+
+def gateway_alive(game: str) -> str:
+    return f"{prefix(game)}/gateway/alive"
 
 
 def last_chunk(key: str) -> str:

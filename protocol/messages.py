@@ -35,6 +35,9 @@ MAX_MESSAGE = 1 << 20  # bytes; a state of 1000 agents is about 12 kB
 MAX_AGENTS = 10_000
 MAX_COORD = 1 << 16
 TOKEN_CHARS = 32
+MAX_STEP = 1 << 31
+MAX_REASON = 200  # characters of a robot's failure kept from a report
+HEALTH_VALUE = (int, float, str, bool)
 
 log = logging.getLogger("chaincatch.protocol")
 
@@ -188,8 +191,64 @@ class GameOverMsg:
     aborted: bool = False
 
 
+# --- hardware mode: the coordinator and the XBee gateway --------------------------------
+
+
+@dataclass(frozen=True)
+class CycleGoal:
+    """Where every robot must stand after cycle `step` (ids index `positions`).
+
+    In hardware mode the coordinator publishes it after the cycle's moves are applied,
+    before the next state goes out, and again every resend until the gateway reports the
+    cycle.
+    """
+
+    KIND = "goal"
+    game: str
+    step: int
+    positions: tuple[tuple[int, int], ...]
+
+
+@dataclass(frozen=True)
+class MovesReport:
+    """Cycle `cycle`'s moves (0: the starts): who finished where, who failed and why."""
+
+    KIND = "moves-done"
+    game: str
+    cycle: int
+    done: tuple[tuple[str, int, int], ...] = ()  # (robot name, x, y) it reports standing at
+    failed: tuple[tuple[str, str], ...] = ()  # (robot name, reason)
+
+    @property
+    def robots(self) -> frozenset[str]:
+        return frozenset(n for n, _, _ in self.done) | frozenset(n for n, _ in self.failed)
+
+
+@dataclass(frozen=True)
+class HealthReport:
+    """Each robot's link counters (the monitor's `link_health` map) and the port's state."""
+
+    KIND = "link-health"
+    game: str
+    cycle: int  # the last cycle the gateway sent moves for
+    port_up: bool
+    robots: dict[str, dict[str, Any]]  # robot name -> {counter: int | float | str | bool}
+    bad_messages: int = 0  # messages the gateway rejected so far
+    radio_resets: int = 0  # modem status "reset" frames from the base station
+    port_losses: int = 0  # times the serial port disappeared
+
+
 Message: TypeAlias = (
-    JoinRequest | JoinReply | JoinRefused | StateMsg | MoveMsg | EventsMsg | GameOverMsg
+    JoinRequest
+    | JoinReply
+    | JoinRefused
+    | StateMsg
+    | MoveMsg
+    | EventsMsg
+    | GameOverMsg
+    | CycleGoal
+    | MovesReport
+    | HealthReport
 )
 M = TypeVar("M", bound=Message)
 
@@ -264,114 +323,68 @@ def peek(kind: type[M], data: dict[str, Any], bounds: Bounds | None) -> M:
     return msg
 
 
-def _int(data: dict[str, Any], key: str, lo: int, hi: int) -> int:
-    value = data[key]
-    if not isinstance(value, int) or isinstance(value, bool):
-        raise MessageRejected("malformed", f"{key!r} must be an integer, got {value!r}")
+# One set of validators for every message: each takes the value and what it is (for the reason).
+
+
+def _int(value: Any, what: str, lo: int, hi: int) -> int:
+    if type(value) is not int:  # not a bool, not a float
+        raise MessageRejected("malformed", f"{what!r} must be an integer, got {value!r}")
     if not lo <= value <= hi:
-        raise MessageRejected("out-of-range", f"{key!r} = {value} is not within {lo}..{hi}")
+        raise MessageRejected("out-of-range", f"{what!r} = {value} is not within {lo}..{hi}")
     return value
 
 
-def _str(data: dict[str, Any], key: str, limit: int = 200) -> str:
-    value = data[key]
+def _str(value: Any, what: str, limit: int = 200) -> str:
     if not isinstance(value, str) or len(value) > limit:
-        raise MessageRejected("malformed", f"{key!r} must be a string of <= {limit} chars")
+        raise MessageRejected("malformed", f"{what!r} must be a string of <= {limit} chars")
     return value
 
 
-def _name(data: dict[str, Any], key: str) -> str:
-    value = _str(data, key)
-    if not NAME_PATTERN.fullmatch(value):
-        raise MessageRejected("malformed", f"{key!r} = {value!r} is not a robot name")
+def _name(value: Any, what: str) -> str:
+    if not NAME_PATTERN.fullmatch(_str(value, what)):
+        raise MessageRejected("malformed", f"{what!r} = {value!r} is not a robot name")
+    return str(value)
+
+
+def _bool(value: Any, what: str) -> bool:
+    if not isinstance(value, bool):
+        raise MessageRejected("malformed", f"{what!r} must be true or false")
     return value
 
 
-def _list(data: dict[str, Any], key: str, limit: int) -> list[Any]:
-    value = data[key]
+def _list(value: Any, what: str, limit: int) -> list[Any]:
     if not isinstance(value, list) or len(value) > limit:
-        raise MessageRejected("malformed", f"{key!r} must be a list of <= {limit} items")
+        raise MessageRejected("malformed", f"{what!r} must be a list of <= {limit} items")
     return value
 
 
-def _ints(values: list[Any], key: str, lo: int, hi: int) -> tuple[int, ...]:
+def _map(value: Any, what: str, limit: int = MAX_AGENTS) -> dict[Any, Any]:
+    if not isinstance(value, dict) or len(value) > limit:
+        raise MessageRejected("malformed", f"{what!r} must be a map of <= {limit} entries")
+    return value
+
+
+def _ints(values: list[Any], what: str, lo: int, hi: int) -> tuple[int, ...]:
     """Integers within lo..hi (checked in bulk: a state carries hundreds of them)."""
     if not all(type(v) is int for v in values):
-        raise MessageRejected("malformed", f"{key!r} must hold integers only")
+        raise MessageRejected("malformed", f"{what!r} must hold integers only")
     if values and (min(values) < lo or max(values) > hi):
-        raise MessageRejected("out-of-range", f"{key!r} holds a value outside {lo}..{hi}")
+        raise MessageRejected("out-of-range", f"{what!r} holds a value outside {lo}..{hi}")
     return tuple(values)
 
 
-def _last_id(bounds: Bounds | None) -> int:
-    return (bounds.agents if bounds else MAX_AGENTS) - 1
+def _arena(bounds: Bounds | None) -> tuple[int, int]:
+    """The largest x and y a cell may have."""
+    if bounds is None:
+        return MAX_COORD, MAX_COORD
+    return bounds.width - 1, bounds.height - 1
 
 
-def _join(data: dict[str, Any], bounds: Bounds | None) -> JoinRequest:
-    return JoinRequest(data["game"], _name(data, "name"))
-
-
-def _seat(data: dict[str, Any], bounds: Bounds | None) -> JoinReply:
-    params_data = data["params"]
-    if not isinstance(params_data, dict):
-        raise MessageRejected("malformed", "'params' must be a map")
-    try:
-        params = Params.from_dict(params_data)
-    except (ConfigError, TypeError, ValueError) as exc:
-        raise MessageRejected("out-of-range", f"params: {exc}") from None
-    names = tuple(_name({"name": n}, "name") for n in _list(data, "names", MAX_AGENTS))
-    if len(names) != params.agents:
-        raise MessageRejected("malformed", f"{len(names)} names for {params.agents} agents")
-    role = _str(data, "role")
-    if role not in ROLE_NAMES:
-        raise MessageRejected("out-of-range", f"unknown role {role!r}")
-    return JoinReply(
-        data["game"],
-        _name(data, "name"),
-        _int(data, "id", 0, params.agents - 1),
-        _token(data),
-        _int(data, "cycle", 1, params.max_steps + 1),
-        _int(data, "x", 0, params.width - 1),
-        _int(data, "y", 0, params.height - 1),
-        role,
-        params,
-        names,
-    )
-
-
-def _token(data: dict[str, Any]) -> str:
-    token = _str(data, "token", TOKEN_CHARS)
-    if not token:
-        raise MessageRejected("malformed", "empty token")
-    return token
-
-
-def _refused(data: dict[str, Any], bounds: Bounds | None) -> JoinRefused:
-    return JoinRefused(data["game"], _str(data, "name"), _str(data, "reason", 1000))
-
-
-def _state(data: dict[str, Any], bounds: Bounds | None) -> StateMsg:
-    n_max = bounds.agents if bounds else MAX_AGENTS
-    roles = _ints(_list(data, "roles", n_max), "roles", 0, len(ROLE_NAMES) - 1)
-    n = len(roles)
-    if bounds and n != bounds.agents:
-        raise MessageRejected("out-of-range", f"{n} roles for a game of {bounds.agents} agents")
-    positions = _cells(_list(data, "positions", n_max), n, bounds)
-    last = n - 1
-    chain = _ints(_list(data, "chain", n), "chain", 0, last)
-    if len(set(chain)) != len(chain):
-        raise MessageRejected("malformed", "an agent appears twice in the chain")
-    grace = tuple(_pair(link, last) for link in _list(data, "grace", n_max))
-    return StateMsg(
-        data["game"],
-        _int(data, "step", 0, 1 << 31),
-        positions,
-        roles,
-        chain,
-        _int(data, "leader", NO_AGENT, last),
-        _int(data, "target", NO_AGENT, last),
-        grace,
-    )
+def _cell(value: Any, what: str, bounds: Bounds | None) -> tuple[int, int]:
+    if not isinstance(value, list) or len(value) != 2:
+        raise MessageRejected("malformed", f"{what!r} must be [x, y], got {value!r}")
+    hx, hy = _arena(bounds)
+    return _int(value[0], f"{what} x", 0, hx), _int(value[1], f"{what} y", 0, hy)
 
 
 def _cells(values: list[Any], n: int, bounds: Bounds | None) -> tuple[tuple[int, int], ...]:
@@ -379,8 +392,7 @@ def _cells(values: list[Any], n: int, bounds: Bounds | None) -> tuple[tuple[int,
         raise MessageRejected("malformed", f"{len(values)} cells for {n} agents")
     if not all(type(cell) is list and len(cell) == 2 for cell in values):
         raise MessageRejected("malformed", "a cell is [x, y]")
-    hx = bounds.width - 1 if bounds else MAX_COORD
-    hy = bounds.height - 1 if bounds else MAX_COORD
+    hx, hy = _arena(bounds)
     _ints([cell[0] for cell in values], "x", 0, hx)
     _ints([cell[1] for cell in values], "y", 0, hy)
     return tuple((cell[0], cell[1]) for cell in values)
@@ -393,34 +405,117 @@ def _pair(value: Any, last: int) -> tuple[int, int]:
     return (a, b)
 
 
+def _entry(value: Any, size: int, shape: str) -> list[Any]:
+    """One entry of a list of fixed-size entries (a rejected catch, a robot's result)."""
+    if not isinstance(value, list) or len(value) != size:
+        raise MessageRejected("malformed", f"an entry is {shape}, got {value!r}")
+    return value
+
+
+def _token(value: Any) -> str:
+    token = _str(value, "token", TOKEN_CHARS)
+    if not token:
+        raise MessageRejected("malformed", "empty token")
+    return token
+
+
+def _last_id(bounds: Bounds | None) -> int:
+    return (bounds.agents if bounds else MAX_AGENTS) - 1
+
+
+def _step(value: Any, what: str = "step", first: int = 0) -> int:
+    return _int(value, what, first, MAX_STEP)
+
+
+# --- one builder per kind ---------------------------------------------------------------
+
+
+def _join(data: dict[str, Any], bounds: Bounds | None) -> JoinRequest:
+    return JoinRequest(data["game"], _name(data["name"], "name"))
+
+
+def _seat(data: dict[str, Any], bounds: Bounds | None) -> JoinReply:
+    params_data = data["params"]
+    if not isinstance(params_data, dict):
+        raise MessageRejected("malformed", "'params' must be a map")
+    try:
+        params = Params.from_dict(params_data)
+    except (ConfigError, TypeError, ValueError) as exc:
+        raise MessageRejected("out-of-range", f"params: {exc}") from None
+    names = tuple(_name(n, "name") for n in _list(data["names"], "names", MAX_AGENTS))
+    if len(names) != params.agents:
+        raise MessageRejected("malformed", f"{len(names)} names for {params.agents} agents")
+    role = _str(data["role"], "role")
+    if role not in ROLE_NAMES:
+        raise MessageRejected("out-of-range", f"unknown role {role!r}")
+    return JoinReply(
+        data["game"],
+        _name(data["name"], "name"),
+        _int(data["id"], "id", 0, params.agents - 1),
+        _token(data["token"]),
+        _int(data["cycle"], "cycle", 1, params.max_steps + 1),
+        _int(data["x"], "x", 0, params.width - 1),
+        _int(data["y"], "y", 0, params.height - 1),
+        role,
+        params,
+        names,
+    )
+
+
+def _refused(data: dict[str, Any], bounds: Bounds | None) -> JoinRefused:
+    return JoinRefused(
+        data["game"], _str(data["name"], "name"), _str(data["reason"], "reason", 1000)
+    )
+
+
+def _state(data: dict[str, Any], bounds: Bounds | None) -> StateMsg:
+    n_max = bounds.agents if bounds else MAX_AGENTS
+    roles = _ints(_list(data["roles"], "roles", n_max), "roles", 0, len(ROLE_NAMES) - 1)
+    n = len(roles)
+    if bounds and n != bounds.agents:
+        raise MessageRejected("out-of-range", f"{n} roles for a game of {bounds.agents} agents")
+    positions = _cells(_list(data["positions"], "positions", n_max), n, bounds)
+    last = n - 1
+    chain = _ints(_list(data["chain"], "chain", n), "chain", 0, last)
+    if len(set(chain)) != len(chain):
+        raise MessageRejected("malformed", "an agent appears twice in the chain")
+    grace = tuple(_pair(link, last) for link in _list(data["grace"], "grace", n_max))
+    return StateMsg(
+        data["game"],
+        _step(data["step"]),
+        positions,
+        roles,
+        chain,
+        _int(data["leader"], "leader", NO_AGENT, last),
+        _int(data["target"], "target", NO_AGENT, last),
+        grace,
+    )
+
+
 def _move(data: dict[str, Any], bounds: Bounds | None) -> MoveMsg:
-    hx = bounds.width - 1 if bounds else MAX_COORD
-    hy = bounds.height - 1 if bounds else MAX_COORD
+    hx, hy = _arena(bounds)
     return MoveMsg(
         data["game"],
-        _int(data, "cycle", 1, 1 << 31),
-        _int(data, "id", 0, _last_id(bounds)),
-        _token(data),
-        _int(data, "x", 0, hx),
-        _int(data, "y", 0, hy),
-        _int(data, "decide_us", 0, 1 << 40),
+        _step(data["cycle"], "cycle", 1),
+        _int(data["id"], "id", 0, _last_id(bounds)),
+        _token(data["token"]),
+        _int(data["x"], "x", 0, hx),
+        _int(data["y"], "y", 0, hy),
+        _int(data["decide_us"], "decide_us", 0, 1 << 40),
     )
 
 
 def _events(data: dict[str, Any], bounds: Bounds | None) -> EventsMsg:
     last = _last_id(bounds)
-    catches = tuple(_pair(c, last) for c in _list(data, "catches", MAX_AGENTS))
+    catches = tuple(_pair(c, last) for c in _list(data["catches"], "catches", MAX_AGENTS))
     rejected = []
-    for item in _list(data, "rejected", MAX_AGENTS):
-        if not isinstance(item, list) or len(item) != 3:
-            raise MessageRejected(
-                "malformed", f"a rejected catch is [by, caught, reason], got {item!r}"
-            )
-        by, caught = _pair(item[:2], last)
-        rejected.append((by, caught, _str({"reason": item[2]}, "reason")))
-    missed = _ints(_list(data, "missed", MAX_AGENTS), "missed", 0, last)
+    for item in _list(data["rejected"], "rejected", MAX_AGENTS):
+        by, caught, reason = _entry(item, 3, "[by, caught, reason]")
+        by, caught = _pair([by, caught], last)
+        rejected.append((by, caught, _str(reason, "reason")))
+    missed = _ints(_list(data["missed"], "missed", MAX_AGENTS), "missed", 0, last)
     return EventsMsg(
-        data["game"], _int(data, "cycle", 1, 1 << 31), catches, tuple(rejected), missed
+        data["game"], _step(data["cycle"], "cycle", 1), catches, tuple(rejected), missed
     )
 
 
@@ -428,10 +523,49 @@ def _over(data: dict[str, Any], bounds: Bounds | None) -> GameOverMsg:
     result = data["result"]
     if not isinstance(result, dict):
         raise MessageRejected("malformed", "'result' must be a map")
-    aborted = data["aborted"]
-    if not isinstance(aborted, bool):
-        raise MessageRejected("malformed", "'aborted' must be true or false")
-    return GameOverMsg(data["game"], _int(data, "cycle", 0, 1 << 31), result, aborted)
+    aborted = _bool(data["aborted"], "aborted")
+    return GameOverMsg(data["game"], _step(data["cycle"], "cycle"), result, aborted)
+
+
+def _goal(data: dict[str, Any], bounds: Bounds | None) -> CycleGoal:
+    values = _list(data["positions"], "positions", bounds.agents if bounds else MAX_AGENTS)
+    positions = _cells(values, bounds.agents if bounds else len(values), bounds)
+    return CycleGoal(data["game"], _step(data["step"]), positions)
+
+
+def _report(data: dict[str, Any], bounds: Bounds | None) -> MovesReport:
+    done = []
+    for item in _list(data["done"], "done", MAX_AGENTS):
+        name, x, y = _entry(item, 3, "[robot name, x, y]")
+        done.append((_name(name, "done robot"), *_cell([x, y], "done cell", bounds)))
+    failed = []
+    for item in _list(data["failed"], "failed", MAX_AGENTS):
+        name, reason = _entry(item, 2, "[robot name, reason]")
+        if not isinstance(reason, str):
+            raise MessageRejected("malformed", "a failed entry's reason must be a string")
+        failed.append((_name(name, "failed robot"), reason[:MAX_REASON]))
+    return MovesReport(data["game"], _step(data["cycle"], "cycle"), tuple(done), tuple(failed))
+
+
+def _health(data: dict[str, Any], bounds: Bounds | None) -> HealthReport:
+    robots = _map(data["robots"], "robots")
+    for name, counters in robots.items():
+        _name(name, "health robot")
+        if not all(
+            isinstance(k, str) and isinstance(v, HEALTH_VALUE)
+            for k, v in _map(counters, f"health of {name}", 64).items()
+        ):
+            raise MessageRejected("malformed", f"health of {name} must map names to scalars")
+    counts = [
+        _int(data.get(k, 0), k, 0, 1 << 62) for k in ("bad_messages", "radio_resets", "port_losses")
+    ]
+    return HealthReport(
+        data["game"],
+        _step(data["cycle"], "cycle"),
+        _bool(data["port_up"], "port_up"),
+        robots,
+        *counts,
+    )
 
 
 _BUILDERS: dict[str, Any] = {
@@ -442,6 +576,9 @@ _BUILDERS: dict[str, Any] = {
     MoveMsg.KIND: _move,
     EventsMsg.KIND: _events,
     GameOverMsg.KIND: _over,
+    CycleGoal.KIND: _goal,
+    MovesReport.KIND: _report,
+    HealthReport.KIND: _health,
 }
 
 

@@ -17,7 +17,13 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from chaincatch.coordinator.engine import start_game
-from chaincatch.coordinator.hardware import HardwareBarrier, judge
+from chaincatch.coordinator.hardware import HardwareSettings, judge
+from chaincatch.coordinator.node import (
+    Coordinator,
+    CoordinatorSettings,
+    await_robots,
+    coordinator_node,
+)
 from chaincatch.coordinator.rules import Cycle
 from chaincatch.coordinator.trace import header_line
 from chaincatch.gateway.bridge import BridgeSettings, run_bridge
@@ -26,20 +32,19 @@ from chaincatch.gateway.emulator import Emulator, Faults, RadioNetwork, TcpEndpo
 from chaincatch.gateway.follow import CycleBook, Follower, Moves, Start, catch_up
 from chaincatch.gateway.gateway import Gateway
 from chaincatch.gateway.link import MoveDone, MoveFailed
-from chaincatch.gateway.wire import (
+from chaincatch.protocol import keys
+from chaincatch.protocol.keys import gateway_done as done_key
+from chaincatch.protocol.keys import gateway_goal as goal_key
+from chaincatch.protocol.keys import gateway_health as health_key
+from chaincatch.protocol.messages import (
+    VERSION,
     CycleGoal,
     HealthReport,
+    MessageRejected,
     MovesReport,
-    decode_goal,
-    decode_health,
-    decode_report,
-    done_key,
+    decode,
     encode,
-    goal_key,
-    health_key,
 )
-from chaincatch.protocol import keys
-from chaincatch.protocol.messages import VERSION, MessageRejected
 from chaincatch.protocol.params import make_params
 from chaincatch.protocol.transport import Asked, Inbox, MemoryBus, MemoryTransport, Received, Stop
 
@@ -48,22 +53,22 @@ GAME = "g1"
 # --- messages ------------------------------------------------------------------------------
 
 MESSAGES = [
-    (CycleGoal(GAME, 3, ((1, 2), (3, 4))), decode_goal),
-    (CycleGoal(GAME, 0, ()), decode_goal),
-    (MovesReport(GAME, 7, (("a", 1, 2),), (("b", "no-ack"),)), decode_report),
-    (MovesReport(GAME, 0), decode_report),
+    (CycleGoal(GAME, 3, ((1, 2), (3, 4))), CycleGoal),
+    (CycleGoal(GAME, 0, ()), CycleGoal),
+    (MovesReport(GAME, 7, (("a", 1, 2),), (("b", "no-ack"),)), MovesReport),
+    (MovesReport(GAME, 0), MovesReport),
     (
         HealthReport(
             GAME, 2, True, {"a": {"sent": 3, "last_status": "ok", "unreachable": False}}, 1, 2, 3
         ),
-        decode_health,
+        HealthReport,
     ),
 ]
 
 
-@pytest.mark.parametrize(("msg", "decoder"), MESSAGES)
-def test_every_message_round_trips(msg: Any, decoder: Any) -> None:
-    assert decoder(encode(msg), GAME) == msg
+@pytest.mark.parametrize(("msg", "kind"), MESSAGES)
+def test_every_message_round_trips(msg: Any, kind: Any) -> None:
+    assert decode(kind, encode(msg), GAME) == msg
 
 
 BAD = [
@@ -92,15 +97,15 @@ BAD = [
 @pytest.mark.parametrize(("raw", "reason"), BAD)
 def test_bad_goals_are_rejected_with_their_reason(raw: bytes, reason: str) -> None:
     with pytest.raises(MessageRejected) as err:
-        decode_goal(raw, GAME)
+        decode(CycleGoal, raw, GAME)
     assert err.value.reason == reason
 
 
 @given(st.binary(max_size=200))
 def test_no_bytes_make_a_decoder_raise_anything_but_a_rejection(raw: bytes) -> None:
-    for decoder in (decode_goal, decode_report, decode_health):
+    for kind in (CycleGoal, MovesReport, HealthReport):
         with suppress(MessageRejected):
-            decoder(raw, GAME)
+            decode(kind, raw, GAME)
 
 
 def test_keys_live_in_the_games_namespace() -> None:
@@ -260,7 +265,7 @@ def next_report(feed: Inbox, cycle: int, timeout: float = 10.0) -> MovesReport:
         except queue.Empty:
             break
         if isinstance(event, Received):
-            report = decode_report(event.payload, GAME)
+            report = decode(MovesReport, event.payload, GAME)
             if report.cycle == cycle:
                 return report
     raise AssertionError(f"no report of cycle {cycle} within {timeout} s")
@@ -309,7 +314,7 @@ def test_the_bridge_asks_for_the_header_and_publishes_health() -> None:
         query.answer(msgpack.packb(head, use_bin_type=True))
         event = health.get(timeout=10)
         assert isinstance(event, Received)
-        report = decode_health(event.payload, GAME)
+        report = decode(HealthReport, event.payload, GAME)
         assert set(report.robots) == {"robot-0", "robot-1", "robot-2"} and report.port_up
 
 
@@ -328,18 +333,29 @@ def cycle_at(step: int) -> Cycle:
     return Cycle(moved)
 
 
-def test_the_barrier_waits_for_its_cycles_report_and_counts_who_missed_it() -> None:
+@contextmanager
+def waiting_coordinator(link: MemoryTransport, hardware: HardwareSettings) -> Iterator[Coordinator]:
+    """A coordinator node in hardware mode on `link`, for the game of `cycle_at`."""
+    settings = CoordinatorSettings(GAME, hardware=hardware)
+    with coordinator_node(link, queue.SimpleQueue(), cycle_at(0).state, settings) as node:
+        yield node
+
+
+def test_the_wait_for_a_cycles_report_counts_who_missed_it() -> None:
     bus = MemoryBus()
-    with bus.transport() as coordinator, bus.transport() as gateway:
+    expected = frozenset({"robot-0", "robot-1", "robot-2"})
+    with (
+        bus.transport() as coordinator,
+        bus.transport() as gateway,
+        waiting_coordinator(coordinator, HardwareSettings(5, robots=expected)) as node,
+    ):
         goals: Inbox = queue.SimpleQueue()
         gateway.subscribe(goal_key(GAME), goals)
-        barrier = HardwareBarrier(timeout_s=5, robots=["robot-0", "robot-1", "robot-2"])
-        barrier.attach(coordinator, GAME)
 
         def answer() -> None:
             event = goals.get(timeout=5)
             assert isinstance(event, Received)
-            goal = decode_goal(event.payload, GAME)
+            goal = decode(CycleGoal, event.payload, GAME)
             gateway.publish(done_key(GAME), encode(MovesReport(GAME, goal.step - 1)))  # stale
             gateway.publish(done_key(GAME), b"junk")
             gateway.publish(
@@ -351,30 +367,29 @@ def test_the_barrier_waits_for_its_cycles_report_and_counts_who_missed_it() -> N
 
         helper = threading.Thread(target=answer)
         helper.start()
-        barrier(cycle_at(4))
+        await_robots(node, cycle_at(4))
         helper.join(5)
-    stats = barrier.stats
+    stats = node.robots
     assert (stats.cycles, stats.reported, stats.no_report) == (1, 1, 0)
     assert stats.failed == {"robot-1": 1} and stats.missing == {"robot-2": 1}
-    assert barrier.rejections.counts == {"malformed": 1}
+    assert node.rejections.counts == {"malformed": 1}
 
 
-def test_without_a_gateway_the_barrier_gives_up_in_time_and_the_game_goes_on() -> None:
+def test_without_a_gateway_the_wait_gives_up_in_time_and_the_game_goes_on() -> None:
     bus = MemoryBus()
-    with bus.transport() as coordinator:
-        barrier = HardwareBarrier(timeout_s=0.3, resend_s=0.1, robots=["robot-0"])
-        barrier.attach(coordinator, GAME)
+    hardware = HardwareSettings(0.3, 0.1, frozenset({"robot-0"}))
+    with bus.transport() as coordinator, waiting_coordinator(coordinator, hardware) as node:
         started = time.monotonic()
-        barrier(cycle_at(1))
+        await_robots(node, cycle_at(1))
         assert time.monotonic() - started < 2.0
-    assert barrier.stats.no_report == 1 and barrier.stats.missing == {"robot-0": 1}
+    assert node.robots.no_report == 1 and node.robots.missing == {"robot-0": 1}
 
 
 def test_the_health_map_is_what_the_monitor_reads_as_link_health() -> None:
     from chaincatch.coordinator.trace import step_line
     from chaincatch.monitor.frames import check_step
 
-    health = decode_health(encode(MESSAGES[-1][0]), GAME)
+    health = decode(HealthReport, encode(MESSAGES[-1][0]), GAME)
     cycle = cycle_at(1)
     head = header_line(cycle.state)
     check_step({**step_line(cycle), "link_health": health.robots}, head)

@@ -30,15 +30,10 @@ from chaincatch.gateway.hardware_play import (
     robots_toml,
     stop_process,
 )
-from chaincatch.gateway.wire import (
-    HealthReport,
-    MovesReport,
-    alive_key,
-    decode_health,
-    decode_report,
-    done_key,
-    health_key,
-)
+from chaincatch.protocol.keys import gateway_alive as alive_key
+from chaincatch.protocol.keys import gateway_done as done_key
+from chaincatch.protocol.keys import gateway_health as health_key
+from chaincatch.protocol.messages import HealthReport, MovesReport, decode
 from chaincatch.protocol.params import make_params
 from chaincatch.protocol.transport import Inbox, Presence, Received, next_event
 from chaincatch.protocol.zconfig import ZenohOptions, build_config
@@ -79,8 +74,8 @@ def drain(inbox: Inbox, game: str) -> list[MovesReport | HealthReport]:
     out: list[MovesReport | HealthReport] = []
     while (event := next_event(inbox, 0)) is not None:
         if isinstance(event, Received):
-            decode = decode_report if event.key == done_key(game) else decode_health
-            out.append(decode(event.payload, game))
+            kind = MovesReport if event.key == done_key(game) else HealthReport
+            out.append(decode(kind, event.payload, game))
     return out
 
 

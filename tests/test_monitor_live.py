@@ -180,7 +180,8 @@ def test_a_real_play_game_is_followed_over_zenoh(tmp_path: Path) -> None:
 
 
 def test_the_gateways_link_health_is_merged_into_the_next_step_frames() -> None:
-    from chaincatch.gateway.wire import HealthReport, encode, health_key
+    from chaincatch.protocol.keys import gateway_health as health_key
+    from chaincatch.protocol.messages import HealthReport, encode
 
     bus = MemoryBus()
     frames = game_frames("g5")

@@ -20,13 +20,14 @@ from hypothesis import strategies as st
 
 from chaincatch.agent.node import AgentSettings, run_agent
 from chaincatch.coordinator.engine import simulate, start_game
+from chaincatch.coordinator.hardware import HardwareSettings
 from chaincatch.coordinator.node import CoordinatorSettings, run_coordinator
 from chaincatch.coordinator.rules import Cycle
 from chaincatch.coordinator.trace import step_line
 from chaincatch.protocol import keys
-from chaincatch.protocol.messages import MoveMsg, encode
+from chaincatch.protocol.messages import CycleGoal, MoveMsg, MovesReport, decode, encode
 from chaincatch.protocol.params import CATCH_BY, CHAIN_STRATEGIES, ESCAPEE_STRATEGIES, make_params
-from chaincatch.protocol.transport import Inbox, MemoryBus, Stop, Transport
+from chaincatch.protocol.transport import Inbox, MemoryBus, Received, Stop, Transport
 
 Factory = Callable[[str], Transport]  # role ("coordinator" or a robot name) -> transport
 
@@ -188,22 +189,43 @@ def test_missed_moves_are_stays_and_recorded(network: Factory) -> None:
     assert outcome.result["missed_moves"] >= 2
 
 
-def test_the_cycle_barrier_runs_between_moves_and_the_next_state() -> None:
-    """The hardware hook: called once per cycle, before that cycle's next state goes out."""
+def fake_gateway(
+    link: Transport, game: str, goals: Inbox, spy: Inbox, seen: list[tuple[int, int]]
+) -> None:
+    """Answer every goal with "all done", noting (cycle, states published so far)."""
+    link.subscribe(keys.gateway_goal(game), goals)
+    link.announce(keys.gateway_alive(game))
+    while not isinstance(event := goals.get(timeout=20), Stop):
+        assert isinstance(event, Received)
+        goal = decode(CycleGoal, event.payload, game)
+        if not seen or seen[-1][0] != goal.step:  # a repeat of the goal needs no new note
+            seen.append((goal.step, spy.qsize()))
+        link.publish(keys.gateway_done(game), encode(MovesReport(game, goal.step)))
+
+
+def test_hardware_mode_waits_for_the_gateway_between_moves_and_the_next_state() -> None:
+    """Each cycle's goal goes out before that cycle's next state, and the game is simulate's."""
     params = make_params(agents=3, width=16, height=16, max_steps=6, seed=6)
     bus = MemoryBus()
     spy = bus.transport()
     spy_inbox: Inbox = queue.SimpleQueue()
     spy.subscribe(keys.state("t5"), spy_inbox)
     seen: list[tuple[int, int]] = []  # (cycle, states published so far)
-
-    def barrier(cycle: Cycle) -> None:
-        seen.append((cycle.state.step, spy_inbox.qsize()))
-
-    outcome, codes = play_threads(lambda who: bus.transport(), params, game="t5", barrier=barrier)
+    goals: Inbox = queue.SimpleQueue()
+    args = (bus.transport(), "t5", goals, spy_inbox, seen)
+    thread = threading.Thread(target=fake_gateway, args=args)
+    thread.start()
+    try:
+        outcome, codes = play_threads(
+            lambda who: bus.transport(), params, game="t5", hardware=HardwareSettings(timeout=10)
+        )
+    finally:
+        goals.put(Stop("test over"))
+        thread.join(10)
     assert [step for step, _ in seen] == [1, 2, 3, 4, 5, 6]
     assert all(states == step for step, states in seen)  # the next state is not out yet
     assert outcome.result == simulated_steps(params)[0]
+    assert outcome.robots is not None and outcome.robots.reported == 6
     assert codes == [0, 0, 0]
 
 
