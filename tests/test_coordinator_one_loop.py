@@ -27,7 +27,7 @@ from chaincatch.protocol.messages import (
     encode,
     kind_of,
 )
-from chaincatch.protocol.transport import Inbox, Received, next_event
+from chaincatch.protocol.transport import Inbox, Presence, Received, next_event
 from chaincatch.protocol.zconfig import ZenohOptions, build_config
 from chaincatch.protocol.zenoh_transport import ZenohTransport
 
@@ -59,6 +59,17 @@ def first(inbox: Inbox, wanted: type, timeout: float) -> tuple[object, float]:
             if kind == wanted.KIND:  # type: ignore[attr-defined]
                 return decode(wanted, event.payload, GAME), time.monotonic()
     raise AssertionError(f"no {wanted.__name__} within {timeout} s")
+
+
+def wait_for_token(link: ZenohTransport, key: str, timeout: float = 60.0) -> None:
+    presence: Inbox = queue.SimpleQueue()
+    link.watch(key, presence)
+    deadline = time.monotonic() + timeout
+    while (left := deadline - time.monotonic()) > 0:
+        event = next_event(presence, left)
+        if isinstance(event, Presence) and event.alive:
+            return
+    raise AssertionError(f"no token {key} within {timeout} s")
 
 
 def rejoin(link: ZenohTransport, name: str) -> tuple[JoinReply, float]:
@@ -99,6 +110,7 @@ def test_joins_and_ctrl_c_are_handled_while_the_coordinator_waits_for_the_gatewa
         ends: Inbox = queue.SimpleQueue()
         link.subscribe(keys.gateway_goal(GAME), goals)
         link.subscribe(keys.events(GAME), ends)
+        wait_for_token(link, keys.coordinator(GAME))  # its queryables are declared by then
 
         # 1. waiting for the gateway's token: a robot's join is answered
         reply, took = rejoin(link, "a")
