@@ -324,6 +324,33 @@ def variance(c: Candidates) -> np.ndarray:
     return cost + np.where(outside, np.abs(r_c - d_c), 0.0)
 
 
+def random_chain(c: Candidates) -> np.ndarray:
+    """D12: uniform among the moves that keep the member's links in the band, and among all
+    legal moves when none does (cost 0 for a cell whose every link stays in the band, 1 for
+    the others; the seeded tie rule draws among the cheapest). `--literal`: the plain walk.
+
+    A link is judged from the neighbour's cell at the snapshot, as every cost is (D4).
+    """
+    s = c.state
+    if s.params.literal or len(s.chain) < 2:
+        return random_move(c)
+    chain = np.asarray(s.chain, dtype=np.int64)
+    index_of = np.full(s.n, -1, dtype=np.int64)
+    index_of[chain] = np.arange(chain.size)
+    index = index_of[c.ids]
+    lo, hi = s.params.link_band()
+    breaks = np.zeros(c.shape, dtype=bool)
+    for side in (-1, 1):  # the link to the member before and to the one after
+        beside = index + side
+        has = (beside >= 0) & (beside < chain.size)
+        where = s.positions[chain[np.clip(beside, 0, chain.size - 1)]]
+        dx = c.cx - where[:, 0:1]
+        dy = c.cy - where[:, 1:2]
+        d2 = dx * dx + dy * dy
+        breaks |= has[:, None] & ((d2 < lo) | (d2 > hi))
+    return breaks.astype(np.float64)
+
+
 ESCAPEE_COSTS: dict[str, CostFn] = {
     "random": random_move,
     "naive": naive,
@@ -331,7 +358,7 @@ ESCAPEE_COSTS: dict[str, CostFn] = {
     "k-circle-rotation": k_circle_rotation,
     "sliding-slope": sliding_slope,
 }
-CHAIN_COSTS: dict[str, CostFn] = {"random": random_move, "tagging": tagging, "variance": variance}
+CHAIN_COSTS: dict[str, CostFn] = {"random": random_chain, "tagging": tagging, "variance": variance}
 assert tuple(ESCAPEE_COSTS) == ESCAPEE_STRATEGIES and tuple(CHAIN_COSTS) == CHAIN_STRATEGIES
 
 

@@ -95,12 +95,6 @@ def resolve_conflicts(state: GameState, targets: np.ndarray) -> np.ndarray:
 # --- the chain (D5) ----------------------------------------------------------------
 
 
-def link_band(p: Params) -> tuple[float, float]:
-    """The squared bounds of a valid link: [r1 - s, r2 + s], inclusive."""
-    lo = max(p.r1 - p.link_slack, 0.0)
-    return lo * lo, (p.r2 + p.link_slack) ** 2
-
-
 def links_of(chain: tuple[int, ...]) -> list[tuple[int, int]]:
     return [link_key(a, b) for a, b in itertools.pairwise(chain)]
 
@@ -120,7 +114,7 @@ def judge_chain(
         return None, grace
     ids = np.asarray(chain, dtype=np.int64)
     d2 = sqdist(positions[ids[:-1]], positions[ids[1:]])
-    lo, hi = link_band(p)
+    lo, hi = p.link_band()
     in_band = (d2 >= lo) & (d2 <= hi)
     links = links_of(chain)
     still = frozenset(

@@ -55,6 +55,11 @@ class Params:
     def r2(self) -> float:
         return 2.0 * self.diameter
 
+    def link_band(self) -> tuple[float, float]:
+        """D5: the squared bounds of a valid link, [r1 - s, r2 + s], inclusive."""
+        lo = max(self.r1 - self.link_slack, 0.0)
+        return lo * lo, (self.r2 + self.link_slack) ** 2
+
     def to_dict(self) -> dict[str, Any]:
         """Every parameter in force, D, r1 and r2 included (the trace's `params`)."""
         out = asdict(self)

@@ -190,3 +190,33 @@ def test_an_agent_with_no_free_neighbour_stays() -> None:
     cells = [(1, 1), (2, 1), (1, 2), (2, 2)]
     s = state(cells, "ceee")
     assert S.decide(s, [0]).tolist() == [[1, 1]]
+
+
+def random_chain_picks(cells: list[tuple[int, int]], agent: int, **given) -> set[tuple[int, int]]:
+    """Every cell `agent` of a chain 0-1-2 (escapee 3) moves to over 200 cycles."""
+    picks = set()
+    for step in range(200):
+        s = state(
+            cells, "mmme", members=(0, 1, 2), leader=0, target=3, chain="random", step=step, **given
+        )
+        picks.add(tuple(int(v) for v in S.decide(s, [agent])[0]))
+    return picks
+
+
+def test_random_chain_keeps_its_links_in_the_band_d12() -> None:
+    # band [3, 6] without slack; the end member 2 is 3 cells from member 1: stepping
+    # towards it breaks the link, the other five moves keep it
+    cells = [(6, 10), (9, 10), (12, 10), (5, 15)]
+    picks = random_chain_picks(cells, 2, link_slack=0.0)
+    assert picks == {(13, 9), (13, 10), (13, 11), (12, 9), (12, 11)}
+
+
+def test_random_chain_walks_anywhere_when_no_move_keeps_the_band() -> None:
+    # member 1 is 7 from both neighbours: no move brings both links within [3, 6]
+    cells = [(2, 10), (9, 10), (16, 10), (5, 15)]
+    assert len(random_chain_picks(cells, 1, link_slack=0.0)) == 8
+
+
+def test_random_chain_literal_is_the_plain_walk() -> None:
+    cells = [(6, 10), (9, 10), (12, 10), (5, 15)]
+    assert len(random_chain_picks(cells, 2, literal=True, link_slack=0.0)) == 8
