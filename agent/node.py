@@ -20,8 +20,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+from chaincatch.agent import plugins
 from chaincatch.agent.strategies import decide
-from chaincatch.errors import GameError
+from chaincatch.errors import GameError, StrategyError
 from chaincatch.protocol import keys
 from chaincatch.protocol.messages import (
     Bounds,
@@ -127,6 +128,7 @@ def read_seat(raw: bytes, settings: AgentSettings) -> Seat | None:
     if reply.name != settings.name:
         log.warning("join reply for %r, not %r", reply.name, settings.name)
         return None
+    take_strategies(settings, reply.params)
     log.info(
         "robot %s seated as id %d (%s at %d, %d)",
         reply.name,
@@ -140,6 +142,17 @@ def read_seat(raw: bytes, settings: AgentSettings) -> Seat | None:
     )
 
 
+def take_strategies(settings: AgentSettings, params: Params) -> None:
+    """Load the strategies this robot will play (its own, else the game's), before it
+    takes its seat: a robot that cannot play them must not play another one silently."""
+    escapee = settings.escapee or params.escapee
+    chain = settings.chain or params.chain
+    try:
+        plugins.require(escapee, chain)
+    except StrategyError as exc:
+        raise StrategyError(f"robot {settings.name!r} cannot take its seat: {exc}") from None
+
+
 def answer_state(
     link: Transport, seat: Seat, settings: AgentSettings, data: dict[str, Any], done: Answered
 ) -> None:
@@ -150,11 +163,18 @@ def answer_state(
         return  # an old state that arrived late
     if msg.cycle > done.cycle:
         state = msg.to_state(seat.params, seat.names)
-        x, y = (int(v) for v in decide(state, [seat.id], settings.escapee, settings.chain)[0])
+        try:
+            cell = decide(state, [seat.id], settings.escapee, settings.chain)[0]
+        except StrategyError as exc:  # the robot stays; the coordinator counts a missed move
+            log.warning("robot %s misses its move of cycle %d: %s", seat.id, msg.cycle, exc)
+            done.cycle, done.payload = msg.cycle, b""
+            return
+        x, y = (int(v) for v in cell)
         took = (time.thread_time_ns() - started) // 1000
         move = MoveMsg(settings.game, msg.cycle, seat.id, seat.token, x, y, took)
         done.cycle, done.payload = msg.cycle, encode(move)
-    link.publish(seat.move_key, done.payload)
+    if done.payload:
+        link.publish(seat.move_key, done.payload)
 
 
 def on_feed(

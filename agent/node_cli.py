@@ -12,7 +12,12 @@ import logging
 import queue
 
 from chaincatch.agent.node import AgentSettings, run_agent
-from chaincatch.protocol.params import CHAIN_STRATEGIES, ESCAPEE_STRATEGIES
+from chaincatch.errors import ConfigError
+from chaincatch.protocol.params import (
+    CHAIN_STRATEGIES,
+    ESCAPEE_STRATEGIES,
+    strategy_name_problem,
+)
 from chaincatch.protocol.transport import Inbox, ignore_signals, stop_on_signals
 from chaincatch.protocol.zconfig import (
     ZenohOptions,
@@ -36,13 +41,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_node_options(parser)
     parser.add_argument(
         "--escapee",
-        choices=ESCAPEE_STRATEGIES,
-        help="this robot's escapee strategy (default: the game's)",
+        help="this robot's escapee strategy: a built-in name, an installed plugin, "
+        "module:function or file.py:function (default: the game's)",
     )
     parser.add_argument(
         "--chain",
-        choices=CHAIN_STRATEGIES,
-        help="this robot's chain strategy (default: the game's)",
+        help="this robot's chain strategy, named as --escapee (default: the game's)",
     )
     add_zenoh_options(parser)
     parser.set_defaults(func=run)
@@ -75,6 +79,13 @@ def setup_logging(verbose: bool) -> None:
 
 def run(args: argparse.Namespace) -> int:
     setup_logging(args.verbose)
+    for role, name, builtins in (
+        ("escapee", args.escapee, ESCAPEE_STRATEGIES),
+        ("chain", args.chain, CHAIN_STRATEGIES),
+    ):
+        problem = name and strategy_name_problem(role, name, builtins)
+        if problem:
+            raise ConfigError(problem)
     settings = AgentSettings(args.game, args.robot, args.escapee, args.chain, args.join_timeout)
     return main(settings, options_from_args(args))
 

@@ -363,12 +363,20 @@ assert tuple(ESCAPEE_COSTS) == ESCAPEE_STRATEGIES and tuple(CHAIN_COSTS) == CHAI
 
 
 def cost_function(role: int, escapee: str, chain: str) -> CostFn:
-    """The cost an agent of `role` uses; the catcher moves at random with a random chain."""
+    """The cost an agent of `role` uses; the catcher moves at random with a random chain
+    and chases the nearest escapee with any other (a plugin's too)."""
     if role == ESCAPEE:
-        return ESCAPEE_COSTS[escapee]
+        return ESCAPEE_COSTS.get(escapee) or plugin_costs(escapee)
     if role == CHAIN:
-        return CHAIN_COSTS[chain]
+        return CHAIN_COSTS.get(chain) or plugin_costs(chain)
     return random_move if chain == "random" else catcher_nearest
+
+
+def plugin_costs(name: str) -> CostFn:
+    """A plugin's checked costs (agent/plugins.py; imported here, as it builds on this module)."""
+    from chaincatch.agent import plugins
+
+    return plugins.load(name).costs
 
 
 # --- the choice ----------------------------------------------------------------------

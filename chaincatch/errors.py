@@ -35,3 +35,8 @@ class TransportError(ChainCatchError):
     """A Zenoh session, serial port or socket that cannot be opened."""
 
     exit_code = 1
+
+
+class StrategyError(ChainCatchError):
+    """A strategy plugin that cannot be loaded, raises, or returns what a strategy must not
+    (a wrong shape, NaN, an illegal cell); the message names the plugin."""

@@ -59,10 +59,16 @@ def add_game_options(parser: argparse.ArgumentParser, strategies: bool = True) -
     )
     if strategies:
         g.add_argument(
-            "--escapee", choices=ESCAPEE_STRATEGIES, help="escapees' strategy (default k-circle)"
+            "--escapee",
+            help="escapees' strategy: "
+            + ", ".join(ESCAPEE_STRATEGIES)
+            + ", or a plugin (default k-circle)",
         )
         g.add_argument(
-            "--chain", choices=CHAIN_STRATEGIES, help="chain's strategy (default tagging)"
+            "--chain",
+            help="chain's strategy: "
+            + ", ".join(CHAIN_STRATEGIES)
+            + ", or a plugin (default tagging)",
         )
     g.add_argument(
         "--catch-by",

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from chaincatch.agent import plugins
 from chaincatch.agent.strategies import decide
 from chaincatch.coordinator.rules import Catch, Cycle, RejectedCatch, apply_cycle, choose_leader
 from chaincatch.coordinator.trap import TrapWatch
@@ -142,6 +143,7 @@ def play_game(
     on_start: Callable[[GameState], None] | None = None,
 ) -> tuple[dict[str, Any], Record]:
     """One whole game in this process: the result object and the record (trap included)."""
+    plugins.require(p.escapee, p.chain)
     state = start_game(p, placement)
     if on_start:
         on_start(state)

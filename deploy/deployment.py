@@ -39,7 +39,12 @@ from typing import Any
 
 from chaincatch.errors import ConfigError
 from chaincatch.protocol.keys import check_name
-from chaincatch.protocol.params import CHAIN_STRATEGIES, ESCAPEE_STRATEGIES, make_params
+from chaincatch.protocol.params import (
+    CHAIN_STRATEGIES,
+    ESCAPEE_STRATEGIES,
+    make_params,
+    strategy_name_problem,
+)
 from chaincatch.protocol.zconfig import MODES, ZenohOptions
 
 PROCESS_KEYS = {"host", "config", "mode", "connect", "listen", "cfg"}
@@ -198,9 +203,8 @@ def _agent(table: dict[str, Any], hosts: dict[str, Any], base: Path, game: str) 
     argv = ["agent", "--robot", name, "--game", game]
     for key, choices in (("escapee", ESCAPEE_STRATEGIES), ("chain", CHAIN_STRATEGIES)):
         if key in table:
-            if table[key] not in choices:
-                raise ConfigError(
-                    f"{where}: {key} {table[key]!r} is not one of {', '.join(choices)}"
-                )
+            problem = strategy_name_problem(key, table[key], choices)
+            if problem:
+                raise ConfigError(f"{where}: {problem}")
             argv += ["--" + key, table[key]]
     return Process("agent", name, host, (*argv, *net.argv()))

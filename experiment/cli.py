@@ -21,6 +21,8 @@ from chaincatch.experiment.plan import (
     DEFAULT_EXPERIMENTS,
     Plan,
     check_experiments,
+    is_chain_plugin,
+    is_escapee_plugin,
     parse_agents,
     parse_names,
 )
@@ -65,12 +67,12 @@ def add_experiment_options(parser: argparse.ArgumentParser) -> None:
     e.add_argument(
         "--escapees",
         metavar="LIST",
-        help=f"escapee strategies, comma-separated (default all: {','.join(ESCAPEE_STRATEGIES)})",
+        help=f"escapee strategies or plugins, comma-separated (default all: {','.join(ESCAPEE_STRATEGIES)})",
     )
     e.add_argument(
         "--chains",
         metavar="LIST",
-        help=f"chain methods, comma-separated (default all: {','.join(CHAIN_METHODS)})",
+        help=f"chain methods, comma-separated; a plugin as NAME-ends or NAME-any (default all: {','.join(CHAIN_METHODS)})",
     )
     e.add_argument(
         "--seed",
@@ -113,8 +115,8 @@ def plan_from_args(args: argparse.Namespace) -> Plan:
         agents=parse_agents(args.agents),
         experiments=check_experiments(args.experiments),
         seed=args.seed,
-        escapees=parse_names(args.escapees, ESCAPEE_STRATEGIES, "--escapees"),
-        chains=parse_names(args.chains, tuple(CHAIN_METHODS), "--chains"),
+        escapees=parse_names(args.escapees, ESCAPEE_STRATEGIES, "--escapees", is_escapee_plugin),
+        chains=parse_names(args.chains, tuple(CHAIN_METHODS), "--chains", is_chain_plugin),
         literal=bool(args.literal),
         options=tuple(sorted(options.items())),
     )

@@ -12,13 +12,19 @@ catches by its ends.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from chaincatch.errors import ConfigError
-from chaincatch.protocol.params import ESCAPEE_STRATEGIES
+from chaincatch.protocol.params import (
+    CATCH_BY,
+    CHAIN_STRATEGIES,
+    ESCAPEE_STRATEGIES,
+    strategy_name_problem,
+)
 
 # chain method -> (chain strategy, catch_by)
 CHAIN_METHODS: dict[str, tuple[str, str]] = {
@@ -56,7 +62,7 @@ class Game:
 
     def params_given(self) -> dict[str, Any]:
         """The per-game options for `make_params`."""
-        strategy, catch_by = CHAIN_METHODS[self.chain]
+        strategy, catch_by = chain_method(self.chain)
         return {
             "agents": self.agents,
             "seed": self.seed,
@@ -119,16 +125,23 @@ def parse_agents(text: str) -> tuple[int, int]:
     return lo, hi
 
 
-def parse_names(text: str | None, known: tuple[str, ...], option: str) -> tuple[str, ...]:
-    """A comma-separated subset of `known`, in the order given; None means all."""
+def parse_names(
+    text: str | None,
+    known: tuple[str, ...],
+    option: str,
+    plugin: Callable[[str], bool] | None = None,
+) -> tuple[str, ...]:
+    """A comma-separated subset of `known` (and of the names `plugin` accepts), in the
+    order given; None means all of `known`."""
     if text is None:
         return known
     names = tuple(n.strip() for n in text.split(",") if n.strip())
-    unknown = [n for n in names if n not in known]
+    unknown = [n for n in names if n not in known and not (plugin and plugin(n))]
     if unknown or not names:
+        plugins = ", or plugins" + (" as NAME-ends or NAME-any" if option == "--chains" else "")
         raise ConfigError(
             f"{option}: unknown {', '.join(repr(n) for n in unknown) or 'empty list'}; "
-            f"choose from {','.join(known)}"
+            f"choose from {','.join(known)}{plugins if plugin else ''}"
         )
     if len(set(names)) != len(names):
         raise ConfigError(f"{option}: {text!r} names a strategy twice")
@@ -157,3 +170,33 @@ def experiment_seed(run_seed: int, experiment: int) -> int:
 def chain_label(chain: str, catch_by: str) -> str:
     """The chain method of a game, from its chain strategy and catch_by."""
     return "random" if chain == "random" else f"{chain}-{catch_by}"
+
+
+def is_escapee_plugin(name: str) -> bool:
+    return strategy_name_problem("escapee", name, ESCAPEE_STRATEGIES) is None
+
+
+def chain_method(method: str) -> tuple[str, str]:
+    """(chain strategy, catch_by) of a chain method: the paper's five, or a plugin's
+    NAME-ends / NAME-any."""
+    if method in CHAIN_METHODS:
+        return CHAIN_METHODS[method]
+    name, _, catch_by = method.rpartition("-")
+    if (
+        catch_by in CATCH_BY
+        and name not in CHAIN_STRATEGIES
+        and strategy_name_problem("chain", name, CHAIN_STRATEGIES) is None
+    ):
+        return name, catch_by
+    raise ConfigError(
+        f"unknown chain method {method!r}; choose from {','.join(CHAIN_METHODS)} or a "
+        "plugin as NAME-ends or NAME-any"
+    )
+
+
+def is_chain_plugin(method: str) -> bool:
+    try:
+        chain_method(method)
+    except ConfigError:
+        return False
+    return True

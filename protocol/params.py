@@ -17,6 +17,7 @@ from chaincatch.errors import ConfigError
 ESCAPEE_STRATEGIES = ("random", "naive", "k-circle", "k-circle-rotation", "sliding-slope")
 CHAIN_STRATEGIES = ("random", "tagging", "variance")
 CATCH_BY = ("ends", "any")
+PLUGIN_GROUP = "chaincatch.strategies"  # the entry-point group of installed strategy plugins
 
 
 @dataclass(frozen=True)
@@ -146,14 +147,13 @@ def _coerce(name: str, value: Any) -> Any:
 
 def validate(p: Params) -> Params:
     """Check a Params; raise ConfigError with a message that says what to change."""
-    if p.escapee not in ESCAPEE_STRATEGIES:
-        raise ConfigError(
-            f"unknown escapee strategy {p.escapee!r}; choose one of {', '.join(ESCAPEE_STRATEGIES)}"
-        )
-    if p.chain not in CHAIN_STRATEGIES:
-        raise ConfigError(
-            f"unknown chain strategy {p.chain!r}; choose one of {', '.join(CHAIN_STRATEGIES)}"
-        )
+    for role, name, builtins in (
+        ("escapee", p.escapee, ESCAPEE_STRATEGIES),
+        ("chain", p.chain, CHAIN_STRATEGIES),
+    ):
+        problem = strategy_name_problem(role, name, builtins)
+        if problem:
+            raise ConfigError(problem)
     if p.catch_by not in CATCH_BY:
         raise ConfigError(f"unknown catch-by {p.catch_by!r}; choose 'ends' or 'any'")
     if p.diameter < 1:
@@ -191,3 +191,35 @@ def validate(p: Params) -> Params:
     if p.slope_leg < 1:
         raise ConfigError(f"--slope-leg must be at least 1 cell (got {p.slope_leg})")
     return p
+
+
+def installed_strategies() -> tuple[str, ...]:
+    """The names of the strategy plugins installed in this environment (entry points)."""
+    from importlib.metadata import entry_points
+
+    return tuple(sorted({ep.name for ep in entry_points(group=PLUGIN_GROUP)}))
+
+
+def is_plugin_reference(name: str) -> bool:
+    """`module:function` or `path/to/file.py:function`: a strategy named by where it lives."""
+    return ":" in name
+
+
+def strategy_name_problem(role: str, name: str, builtins: tuple[str, ...]) -> str | None:
+    """None when `name` can name a strategy of `role`, else what to write instead.
+
+    A strategy name is a built-in name, or contains ':' (`module:function`,
+    `path/to/file.py:function`), or is an installed entry point of `chaincatch.strategies`.
+    Whether a plugin loads is for the process that plays it to find out (agent/plugins.py).
+    """
+    if not isinstance(name, str) or not name:
+        return f"the {role} strategy must be a name (got {name!r})"
+    if name in builtins or is_plugin_reference(name) or name in installed_strategies():
+        return None
+    installed = installed_strategies()
+    plugins = f"the installed plugins {', '.join(installed)}, " if installed else ""
+    return (
+        f"unknown {role} strategy {name!r}; choose one of {', '.join(builtins)}, {plugins}"
+        f"an installed plugin (entry points of {PLUGIN_GROUP}), module:function or "
+        "path/to/file.py:function"
+    )

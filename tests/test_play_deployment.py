@@ -82,7 +82,7 @@ def broken(change: Any) -> dict[str, Any]:
         (lambda d: d["robots"].append({"name": "fb1", "host": "pi-a"}), "same name"),
         (lambda d: d["robots"][0].update(name="a/b"), "not usable"),
         (lambda d: d["robots"][0].pop("host"), "needs host"),
-        (lambda d: d["robots"][0].update(chain="fast"), "chain 'fast'"),
+        (lambda d: d["robots"][0].update(chain="fast"), "unknown chain strategy 'fast'"),
         (lambda d: d["robots"][0].update(speed=2), "unknown key"),
         (lambda d: d["coordinator"].update(mode="hub"), "mode 'hub'"),
         (lambda d: d["router"].update(listen=[7447]), "list of strings"),

@@ -123,7 +123,7 @@ def test_human_summary_shows_tc_and_the_catches() -> None:
     [
         (["--agents", "1"], "at least 2"),
         (["--agents", "30", "--width", "6", "--height", "6"], "do not fit"),
-        (["--escapee", "clever"], "invalid choice"),
+        (["--escapee", "clever"], "unknown escapee strategy 'clever'"),
         (["--diameter", "-2"], "at least 1"),
         (["--max-steps", "0"], "at least 1"),
         (["--scenario", "/nonexistent.toml"], "does not exist"),

@@ -1,0 +1,1 @@
+"""A Chain Catch strategy plugin package (the tests install it into a temporary venv)."""

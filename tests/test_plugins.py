@@ -1,0 +1,163 @@
+"""Strategy plugins: named by file, module or entry point, checked, and refused clearly."""
+
+from __future__ import annotations
+
+import json
+import logging
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from gamecases import state
+
+from chaincatch.agent import plugins
+from chaincatch.agent import strategies as S
+from chaincatch.agent.node import AgentSettings, take_strategies
+from chaincatch.coordinator.engine import simulate
+from chaincatch.errors import ConfigError, StrategyError
+from chaincatch.experiment.plan import chain_method, parse_names
+from chaincatch.protocol.params import ESCAPEE_STRATEGIES, make_params
+
+HERE = Path(__file__).parent
+SAMPLE = HERE / "plugins" / "sample.py"
+CLI = [sys.executable, "-m", "chaincatch"]
+GAME = {"agents": 6, "seed": 3, "max_steps": 200, "width": 30, "height": 30}
+
+
+def sample(fn: str) -> str:
+    return f"{SAMPLE}:{fn}"
+
+
+def run_cli(args: list[str], cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [*CLI, *args], capture_output=True, text=True, timeout=240, check=False, cwd=cwd
+    )
+
+
+def without_names(result: dict) -> dict:
+    result = dict(result, escapee="", chain="")
+    result["params"] = dict(result["params"], escapee="", chain="")
+    return result
+
+
+def test_a_file_plugin_plays_the_game_of_the_builtin_it_copies() -> None:
+    builtin = simulate(make_params(**GAME, escapee="naive"))
+    plugged = simulate(make_params(**GAME, escapee=sample("naive_terms")))
+    assert plugged["escapee"] == sample("naive_terms")
+    assert without_names(plugged) == without_names(builtin)
+    assert builtin["catches"]
+
+
+def test_a_module_plugin_and_a_chain_plugin(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.syspath_prepend(str(HERE / "plugins"))
+    builtin = simulate(make_params(**GAME, escapee="naive", chain="tagging"))
+    plugged = simulate(make_params(**GAME, escapee="naive", chain="sample:tagging_copy"))
+    assert without_names(plugged) == without_names(builtin)
+
+
+def test_a_plugin_may_choose_its_cells() -> None:
+    s = state([(10, 10), (13, 10)], "ce")
+    chosen = plugins.load(sample("naive_chosen")).costs(S.Candidates(s, np.array([1])))
+    assert np.isfinite(chosen).sum() == 1
+
+
+@pytest.mark.parametrize(
+    ("fn", "says"),
+    [
+        ("raises", "raised RuntimeError: this plugin is broken on purpose"),
+        ("wrong_shape", "has shape (1, 3), not (1, 8)"),
+        ("nan", "NaN"),
+        ("illegal_cell", "not a free neighbour cell"),
+        ("nowhere", "has no 'nowhere'"),
+    ],
+)
+def test_a_bad_plugin_is_an_error_that_names_it(fn: str, says: str) -> None:
+    s = state([(10, 10), (13, 10)], "ce", escapee=sample(fn))
+    with pytest.raises(StrategyError, match="strategy '.*sample.py:" + fn) as err:
+        S.decide(s, [1])
+    assert says in str(err.value)
+
+
+def test_simulate_with_a_bad_plugin_exits_2_with_one_line(tmp_path: Path) -> None:
+    done = run_cli(["simulate", "--agents", "4", "--escapee", sample("nan"), "--json"])
+    assert done.returncode == 2
+    assert done.stdout == ""
+    assert done.stderr.count("\n") == 1 and "sample.py:nan" in done.stderr
+
+
+@pytest.mark.parametrize(
+    ("name", "says"),
+    [
+        ("no-such-plugin", "unknown escapee strategy 'no-such-plugin'"),
+        ("missing.py:fn", "no file missing.py"),
+        ("no_such_module:fn", "cannot import no_such_module"),
+    ],
+)
+def test_unknown_names_exit_2_before_the_game(tmp_path: Path, name: str, says: str) -> None:
+    done = run_cli(["simulate", "--escapee", name], cwd=tmp_path)
+    assert done.returncode == 2, done.stderr
+    assert says in done.stderr and "Traceback" not in done.stderr
+
+
+def test_names_accepted_everywhere_are_builtins_references_or_entry_points() -> None:
+    assert make_params(escapee="pkg.mod:fn").escapee == "pkg.mod:fn"
+    with pytest.raises(ConfigError, match=r"module:function or path/to/file\.py:function"):
+        make_params(chain="nonesuch")
+    assert parse_names("naive,x.py:f", ESCAPEE_STRATEGIES, "--escapees", lambda n: ":" in n)
+    assert chain_method("x.py:f-any") == ("x.py:f", "any")
+    assert chain_method("tagging-ends") == ("tagging", "ends")
+    with pytest.raises(ConfigError, match="NAME-ends or NAME-any"):
+        chain_method("x.py:f")
+
+
+def test_an_agent_that_cannot_load_its_strategy_refuses_its_seat() -> None:
+    p = make_params(escapee="missing.py:fn")
+    with pytest.raises(StrategyError, match=r"robot 'fb1' cannot take its seat: .*missing\.py"):
+        take_strategies(AgentSettings("g", "fb1"), p)
+    take_strategies(AgentSettings("g", "fb1", escapee="naive"), p)  # its own strategy loads
+
+
+@pytest.mark.integration
+def test_play_with_a_plugin_is_the_game_of_simulate(tmp_path: Path) -> None:
+    game = ["--agents", "5", "--seed", "2", "--max-steps", "60", "--escapee", sample("naive_terms")]
+    played = run_cli(["play", *game, "--json", "--trace", str(tmp_path / "play.jsonl")])
+    assert played.returncode == 0, played.stderr
+    simulated = run_cli(["simulate", *game, "--json", "--trace", str(tmp_path / "sim.jsonl")])
+    assert (tmp_path / "play.jsonl").read_bytes() == (tmp_path / "sim.jsonl").read_bytes()
+    assert played.stdout == simulated.stdout
+
+
+@pytest.mark.integration
+def test_play_with_a_raising_plugin_misses_the_moves_and_logs_why(tmp_path: Path) -> None:
+    game = ["--agents", "3", "--seed", "1", "--max-steps", "3", "--deadline", "1.5"]
+    logs = tmp_path / "logs"
+    played = run_cli(
+        ["play", *game, "--escapee", sample("raises"), "--json", "--agent-logs", str(logs)]
+    )
+    assert played.returncode == 0, played.stderr
+    result = json.loads(played.stdout)
+    assert result["missed_moves"] == 2 * 3  # both escapees, every cycle
+    logged = "".join(p.read_text() for p in logs.glob("*.log"))
+    assert "misses its move of cycle 1: strategy" in logged and "raised RuntimeError" in logged
+
+
+def test_the_agent_logs_a_plugin_error_and_sends_no_move(caplog: pytest.LogCaptureFixture) -> None:
+    from chaincatch.agent.node import Answered, Seat, answer_state
+    from chaincatch.protocol.messages import StateMsg, encode, unpack
+
+    p = make_params(agents=2, width=20, height=20, escapee=sample("raises"))
+    s = state([(10, 10), (13, 10)], "ce", escapee=sample("raises"))
+    sent: list[bytes] = []
+
+    class Link:
+        def publish(self, key: str, payload: bytes) -> None:
+            sent.append(payload)
+
+    seat = Seat(1, "t", p, s.names, "move")
+    data = unpack(encode(StateMsg.of("g", s.__class__(p, 1, s.positions, s.roles))))
+    with caplog.at_level(logging.WARNING):
+        answer_state(Link(), seat, AgentSettings("g", "robot-1"), data, Answered())  # type: ignore[arg-type]
+    assert sent == []
+    assert "misses its move of cycle" in caplog.text
