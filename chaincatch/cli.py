@@ -33,6 +33,7 @@ COMMANDS: dict[str, str] = {
     "emulate-radio": "chaincatch.gateway.emulator_cli",
     "monitor": "chaincatch.monitor.cli",
     "replay": "chaincatch.monitor.replay_cli",
+    "export": "chaincatch.monitor.export_cli",
     "experiment": "chaincatch.experiment.cli",
 }
 

@@ -57,6 +57,7 @@ from chaincatch.protocol.transport import next_event as _next
 log = logging.getLogger("chaincatch.coordinator")
 
 Barrier = Callable[[Cycle], None]
+FrameSink = Callable[[dict[str, Any]], None]
 Clock = Callable[[], float]
 
 
@@ -70,6 +71,7 @@ class CoordinatorSettings:
     resend: float = 0.5  # the state is published again this often while moves are missing
     linger: float = 3.0  # after game over: seconds to wait for the agents to leave
     barrier: Barrier | None = None  # hardware mode: wait for "move done" (see module doc)
+    on_frame: FrameSink | None = None  # every monitor frame too (an MCAP recording)
 
 
 @dataclass
@@ -360,6 +362,8 @@ def monitor_step(node: Coordinator, cycle: Cycle) -> dict[str, Any]:
 
 def publish_frame(node: Coordinator, frame: dict[str, Any]) -> None:
     node.link.publish(keys.monitor(node.game), msgpack.packb(frame, use_bin_type=True))
+    if node.settings.on_frame is not None:
+        node.settings.on_frame(frame)
 
 
 # --- the game -------------------------------------------------------------------------------

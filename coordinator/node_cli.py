@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import queue
 import sys
+from dataclasses import replace
 
 from chaincatch.agent.node_cli import add_node_options, setup_logging
 from chaincatch.coordinator.engine import Placement, random_start, start_game
@@ -106,6 +107,7 @@ def run(args: argparse.Namespace) -> int:
             barrier.attach(link, args.game)
             barrier.wait_for_gateway(settings.join_timeout)
         recorded.on_start(start)
+        settings = replace(settings, on_frame=recorded.on_frame)
         outcome = run_coordinator(link, inbox, start, settings, on_cycle=recorded.on_cycle)
         ignore_signals()
         report(outcome, recorded, args.json)

@@ -30,7 +30,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from chaincatch.coordinator.engine import Placement, start_game
-from chaincatch.coordinator.node import Barrier, CoordinatorSettings, Outcome, run_coordinator
+from chaincatch.coordinator.node import (
+    Barrier,
+    CoordinatorSettings,
+    FrameSink,
+    Outcome,
+    run_coordinator,
+)
 from chaincatch.coordinator.rules import Cycle
 from chaincatch.errors import TransportError
 from chaincatch.protocol.params import Params
@@ -52,6 +58,7 @@ class PlayOptions:
     python: str = sys.executable
     barrier: Barrier | None = None  # the hardware hook (see the module doc)
     log_dir: str | None = None  # agents' stderr logs (default: a temporary directory)
+    on_frame: FrameSink | None = None  # the coordinator's monitor frames (an MCAP recording)
 
     def timeout_for(self, agents: int) -> float:
         return self.join_timeout if self.join_timeout is not None else 60.0 + 1.0 * agents
@@ -216,6 +223,7 @@ def play(
         join_timeout=options.timeout_for(params.agents),
         deadline=options.deadline,
         barrier=options.barrier,
+        on_frame=options.on_frame,
     )
     with coordinator_session() as (link, endpoint):
         print(f"chaincatch play: game {game} on {endpoint}", file=sys.stderr)

@@ -1,7 +1,8 @@
 """`chaincatch play`: one game, the coordinator here and one process per agent, over Zenoh.
 
 The same game as `chaincatch simulate` for the same options and seed, cycle for cycle
-(while no agent misses a deadline), with the same `--json` and `--trace`.
+(while no agent misses a deadline), with the same `--json` and `--trace`; `--mcap` records
+the coordinator's monitor frames (presence and decision times included) at wall time.
 """
 
 from __future__ import annotations
@@ -11,14 +12,15 @@ import queue
 import sys
 from collections.abc import Callable, Iterator
 from contextlib import ExitStack, contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
-from chaincatch.coordinator.node import Outcome
+from chaincatch.coordinator.node import FrameSink, Outcome
 from chaincatch.coordinator.play import PlayOptions, play
 from chaincatch.coordinator.rules import Cycle
 from chaincatch.coordinator.simulate_cli import add_output_options, print_result, progress_bar
 from chaincatch.coordinator.trace import TraceWriter
 from chaincatch.options import add_game_options, game_from_args
+from chaincatch.protocol.foxglove_frames import McapRecording
 from chaincatch.protocol.state import GameState
 from chaincatch.protocol.transport import Inbox, Stop, next_event, stop_on_signals
 from chaincatch.protocol.zconfig import ZenohOptions
@@ -82,18 +84,20 @@ def add_timing_options(parser: argparse.ArgumentParser) -> None:
 
 @dataclass
 class Recording:
-    """Where a game's start and cycles go: the trace file and the progress bar."""
+    """Where a game's start, cycles and monitor frames go: trace, MCAP file, progress bar."""
 
     on_start: Callable[[GameState], None]
     on_cycle: Callable[[Cycle], None]
     trace: TraceWriter | None
+    on_frame: FrameSink | None = None  # the MCAP recording (`--mcap`), fed monitor frames
 
 
 @contextmanager
 def recording(args: argparse.Namespace, total: int) -> Iterator[Recording]:
-    """The trace (if `--trace`) and the progress bar (tqdm on a tty) of one game."""
+    """The trace (`--trace`), MCAP file (`--mcap`) and progress bar (tqdm on a tty)."""
     with ExitStack() as stack:
         trace = stack.enter_context(TraceWriter(args.trace)) if args.trace else None
+        mcap = stack.enter_context(McapRecording(args.mcap)) if args.mcap else None
         bar = stack.enter_context(progress_bar(total, args))
 
         def on_start(state: GameState) -> None:
@@ -105,7 +109,7 @@ def recording(args: argparse.Namespace, total: int) -> Iterator[Recording]:
                 trace.step(cycle)
             bar.update(1)
 
-        yield Recording(on_start, on_cycle, trace)
+        yield Recording(on_start, on_cycle, trace, mcap.frame if mcap else None)
 
 
 def report(outcome: Outcome, recorded: Recording, as_json: bool) -> None:
@@ -166,6 +170,7 @@ def run(args: argparse.Namespace) -> int:
         recording(args, params.max_steps) as recorded,
         live_monitor(args.monitor, args.monitor_port) as on_ready,
     ):
+        options = replace(options, on_frame=recorded.on_frame)
         if args.hardware == "emulated":  # gateway/hardware_play.py: gateway and radio too
             from chaincatch.gateway.hardware_play import play_with_emulated_radio
 

@@ -1,4 +1,4 @@
-"""`chaincatch simulate`: one game in one process, with `--json` and `--trace`."""
+"""`chaincatch simulate`: one game in one process, with `--json`, `--trace` and `--mcap`."""
 
 from __future__ import annotations
 
@@ -10,8 +10,10 @@ from typing import Any
 
 from chaincatch.coordinator.engine import play_game
 from chaincatch.coordinator.rules import Cycle
-from chaincatch.coordinator.trace import TraceWriter
+from chaincatch.coordinator.trace import TraceWriter, header_line, step_line
 from chaincatch.options import add_game_options, game_from_args
+from chaincatch.protocol.foxglove_frames import FixedTimeline, McapRecording
+from chaincatch.protocol.state import GameState
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -33,6 +35,12 @@ def add_output_options(parser: argparse.ArgumentParser) -> None:
         help="print the result object as JSON on stdout, nothing else",
     )
     out.add_argument("--trace", metavar="FILE", help="write the game's trace (JSON Lines) to FILE")
+    out.add_argument(
+        "--mcap",
+        metavar="FILE",
+        help="record the game for Foxglove in the MCAP file FILE (docs/monitor.md; "
+        "needs the foxglove extra)",
+    )
     out.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -40,18 +48,27 @@ def run(args: argparse.Namespace) -> int:
     params, placement = game_from_args(args)
     with ExitStack() as stack:
         trace = stack.enter_context(TraceWriter(args.trace)) if args.trace else None
+        mcap = stack.enter_context(McapRecording(args.mcap, FixedTimeline())) if args.mcap else None
         bar = stack.enter_context(progress_bar(params.max_steps, args))
+
+        def on_start(state: GameState) -> None:
+            if trace:
+                trace.header(state)
+            if mcap:
+                mcap.frame(header_line(state))
 
         def on_cycle(cycle: Cycle) -> None:
             if trace:
                 trace.step(cycle)
+            if mcap:
+                mcap.frame(step_line(cycle))
             bar.update(1)
 
-        result, record = play_game(
-            params, placement, on_cycle=on_cycle, on_start=trace.header if trace else None
-        )
+        result, record = play_game(params, placement, on_cycle=on_cycle, on_start=on_start)
         if trace:
             trace.result(result)
+        if mcap:
+            mcap.frame({"type": "result", **result})
     print_result(result, args.json)
     if record.trap.since is not None and not result["finished"]:
         print(
