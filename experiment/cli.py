@@ -80,6 +80,13 @@ def add_experiment_options(parser: argparse.ArgumentParser) -> None:
     )
     e.add_argument("--jobs", type=int, help="worker processes (default: every core)")
     e.add_argument(
+        "--dask",
+        metavar="ADDRESS",
+        help="play the games on the Dask scheduler at ADDRESS (e.g. tcp://host:8786) and its "
+        "workers, on any number of machines, instead of local worker processes (--jobs is "
+        "then the cluster's business); needs pip install 'chaincatch[dask]'",
+    )
+    e.add_argument(
         "--out",
         default="runs/experiment",
         metavar="DIR",
@@ -132,13 +139,22 @@ def run(args: argparse.Namespace) -> int:
     plan = plan_from_args(args)
     jobs = jobs_from_args(args)
     out = Path(args.out)
-    return main(plan, out, jobs, progress=not args.quiet, play_games=not args.report_only)
+    return main(
+        plan, out, jobs, progress=not args.quiet, play_games=not args.report_only, dask=args.dask
+    )
 
 
-def main(plan: Plan, out: Path, jobs: int, progress: bool = True, play_games: bool = True) -> int:
+def main(
+    plan: Plan,
+    out: Path,
+    jobs: int,
+    progress: bool = True,
+    play_games: bool = True,
+    dask: str | None = None,
+) -> int:
     """Play the run into `out` and write its outputs; the exit code."""
     try:
-        summary = execute(plan, out, jobs, progress, play_games)
+        summary = execute(plan, out, jobs, progress, play_games, dask)
     except Interrupted as stop:
         say(
             f"interrupted: {stop.done} of {stop.total} games are in {out / 'results.csv'}; "

@@ -116,11 +116,17 @@ def pending(games: list[Game], rows: list[Row]) -> list[Game]:
 
 
 def execute(
-    plan: Plan, out: Path, jobs: int, progress: bool = True, play_games: bool = True
+    plan: Plan,
+    out: Path,
+    jobs: int,
+    progress: bool = True,
+    play_games: bool = True,
+    dask: str | None = None,
 ) -> Summary:
     """Play every game of `plan` not yet in DIR/results.csv; raise Interrupted on Ctrl-C.
 
-    With `play_games` false, play none: just the rows already there.
+    With `play_games` false, play none: just the rows already there. With `dask`, the
+    games go to the Dask scheduler at that address instead of a local pool.
     """
     check_plan(plan)
     out.mkdir(parents=True, exist_ok=True)
@@ -133,7 +139,7 @@ def execute(
         bar = progress_bar(len(games), skipped, progress and bool(todo))
         try:
             with stop_on_sigterm(), ResultsWriter(out / RESULTS_FILE) as writer:
-                for row in play_all(todo, plan, jobs):
+                for row in play_all(todo, plan, jobs, dask):
                     writer.append(row)
                     rows.append(row)
                     bar.update(1)
@@ -170,9 +176,14 @@ def exclusive(out: Path) -> Iterator[None]:
         os.close(fd)
 
 
-def play_all(todo: list[Game], plan: Plan, jobs: int) -> Iterator[Row]:
-    """The rows of `todo` as they finish: in this process for one job, else in a pool."""
+def play_all(todo: list[Game], plan: Plan, jobs: int, dask: str | None = None) -> Iterator[Row]:
+    """The rows of `todo` as they finish: on Dask, in this process for one job, or in a pool."""
     work = partial(play, plan=plan)
+    if dask is not None:
+        from chaincatch.experiment.dask_pool import rows_on_dask
+
+        yield from rows_on_dask(work, todo, dask)
+        return
     if jobs == 1 or len(todo) <= 1:
         yield from map(work, todo)
         return

@@ -1,0 +1,126 @@
+"""`experiment --dask`: a real scheduler and two real workers, separate processes on 127.0.0.1.
+
+The run on Dask must give the rows of the local run (order aside), written only by the
+process that runs `experiment`; a worker SIGKILLed mid-run loses nothing, since its games
+are played again by the other.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager, suppress
+from pathlib import Path
+
+import distributed
+import pytest
+
+from chaincatch.experiment.plan import Plan
+from chaincatch.experiment.results import Row, load_results, row_key
+from chaincatch.experiment.runner import execute
+
+pytestmark = pytest.mark.integration
+
+PLAN = Plan(agents=(5, 10), experiments=2, options=(("max_steps", 400),))
+PLAN_ARGS = ["--agents", "5:10", "--experiments", "2", "--max-steps", "400"]
+START_S = 60.0
+
+
+def spawn(*args: str) -> subprocess.Popen[bytes]:
+    return subprocess.Popen(
+        [sys.executable, "-m", "dask", *args],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+
+
+def scheduler_address(file: Path, scheduler: subprocess.Popen[bytes]) -> str:
+    deadline = time.monotonic() + START_S
+    while time.monotonic() < deadline and scheduler.poll() is None:
+        with suppress(FileNotFoundError, json.JSONDecodeError):
+            return str(json.loads(file.read_text())["address"])
+        time.sleep(0.1)
+    pytest.fail(f"the Dask scheduler wrote no {file} (exit {scheduler.poll()})")
+
+
+def stop(procs: list[subprocess.Popen[bytes]]) -> None:
+    for proc in procs:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGTERM)
+    for proc in procs:
+        try:
+            proc.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+@contextmanager
+def dask_cluster(tmp: Path, workers: int) -> Iterator[tuple[str, list[subprocess.Popen[bytes]]]]:
+    """A scheduler and `workers` single-threaded workers (no nanny: a kill is a death)."""
+    file = tmp / "scheduler.json"
+    quiet = ["--no-dashboard", "--scheduler-file", str(file)]
+    scheduler = spawn("scheduler", "--host", "127.0.0.1", "--port", "0", *quiet)
+    started = [scheduler]
+    try:
+        address = scheduler_address(file, scheduler)
+        for i in range(workers):
+            started.append(
+                spawn("worker", "--no-nanny", "--nthreads", "1", "--name", f"w{i}", *quiet)
+            )
+        with distributed.Client(address, timeout=START_S, set_as_default=False) as client:
+            client.wait_for_workers(workers, timeout=START_S)
+        yield address, started[1:]
+    finally:
+        stop(started)
+
+
+def outcome(rows: list[Row]) -> dict[tuple[int, str, str], tuple[object, ...]]:
+    """Each game's result, without its wall time (the one column that may differ)."""
+    return {row_key(r): tuple(v for k, v in r.items() if k != "wall_time") for r in rows}
+
+
+def wait_for_rows(path: Path, rows: int, proc: subprocess.Popen[str], limit: float) -> None:
+    deadline = time.monotonic() + limit
+    while time.monotonic() < deadline and proc.poll() is None:
+        if path.exists() and path.read_text().count("\n") > rows:
+            return
+        time.sleep(0.05)
+    pytest.fail(f"no {rows} rows in {path} in time (exit {proc.poll()})")
+
+
+def test_a_run_on_dask_equals_the_local_run_and_outlives_a_dead_worker(tmp_path: Path) -> None:
+    out = tmp_path / "dask"
+    with dask_cluster(tmp_path, workers=2) as (address, workers):
+        run = subprocess.Popen(
+            [sys.executable, "-m", "chaincatch", "experiment", "--quiet", "--dask", address,
+             "--out", str(out), *PLAN_ARGS],
+            stderr=subprocess.PIPE,
+            text=True,
+        )  # fmt: skip
+        wait_for_rows(out / "results.csv", 3, run, limit=120)
+        workers[0].kill()  # SIGKILL mid-run: the games it held must be played again
+        _, err = run.communicate(timeout=240)
+        assert run.returncode == 0, err
+        assert workers[1].poll() is None
+    dask_rows = load_results(out / "results.csv")
+    assert len(dask_rows) == len(PLAN.games()) == 50
+    local = execute(PLAN, tmp_path / "local", jobs=1, progress=False)
+    assert outcome(dask_rows) == outcome(local.rows)
+
+
+def test_an_unreachable_scheduler_is_one_line_and_exit_code_2(tmp_path: Path) -> None:
+    done = subprocess.run(
+        [sys.executable, "-m", "chaincatch", "experiment", "--quiet", "--dask",
+         "tcp://127.0.0.1:9", "--out", str(tmp_path / "x"), *PLAN_ARGS],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )  # fmt: skip
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.count("\n") == 1, done.stderr
+    assert "tcp://127.0.0.1:9" in done.stderr and "dask scheduler" in done.stderr
