@@ -84,6 +84,7 @@ class Faults:
     split_replies: float = 0.5  # a robot's reply is split over two RF packets
     grid_move_s: float = 0.0  # how long a grid robot takes for one move
     dead: frozenset[str] = frozenset()  # robots that never answer
+    mute: frozenset[str] = frozenset()  # robots whose radio acks but which never reply (hung)
     seed: int = 0
 
 
@@ -183,6 +184,7 @@ def make_robot(
 class NetworkStats:
     frames_from_host: int = 0
     delivered: int = 0  # transmissions that reached a robot
+    unanswered: int = 0  # of them, those a mute robot took and ignored
     no_ack: int = 0
     lost_to_host: int = 0  # frames to the host dropped by `loss`
     corrupted: int = 0
@@ -307,7 +309,9 @@ class RadioNetwork:
         )
         if delivered and robot is not None:
             self.stats.delivered += 1
-            for sent_at, answer in robot.receive(data, arrive):
+            if robot.config.name in self.faults.mute:
+                self.stats.unanswered += 1
+            for sent_at, answer in self._answers(robot, data, arrive):
                 self._from_robot(robot.config, answer, sent_at + self.faults.latency_s)
         else:
             self.stats.no_ack += 1
@@ -318,6 +322,12 @@ class RadioNetwork:
                 TransmitStatus(frame_id, status, 0xFFFE) if zigbee else TXStatus(frame_id, status)
             )
             self._send_to_host(ack, ack_at)
+
+    def _answers(self, robot: VirtualRobot, data: bytes, at: float) -> list[tuple[float, bytes]]:
+        """What the robot replies; a hung (mute) robot's radio acks, but the robot is deaf."""
+        if robot.config.name in self.faults.mute:
+            return []
+        return robot.receive(data, at)
 
     def _from_robot(self, robot: RobotConfig, data: bytes, at: float) -> None:
         frame: AnyFrame

@@ -83,6 +83,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="a robot that never answers (repeatable)",
     )
     p.add_argument(
+        "--mute",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="a robot whose radio acknowledges but which never replies (repeatable)",
+    )
+    p.add_argument(
         "--reset-at",
         type=float,
         action="append",
@@ -133,6 +140,7 @@ def faults_from_args(args: argparse.Namespace) -> Faults:
         split=args.split,
         grid_move_s=max(0.0, args.grid_move),
         dead=frozenset(args.dead),
+        mute=frozenset(args.mute),
         seed=args.seed,
     )
 
@@ -164,7 +172,9 @@ def main(
     faults, schedule = faults or Faults(), schedule or Schedule()
     config = load_radio_config(robots)
     names = {r.name for r in config.robots}
-    unknown = sorted((faults.dead | {name for _, name in schedule.reboot_at_s}) - names)
+    unknown = sorted(
+        (faults.dead | faults.mute | {name for _, name in schedule.reboot_at_s}) - names
+    )
     if unknown:
         raise ConfigError(f"{', '.join(unknown)}: no such robot in {robots}")
     network = RadioNetwork(config, faults, baud or config.baud, escaped)

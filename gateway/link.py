@@ -11,7 +11,8 @@ timed bytes of a Fire Bird move) and, for a grid robot, the reply that ends it.
 Each transmission is retried with backoff on a failed or missing transmit status (and a
 grid MOVE on a missing DONE: its sequence number makes the retry harmless) until
 `max_attempts`; then the job fails and the robot is reported unreachable until a
-transmission to it succeeds again. A radio reset (modem status 0/1) or a port that comes
+transmission to it succeeds again. An acknowledged status does not reset the count of a
+grid MOVE: a missing DONE after it is one more failed attempt of the same move. A radio reset (modem status 0/1) or a port that comes
 back re-sends what was in flight, as its status or reply may have been lost.
 
 Every job ends in exactly one event: `MoveDone` or `MoveFailed` (cycle 0 is the start).
@@ -472,12 +473,15 @@ class RadioLink:
     def _delivered(self, link: RobotLink, flight: InFlight, now: float) -> None:
         """The transmission in flight arrived: on to the next one, or wait for the reply."""
         link.count(acked=1, unreachable=False)
-        flight.step, flight.attempts = flight.step + 1, 0
+        flight.step += 1
         if flight.step < len(flight.job.transmissions):
+            flight.attempts = 0  # the next transmission has attempts of its own
             # Timed from send to send: both bytes take the same way to the robot.
             flight.first_due = flight.sent_at + flight.job.transmissions[flight.step].delay_s
             flight.phase, flight.due_at = WAIT_SEND, max(now, flight.first_due)
         else:
+            # The attempts carry on: a move acknowledged but never done (no DONE) is the
+            # same move failing again, with the same growing backoff and the same limit.
             flight.phase, flight.due_at = WAIT_REPLY, now + self.policy.reply_timeout_s
 
     def _retire(self, flight: InFlight, now: float) -> None:

@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections import Counter
 from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import replace
 
 import pytest
 
@@ -213,6 +214,26 @@ def test_a_dead_robot_is_reported_failed_and_the_game_goes_on() -> None:
     assert all(isinstance(results[("g2", c)], MoveFailed) for c in range(3))
     assert all(isinstance(results[("g1", c)], MoveDone) for c in range(3))
     assert gateway.health()["g2"].unreachable
+
+
+@pytest.mark.parametrize("kind", ["pty", "tcp"])
+def test_a_robot_that_acks_but_never_says_done_is_reported_unreachable(kind: str) -> None:
+    """A hung grid robot: its radio acks each MOVE, no DONE ever comes. Four attempts, then out."""
+    policy = {"max_attempts": 4, "job_timeout_s": 30.0}
+    with radio(kind, config(**policy)) as (emulator, gateway):
+        game = Game(gateway)
+        gateway.start_game(STARTS)
+        game.wait(0)
+        emulator.network.faults = replace(emulator.network.faults, mute=frozenset({"g1"}))
+        gateway.send_moves(1, {n: (1, 0) for n, *_ in STARTS})
+        game.wait(1)
+        unanswered = emulator.network.stats.unanswered
+    failed = game.results()[("g1", 1)]
+    assert isinstance(failed, MoveFailed)
+    assert failed.reason == "unreachable: no reply after 4 attempts"
+    health = gateway.health()["g1"]
+    assert health.unreachable and health.retries == 3 and unanswered == 4
+    assert isinstance(game.results()[("g2", 1)], MoveDone)
 
 
 def test_a_port_that_cannot_be_opened_is_a_transport_error(tmp_path: object) -> None:

@@ -9,13 +9,14 @@ from __future__ import annotations
 
 import dataclasses
 from collections import Counter
+from itertools import pairwise
 
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from chaincatch.gateway.config import RadioConfig, radio_config_from_dict
-from chaincatch.gateway.drivers import GridDone, encode_grid
+from chaincatch.gateway.drivers import GridDone, GridMove, decode_grid, encode_grid
 from chaincatch.gateway.emulator import Faults, RadioNetwork, VirtualFirebird, VirtualGrid
 from chaincatch.gateway.link import (
     Event,
@@ -71,6 +72,7 @@ class SimRadio:
         self.net = RadioNetwork(cfg, faults, baud)
         self.decoder = StreamDecoder()
         self.events: list[Event] = []
+        self.sent: list[tuple[float, xbee.AnyFrame]] = []  # (simulated time, frame)
 
     def step(self, dt: float = 0.001) -> None:
         """Deliver, tick, write; then jump to the next thing due (at most `dt` on)."""
@@ -78,6 +80,7 @@ class SimRadio:
             self.link.receive(frame, self.now)
         self.link.tick(self.now)
         for frame in self.link.take_outgoing():
+            self.sent.append((self.now, frame))
             self.net.from_host(encode(frame), self.now)
         self.events += self.link.take_events()
         due = [t for t in (self.link.next_deadline(), self.net.next_output_at()) if t is not None]
@@ -198,6 +201,37 @@ def test_a_dead_robot_is_reported_unreachable_and_comes_back() -> None:
     sim.run_until_idle()
     assert not sim.link.health()["g1"].unreachable
     assert grid_model(sim, "g1").model.started
+
+
+def moves_sent_to(sim: SimRadio, address16: int) -> list[float]:
+    """When each grid MOVE to the robot at `address16` was written to the port."""
+    return [
+        at
+        for at, frame in sim.sent
+        if isinstance(frame, xbee.TX16Request)
+        and frame.dest16 == address16
+        and isinstance(decode_grid(frame.data), GridMove)
+    ]
+
+
+def test_a_move_acked_but_never_done_backs_off_and_the_robot_becomes_unreachable() -> None:
+    """The radio acks every MOVE, the robot never says DONE: 4 attempts, growing gaps, then out."""
+    policy = {"max_attempts": 4, "backoff_s": 0.1, "backoff_max_s": 10.0, "job_timeout_s": 60.0}
+    sim = SimRadio(config(**policy))
+    sim.start()
+    sim.net.faults = dataclasses.replace(sim.net.faults, mute=frozenset({"g2"}))
+    sim.play(1)
+    result = sim.results()[("g2", 1)]
+    assert isinstance(result, MoveFailed)
+    assert result.reason == "unreachable: no reply after 4 attempts"
+    health = sim.link.health()["g2"]
+    assert health.unreachable and health.acked == 5 and health.retries == 3  # start + 4 MOVEs
+    sends = moves_sent_to(sim, 0x0003)
+    assert len(sends) == 4 and sim.net.stats.unanswered == 4
+    # Each wait is the reply timeout plus a backoff that doubles: 0.1, 0.2, 0.4 s.
+    waits = [b - a - 0.2 for a, b in pairwise(sends)]
+    assert all(w > 0.0 for w in waits) and waits[1] > 1.5 * waits[0] and waits[2] > 1.5 * waits[1]
+    assert all(isinstance(sim.results()[(n, 1)], MoveDone) for n in ("fb", "g1"))
 
 
 def test_a_radio_reset_resends_what_was_in_flight() -> None:
