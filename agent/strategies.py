@@ -11,8 +11,10 @@ equations (numbers in the docstrings); SPEC section 2 and decisions D7–D11 fil
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
-from functools import cached_property
+from functools import cached_property, lru_cache
+from types import ModuleType
 
 import numpy as np
 
@@ -20,6 +22,7 @@ from chaincatch.protocol.geometry import (
     SQRT2,
     fellows_near_on_grid,
     mix,
+    mix_head,
     nearest,
     nearest_other_on_grid,
     sqdist,
@@ -373,15 +376,143 @@ def decide(
     """The cell each of `ids` moves to this cycle, shape (len(ids), 2).
 
     `escapee` and `chain` override the game's strategies (a robot may choose its own).
+    Several agents at once go through the compiled kernels when numba is installed (the
+    `fast` extra); one agent alone, or no numba, through the numpy reference. Both give
+    the same cells.
     """
     ids = np.asarray(ids, dtype=np.int64)
-    esc_name = escapee or state.params.escapee
-    chain_name = chain or state.params.chain
+    fast = _kernels() if ids.size > 1 else None
+    if fast is None:
+        return decide_reference(state, ids, escapee, chain)
+    return _decide_compiled(fast, state, ids, escapee, chain)
+
+
+def decide_reference(
+    state: GameState,
+    ids: np.ndarray | list[int],
+    escapee: str | None = None,
+    chain: str | None = None,
+) -> np.ndarray:
+    """`decide` by the numpy cost functions above: the reference the kernels must match."""
+    ids = np.asarray(ids, dtype=np.int64)
     cands = Candidates(state, ids)
     cost = np.zeros(cands.shape)
     roles = state.roles[ids]
-    for role in (CATCHER, ESCAPEE, CHAIN):
+    for role, cost_fn in _role_costs(state, escapee, chain):
         rows = np.flatnonzero(roles == role)
         if rows.size:
-            cost[rows] = cost_function(role, esc_name, chain_name)(cands.subset(rows))
+            cost[rows] = cost_fn(cands.subset(rows))
     return choose(cands, cost)
+
+
+def _role_costs(
+    state: GameState, escapee: str | None, chain: str | None
+) -> list[tuple[int, CostFn]]:
+    esc_name = escapee or state.params.escapee
+    chain_name = chain or state.params.chain
+    return [(role, cost_function(role, esc_name, chain_name)) for role in (CATCHER, ESCAPEE, CHAIN)]
+
+
+# --- the compiled path (agent/kernels.py) ------------------------------------------
+
+
+CORE_ENV = "CHAINCATCH_CORE"  # "numpy": never use the compiled kernels
+
+
+@lru_cache(maxsize=1)
+def _kernels() -> ModuleType | None:
+    """agent/kernels.py, imported on first use; None without numba or with CORE_ENV=numpy."""
+    if os.environ.get(CORE_ENV, "") == "numpy":
+        return None
+    try:
+        from chaincatch.agent import kernels
+    except ImportError:
+        return None
+    return kernels
+
+
+def _kernel_code(k: ModuleType, cost_fn: CostFn) -> int:
+    """The kernels' code of a cost function; GIVEN for one they do not have (a plugin)."""
+    codes: dict[CostFn, int] = {
+        random_move: k.ZERO,
+        catcher_nearest: k.CATCHER_NEAREST,
+        naive: k.NAIVE,
+        k_circle: k.K_CIRCLE,
+        k_circle_rotation: k.K_CIRCLE_ROTATION,
+        sliding_slope: k.SLIDING_SLOPE,
+        tagging: k.TAGGING,
+        variance: k.VARIANCE,
+    }
+    return codes.get(cost_fn, k.GIVEN)
+
+
+def _decide_compiled(
+    k: ModuleType, state: GameState, ids: np.ndarray, escapee: str | None, chain: str | None
+) -> np.ndarray:
+    s, p = state, state.params
+    n_moves = 9 if p.allow_stay else 8
+    roles = s.roles[ids]
+    codes = np.full(ids.size, k.ZERO, dtype=np.int64)
+    given = np.zeros((ids.size, n_moves))
+    rotation = np.zeros((ids.size, 2))
+    on_band = np.zeros(ids.size, dtype=bool)
+    for role, cost_fn in _role_costs(state, escapee, chain):
+        rows = np.flatnonzero(roles == role)
+        if not rows.size:
+            continue
+        code = _kernel_code(k, cost_fn)
+        codes[rows] = code
+        if code == k.GIVEN:
+            given[rows] = cost_fn(Candidates(s, ids[rows]))
+        elif code == k.K_CIRCLE_ROTATION:
+            on_band[rows], rotation[rows] = _rotation_points(s, ids[rows])
+    fparams = np.array(
+        [
+            p.k,
+            p.k2,
+            p.nsd,
+            p.maxconstant,
+            p.leader_distance,
+            p.r_safe,
+            p.r1,
+            p.r2,
+            p.diameter / 2.0,
+            TIE_EPS,
+        ],
+        dtype=np.float64,
+    )
+    iparams = np.array([p.width, p.height, p.slope_leg, p.catch_by != "ends"], dtype=np.int64)
+    return k.decide_cells(
+        s.positions,
+        s.blocked_grid,
+        ids,
+        codes,
+        MOVES[:n_moves],
+        given,
+        s.escapees,
+        s.pursuers_by_id,
+        np.asarray(s.chain, dtype=np.int64),
+        s.leader,
+        s.target,
+        fparams,
+        iparams,
+        rotation,
+        on_band,
+        np.uint64(mix_head(p.seed, s.step + 1, TIE_SALT)),
+    )
+
+
+def _rotation_points(s: GameState, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """k_circle_rotation's band test and rotation point per escapee, in numpy as there."""
+    p = s.params
+    here = s.positions[ids]
+    rep = representation_points(s, here)
+    offset = (here - rep).astype(np.float64)
+    cd_here = np.hypot(offset[:, 0], offset[:, 1])
+    on_band = (p.k - p.k2 <= cd_here) & (cd_here < p.k + p.k2)
+    points = np.zeros((ids.size, 2))
+    if on_band.any():
+        theta = np.arctan2(offset[:, 1], offset[:, 0]) + np.radians(p.dtheta)
+        points[:, 0] = np.clip(rep[:, 0] + p.k * np.cos(theta), 1, p.width - 2)
+        points[:, 1] = np.clip(rep[:, 1] + p.k * np.sin(theta), 1, p.height - 2)
+    return on_band, points

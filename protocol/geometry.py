@@ -47,9 +47,14 @@ def _splitmix(x: int) -> int:
     return x ^ (x >> 31)
 
 
+def mix_head(seed: int, step: int, salt: int) -> int:
+    """The per-call word of `mix`: what the draws of one (seed, cycle, stream) share."""
+    return _splitmix(_splitmix(_splitmix(seed & 0xFFFFFFFFFFFFFFFF) ^ step) ^ salt)
+
+
 def mix(seed: int, step: int, agents: np.ndarray, salt: int, width: int) -> np.ndarray:
     """(len(agents), width) uint64 draws, a pure function of every argument."""
-    head = _splitmix(_splitmix(_splitmix(seed & 0xFFFFFFFFFFFFFFFF) ^ step) ^ salt)
+    head = mix_head(seed, step, salt)
     ids = np.asarray(agents, dtype=np.uint64)[:, None] * _K[3]
     return _finalize((ids + np.uint64(head)) ^ _columns(width))
 
