@@ -35,6 +35,7 @@ COMMANDS: dict[str, str] = {
     "replay": "chaincatch.monitor.replay_cli",
     "export": "chaincatch.monitor.export_cli",
     "experiment": "chaincatch.experiment.cli",
+    "check-strategy": "chaincatch.experiment.check_cli",
 }
 
 
