@@ -12,11 +12,13 @@ Everything arrives through one inbox read by one loop (`_wait`); `handle` is the
 place where an event changes the coordinator's view. A bad message is rejected, counted
 and logged (`Rejections`), never fatal. The clock is injected, so tests can drive it.
 
-Hardware mode (robots behind an XBee gateway, `settings.hardware`): the coordinator first
-waits for the gateway's liveliness token, then after each cycle's moves are applied and
-before the next state is published, it publishes the cycle's `CycleGoal` and waits for the
-gateway's `MovesReport` of that cycle (coordinator/hardware.py). Both waits are conditions
-of the same loop: joins, presence changes and Ctrl-C are handled while it waits.
+For an XBee gateway, the coordinator publishes a `GameStart` before the first cycle (and
+answers it on `start` with the game as it is then), and after each cycle's moves are
+applied, before the next state, the cycle's `CycleGoal`. In hardware mode
+(`settings.hardware`) it first waits for the gateway's liveliness token, and each cycle for
+the gateway's `MovesReport` of that cycle, repeating the goal (coordinator/hardware.py).
+These waits are conditions of the same loop: joins, presence changes and Ctrl-C are
+handled while it waits.
 """
 
 from __future__ import annotations
@@ -44,6 +46,7 @@ from chaincatch.protocol.messages import (
     CycleGoal,
     EventsMsg,
     GameOverMsg,
+    GameStart,
     JoinRefused,
     JoinReply,
     JoinRequest,
@@ -181,6 +184,7 @@ class Coordinator:
         self.keys_moves = keys.moves(self.settings.game)
         self.done_key = keys.gateway_done(self.settings.game)
         self.gateway_key = keys.gateway_alive(self.settings.game)
+        self.start_key = keys.start(self.settings.game)
 
     @property
     def game(self) -> str:
@@ -218,6 +222,9 @@ def on_move(node: Coordinator, event: Received) -> None:
 
 
 def on_query(node: Coordinator, event: Asked) -> None:
+    if event.key == node.start_key:  # a gateway that arrives: the robots as they are now
+        event.answer(encode(GameStart.of(node.game, node.state)))
+        return
     if event.key == keys.monitor_header(node.game):
         event.answer(msgpack.packb(node.header, use_bin_type=True))
         return
@@ -343,20 +350,26 @@ def wait_for_gateway(node: Coordinator) -> None:
         )
 
 
-def await_robots(node: Coordinator, cycle: Cycle) -> None:
-    """Hardware mode: publish the cycle's goal, handle events until the gateway reports it."""
+def send_goal(node: Coordinator, cycle: Cycle) -> Callable[[], None]:
+    """Publish where every robot must stand after `cycle`; the same again, as a function."""
+    positions = tuple(map(tuple, cycle.state.positions.tolist()))
+    goal = encode(CycleGoal(node.game, cycle.state.step, positions))
+    key = keys.gateway_goal(node.game)
+
+    def again() -> None:
+        node.link.publish(key, goal)
+
+    again()
+    return again
+
+
+def await_robots(node: Coordinator, cycle: Cycle, goal_again: Callable[[], None]) -> None:
+    """Hardware mode: handle events until the gateway reports `cycle`, repeating its goal."""
     hardware = node.settings.hardware
     assert hardware is not None
     started, step = node.clock(), cycle.state.step
-    positions = tuple(map(tuple, cycle.state.positions.tolist()))
-    goal = encode(CycleGoal(node.game, step, positions))
     node.awaiting, node.report = step, None
-
-    def send_goal() -> None:
-        node.link.publish(keys.gateway_goal(node.game), goal)
-
-    send_goal()
-    wait_until(node, lambda: node.report is not None, hardware.timeout, send_goal, hardware.resend)
+    wait_until(node, lambda: node.report is not None, hardware.timeout, goal_again, hardware.resend)
     node.awaiting = None
     node.robots.record(step, node.report, hardware, node.clock() - started)
 
@@ -391,8 +404,9 @@ def play_cycle(node: Coordinator) -> Cycle:
     )
     targets, missed = node.box.targets(state)
     cycle = apply_cycle(state, targets, missed=missed)
+    goal_again = send_goal(node, cycle)  # for a gateway: it moves its robots there
     if node.settings.hardware is not None:
-        await_robots(node, cycle)
+        await_robots(node, cycle, goal_again)
     node.state, node.decisions = cycle.state, node.box.decide_us
     if not node.state.over:
         open_cycle(node)
@@ -456,6 +470,7 @@ def coordinator_node(
     link.subscribe(keys.moves(game), inbox)
     link.serve(keys.join(game), inbox)
     link.serve(keys.monitor_header(game), inbox)
+    link.serve(keys.start(game), inbox)
     link.watch(keys.all_alive(game), inbox)
     if settings.hardware is not None:
         link.subscribe(keys.gateway_done(game), inbox)
@@ -481,6 +496,7 @@ def run_coordinator(
             if settings.hardware is not None:
                 wait_for_gateway(node)
             wait_for_robots(node)
+            link.publish(node.start_key, encode(GameStart.of(node.game, node.state)))
             if not node.state.over:
                 open_cycle(node)
             while not node.state.over:

@@ -1,15 +1,16 @@
 """The gateway's loop: the game on Zenoh in, the radio's `Gateway` out, reports back on Zenoh.
 
-`run_bridge(link, inbox, gw, settings)` is the one loop of `chaincatch gateway`. It
-subscribes to the game's monitor feed (the header: every robot's start; step frames: the
-positions after each cycle) and to the hardware barrier's goals (`gateway/goal`, the same
-positions before the next state goes out), holds the liveliness token `gateway/alive`, and
-asks the coordinator for the header (`monitor/header`) until one comes. Each round it
-handles what arrived (`Follower` turns it into starts and moves for `gw`), polls the radio
-once, and publishes:
+`run_bridge(link, inbox, gw, settings)` is the one loop of `chaincatch gateway`. It acts on
+the coordinator's messages for a gateway alone (protocol/messages.py): the `GameStart`
+(asked on `start` until one comes, and published there before the first cycle: every
+robot's cell and role as they are now, so a gateway that arrives or restarts mid-game
+starts its robots where they stand), each cycle's `CycleGoal` (`gateway/goal`: the
+positions after the cycle) and the `GameOverMsg` on `events`. It holds the liveliness
+token `gateway/alive`. Each round it handles what arrived (`Follower` turns it into
+starts and moves for `gw`), polls the radio once, and publishes:
 
 - `gateway/done`: one `MovesReport` per cycle once every robot has its result (again when
-  the barrier asks again with the same goal);
+  the coordinator repeats the same goal);
 - `gateway/health`: every robot's link counters, after each report and every second while
   they change.
 
@@ -25,22 +26,22 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
 
 from chaincatch.errors import GameError
-from chaincatch.gateway.follow import CycleBook, Follower, Moves, Start, read_positions
+from chaincatch.gateway.follow import CycleBook, Follower, Moves, Start
 from chaincatch.gateway.gateway import Gateway, GatewayEvent, PortChanged
 from chaincatch.gateway.link import LinkHealth, MoveDone, MoveFailed, RadioReset
 from chaincatch.protocol import keys
 from chaincatch.protocol.messages import (
-    VERSION,
     CycleGoal,
+    GameOverMsg,
+    GameStart,
     HealthReport,
     MessageRejected,
     Rejections,
     decode,
     encode,
-    unpack,
+    kind_of,
 )
 from chaincatch.protocol.transport import Inbox, Received, Stop, Transport, next_event
 
@@ -57,8 +58,8 @@ class BridgeSettings:
     """Which game, and how patient the gateway is with it."""
 
     game: str
-    join_timeout: float = 120.0  # no game header by then: GameError
-    ask_every: float = 1.0  # seconds between header queries while there is none
+    join_timeout: float = 120.0  # no game start by then: GameError
+    ask_every: float = 1.0  # seconds between start queries while there is none
     health_every: float = 1.0  # health is published at least this often while it changes
     drain_s: float = 10.0  # after game over: seconds the robots may take to finish
 
@@ -94,38 +95,25 @@ class Bridge:
 
 
 def on_received(bridge: Bridge, event: Received) -> None:
-    """A goal or a monitor frame; MessageRejected when it is bad."""
-    if event.key == keys.gateway_goal(bridge.game):
-        goal = decode(CycleGoal, event.payload, bridge.game)
-        if goal.step <= bridge.follower.step and goal.step in bridge.book.reports:
-            publish_report(bridge, goal.step)  # the barrier asks again: say it again
-        apply(
-            bridge,
-            bridge.follower.on_positions(goal.step, goal.positions)
-            if bridge.follower.started
-            else [],
-        )
-        return
-    frame = unpack(event.payload)
-    if frame.get("v") != VERSION:
-        raise MessageRejected("version", f"monitor frame of version {frame.get('v')!r}")
-    if frame.get("game") != bridge.game:
-        raise MessageRejected("other-game", f"monitor frame of game {frame.get('game')!r}")
-    on_frame(bridge, frame)
-
-
-def on_frame(bridge: Bridge, frame: dict[str, Any]) -> None:
-    kind = frame.get("type")
-    if kind == "header":
-        start = bridge.follower.on_header(frame)
+    """A start, a goal or the game's end; MessageRejected when it is bad."""
+    game = bridge.game
+    if event.key == keys.gateway_goal(game):
+        on_goal(bridge, decode(CycleGoal, event.payload, game))
+    elif event.key == keys.start(game):
+        start = bridge.follower.on_start(decode(GameStart, event.payload, game))
         if start is not None:
             apply(bridge, start)
-    elif kind == "step" and bridge.follower.arena is not None:
-        step, cells = read_positions(frame, bridge.follower.arena)
-        apply(bridge, bridge.follower.on_positions(step, cells))
-    elif kind == "result":
-        log.info("game %s is over: the gateway finishes what is in flight", bridge.game)
+    elif kind_of(event.payload)[0] == GameOverMsg.KIND:  # on `events`: the rest is not ours
+        decode(GameOverMsg, event.payload, game)
+        log.info("game %s is over: the gateway finishes what is in flight", game)
         bridge.over_at = bridge.clock()
+
+
+def on_goal(bridge: Bridge, goal: CycleGoal) -> None:
+    if goal.step <= bridge.follower.step and goal.step in bridge.book.reports:
+        publish_report(bridge, goal.step)  # the coordinator asks again: say it again
+    if bridge.follower.started:
+        apply(bridge, bridge.follower.on_positions(goal.step, goal.positions))
 
 
 def apply(bridge: Bridge, work: Start | list[Moves]) -> None:
@@ -140,12 +128,13 @@ def apply(bridge: Bridge, work: Start | list[Moves]) -> None:
         bridge.gw.send_moves(moves.cycle, moves.moves)
 
 
-def ask_header(bridge: Bridge) -> None:
-    for raw in bridge.link.ask(keys.monitor_header(bridge.game), b"", ASK_TIMEOUT_S):
+def ask_start(bridge: Bridge) -> None:
+    key = keys.start(bridge.game)
+    for raw in bridge.link.ask(key, b"", ASK_TIMEOUT_S):
         try:
-            on_received(bridge, Received(keys.monitor(bridge.game), raw))
+            on_received(bridge, Received(key, raw))
         except MessageRejected as exc:
-            bridge.rejections.note(exc, keys.monitor_header(bridge.game))
+            bridge.rejections.note(exc, key)
 
 
 # --- what the radio says -------------------------------------------------------------------
@@ -241,8 +230,9 @@ def run_bridge(
     """Follow game `settings.game` with the robots behind `gw` until it ends or a Stop."""
     game = settings.game
     bridge = Bridge(link, gw, settings, clock)
-    link.subscribe(keys.monitor(game), inbox)
+    link.subscribe(keys.start(game), inbox)
     link.subscribe(keys.gateway_goal(game), inbox)
+    link.subscribe(keys.events(game), inbox)
     link.announce(keys.gateway_alive(game))
     deadline, next_ask = clock() + settings.join_timeout, clock()
     while handle_inbox(bridge, inbox) and not finished(bridge):
@@ -253,7 +243,7 @@ def run_bridge(
                     f"{settings.join_timeout:g} s; start it, check --game and "
                     "--connect"
                 )
-            ask_header(bridge)
+            ask_start(bridge)
             next_ask = clock() + settings.ask_every
         for event in gw.poll():
             on_radio(bridge, event)

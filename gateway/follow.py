@@ -1,13 +1,12 @@
 """The game as the gateway's robots see it: starts and one-cell moves from positions. Pure.
 
-`Follower` turns what the coordinator publishes into radio work for the robots of the
-gateway's config file (matched by robot name): the game's header (the trace header of the
-monitor feed: every agent's id, name, start cell and role, the paper's "initial
-information message packet") becomes a `Start`; each cycle's positions (a `CycleGoal` of
-the hardware barrier, or a step frame of the monitor feed; whichever comes first, the
-others are repeats) become that cycle's `Moves`, dx and dy being the difference of two
-consecutive positions. A gateway that missed cycles (it started late) catches up one cell
-per missed cycle, which is all the rules allow a robot anyway.
+`Follower` turns what the coordinator publishes for a gateway into radio work for the
+robots of the gateway's config file (matched by robot name): the `GameStart` (every
+robot's name, its cell and role now, and the cycle: the paper's "initial information
+message packet") becomes a `Start`; each cycle's `CycleGoal` (the positions after the
+cycle) becomes that cycle's `Moves`, dx and dy being the difference of two consecutive
+positions. A gateway that missed cycles catches up one cell per missed cycle, which is all
+the rules allow a robot anyway.
 
 `CycleBook` collects each robot's `MoveDone`/`MoveFailed` per cycle and hands out a
 `MovesReport` once every robot that was sent the cycle has its result.
@@ -18,12 +17,10 @@ from __future__ import annotations
 from collections import OrderedDict
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
 
 from chaincatch.gateway.gateway import StartInfo
 from chaincatch.gateway.link import MoveDone, MoveFailed
-from chaincatch.protocol.messages import MessageRejected, MovesReport
-from chaincatch.protocol.state import ROLE_NAMES
+from chaincatch.protocol.messages import GameStart, MessageRejected, MovesReport
 
 Cell = tuple[int, int]
 REPORTS_KEPT = 64  # finished cycles whose report can be published again
@@ -46,7 +43,7 @@ class Moves:
 
 @dataclass(frozen=True)
 class Arena:
-    """The game's size and its robots (from the header)."""
+    """The game's size and its robots (from the start)."""
 
     width: int
     height: int
@@ -55,37 +52,6 @@ class Arena:
 
 def _sign(value: int) -> int:
     return (value > 0) - (value < 0)
-
-
-def read_header(frame: Mapping[str, Any]) -> tuple[Arena, tuple[StartInfo, ...]]:
-    """The arena and every agent's start from a trace header; MessageRejected if it is bad."""
-    try:
-        width, height = int(frame["width"]), int(frame["height"])
-        agents = list(frame["agents"])
-        starts = tuple(
-            (str(a["name"]), int(a["id"]), int(a["x"]), int(a["y"]), str(a["role"])) for a in agents
-        )
-    except (KeyError, TypeError, ValueError) as exc:
-        raise MessageRejected("malformed", f"game header without a usable {exc}") from None
-    for i, (name, robot_id, x, y, role) in enumerate(starts):
-        if robot_id != i or not (0 <= x < width and 0 <= y < height) or role not in ROLE_NAMES:
-            raise MessageRejected(
-                "out-of-range",
-                f"header agent {name!r} (id {robot_id}) is "
-                f"not id {i} in the arena with a known role",
-            )
-    return Arena(width, height, tuple(s[0] for s in starts)), starts
-
-
-def read_positions(frame: Mapping[str, Any], arena: Arena) -> tuple[int, tuple[Cell, ...]]:
-    """The step and positions of a monitor step frame; MessageRejected if they are bad."""
-    try:
-        step = int(frame["step"])
-        cells = tuple((int(x), int(y)) for x, y in frame["positions"])
-    except (KeyError, TypeError, ValueError) as exc:
-        raise MessageRejected("malformed", f"step frame without usable positions ({exc})") from None
-    check_positions(cells, arena)
-    return step, cells
 
 
 def check_positions(cells: tuple[Cell, ...], arena: Arena) -> None:
@@ -119,7 +85,7 @@ def catch_up(
 
 @dataclass
 class Follower:
-    """The header, then positions cycle after cycle, for the robots named `robots`."""
+    """The start, then positions cycle after cycle, for the robots named `robots`."""
 
     robots: frozenset[str]
     arena: Arena | None = None
@@ -132,13 +98,20 @@ class Follower:
     def started(self) -> bool:
         return self.arena is not None
 
-    def on_header(self, frame: Mapping[str, Any]) -> Start | None:
-        """The start for my robots, the first time a header comes (None: a repeat)."""
+    def on_start(self, start: GameStart) -> Start | None:
+        """The start for my robots, the first time a start comes (None: a repeat).
+
+        A start of a game under way (`start.step` > 0) puts the robots where they are now.
+        """
         if self.arena is not None:
             return None
-        arena, starts = read_header(frame)
-        mine = tuple(s for s in starts if s[0] in self.robots)
-        self.arena, self.step = arena, 0
+        every = zip(start.names, start.positions, start.roles, strict=True)
+        mine = tuple(
+            (name, i, x, y, role)
+            for i, (name, (x, y), role) in enumerate(every)
+            if name in self.robots
+        )
+        self.arena, self.step = Arena(start.width, start.height, start.names), start.step
         self.ids = {s[0]: s[1] for s in mine}
         self.cells = {s[0]: (s[2], s[3]) for s in mine}
         return Start(mine)
@@ -146,7 +119,7 @@ class Follower:
     def on_positions(self, step: int, cells: tuple[Cell, ...]) -> list[Moves]:
         """The moves that take my robots to `cells`, the positions after `step`."""
         if self.arena is None or step <= self.step:
-            return []  # before the header (asked again), or a repeat
+            return []  # before the start (asked again), or a repeat
         check_positions(cells, self.arena)
         after = {name: cells[i] for name, i in self.ids.items()}
         moves = catch_up(self.cells, after, self.step + 1, step)

@@ -11,7 +11,8 @@ other's data. `docs/protocol.md` lists every key with the message it carries:
     chaincatch/<game>/monitor/header     queryable (coordinator): the header frame again
     chaincatch/<game>/alive/<name>       liveliness token of each robot's agent process
     chaincatch/<game>/coordinator        liveliness token of the coordinator
-    chaincatch/<game>/gateway/goal       coordinator -> gateway: CycleGoal, each cycle (hardware)
+    chaincatch/<game>/start              coordinator -> gateway: GameStart; queryable: the same, now
+    chaincatch/<game>/gateway/goal       coordinator -> gateway: CycleGoal, each cycle
     chaincatch/<game>/gateway/done       gateway -> coordinator, monitor: MovesReport per cycle
     chaincatch/<game>/gateway/health     gateway -> monitor: HealthReport (each robot's link)
     chaincatch/<game>/gateway/alive      liveliness token of the gateway
@@ -80,6 +81,10 @@ def all_alive(game: str) -> str:
 
 def coordinator(game: str) -> str:
     return f"{prefix(game)}/coordinator"
+
+
+def start(game: str) -> str:
+    return f"{prefix(game)}/start"
 
 
 def gateway_goal(game: str) -> str:

@@ -13,7 +13,9 @@ goes on: a bad message never crashes a process. Staleness (a move for another cy
 foreign moves (a token that is not the robot's) are judged by the coordinator, which alone
 knows the cycle and the tokens; they are counted the same way.
 
-`docs/protocol.md` describes each message for a newcomer.
+The same holds for the messages between the coordinator and the XBee gateway (`GameStart`,
+`CycleGoal`, `MovesReport`, `HealthReport`): every message between processes is one of
+these. `docs/protocol.md` describes each message for a newcomer.
 """
 
 from __future__ import annotations
@@ -191,7 +193,43 @@ class GameOverMsg:
     aborted: bool = False
 
 
-# --- hardware mode: the coordinator and the XBee gateway --------------------------------
+# --- the coordinator and the XBee gateway ---------------------------------------------
+
+
+@dataclass(frozen=True)
+class GameStart:
+    """Where every robot stands now, what it is, and the cycle: what a gateway starts from.
+
+    `step` is the last cycle played (0 before the first); the next goal is for `step + 1`.
+    The coordinator publishes it once before the first cycle and answers it on `start` at
+    any time with the game as it is then, so that a gateway that arrives or restarts
+    mid-game starts its robots where they are now, not on their start cells.
+    """
+
+    KIND = "start"
+    game: str
+    step: int
+    width: int
+    height: int
+    names: tuple[str, ...]  # by id
+    positions: tuple[tuple[int, int], ...]  # by id
+    roles: tuple[str, ...]  # by id: catcher, escapee or chain
+
+    @classmethod
+    def of(cls, game: str, state: GameState) -> GameStart:
+        return cls(
+            game,
+            state.step,
+            state.params.width,
+            state.params.height,
+            tuple(state.names),
+            tuple(map(tuple, state.positions.tolist())),
+            tuple(ROLE_NAMES[r] for r in state.roles.tolist()),
+        )
+
+    @property
+    def bounds(self) -> Bounds:
+        return Bounds(len(self.names), self.width, self.height)
 
 
 @dataclass(frozen=True)
@@ -246,6 +284,7 @@ Message: TypeAlias = (
     | MoveMsg
     | EventsMsg
     | GameOverMsg
+    | GameStart
     | CycleGoal
     | MovesReport
     | HealthReport
@@ -527,6 +566,24 @@ def _over(data: dict[str, Any], bounds: Bounds | None) -> GameOverMsg:
     return GameOverMsg(data["game"], _step(data["cycle"], "cycle"), result, aborted)
 
 
+def _start(data: dict[str, Any], bounds: Bounds | None) -> GameStart:
+    names = tuple(_name(n, "name") for n in _list(data["names"], "names", MAX_AGENTS))
+    arena = Bounds(
+        len(names),
+        _int(data["width"], "width", 1, MAX_COORD),
+        _int(data["height"], "height", 1, MAX_COORD),
+    )
+    if len(set(names)) != len(names):
+        raise MessageRejected("malformed", "a robot name appears twice")
+    positions = _cells(_list(data["positions"], "positions", MAX_AGENTS), len(names), arena)
+    roles = tuple(_str(r, "role") for r in _list(data["roles"], "roles", MAX_AGENTS))
+    if len(roles) != len(names) or not set(roles) <= set(ROLE_NAMES):
+        raise MessageRejected("out-of-range", f"roles must be one of {ROLE_NAMES} per robot")
+    return GameStart(
+        data["game"], _step(data["step"]), arena.width, arena.height, names, positions, roles
+    )
+
+
 def _goal(data: dict[str, Any], bounds: Bounds | None) -> CycleGoal:
     values = _list(data["positions"], "positions", bounds.agents if bounds else MAX_AGENTS)
     positions = _cells(values, bounds.agents if bounds else len(values), bounds)
@@ -576,6 +633,7 @@ _BUILDERS: dict[str, Any] = {
     MoveMsg.KIND: _move,
     EventsMsg.KIND: _events,
     GameOverMsg.KIND: _over,
+    GameStart.KIND: _start,
     CycleGoal.KIND: _goal,
     MovesReport.KIND: _report,
     HealthReport.KIND: _health,

@@ -23,6 +23,7 @@ from chaincatch.coordinator.node import (
     CoordinatorSettings,
     await_robots,
     coordinator_node,
+    send_goal,
 )
 from chaincatch.coordinator.rules import Cycle
 from chaincatch.coordinator.trace import header_line
@@ -39,6 +40,9 @@ from chaincatch.protocol.keys import gateway_health as health_key
 from chaincatch.protocol.messages import (
     VERSION,
     CycleGoal,
+    EventsMsg,
+    GameOverMsg,
+    GameStart,
     HealthReport,
     MessageRejected,
     MovesReport,
@@ -53,6 +57,8 @@ GAME = "g1"
 # --- messages ------------------------------------------------------------------------------
 
 MESSAGES = [
+    (GameStart(GAME, 0, 9, 8, ("a", "b"), ((1, 2), (3, 4)), ("catcher", "escapee")), GameStart),
+    (GameStart(GAME, 12, 9, 8, ("a",), ((8, 7),), ("chain",)), GameStart),
     (CycleGoal(GAME, 3, ((1, 2), (3, 4))), CycleGoal),
     (CycleGoal(GAME, 0, ()), CycleGoal),
     (MovesReport(GAME, 7, (("a", 1, 2),), (("b", "no-ack"),)), MovesReport),
@@ -92,6 +98,25 @@ BAD = [
     ),
     (msgpack.packb({"v": 1, "t": "goal", "game": GAME, "positions": []}), "malformed"),
 ]
+START = {"v": 1, "t": "start", "game": GAME, "step": 0, "width": 9, "height": 8}
+BAD_STARTS = [
+    ({**START, "names": ["a"], "positions": [[9, 0]], "roles": ["catcher"]}, "out-of-range"),
+    (
+        {**START, "names": ["a", "a"], "positions": [[1, 1]] * 2, "roles": ["chain"] * 2},
+        "malformed",
+    ),
+    ({**START, "names": ["a"], "positions": [[1, 1]], "roles": ["referee"]}, "out-of-range"),
+    ({**START, "names": ["a"], "positions": [[1, 1], [2, 2]], "roles": ["chain"]}, "malformed"),
+    ({**START, "names": ["a/b"], "positions": [[1, 1]], "roles": ["chain"]}, "malformed"),
+    ({**START, "names": ["a"], "positions": [[1, 1]]}, "malformed"),
+]
+
+
+@pytest.mark.parametrize(("data", "reason"), BAD_STARTS)
+def test_bad_starts_are_rejected_with_their_reason(data: dict[str, Any], reason: str) -> None:
+    with pytest.raises(MessageRejected) as err:
+        decode(GameStart, msgpack.packb(data), GAME)
+    assert err.value.reason == reason
 
 
 @pytest.mark.parametrize(("raw", "reason"), BAD)
@@ -103,7 +128,7 @@ def test_bad_goals_are_rejected_with_their_reason(raw: bytes, reason: str) -> No
 
 @given(st.binary(max_size=200))
 def test_no_bytes_make_a_decoder_raise_anything_but_a_rejection(raw: bytes) -> None:
-    for kind in (CycleGoal, MovesReport, HealthReport):
+    for kind in (GameStart, CycleGoal, MovesReport, HealthReport):
         with suppress(MessageRejected):
             decode(kind, raw, GAME)
 
@@ -117,31 +142,36 @@ def test_keys_live_in_the_games_namespace() -> None:
 # --- the follower --------------------------------------------------------------------------
 
 
-def header(
-    cells: list[tuple[int, int]], width: int = 10, height: int = 10, prefix: str = "r"
-) -> dict[str, Any]:
-    roles = ["catcher"] + ["escapee"] * (len(cells) - 1)
-    return {
-        "type": "header",
-        "width": width,
-        "height": height,
-        "agents": [
-            {"id": i, "name": f"{prefix}{i}", "x": x, "y": y, "role": roles[i]}
-            for i, (x, y) in enumerate(cells)
-        ],
-    }
+def game_start(
+    cells: list[tuple[int, int]],
+    width: int = 10,
+    height: int = 10,
+    prefix: str = "r",
+    step: int = 0,
+) -> GameStart:
+    roles = ("catcher",) + ("escapee",) * (len(cells) - 1)
+    names = tuple(f"{prefix}{i}" for i in range(len(cells)))
+    return GameStart(GAME, step, width, height, names, tuple(cells), roles)
 
 
-def test_the_header_starts_only_my_robots_once() -> None:
+def test_the_start_starts_only_my_robots_once() -> None:
     follower = Follower(frozenset({"r0", "r2", "nobody"}))
-    start = follower.on_header(header([(1, 1), (2, 2), (3, 3)]))
+    start = follower.on_start(game_start([(1, 1), (2, 2), (3, 3)]))
     assert start == Start((("r0", 0, 1, 1, "catcher"), ("r2", 2, 3, 3, "escapee")))
-    assert follower.on_header(header([(5, 5), (2, 2), (3, 3)])) is None
+    assert follower.on_start(game_start([(5, 5), (2, 2), (3, 3)])) is None
+
+
+def test_a_start_mid_game_starts_the_robots_where_they_are_and_follows_from_that_cycle() -> None:
+    follower = Follower(frozenset({"r0", "r1"}))
+    start = follower.on_start(game_start([(4, 4), (6, 6)], step=7))
+    assert start == Start((("r0", 0, 4, 4, "catcher"), ("r1", 1, 6, 6, "escapee")))
+    assert follower.on_positions(7, ((5, 5), (6, 6))) == []  # a cycle it started after
+    assert follower.on_positions(8, ((5, 4), (6, 5))) == [Moves(8, {"r0": (1, 0), "r1": (0, -1)})]
 
 
 def test_positions_become_one_cell_moves_and_repeats_nothing() -> None:
     follower = Follower(frozenset({"r0", "r1"}))
-    follower.on_header(header([(1, 1), (5, 5)]))
+    follower.on_start(game_start([(1, 1), (5, 5)]))
     assert follower.on_positions(1, ((2, 1), (4, 6))) == [Moves(1, {"r0": (1, 0), "r1": (-1, 1)})]
     assert follower.on_positions(1, ((2, 1), (4, 6))) == []  # the same cycle again
     assert follower.on_positions(2, ((2, 1), (4, 6))) == [Moves(2, {"r0": (0, 0), "r1": (0, 0)})]
@@ -149,7 +179,7 @@ def test_positions_become_one_cell_moves_and_repeats_nothing() -> None:
 
 def test_missed_cycles_are_caught_up_one_cell_per_cycle() -> None:
     follower = Follower(frozenset({"r0"}))
-    follower.on_header(header([(1, 1)]))
+    follower.on_start(game_start([(1, 1)]))
     moves = follower.on_positions(3, ((3, 2),))
     assert moves == [Moves(1, {"r0": (1, 1)}), Moves(2, {"r0": (1, 0)}), Moves(3, {"r0": (0, 0)})]
     assert follower.off_cell == 0
@@ -170,11 +200,9 @@ def test_catch_up_always_arrives_when_the_rules_were_kept(steps: list[tuple[int,
     )
 
 
-def test_bad_frames_are_rejected() -> None:
+def test_positions_that_do_not_fit_the_game_are_rejected() -> None:
     follower = Follower(frozenset({"r0"}))
-    with pytest.raises(MessageRejected):
-        follower.on_header({"type": "header", "agents": [{"id": 3}]})
-    follower.on_header(header([(1, 1)]))
+    follower.on_start(game_start([(1, 1)]))
     with pytest.raises(MessageRejected):
         follower.on_positions(1, ((1, 1), (2, 2)))  # two positions for one agent
     with pytest.raises(MessageRejected):
@@ -272,17 +300,16 @@ def next_report(feed: Inbox, cycle: int, timeout: float = 10.0) -> MovesReport:
 
 
 def test_the_bridge_starts_moves_and_reports_each_cycle() -> None:
-    cells = [(2, 2), (5, 5), (8, 8)]
+    cells = ((2, 2), (5, 5), (8, 8))
     with bridge_thread(Faults(dead=frozenset({"robot-2"}))) as (coordinator, code):
         feed: Inbox = queue.SimpleQueue()
         coordinator.subscribe(done_key(GAME), feed)
-        monitor = keys.monitor(GAME)
-        head = header(cells, 20, 20, prefix="robot-")
-        coordinator.publish(monitor, b"not msgpack")  # counted, never fatal
-        coordinator.publish(monitor, frame(head))
-        start = next_report(feed, 0)
-        assert {n for n, *_ in start.done} == {"robot-0", "robot-1"}
-        assert [n for n, _ in start.failed] == ["robot-2"]
+        start = game_start(list(cells), 20, 20, prefix="robot-")
+        coordinator.publish(keys.start(GAME), b"not msgpack")  # counted, never fatal
+        coordinator.publish(keys.start(GAME), encode(start))
+        started = next_report(feed, 0)
+        assert {n for n, *_ in started.done} == {"robot-0", "robot-1"}
+        assert [n for n, _ in started.failed] == ["robot-2"]
         goal = CycleGoal(GAME, 1, ((3, 2), (5, 4), (7, 8)))  # robot-2 moves: it fails
         coordinator.publish(goal_key(GAME), encode(goal))
         report = next_report(feed, 1)
@@ -290,28 +317,34 @@ def test_the_bridge_starts_moves_and_reports_each_cycle() -> None:
         assert [n for n, _ in report.failed] == ["robot-2"]
         coordinator.publish(goal_key(GAME), encode(goal))  # asked again: said again
         assert next_report(feed, 1) == report
-        step = {"type": "step", "step": 2, "positions": [[4, 2], [5, 3], [7, 8]]}
-        coordinator.publish(monitor, frame(step))
+        # the monitor feed moves no robot: only the coordinator's goal does
+        step = {"type": "step", "step": 2, "positions": [[3, 3], [6, 5], [7, 8]]}
+        coordinator.publish(keys.monitor(GAME), frame(step))
+        coordinator.publish(goal_key(GAME), encode(CycleGoal(GAME, 2, ((4, 2), (5, 3), (7, 8)))))
         # a stay needs no radio: even the unreachable robot-2 "did" it
         assert set(next_report(feed, 2).done) == {
             ("robot-0", 4, 2),
             ("robot-1", 5, 3),
             ("robot-2", 7, 8),
         }
-    assert code == [0]
+        coordinator.publish(keys.events(GAME), encode(EventsMsg(GAME, 2)))  # not the end
+        coordinator.publish(keys.events(GAME), encode(GameOverMsg(GAME, 2, {}, False)))
+        deadline = time.monotonic() + 20
+        while not code and time.monotonic() < deadline:  # the robots are idle: it leaves
+            time.sleep(0.05)
+        assert code == [0]
 
 
-def test_the_bridge_asks_for_the_header_and_publishes_health() -> None:
+def test_the_bridge_asks_for_the_start_and_publishes_health() -> None:
     state = start_game(make_params(agents=3, width=10, height=10, seed=1))
     with bridge_thread() as (coordinator, _):
         asked: Inbox = queue.SimpleQueue()
-        coordinator.serve(keys.monitor_header(GAME), asked)
+        coordinator.serve(keys.start(GAME), asked)
         health: Inbox = queue.SimpleQueue()
         coordinator.subscribe(health_key(GAME), health)
         query = asked.get(timeout=10)
         assert isinstance(query, Asked)
-        head = {**header_line(state), "game": GAME, "v": VERSION}
-        query.answer(msgpack.packb(head, use_bin_type=True))
+        query.answer(encode(GameStart.of(GAME, state)))
         event = health.get(timeout=10)
         assert isinstance(event, Received)
         report = decode(HealthReport, event.payload, GAME)
@@ -367,7 +400,8 @@ def test_the_wait_for_a_cycles_report_counts_who_missed_it() -> None:
 
         helper = threading.Thread(target=answer)
         helper.start()
-        await_robots(node, cycle_at(4))
+        cycle = cycle_at(4)
+        await_robots(node, cycle, send_goal(node, cycle))
         helper.join(5)
     stats = node.robots
     assert (stats.cycles, stats.reported, stats.no_report) == (1, 1, 0)
@@ -380,7 +414,8 @@ def test_without_a_gateway_the_wait_gives_up_in_time_and_the_game_goes_on() -> N
     hardware = HardwareSettings(0.3, 0.1, frozenset({"robot-0"}))
     with bus.transport() as coordinator, waiting_coordinator(coordinator, hardware) as node:
         started = time.monotonic()
-        await_robots(node, cycle_at(1))
+        cycle = cycle_at(1)
+        await_robots(node, cycle, send_goal(node, cycle))
         assert time.monotonic() - started < 2.0
     assert node.robots.no_report == 1 and node.robots.missing == {"robot-0": 1}
 

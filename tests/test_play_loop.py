@@ -25,7 +25,16 @@ from chaincatch.coordinator.node import CoordinatorSettings, run_coordinator
 from chaincatch.coordinator.rules import Cycle
 from chaincatch.coordinator.trace import step_line
 from chaincatch.protocol import keys
-from chaincatch.protocol.messages import CycleGoal, MoveMsg, MovesReport, decode, encode
+from chaincatch.protocol.messages import (
+    CycleGoal,
+    EventsMsg,
+    GameStart,
+    MoveMsg,
+    MovesReport,
+    decode,
+    encode,
+    kind_of,
+)
 from chaincatch.protocol.params import CATCH_BY, CHAIN_STRATEGIES, ESCAPEE_STRATEGIES, make_params
 from chaincatch.protocol.transport import Inbox, MemoryBus, Received, Stop, Transport
 
@@ -227,6 +236,35 @@ def test_hardware_mode_waits_for_the_gateway_between_moves_and_the_next_state() 
     assert outcome.result == simulated_steps(params)[0]
     assert outcome.robots is not None and outcome.robots.reported == 6
     assert codes == [0, 0, 0]
+
+
+def test_a_gateway_that_arrives_mid_game_gets_the_robots_as_they_are_now() -> None:
+    """The start answered after cycle 3: that cycle, every robot's cell and role then."""
+    params = make_params(agents=4, width=16, height=16, max_steps=8, seed=2)
+    bus = MemoryBus()
+    late = bus.transport()
+    events: Inbox = queue.SimpleQueue()
+    late.subscribe(keys.events("t6"), events)
+    answers: list[GameStart] = []
+
+    def arrive_after_cycle_3() -> None:
+        while isinstance(event := events.get(timeout=30), Received):
+            kind, _ = kind_of(event.payload)
+            if kind == EventsMsg.KIND and decode(EventsMsg, event.payload, "t6").cycle >= 3:
+                (raw,) = late.ask(keys.start("t6"), b"", 10)
+                answers.append(decode(GameStart, raw, "t6"))
+                return
+
+    thread = threading.Thread(target=arrive_after_cycle_3)
+    thread.start()
+    outcome, _ = play_threads(lambda who: bus.transport(), params, game="t6")
+    thread.join(10)
+    (start,) = answers
+    result, steps = simulated_steps(params)
+    assert outcome.result == result and 3 <= start.step <= result["steps"]
+    then = steps[start.step - 1]
+    assert [list(p) for p in start.positions] == then["positions"]
+    assert list(start.roles) == then["roles"] and start.names == start_game(params).names
 
 
 @settings(max_examples=8, deadline=None)
