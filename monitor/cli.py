@@ -1,19 +1,23 @@
-"""`chaincatch monitor`: the live view of the games on a Zenoh network (web page or terminal).
+"""`chaincatch monitor`: the live view of the games on a Zenoh network (page, terminal, Foxglove).
 
 `run` builds the frame source from the Zenoh options (the one config builder,
 protocol/zconfig.py: `--connect ENDPOINT`, default tcp/127.0.0.1:7447, the coordinator's
 default) and `monitor` serves or draws it. Any frame source will do (sources.py): the
-tests pass an in-memory one.
+tests pass an in-memory one. `--foxglove` serves the same games to the Foxglove app too
+(foxglove_live.py), beside the page or the terminal view, or alone (`--no-page`).
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import signal
 import sys
 import threading
 from typing import TextIO
 
+from chaincatch.errors import ConfigError
+from chaincatch.monitor.foxglove_live import DEFAULT_PORT, FoxgloveFeed, FoxgloveServer
 from chaincatch.monitor.replay_cli import add_page_options
 from chaincatch.monitor.server import MonitorServer, serve_until_stopped
 from chaincatch.monitor.sources import FrameSource
@@ -42,21 +46,77 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="draw the arena in this terminal instead of serving a page",
     )
     add_page_options(parser)
+    add_foxglove_options(parser)
     add_zenoh_options(parser)
     parser.set_defaults(func=run)
+
+
+def add_foxglove_options(parser: argparse.ArgumentParser) -> None:
+    fox = parser.add_argument_group("Foxglove")
+    fox.add_argument(
+        "--foxglove",
+        action="store_true",
+        help="also serve the games to the Foxglove app (foxglove.websocket.v1; "
+        "docs/monitor.md; needs the foxglove extra)",
+    )
+    fox.add_argument(
+        "--foxglove-port",
+        type=int,
+        default=DEFAULT_PORT,
+        metavar="PORT",
+        help=f"port of the Foxglove WebSocket server (default {DEFAULT_PORT}; 0: any free port)",
+    )
+    fox.add_argument(
+        "--foxglove-host",
+        default="127.0.0.1",
+        metavar="HOST",
+        help="address the Foxglove server binds to (default 127.0.0.1: this machine only)",
+    )
+    fox.add_argument(
+        "--no-page",
+        action="store_true",
+        help="with --foxglove: serve Foxglove only, no page",
+    )
+
+
+def check_foxglove_options(args: argparse.Namespace) -> None:
+    if args.no_page and not args.foxglove:
+        raise ConfigError("--no-page needs --foxglove (otherwise nothing would show the games)")
+    if args.no_page and args.terminal:
+        raise ConfigError("--no-page and --terminal exclude each other; give one of them")
+    if not 0 <= args.foxglove_port <= 65535:
+        raise ConfigError(f"--foxglove-port {args.foxglove_port} is not a port (0..65535)")
 
 
 def run(args: argparse.Namespace) -> int:
     from chaincatch.monitor.zenoh_live import open_live_source  # Zenoh only when it runs
 
-    source = open_live_source(options_from_args(args), args.game)
-    return monitor(
-        source,
-        port=args.port,
-        terminal=args.terminal,
-        game=args.game,
-        open_browser=args.open_browser,
-    )
+    check_foxglove_options(args)
+    source: FrameSource = open_live_source(options_from_args(args), args.game)
+    foxglove = None
+    try:
+        if args.foxglove:
+            foxglove = FoxgloveServer(args.foxglove_host, args.foxglove_port)
+            source = FoxgloveFeed(source, foxglove.channels, args.game)
+            print(
+                f"chaincatch monitor: Foxglove on {foxglove.url}  (in Foxglove: Open "
+                "connection, Foxglove WebSocket)",
+                flush=True,
+            )
+        return monitor(
+            source,
+            port=args.port,
+            terminal=args.terminal,
+            game=args.game,
+            open_browser=args.open_browser,
+            page=not args.no_page,
+        )
+    finally:
+        if foxglove is not None:
+            foxglove.stop()
+        close = getattr(source, "close", None)
+        if callable(close):
+            close()
 
 
 def monitor(
@@ -67,10 +127,16 @@ def monitor(
     open_browser: bool = False,
     out: TextIO = sys.stdout,
     stop: threading.Event | None = None,
+    page: bool = True,
 ) -> int:
-    """Serve (or draw in the terminal) the games of `source` until stopped."""
+    """Serve (or draw in the terminal) the games of `source` until stopped.
+
+    With `page=False` the frames are only read (a `FoxgloveFeed` shows them elsewhere).
+    """
     if terminal:
         return _terminal(source, game, out)
+    if not page:
+        return _read_only(source, out, stop)
     server = MonitorServer(source=source, port=port)
     return serve_until_stopped(
         server, lambda url: f"chaincatch monitor: {url}  (Ctrl-C to stop)", out, open_browser, stop
@@ -85,4 +151,28 @@ def _terminal(source: FrameSource, game: str | None, out: TextIO) -> int:
         close = getattr(source, "close", None)
         if callable(close):
             close()
+    return 0
+
+
+def _read_only(source: FrameSource, out: TextIO, stop: threading.Event | None) -> int:
+    """Read `source` on a thread until it ends, Ctrl-C or SIGTERM; exit 0."""
+    stop = stop or threading.Event()
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, lambda *_: stop.set())
+
+    def drain() -> None:
+        for _ in source.frames():
+            if stop.is_set():
+                return
+
+    reader = threading.Thread(target=drain, name="monitor-feed", daemon=True)
+    reader.start()
+    print("chaincatch monitor: no page; Ctrl-C to stop", file=out, flush=True)
+    with contextlib.suppress(KeyboardInterrupt):
+        while not stop.wait(0.5):
+            pass
+    close = getattr(source, "close", None)
+    if callable(close):
+        close()
+    reader.join(timeout=5.0)
     return 0
