@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from chaincatch.coordinator.play import PlayOptions, play
+from chaincatch.deploy.play import PlayOptions, play
 from chaincatch.monitor.browser import CHROMIUM, launch
 from chaincatch.monitor.hub import Hub
 from chaincatch.monitor.server import MAX_SEND_RATE, MonitorServer

@@ -32,7 +32,7 @@ import numpy as np
 import zenoh
 
 from chaincatch.coordinator.engine import start_game
-from chaincatch.coordinator.play import AgentProcesses, PlayOptions, coordinator_session, play
+from chaincatch.deploy.play import AgentProcesses, PlayOptions, coordinator_session, play
 from chaincatch.protocol import keys
 from chaincatch.protocol.messages import StateMsg, encode
 from chaincatch.protocol.params import make_params

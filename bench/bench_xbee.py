@@ -96,7 +96,7 @@ def cycle_times(baud: int, cycles: int) -> list[tuple[float, float]]:
 
 def hardware_game(baud: int, seed: int = 3) -> tuple[int, float, float]:
     """A whole hardware game: (cycles, mean barrier wait per cycle in s, wall time in s)."""
-    from chaincatch.gateway.hardware_play import HardwareOptions, play_with_emulated_radio
+    from chaincatch.deploy.hardware_play import HardwareOptions, play_with_emulated_radio
     from chaincatch.protocol.params import make_params
 
     params = make_params(agents=ROBOTS, width=20, height=20, seed=seed)

@@ -24,7 +24,7 @@ from chaincatch.errors import ChainCatchError
 # command name -> module that registers it (order = order in --help)
 COMMANDS: dict[str, str] = {
     "simulate": "chaincatch.coordinator.simulate_cli",
-    "play": "chaincatch.coordinator.play_cli",
+    "play": "chaincatch.deploy.play_cli",
     "coordinator": "chaincatch.coordinator.node_cli",
     "agent": "chaincatch.agent.node_cli",
     "router": "chaincatch.protocol.router_cli",

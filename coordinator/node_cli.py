@@ -15,10 +15,14 @@ from dataclasses import replace
 
 from chaincatch.agent.node_cli import add_node_options, setup_logging
 from chaincatch.coordinator.engine import Placement, random_start, start_game
+from chaincatch.coordinator.game_cli import (
+    add_timing_options,
+    join_timeout_for,
+    recording,
+    report,
+)
 from chaincatch.coordinator.hardware import HardwareSettings
 from chaincatch.coordinator.node import CoordinatorSettings, run_coordinator
-from chaincatch.coordinator.play import PlayOptions
-from chaincatch.coordinator.play_cli import add_timing_options, recording, report
 from chaincatch.coordinator.simulate_cli import add_output_options
 from chaincatch.errors import ConfigError
 from chaincatch.options import add_game_options, game_from_args
@@ -91,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
     )
     settings = CoordinatorSettings(
         args.game,
-        join_timeout=PlayOptions(args.join_timeout).timeout_for(params.agents),
+        join_timeout=join_timeout_for(params.agents, args.join_timeout),
         deadline=args.deadline,
         hardware=hardware,
     )

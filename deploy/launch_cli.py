@@ -12,14 +12,13 @@ from __future__ import annotations
 import argparse
 import queue
 import shlex
-import signal
 import socket
-import subprocess
 import sys
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 
+from chaincatch.deploy import processes
 from chaincatch.deploy.deployment import Process, load_deployment
 from chaincatch.errors import ConfigError
 from chaincatch.protocol.transport import Inbox, Stop, next_event, stop_on_signals
@@ -63,34 +62,21 @@ def run(args: argparse.Namespace) -> int:
 
 
 def command(process: Process) -> list[str]:
-    return [sys.executable, "-m", "chaincatch", *process.argv]
+    return processes.chaincatch_argv(*process.argv)
 
 
 @contextmanager
-def children(processes: list[Process]) -> Iterator[dict[str, subprocess.Popen[bytes]]]:
+def children(mine: list[Process]) -> Iterator[dict[str, processes.Process]]:
     """The processes started (router first, so the others find it); all stopped on exit."""
-    started: dict[str, subprocess.Popen[bytes]] = {}
+    started: dict[str, processes.Process] = {}
     try:
-        for process in sorted(processes, key=lambda p: p.role != "router"):
-            started[process.name] = subprocess.Popen(command(process), stdin=subprocess.DEVNULL)
+        for process in sorted(mine, key=lambda p: p.role != "router"):
+            started[process.name] = processes.spawn(command(process), stdout=None)
             if process.role == "router":
                 time.sleep(1.0)  # a router session takes about 0.5 s to open
         yield started
     finally:
-        stop(list(started.values()))
-
-
-def stop(procs: list[subprocess.Popen[bytes]]) -> None:
-    for proc in procs:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-    deadline = time.monotonic() + GRACE
-    for proc in procs:
-        try:
-            proc.wait(timeout=max(deadline - time.monotonic(), 0.1))
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+        processes.stop_all(started.values(), GRACE)
 
 
 def launch(processes: list[Process], inbox: Inbox) -> int:

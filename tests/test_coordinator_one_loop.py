@@ -6,17 +6,13 @@ from __future__ import annotations
 
 import queue
 import signal
-import subprocess
-import sys
 import time
-from collections.abc import Iterator
-from contextlib import ExitStack, contextmanager
+from contextlib import ExitStack
 from pathlib import Path
 
 import pytest
 
-from chaincatch.coordinator.play import free_port
-from chaincatch.gateway.hardware_play import stop_process
+from chaincatch.deploy.processes import chaincatch_argv, free_port, running
 from chaincatch.protocol import keys
 from chaincatch.protocol.messages import (
     CycleGoal,
@@ -33,20 +29,9 @@ from chaincatch.protocol.zenoh_transport import ZenohTransport
 
 pytestmark = pytest.mark.integration
 
-CLI = [sys.executable, "-m", "chaincatch"]
 GAME = "one-loop"
 HANDLED_WITHIN = 1.0  # seconds (issue 9: both are handled within a second)
 WAIT = 120.0  # seconds the coordinator would wait for a report: far longer than the test
-
-
-@contextmanager
-def started(argv: list[str], log: Path) -> Iterator[subprocess.Popen[bytes]]:
-    with log.open("wb") as err:
-        proc = subprocess.Popen([*CLI, *argv], stdin=subprocess.DEVNULL, stdout=err, stderr=err)
-    try:
-        yield proc
-    finally:
-        stop_process(proc)
 
 
 def first(inbox: Inbox, wanted: type, timeout: float) -> tuple[object, float]:
@@ -86,7 +71,7 @@ def test_joins_and_ctrl_c_are_handled_while_the_coordinator_waits_for_the_gatewa
 ) -> None:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     options = ["--agents", "2", "--width", "12", "--height", "12", "--seed", "3"]
-    coordinator_argv = [
+    coordinator_argv = chaincatch_argv(
         "coordinator",
         *options,
         "--robots",
@@ -98,9 +83,9 @@ def test_joins_and_ctrl_c_are_handled_while_the_coordinator_waits_for_the_gatewa
         "--hardware",
         "--hardware-timeout",
         f"{WAIT:g}",
-    ]
+    )
     with ExitStack() as stack:
-        coordinator = stack.enter_context(started(coordinator_argv, tmp_path / "coordinator.log"))
+        coordinator = stack.enter_context(running(coordinator_argv, tmp_path / "coordinator.log"))
         link = stack.enter_context(
             ZenohTransport.open(
                 build_config(ZenohOptions(mode="client", connect=(endpoint,))), retry_for=60
@@ -120,8 +105,8 @@ def test_joins_and_ctrl_c_are_handled_while_the_coordinator_waits_for_the_gatewa
         # 2. the gateway is here, the agents play cycle 1, the coordinator waits for its report
         link.announce(keys.gateway_alive(GAME))
         for name in ("a", "b"):
-            argv = ["agent", "--robot", name, "--game", GAME, "--connect", endpoint]
-            stack.enter_context(started(argv, tmp_path / f"{name}.log"))
+            argv = chaincatch_argv("agent", "--robot", name, "--game", GAME, "--connect", endpoint)
+            stack.enter_context(running(argv, tmp_path / f"{name}.log"))
         goal, _ = first(goals, CycleGoal, 120)
         assert isinstance(goal, CycleGoal) and goal.step == 1
 

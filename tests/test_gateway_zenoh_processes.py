@@ -11,9 +11,8 @@ import json
 import queue
 import signal
 import subprocess
-import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import Any
@@ -21,15 +20,15 @@ from typing import Any
 import pytest
 
 from chaincatch.coordinator.engine import simulate
-from chaincatch.coordinator.play import PlayOptions, free_port
 from chaincatch.coordinator.rules import Cycle
-from chaincatch.gateway.hardware_play import (
+from chaincatch.deploy.hardware_play import (
     HardwareOptions,
     play_with_emulated_radio,
     read_url,
     robots_toml,
-    stop_process,
 )
+from chaincatch.deploy.play import PlayOptions
+from chaincatch.deploy.processes import Process, chaincatch_argv, free_port, running
 from chaincatch.protocol.keys import gateway_alive as alive_key
 from chaincatch.protocol.keys import gateway_done as done_key
 from chaincatch.protocol.keys import gateway_health as health_key
@@ -41,21 +40,16 @@ from chaincatch.protocol.zenoh_transport import ZenohTransport
 
 pytestmark = pytest.mark.integration
 
-CLI = [sys.executable, "-m", "chaincatch"]
 NAMES = [f"robot-{i}" for i in range(4)]
 
 
 @contextmanager
 def process(
     args: list[str], log: Path, stdout: int | None = subprocess.DEVNULL
-) -> Iterator[subprocess.Popen[bytes]]:
+) -> Iterator[Process]:
     """A chaincatch command; SIGINT (SIGKILL after 10 s) when the block ends."""
-    with log.open("wb") as err:
-        proc = subprocess.Popen([*CLI, *args], stdin=subprocess.DEVNULL, stdout=stdout, stderr=err)
-    try:
+    with running(chaincatch_argv(*args), log, stdout) as proc:
         yield proc
-    finally:
-        stop_process(proc)
 
 
 def listen(endpoint: str, game: str) -> tuple[ZenohTransport, Inbox]:
@@ -69,14 +63,29 @@ def listen(endpoint: str, game: str) -> tuple[ZenohTransport, Inbox]:
     return link, inbox
 
 
-def drain(inbox: Inbox, game: str) -> list[MovesReport | HealthReport]:
-    """What arrived, decoded, in arrival order."""
-    out: list[MovesReport | HealthReport] = []
-    while (event := next_event(inbox, 0)) is not None:
+Seen = list[MovesReport | HealthReport]
+
+
+def drain(inbox: Inbox, game: str, until: Callable[[Seen], bool], timeout: float = 10.0) -> Seen:
+    """What arrived, decoded, in arrival order: until `until(seen)`, or `timeout` s."""
+    out: Seen = []
+    deadline = time.monotonic() + timeout
+    while not until(out) and (left := deadline - time.monotonic()) > 0:
+        event = next_event(inbox, left)
         if isinstance(event, Received):
             kind = MovesReport if event.key == done_key(game) else HealthReport
             out.append(decode(kind, event.payload, game))
     return out
+
+
+def reported(cycles: Iterator[int] | list[int]) -> Callable[[Seen], bool]:
+    """Every cycle of `cycles` has its report, and a health report came after the last."""
+    wanted = set(cycles)
+
+    def done(seen: Seen) -> bool:
+        return wanted <= set(reports_of(seen)) and isinstance(seen[-1], HealthReport)
+
+    return done
 
 
 def reports_of(seen: list[MovesReport | HealthReport]) -> dict[int, MovesReport]:
@@ -198,8 +207,7 @@ def test_the_gateway_follows_a_coordinators_game_and_delivers_every_move(tmp_pat
         assert wait_exit(radio, 10) == 0
         assert radio.stdout is not None
         radio.stdout.close()
-        time.sleep(0.2)
-        seen = drain(inbox, game)
+        seen = drain(inbox, game, reported(list(trace_positions(trace))))
         router.send_signal(signal.SIGINT)
         assert wait_exit(router, 10) == 0
     positions = trace_positions(trace)
@@ -249,8 +257,7 @@ def test_faults_mid_game_are_survived_and_an_unreachable_robot_does_not_stop_the
         params, None, PlayOptions(), on_start, on_cycle, hardware=hardware, on_ready=on_ready
     )
     game, link, inbox = opened[0]
-    time.sleep(0.2)
-    seen = drain(inbox, game)
+    seen = drain(inbox, game, reported(list(steps)))
     link.close()
     assert all(code == 0 for code in codes.values()), codes
     assert outcome.result == simulate(params)
@@ -295,7 +302,9 @@ def test_the_gateway_stops_on_sigint_and_gives_up_on_a_game_nobody_plays(tmp_pat
             endpoint,
         ]
         with process(base, tmp_path / "gw1.log") as gateway:
-            time.sleep(3)
+            link, _ = listen(endpoint, "nobody")
+            with link:  # it is up, asking for the start of a game nobody plays
+                wait_for_gateway(link, "nobody")
             assert gateway.poll() is None
             gateway.send_signal(signal.SIGINT)
             assert wait_exit(gateway, 10) == 0, (tmp_path / "gw1.log").read_text()

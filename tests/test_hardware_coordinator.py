@@ -5,17 +5,15 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
-from chaincatch.coordinator.play import free_port
-from chaincatch.gateway.hardware_play import read_url, robots_toml, stop_process
+from chaincatch.deploy.hardware_play import read_url, robots_toml
+from chaincatch.deploy.processes import Process, chaincatch_argv, free_port, spawn, stop
 
 pytestmark = pytest.mark.integration
 
-CLI = [sys.executable, "-m", "chaincatch"]
 GAME = ["--agents", "4", "--width", "20", "--height", "20", "--seed", "5"]
 NAMES = [f"robot-{i}" for i in range(4)]
 
@@ -27,18 +25,17 @@ def test_a_coordinator_in_hardware_mode_waits_for_the_robots_and_plays_simulates
     robots.write_text(robots_toml(NAMES))
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     common = ["--game", "hw", "--connect", endpoint]
-    procs: list[subprocess.Popen[bytes]] = []
+    procs: list[Process] = []
     try:
-        radio = subprocess.Popen(
-            [*CLI, "emulate-radio", "--robots", str(robots), "--tcp", "0"],
+        radio = spawn(
+            chaincatch_argv("emulate-radio", "--robots", str(robots), "--tcp", "0"),
+            tmp_path / "radio.log",
             stdout=subprocess.PIPE,
-            stderr=subprocess.DEVNULL,
         )
         procs.append(radio)
         url = read_url(radio, 60)
         coordinator = subprocess.Popen(
-            [
-                *CLI,
+            chaincatch_argv(
                 "coordinator",
                 *GAME,
                 "--game",
@@ -49,28 +46,19 @@ def test_a_coordinator_in_hardware_mode_waits_for_the_robots_and_plays_simulates
                 "--json",
                 "--trace",
                 str(tmp_path / "hw.jsonl"),
-            ],
+            ),
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
         )
         procs.append(coordinator)
-        gateway = subprocess.Popen(
-            [*CLI, "gateway", "--port", url, "--robots", str(robots), *common],
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-        )
-        procs.append(gateway)
+        gateway = chaincatch_argv("gateway", "--port", url, "--robots", str(robots), *common)
+        procs.append(spawn(gateway, tmp_path / "gateway.log"))
         for name in NAMES:
-            procs.append(
-                subprocess.Popen(
-                    [*CLI, "agent", "--robot", name, *common],
-                    stdout=subprocess.DEVNULL,
-                    stderr=subprocess.DEVNULL,
-                )
-            )
+            agent = chaincatch_argv("agent", "--robot", name, *common)
+            procs.append(spawn(agent, tmp_path / f"{name}.log"))
         out, err = coordinator.communicate(timeout=240)
     finally:
-        codes = [stop_process(p) for p in reversed(procs)]
+        codes = [stop(p) for p in reversed(procs)]
         for p in procs:
             for pipe in (p.stdout, p.stderr):
                 if pipe is not None:
@@ -78,7 +66,7 @@ def test_a_coordinator_in_hardware_mode_waits_for_the_robots_and_plays_simulates
     assert coordinator.returncode == 0, err.decode()[-2000:]
     assert all(code == 0 for code in codes[:-1] if code is not None), codes
     simulated = subprocess.run(
-        [*CLI, "simulate", *GAME, "--json", "--trace", str(tmp_path / "sim.jsonl")],
+        chaincatch_argv("simulate", *GAME, "--json", "--trace", str(tmp_path / "sim.jsonl")),
         capture_output=True,
         text=True,
         timeout=120,

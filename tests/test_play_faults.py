@@ -10,15 +10,15 @@ from __future__ import annotations
 import logging
 import os
 import signal
-import subprocess
 import time
 from typing import Any
 
 import pytest
 
-from chaincatch.coordinator.play import AgentProcesses, PlayOptions, agent_argv, play
 from chaincatch.coordinator.rules import Cycle
 from chaincatch.coordinator.trace import step_line
+from chaincatch.deploy.play import AgentProcesses, PlayOptions, agent_argv, play
+from chaincatch.deploy.processes import Process, spawn, stop_all, wait_all
 from chaincatch.protocol.params import make_params
 
 pytestmark = pytest.mark.integration
@@ -35,7 +35,7 @@ def test_a_killed_agent_is_missed_then_rejoins_with_its_id(
     options = PlayOptions(deadline=5.0)
     seen: dict[str, Any] = {}
     steps: list[dict[str, Any]] = []
-    restarted: list[subprocess.Popen[bytes]] = []
+    restarted: list[Process] = []
 
     def on_ready(game: str, endpoint: str, agents: AgentProcesses) -> None:
         seen.update(game=game, endpoint=endpoint, agents=agents)
@@ -47,18 +47,14 @@ def test_a_killed_agent_is_missed_then_rejoins_with_its_id(
             os.kill(seen["agents"].procs[VICTIM].pid, signal.SIGKILL)
         if k == RESTART_AT:
             argv = agent_argv(options, VICTIM, seen["game"], seen["endpoint"], 30.0)
-            restarted.append(subprocess.Popen(argv, stdin=subprocess.DEVNULL))
+            restarted.append(spawn(argv))
         time.sleep(0.01)  # about 6 s of game: time enough to restart a process
 
     try:
         outcome, codes = play(params, options=options, on_ready=on_ready, on_cycle=on_cycle)
     finally:
-        for proc in restarted:
-            try:
-                proc.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                proc.send_signal(signal.SIGINT)
-                proc.wait(timeout=10)
+        wait_all(restarted, 20)  # it leaves on game over, else it is stopped
+        stop_all(restarted)
     victim = 3
     missed = [victim in s["missed"] for s in steps]
     first_missed = missed.index(True) + 1

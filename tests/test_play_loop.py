@@ -49,7 +49,7 @@ def memory_network() -> Iterator[Factory]:
 
 @contextmanager
 def zenoh_network() -> Iterator[Factory]:
-    from chaincatch.coordinator.play import free_port
+    from chaincatch.deploy.processes import free_port
     from chaincatch.protocol.zconfig import ZenohOptions, build_config
     from chaincatch.protocol.zenoh_transport import ZenohTransport
 

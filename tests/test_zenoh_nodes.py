@@ -20,7 +20,7 @@ import msgpack
 import pytest
 import zenoh
 
-from chaincatch.coordinator.play import free_port
+from chaincatch.deploy.processes import free_port
 from chaincatch.monitor.frames import check_header, check_result, check_step
 from chaincatch.protocol import keys
 from chaincatch.protocol.zconfig import ZenohOptions, build_config

@@ -13,7 +13,7 @@ from contextlib import contextmanager
 
 import pytest
 
-from chaincatch.coordinator.play import free_port
+from chaincatch.deploy.processes import free_port
 from chaincatch.protocol.transport import (
     Asked,
     Event,

@@ -11,17 +11,13 @@ import argparse
 import queue
 import sys
 from collections.abc import Callable, Iterator
-from contextlib import ExitStack, contextmanager
-from dataclasses import dataclass, replace
+from contextlib import contextmanager
+from dataclasses import replace
 
-from chaincatch.coordinator.node import FrameSink, Outcome
-from chaincatch.coordinator.play import PlayOptions, play
-from chaincatch.coordinator.rules import Cycle
-from chaincatch.coordinator.simulate_cli import add_output_options, print_result, progress_bar
-from chaincatch.coordinator.trace import TraceWriter
+from chaincatch.coordinator.game_cli import add_timing_options, recording, report
+from chaincatch.coordinator.simulate_cli import add_output_options
+from chaincatch.deploy.play import PlayOptions, play
 from chaincatch.options import add_game_options, game_from_args
-from chaincatch.protocol.foxglove_frames import McapRecording
-from chaincatch.protocol.state import GameState
 from chaincatch.protocol.transport import Inbox, Stop, next_event, stop_on_signals
 from chaincatch.protocol.zconfig import ZenohOptions
 
@@ -62,64 +58,6 @@ def register(sub: argparse._SubParsersAction) -> None:
         "chaincatch gateway and an emulated radio (docs/robots.md)",
     )
     parser.set_defaults(func=run)
-
-
-def add_timing_options(parser: argparse.ArgumentParser) -> None:
-    t = parser.add_argument_group("timing")
-    t.add_argument(
-        "--deadline",
-        type=float,
-        default=10.0,
-        metavar="S",
-        help="seconds a cycle waits for moves; a late move is a stay (default 10)",
-    )
-    t.add_argument(
-        "--join-timeout",
-        type=float,
-        default=None,
-        metavar="S",
-        help="seconds to wait for every robot to join (default 60 + 1 per agent)",
-    )
-
-
-@dataclass
-class Recording:
-    """Where a game's start, cycles and monitor frames go: trace, MCAP file, progress bar."""
-
-    on_start: Callable[[GameState], None]
-    on_cycle: Callable[[Cycle], None]
-    trace: TraceWriter | None
-    on_frame: FrameSink | None = None  # the MCAP recording (`--mcap`), fed monitor frames
-
-
-@contextmanager
-def recording(args: argparse.Namespace, total: int) -> Iterator[Recording]:
-    """The trace (`--trace`), MCAP file (`--mcap`) and progress bar (tqdm on a tty)."""
-    with ExitStack() as stack:
-        trace = stack.enter_context(TraceWriter(args.trace)) if args.trace else None
-        mcap = stack.enter_context(McapRecording(args.mcap)) if args.mcap else None
-        bar = stack.enter_context(progress_bar(total, args))
-
-        def on_start(state: GameState) -> None:
-            if trace:
-                trace.header(state)
-
-        def on_cycle(cycle: Cycle) -> None:
-            if trace:
-                trace.step(cycle)
-            bar.update(1)
-
-        yield Recording(on_start, on_cycle, trace, mcap.frame if mcap else None)
-
-
-def report(outcome: Outcome, recorded: Recording, as_json: bool) -> None:
-    if recorded.trace:
-        recorded.trace.result(outcome.result)
-    if outcome.aborted:
-        print(f"stopped at cycle {outcome.played}", file=sys.stderr)
-    if outcome.rejected:
-        print(f"rejected messages: {outcome.rejected}", file=sys.stderr)
-    print_result(outcome.result, as_json)
 
 
 @contextmanager
@@ -171,8 +109,8 @@ def run(args: argparse.Namespace) -> int:
         live_monitor(args.monitor, args.monitor_port) as on_ready,
     ):
         options = replace(options, on_frame=recorded.on_frame)
-        if args.hardware == "emulated":  # gateway/hardware_play.py: gateway and radio too
-            from chaincatch.gateway.hardware_play import play_with_emulated_radio
+        if args.hardware == "emulated":  # deploy/hardware_play.py: gateway and radio too
+            from chaincatch.deploy.hardware_play import play_with_emulated_radio
 
             outcome, codes = play_with_emulated_radio(
                 params,

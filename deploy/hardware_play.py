@@ -1,6 +1,6 @@
 """`chaincatch play --hardware emulated`: a whole game through coordinator, agents, gateway, radio.
 
-`play_with_emulated_radio` is `coordinator.play.play` with robots: it writes a robot config
+`play_with_emulated_radio` is `deploy.play.play` with robots: it writes a robot config
 for the game's agents (grid robots, our own firmware, unless a file is given), starts
 `chaincatch emulate-radio` on a 127.0.0.1 TCP port (it prints the URL), and once the agents
 run, `chaincatch gateway` for the game on the coordinator's endpoint; the coordinator, in
@@ -9,17 +9,14 @@ moves-done report. Every process is real, every link loopback; each is stopped w
 SIGINT (SIGKILL only after a grace period) and its exit code returned beside the agents'.
 
 With no faults injected the game is the one `simulate` plays for the same options and seed:
-the barrier only waits, it never changes a move.
+the hardware wait only waits, it never changes a move.
 """
 
 from __future__ import annotations
 
 import logging
-import selectors
-import signal
 import subprocess
 import sys
-import tempfile
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, replace
@@ -28,9 +25,17 @@ from pathlib import Path
 from chaincatch.coordinator.engine import Placement, start_game
 from chaincatch.coordinator.hardware import HardwareSettings
 from chaincatch.coordinator.node import Outcome
-from chaincatch.coordinator.play import AgentProcesses, PlayOptions, play
 from chaincatch.coordinator.rules import Cycle
-from chaincatch.errors import GameError, TransportError
+from chaincatch.deploy.play import AgentProcesses, PlayOptions, play
+from chaincatch.deploy.processes import (
+    Process,
+    chaincatch_argv,
+    log_dir,
+    read_line,
+    spawn,
+    stop,
+)
+from chaincatch.errors import GameError
 from chaincatch.gateway.config import load_radio_config
 from chaincatch.protocol.params import Params
 from chaincatch.protocol.state import GameState
@@ -69,32 +74,9 @@ def robots_toml(names: Sequence[str], baud: int = 115200) -> str:
     return "\n".join(lines)
 
 
-def python_argv(python: str, command: str, *args: str) -> list[str]:
-    return [python, "-m", "chaincatch", command, *args]
-
-
-def stop_process(proc: subprocess.Popen[bytes], grace: float = 10.0) -> int:
-    """SIGINT, then SIGKILL after `grace` seconds; the exit code."""
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-    try:
-        return proc.wait(timeout=grace)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        return proc.wait()
-
-
-def read_url(proc: subprocess.Popen[bytes], timeout_s: float) -> str:
+def read_url(proc: Process, timeout_s: float) -> str:
     """The first line the emulator prints (its URL), waiting at most `timeout_s`."""
-    assert proc.stdout is not None
-    with selectors.DefaultSelector() as sel:
-        sel.register(proc.stdout, selectors.EVENT_READ)
-        if not sel.select(timeout_s):
-            raise TransportError(f"emulate-radio printed no URL within {timeout_s:g} s")
-    line = proc.stdout.readline().decode().strip()
-    if not line:
-        raise TransportError(f"emulate-radio exited ({proc.poll()}) before printing its URL")
-    return line
+    return read_line(proc, timeout_s, EMULATOR)
 
 
 @contextmanager
@@ -102,8 +84,7 @@ def emulated_radio(
     robots_file: str, hardware: HardwareOptions, python: str, logs: Path, codes: dict[str, int]
 ) -> Iterator[str]:
     """`chaincatch emulate-radio` on a free 127.0.0.1 port; its URL. Stopped on exit."""
-    argv = python_argv(
-        python,
+    argv = chaincatch_argv(
         EMULATOR,
         "--robots",
         robots_file,
@@ -112,26 +93,21 @@ def emulated_radio(
         "--baud",
         str(hardware.baud),
         *hardware.emulator_argv,
+        python=python,
     )
-    with (logs / f"{EMULATOR}.log").open("wb") as err:
-        proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=err)
+    proc = spawn(argv, logs / f"{EMULATOR}.log", stdout=subprocess.PIPE)
     try:
         yield read_url(proc, hardware.start_timeout)
     finally:
-        codes[EMULATOR] = stop_process(proc)
+        codes[EMULATOR] = stop(proc)
         assert proc.stdout is not None
         proc.stdout.close()
 
 
 @contextmanager
-def gateway_process(
-    argv: list[str], logs: Path, codes: dict[str, int]
-) -> Iterator[subprocess.Popen[bytes]]:
+def gateway_process(argv: list[str], logs: Path, codes: dict[str, int]) -> Iterator[Process]:
     """`chaincatch gateway`; on exit it may finish the game (it leaves on game over)."""
-    with (logs / f"{GATEWAY}.log").open("wb") as err:
-        proc = subprocess.Popen(
-            argv, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=err
-        )
+    proc = spawn(argv, logs / f"{GATEWAY}.log")
     try:
         yield proc
     finally:
@@ -139,15 +115,7 @@ def gateway_process(
             proc.wait(timeout=15.0)  # the robots finish the last cycle, then it leaves
         except subprocess.TimeoutExpired:
             log.warning("the gateway did not leave after the game: stopping it")
-        codes[GATEWAY] = stop_process(proc)
-
-
-def log_dir(stack: ExitStack, path: str | None) -> Path:
-    """`path` (made if needed), or a temporary directory that `stack` removes."""
-    if path is None:
-        return Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="chaincatch-hw-")))
-    Path(path).mkdir(parents=True, exist_ok=True)
-    return Path(path)
+        codes[GATEWAY] = stop(proc)
 
 
 def play_with_emulated_radio(
@@ -171,7 +139,7 @@ def play_with_emulated_radio(
     names = start_game(params, placement).names
     codes: dict[str, int] = {}
     with ExitStack() as stack:
-        logs = log_dir(stack, hardware.log_dir)
+        logs = stack.enter_context(log_dir(hardware.log_dir, "chaincatch-hw-"))
         if robots_file is None:
             robots_file = str(logs / "robots.toml")
             Path(robots_file).write_text(robots_toml(names, hardware.baud), encoding="utf-8")
@@ -182,8 +150,7 @@ def play_with_emulated_radio(
         waiting = HardwareSettings(hardware.barrier_timeout, robots=frozenset(robots))
 
         def gateway_up(game: str, endpoint: str, agents: AgentProcesses) -> None:
-            argv = python_argv(
-                options.python,
+            argv = chaincatch_argv(
                 GATEWAY,
                 "--port",
                 url,
@@ -194,6 +161,7 @@ def play_with_emulated_radio(
                 "--connect",
                 endpoint,
                 *hardware.gateway_argv,
+                python=options.python,
             )
             stack.enter_context(gateway_process(argv, logs, codes))
             if on_ready is not None:

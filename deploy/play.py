@@ -17,22 +17,27 @@ from __future__ import annotations
 import logging
 import os
 import queue
-import signal
-import socket
-import subprocess
 import sys
-import tempfile
-import time
 import uuid
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from chaincatch.coordinator.engine import Placement, start_game
+from chaincatch.coordinator.game_cli import join_timeout_for
 from chaincatch.coordinator.hardware import HardwareSettings
 from chaincatch.coordinator.node import CoordinatorSettings, FrameSink, Outcome, run_coordinator
 from chaincatch.coordinator.rules import Cycle
+from chaincatch.deploy.processes import (
+    Process,
+    chaincatch_argv,
+    free_port,
+    log_dir,
+    spawn,
+    stop_all,
+    wait_all,
+)
 from chaincatch.errors import TransportError
 from chaincatch.protocol.params import Params
 from chaincatch.protocol.state import GameState
@@ -56,14 +61,7 @@ class PlayOptions:
     on_frame: FrameSink | None = None  # the coordinator's monitor frames (an MCAP recording)
 
     def timeout_for(self, agents: int) -> float:
-        return self.join_timeout if self.join_timeout is not None else 60.0 + 1.0 * agents
-
-
-def free_port(host: str = "127.0.0.1") -> int:
-    """A TCP port free on `host` right now (the OS picks it)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind((host, 0))
-        return int(sock.getsockname()[1])
+        return join_timeout_for(agents, self.join_timeout)
 
 
 @contextmanager
@@ -86,16 +84,13 @@ def coordinator_session(tries: int = 5) -> Iterator[tuple[ZenohTransport, str]]:
 class AgentProcesses:
     """The agent processes of one game, by robot name; stopped with SIGINT on exit."""
 
-    procs: dict[str, subprocess.Popen[bytes]] = field(default_factory=dict)
+    procs: dict[str, Process] = field(default_factory=dict)
     logs: dict[str, Path] = field(default_factory=dict)
     codes: dict[str, int] = field(default_factory=dict)
 
     def start(self, name: str, argv: Sequence[str], log_path: Path) -> None:
         self.logs[name] = log_path
-        with log_path.open("wb") as err:
-            self.procs[name] = subprocess.Popen(
-                list(argv), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=err
-            )
+        self.procs[name] = spawn(argv, log_path)
 
     def failed(self) -> dict[str, int]:
         return {name: code for name, code in self.codes.items() if code != 0}
@@ -104,33 +99,14 @@ class AgentProcesses:
         """Wait for the agents to leave; SIGINT those that stay, SIGKILL after `grace`."""
         if wait_first:
             wait_all(self.procs.values(), grace / 2)
-        for proc in self.procs.values():
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGINT)
-        wait_all(self.procs.values(), grace / 2)
-        for proc in self.procs.values():
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait()
-        self.codes = {name: int(proc.returncode) for name, proc in self.procs.items()}
-
-
-def wait_all(procs: Iterable[subprocess.Popen[bytes]], seconds: float) -> None:
-    deadline = time.monotonic() + seconds
-    for proc in procs:
-        try:
-            proc.wait(timeout=max(deadline - time.monotonic(), 0.01))
-        except subprocess.TimeoutExpired:
-            continue
+        codes = stop_all(self.procs.values(), grace / 2)
+        self.codes = dict(zip(self.procs, codes, strict=True))
 
 
 def agent_argv(
     options: PlayOptions, name: str, game: str, endpoint: str, timeout: float
 ) -> list[str]:
-    return [
-        options.python,
-        "-m",
-        "chaincatch",
+    return chaincatch_argv(
         "agent",
         "--robot",
         name,
@@ -141,7 +117,8 @@ def agent_argv(
         "--join-timeout",
         f"{timeout:g}",
         *options.agent_argv,
-    ]
+        python=options.python,
+    )
 
 
 @contextmanager
@@ -150,7 +127,7 @@ def agent_processes(
 ) -> Iterator[AgentProcesses]:
     """One agent process per robot name, started at once; all of them stopped on exit."""
     timeout = options.timeout_for(len(names))
-    with _log_dir(options.log_dir) as logs:
+    with log_dir(options.log_dir, "chaincatch-play-") as logs:
         agents = AgentProcesses()
         grace = 20.0 + 0.2 * len(names)  # 100 exits are slow on two busy cores
         try:
@@ -177,16 +154,6 @@ def _tail(path: Path, lines: int = 3) -> str:
         return " | ".join(path.read_text(errors="replace").strip().splitlines()[-lines:])
     except OSError:
         return ""
-
-
-@contextmanager
-def _log_dir(path: str | None) -> Iterator[Path]:
-    if path is not None:
-        Path(path).mkdir(parents=True, exist_ok=True)
-        yield Path(path)
-        return
-    with tempfile.TemporaryDirectory(prefix="chaincatch-play-") as tmp:
-        yield Path(tmp)
 
 
 def new_game_id() -> str:

@@ -1,0 +1,82 @@
+"""What the game commands that run a coordinator share on the command line (`coordinator`,
+and `play` in deploy/): the timing options, the recording of a game (trace, MCAP file,
+progress bar) and the report at its end."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable, Iterator
+from contextlib import ExitStack, contextmanager
+from dataclasses import dataclass
+
+from chaincatch.coordinator.node import FrameSink, Outcome
+from chaincatch.coordinator.rules import Cycle
+from chaincatch.coordinator.simulate_cli import print_result, progress_bar
+from chaincatch.coordinator.trace import TraceWriter
+from chaincatch.protocol.foxglove_frames import McapRecording
+from chaincatch.protocol.state import GameState
+
+
+def join_timeout_for(agents: int, given: float | None = None) -> float:
+    """`given`, or the default wait for every robot to join: 60 s + 1 s per agent (100 Python
+    processes take a while to import numpy and Zenoh on two cores)."""
+    return given if given is not None else 60.0 + 1.0 * agents
+
+
+def add_timing_options(parser: argparse.ArgumentParser) -> None:
+    t = parser.add_argument_group("timing")
+    t.add_argument(
+        "--deadline",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="seconds a cycle waits for moves; a late move is a stay (default 10)",
+    )
+    t.add_argument(
+        "--join-timeout",
+        type=float,
+        default=None,
+        metavar="S",
+        help="seconds to wait for every robot to join (default 60 + 1 per agent)",
+    )
+
+
+@dataclass
+class Recording:
+    """Where a game's start, cycles and monitor frames go: trace, MCAP file, progress bar."""
+
+    on_start: Callable[[GameState], None]
+    on_cycle: Callable[[Cycle], None]
+    trace: TraceWriter | None
+    on_frame: FrameSink | None = None  # the MCAP recording (`--mcap`), fed monitor frames
+
+
+@contextmanager
+def recording(args: argparse.Namespace, total: int) -> Iterator[Recording]:
+    """The trace (`--trace`), MCAP file (`--mcap`) and progress bar (tqdm on a tty)."""
+    with ExitStack() as stack:
+        trace = stack.enter_context(TraceWriter(args.trace)) if args.trace else None
+        mcap = stack.enter_context(McapRecording(args.mcap)) if args.mcap else None
+        bar = stack.enter_context(progress_bar(total, args))
+
+        def on_start(state: GameState) -> None:
+            if trace:
+                trace.header(state)
+
+        def on_cycle(cycle: Cycle) -> None:
+            if trace:
+                trace.step(cycle)
+            bar.update(1)
+
+        yield Recording(on_start, on_cycle, trace, mcap.frame if mcap else None)
+
+
+def report(outcome: Outcome, recorded: Recording, as_json: bool) -> None:
+    if recorded.trace:
+        recorded.trace.result(outcome.result)
+    if outcome.aborted:
+        print(f"stopped at cycle {outcome.played}", file=sys.stderr)
+    if outcome.rejected:
+        print(f"rejected messages: {outcome.rejected}", file=sys.stderr)
+    print_result(outcome.result, as_json)
