@@ -78,6 +78,16 @@ class Candidates:
 
 
 CostFn = Callable[[Candidates], np.ndarray]
+CostTerms = dict[str, np.ndarray]  # a cost split into named terms (--explain); their sum is it
+
+
+def total(terms: CostTerms) -> np.ndarray:
+    """The cost a set of terms makes: their sum, in their order."""
+    parts = iter(terms.values())
+    cost = next(parts)
+    for part in parts:
+        cost = cost + part
+    return cost
 
 
 # --- the catcher (eq 1-2) -------------------------------------------------------------
@@ -189,10 +199,14 @@ def _nnd2_from_pairs(
 
 def k_circle(c: Candidates) -> np.ndarray:
     """Eq 7: |K - CD|, plus NSD - NND where NND < NSD."""
+    return total(k_circle_terms(c))
+
+
+def k_circle_terms(c: Candidates) -> CostTerms:
     p = c.state.params
     nnd = nearest_neighbour_distance(c, p.nsd)
     crowd = np.where(nnd < p.nsd, p.nsd - nnd, 0.0)
-    return np.abs(p.k - catcher_distance(c)) + crowd
+    return {"|K - CD|": np.abs(p.k - catcher_distance(c)), "NSD - NND": crowd}
 
 
 def k_circle_rotation(c: Candidates) -> np.ndarray:
@@ -201,19 +215,26 @@ def k_circle_rotation(c: Candidates) -> np.ndarray:
     The rotation point is on the K circle at angle theta + dtheta (D8: counter-clockwise),
     clipped into the arena when it falls beyond a wall; off the band, eq 7.
     """
+    return total(k_circle_rotation_terms(c))
+
+
+def k_circle_rotation_terms(c: Candidates) -> CostTerms:
+    """On the band, the distance to the rotation point; off it, the K circle's terms."""
     p = c.state.params
     rep = c.rep
     offset = (c.here - rep).astype(np.float64)
     cd_here = np.hypot(offset[:, 0], offset[:, 1])
     on_band = (p.k - p.k2 <= cd_here) & (cd_here < p.k + p.k2)
-    cost = k_circle(c)
-    if on_band.any():
-        theta = np.arctan2(offset[:, 1], offset[:, 0]) + np.radians(p.dtheta)
-        rx = np.clip(rep[:, 0] + p.k * np.cos(theta), 1, p.width - 2)
-        ry = np.clip(rep[:, 1] + p.k * np.sin(theta), 1, p.height - 2)
-        rot = np.sqrt((c.cx - rx[:, None]) ** 2 + (c.cy - ry[:, None]) ** 2)
-        cost = np.where(on_band[:, None], rot, cost)
-    return cost
+    terms = k_circle_terms(c)
+    if not on_band.any():
+        return terms
+    theta = np.arctan2(offset[:, 1], offset[:, 0]) + np.radians(p.dtheta)
+    rx = np.clip(rep[:, 0] + p.k * np.cos(theta), 1, p.width - 2)
+    ry = np.clip(rep[:, 1] + p.k * np.sin(theta), 1, p.height - 2)
+    rot = np.sqrt((c.cx - rx[:, None]) ** 2 + (c.cy - ry[:, None]) ** 2)
+    band = on_band[:, None]
+    off = {name: np.where(band, 0.0, term) for name, term in terms.items()}
+    return {**off, "to rotation point": np.where(band, rot, 0.0)}
 
 
 def slope_corners(p: Params) -> list[tuple[int, int, int, int]]:
@@ -253,15 +274,20 @@ def slope_moves(c: Candidates) -> tuple[np.ndarray, np.ndarray]:
 def sliding_slope(c: Candidates) -> np.ndarray:
     """K circle (eq 7) plus the virtual slopes of D9: on a slope, only the slide is legal,
     unless the slide's cell is blocked, which lifts the restriction for this cycle."""
-    cost = k_circle(c)
+    return total(sliding_slope_terms(c))
+
+
+def sliding_slope_terms(c: Candidates) -> CostTerms:
+    """The K circle's terms, and `slope`: inf for the cells a slope bars this cycle."""
+    terms = k_circle_terms(c)
     on, step = slope_moves(c)
-    if on.any():
-        slide = c.here + step
-        is_slide = (c.cx == slide[:, 0:1]) & (c.cy == slide[:, 1:2])
-        free_slide = (is_slide & ~c.blocked).any(axis=1)
-        restricted = on & free_slide
-        cost = np.where(restricted[:, None] & ~is_slide, np.inf, cost)
-    return cost
+    if not on.any():
+        return terms
+    slide = c.here + step
+    is_slide = (c.cx == slide[:, 0:1]) & (c.cy == slide[:, 1:2])
+    free_slide = (is_slide & ~c.blocked).any(axis=1)
+    restricted = on & free_slide
+    return {**terms, "slope": np.where(restricted[:, None] & ~is_slide, np.inf, 0.0)}
 
 
 # --- the chain (eq 12-18) -------------------------------------------------------------
@@ -290,15 +316,21 @@ def _chain_ready(c: Candidates) -> bool:
 def tagging(c: Candidates) -> np.ndarray:
     """Eq 12-14: the leader keeps `leader_distance` from its target; every other member
     keeps R_safe = 1.5 D from its neighbour towards the leader (the member it is tagged to)."""
+    return total(tagging_terms(c))
+
+
+def tagging_terms(c: Candidates) -> CostTerms:
     if not _chain_ready(c):
-        return random_move(c)
+        return {"random": random_move(c)}
     s, p = c.state, c.state.params
     view = ChainView(s, c.ids)
     to_target = c.dist(np.broadcast_to(s.positions[s.target], c.here.shape))
     to_tag = c.dist(s.positions[view.neighbour])
-    return np.where(
-        view.is_leader[:, None], np.abs(p.leader_distance - to_target), np.abs(p.r_safe - to_tag)
-    )
+    lead = view.is_leader[:, None]
+    return {
+        "|leader_distance - D_l|": np.where(lead, np.abs(p.leader_distance - to_target), 0.0),
+        "|R_safe - D_tag|": np.where(lead, 0.0, np.abs(p.r_safe - to_tag)),
+    }
 
 
 def variance_distance(view: ChainView, p: Params) -> np.ndarray:
@@ -315,16 +347,22 @@ def variance_distance(view: ChainView, p: Params) -> np.ndarray:
 def variance(c: Candidates) -> np.ndarray:
     """Eq 16-17: |Variance[i] - D_e| to the target, plus |R_c - D_c| when the cell is
     outside (r1, r2) from the neighbour towards the leader (the leader has no link term)."""
+    return total(variance_terms(c))
+
+
+def variance_terms(c: Candidates) -> CostTerms:
     if not _chain_ready(c):
-        return random_move(c)
+        return {"random": random_move(c)}
     s, p = c.state, c.state.params
     view = ChainView(s, c.ids)
     to_target = c.dist(np.broadcast_to(s.positions[s.target], c.here.shape))
-    cost = np.abs(variance_distance(view, p)[:, None] - to_target)
     d_c = c.dist(s.positions[view.neighbour])
     r_c = (p.r1 + p.r2) / 2.0
     outside = ~((p.r1 < d_c) & (d_c < p.r2)) & ~view.is_leader[:, None]
-    return cost + np.where(outside, np.abs(r_c - d_c), 0.0)
+    return {
+        "|Variance[i] - D_e|": np.abs(variance_distance(view, p)[:, None] - to_target),
+        "|R_c - D_c|": np.where(outside, np.abs(r_c - d_c), 0.0),
+    }
 
 
 def random_chain(c: Candidates) -> np.ndarray:
@@ -363,6 +401,16 @@ ESCAPEE_COSTS: dict[str, CostFn] = {
 }
 CHAIN_COSTS: dict[str, CostFn] = {"random": random_chain, "tagging": tagging, "variance": variance}
 assert tuple(ESCAPEE_COSTS) == ESCAPEE_STRATEGIES and tuple(CHAIN_COSTS) == CHAIN_STRATEGIES
+
+
+# The cost functions whose cost is a sum of several named terms (the others have one).
+COST_TERMS: dict[CostFn, Callable[[Candidates], CostTerms]] = {
+    k_circle: k_circle_terms,
+    k_circle_rotation: k_circle_rotation_terms,
+    sliding_slope: sliding_slope_terms,
+    tagging: tagging_terms,
+    variance: variance_terms,
+}
 
 
 def cost_function(role: int, escapee: str, chain: str) -> CostFn:

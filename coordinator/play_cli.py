@@ -17,7 +17,12 @@ from dataclasses import dataclass, replace
 from chaincatch.coordinator.node import FrameSink, Outcome
 from chaincatch.coordinator.play import PlayOptions, play
 from chaincatch.coordinator.rules import Cycle
-from chaincatch.coordinator.simulate_cli import add_output_options, print_result, progress_bar
+from chaincatch.coordinator.simulate_cli import (
+    add_output_options,
+    open_trace,
+    print_result,
+    progress_bar,
+)
 from chaincatch.coordinator.trace import TraceWriter
 from chaincatch.options import add_game_options, game_from_args
 from chaincatch.protocol.foxglove_frames import McapRecording
@@ -96,7 +101,7 @@ class Recording:
 def recording(args: argparse.Namespace, total: int) -> Iterator[Recording]:
     """The trace (`--trace`), MCAP file (`--mcap`) and progress bar (tqdm on a tty)."""
     with ExitStack() as stack:
-        trace = stack.enter_context(TraceWriter(args.trace)) if args.trace else None
+        trace = open_trace(stack, args)
         mcap = stack.enter_context(McapRecording(args.mcap)) if args.mcap else None
         bar = stack.enter_context(progress_bar(total, args))
 

@@ -11,6 +11,7 @@ from typing import Any
 from chaincatch.coordinator.engine import play_game
 from chaincatch.coordinator.rules import Cycle
 from chaincatch.coordinator.trace import TraceWriter, header_line, step_line
+from chaincatch.errors import ConfigError
 from chaincatch.options import add_game_options, game_from_args
 from chaincatch.protocol.foxglove_frames import FixedTimeline, McapRecording
 from chaincatch.protocol.state import GameState
@@ -36,6 +37,12 @@ def add_output_options(parser: argparse.ArgumentParser) -> None:
     )
     out.add_argument("--trace", metavar="FILE", help="write the game's trace (JSON Lines) to FILE")
     out.add_argument(
+        "--explain",
+        action="store_true",
+        help="with --trace: each step also says, for every agent, each candidate's cost "
+        "term by term, the cell chosen and why",
+    )
+    out.add_argument(
         "--mcap",
         metavar="FILE",
         help="record the game for Foxglove in the MCAP file FILE (docs/monitor.md; "
@@ -47,7 +54,7 @@ def add_output_options(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     params, placement = game_from_args(args)
     with ExitStack() as stack:
-        trace = stack.enter_context(TraceWriter(args.trace)) if args.trace else None
+        trace = open_trace(stack, args)
         mcap = stack.enter_context(McapRecording(args.mcap, FixedTimeline())) if args.mcap else None
         bar = stack.enter_context(progress_bar(params.max_steps, args))
 
@@ -76,6 +83,15 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     return 0
+
+
+def open_trace(stack: ExitStack, args: argparse.Namespace) -> TraceWriter | None:
+    """The `--trace` writer (explained with `--explain`); ConfigError for --explain alone."""
+    if getattr(args, "explain", False) and not args.trace:
+        raise ConfigError("--explain adds to the trace: give --trace FILE too")
+    if not args.trace:
+        return None
+    return stack.enter_context(TraceWriter(args.trace, explain=getattr(args, "explain", False)))
 
 
 def progress_bar(total: int, args: argparse.Namespace) -> Any:

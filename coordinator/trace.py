@@ -12,6 +12,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import IO, Any
 
+from chaincatch.agent.explain import explain
 from chaincatch.coordinator.rules import Cycle
 from chaincatch.protocol.state import ROLE_NAMES, GameState
 
@@ -61,11 +62,17 @@ def dumps(obj: dict[str, Any]) -> str:
 
 
 class TraceWriter:
-    """Writes a trace line by line; a context manager (the file is closed on any exit)."""
+    """Writes a trace line by line; a context manager (the file is closed on any exit).
 
-    def __init__(self, path: str | Path) -> None:
+    With `explain`, every step line also carries `explain` (agent/explain.py): each
+    agent's decision of that cycle, from the state before it, term by term.
+    """
+
+    def __init__(self, path: str | Path, explain: bool = False) -> None:
         self.path = Path(path)
+        self.explain = explain
         self._file: IO[str] | None = None
+        self._before: GameState | None = None  # the state the next cycle decides from
 
     def __enter__(self) -> TraceWriter:
         self._file = self.path.open("w", encoding="utf-8")
@@ -85,10 +92,15 @@ class TraceWriter:
         self._file.write(dumps(obj) + "\n")
 
     def header(self, state: GameState) -> None:
+        self._before = state
         self.write(header_line(state))
 
     def step(self, cycle: Cycle) -> None:
-        self.write(step_line(cycle))
+        line = step_line(cycle)
+        if self.explain and self._before is not None:
+            line["explain"] = explain(self._before)
+        self._before = cycle.state
+        self.write(line)
 
     def result(self, result: dict[str, Any]) -> None:
         self.write({"type": "result", **result})

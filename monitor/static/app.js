@@ -13,6 +13,7 @@
   const view = {
     mode: null, game: null, games: [], header: null, frame: null, result: null,
     timeline: [], missed: {}, received: 0, drawn: 0, skipped: 0, error: "",
+    selected: null, layout: null,  // the agent clicked (its --explain shown), the arena's layout
   };
   const replay = { frames: [], events: [], playing: false, speed: 25, index: 0, last: 0, carry: 0 };
   let drawPending = false;
@@ -255,6 +256,7 @@
     return {
       cell, ratio,
       // cell centres (agents) and cell edges (walls, slopes); y grows upwards
+      cellAt: (px, py) => [Math.floor((px - ox) / cell), header.height - 1 - Math.floor((py - oy) / cell)],
       cx: (x) => ox + (x + 0.5) * cell,
       cy: (y) => oy + (header.height - 0.5 - y) * cell,
       ex: (x) => ox + x * cell,
@@ -268,6 +270,7 @@
     const header = view.header;
     const frame = view.frame;
     const g = layout(canvas, header);
+    view.layout = g;
     ctx.clearRect(0, 0, canvas.width, canvas.height);
     drawFloor(ctx, g, header);
     ctx.save();
@@ -276,6 +279,7 @@
     ctx.clip();  // nothing is drawn over the walls (a K circle can reach past them)
     if (header.params.escapee === "sliding-slope") drawSlopes(ctx, g, header);
     if (K_CIRCLE_STRATEGIES.includes(header.params.escapee)) drawKCircle(ctx, g, header, frame);
+    drawExplainCells(ctx, g, frame);
     drawChain(ctx, g, header, frame);
     drawAgents(ctx, g, header, frame);
     drawLeaderTarget(ctx, g, frame);
@@ -419,6 +423,100 @@
     });
   }
 
+  // ---- --explain: the clicked agent's candidate cells, coloured by cost ------------------
+  function explanation(frame) {
+    const all = frame.explain;
+    if (!all || view.selected === null) return null;
+    return all[view.selected] || null;
+  }
+
+  function costColour(cost, lo, hi) {
+    if (cost === null) return "rgba(60,60,60,0.55)";  // an infinite cost: never taken
+    const t = hi > lo ? (cost - lo) / (hi - lo) : 0;  // 0 cheapest (green) .. 1 dearest (red)
+    return `hsla(${Math.round(120 * (1 - t))}, 75%, 48%, 0.55)`;
+  }
+
+  function costRange(e) {
+    const finite = e.cost.filter((c, i) => c !== null && !e.blocked[i]);
+    return finite.length ? [Math.min(...finite), Math.max(...finite)] : [0, 0];
+  }
+
+  function drawExplainCells(ctx, g, frame) {
+    const e = explanation(frame);
+    if (!e) return;
+    const [lo, hi] = costRange(e);
+    e.cells.forEach(([x, y], i) => {
+      ctx.fillStyle = e.blocked[i] ? "rgba(120,120,120,0.35)" : costColour(e.cost[i], lo, hi);
+      ctx.fillRect(g.ex(x), g.ey(y + 1), g.cell, g.cell);
+      if (e.chosen[0] === x && e.chosen[1] === y) {
+        ctx.strokeStyle = "#111111";
+        ctx.lineWidth = 2 * g.ratio;
+        ctx.strokeRect(g.ex(x) + g.ratio, g.ey(y + 1) + g.ratio, g.cell - 2 * g.ratio, g.cell - 2 * g.ratio);
+      }
+    });
+  }
+
+  function selectAt(event) {
+    const g = view.layout;
+    const frame = view.frame;
+    if (!g || !frame) return;
+    const [x, y] = g.cellAt(event.offsetX * g.ratio, event.offsetY * g.ratio);
+    let best = null;
+    let bestD = Infinity;
+    frame.positions.forEach(([ax, ay], id) => {
+      const d = (ax - x) ** 2 + (ay - y) ** 2;
+      if (d < bestD) { best = id; bestD = d; }
+    });
+    selectAgent(bestD <= 4 ? best : null);
+  }
+
+  function selectAgent(id) {
+    view.selected = id;
+    requestDraw();
+  }
+
+  function fmt(value) {
+    return value === null ? "∞" : value.toFixed(3);
+  }
+
+  function updateExplain(frame) {
+    const card = $("#explain");
+    const e = explanation(frame);
+    card.hidden = view.selected === null;
+    if (card.hidden) return;
+    const head = $("#explain-head");
+    const table = $("#explain-terms");
+    table.textContent = "";
+    if (!e) {
+      head.textContent = frame.explain
+        ? `robot ${view.selected}: no decision this cycle`
+        : `robot ${view.selected}: this trace has no explanations (record it with --explain)`;
+      return;
+    }
+    head.textContent = `robot ${view.selected} · ${e.strategy} · chose (${e.chosen[0]}, ${e.chosen[1]}): ${e.why}`;
+    const names = Object.keys(e.terms);
+    const row = (cells, tag) => {
+      const tr = document.createElement("tr");
+      for (const text of cells) {
+        const td = document.createElement(tag);
+        td.textContent = text;
+        tr.appendChild(td);
+      }
+      table.appendChild(tr);
+      return tr;
+    };
+    row(["cell", "cost", ...names], "th");
+    const [lo, hi] = costRange(e);
+    e.cells.forEach(([x, y], i) => {
+      const tr = row([`(${x}, ${y})`, e.blocked[i] ? "blocked" : fmt(e.cost[i]),
+        ...names.map((n) => fmt(e.terms[n][i]))], "td");
+      tr.className = "candidate";
+      if (e.chosen[0] === x && e.chosen[1] === y) tr.classList.add("chosen");
+      if (e.blocked[i]) tr.classList.add("blocked");
+      tr.firstChild.style.background = e.blocked[i] ? "" : costColour(e.cost[i], lo, hi);
+    });
+  }
+
   function label(ctx, g, x, y, text) {
     ctx.fillStyle = "#ffffff";
     ctx.font = `${Math.round(g.cell * 0.5)}px system-ui, sans-serif`;
@@ -442,6 +540,7 @@
       : `${replay.frames.length - 1} cycles recorded`;
     updateTimeline();
     updateRobots(frame);
+    updateExplain(frame);
     showTrap(frame);
     showResult();
   }
@@ -595,6 +694,7 @@
     wireReplayControls();
     $("#game").addEventListener("change", (e) => { view.game = e.target.value; connectLive(view.game); });
     window.addEventListener("resize", requestDraw);
+    $("#arena").addEventListener("click", selectAt);
     const info = await (await fetch("/api/info")).json();
     view.mode = info.mode;
     $("#mode").textContent = info.mode;
@@ -606,6 +706,7 @@
     view,
     replay,
     seek: seekCycle,
+    select: selectAgent,
     play,
     pause,
     ready: start().catch((error) => {
