@@ -17,6 +17,11 @@ waits for the gateway's liveliness token, then after each cycle's moves are appl
 before the next state is published, it publishes the cycle's `CycleGoal` and waits for the
 gateway's `MovesReport` of that cycle (coordinator/hardware.py). Both waits are conditions
 of the same loop: joins, presence changes and Ctrl-C are handled while it waits.
+
+The pace (`settings.rate`, cycles per second; 0: as fast as the moves come): a cycle's
+state goes out at least 1/rate seconds after the previous one, the loop handling events
+while it waits. Only the time changes, never the game: the same moves, the same trace.
+The header frame carries the rate (and whether robots set the pace) for the monitor.
 """
 
 from __future__ import annotations
@@ -76,6 +81,7 @@ class CoordinatorSettings:
     linger: float = 3.0  # after game over: seconds to wait for the agents to leave
     hardware: HardwareSettings | None = None  # robots: wait for "move done" (module doc)
     on_frame: FrameSink | None = None  # every monitor frame too (an MCAP recording)
+    rate: float = 0.0  # at most this many cycles a second (0: as fast as possible)
 
 
 @dataclass
@@ -172,12 +178,19 @@ class Coordinator:
     awaiting: int | None = None  # hardware mode: the cycle whose report the loop waits for
     report: MovesReport | None = None  # ... and that report, once it came
     robots: BarrierStats = field(default_factory=BarrierStats)
+    opened_at: float = 0.0  # when the open cycle's state first went out (the pace)
 
     def __post_init__(self) -> None:
         self.roster = Roster(self.state.names)
         self.box = MoveBox(self.state.step + 1)
         self.bounds = Bounds.of(self.state.params)
-        self.header = {**header_line(self.state), "game": self.settings.game, "v": VERSION}
+        self.header = {
+            **header_line(self.state),
+            "game": self.settings.game,
+            "v": VERSION,
+            "rate": self.settings.rate,
+            "hardware": self.settings.hardware is not None,
+        }
         self.keys_moves = keys.moves(self.settings.game)
         self.done_key = keys.gateway_done(self.settings.game)
         self.gateway_key = keys.gateway_alive(self.settings.game)
@@ -368,7 +381,17 @@ def open_cycle(node: Coordinator) -> None:
     """Publish the state and start collecting the moves of the next cycle."""
     node.box = MoveBox(node.state.step + 1)
     node.state_bytes = encode(StateMsg.of(node.game, node.state))
+    node.opened_at = node.clock()
     send_state(node)
+
+
+def keep_pace(node: Coordinator) -> None:
+    """With a rate: handle events until 1/rate has passed since the open cycle began."""
+    if node.settings.rate <= 0:
+        return
+    left = node.opened_at + 1.0 / node.settings.rate - node.clock()
+    if left > 0:
+        wait_until(node, lambda: False, left)
 
 
 def send_state(node: Coordinator) -> None:
@@ -394,6 +417,7 @@ def play_cycle(node: Coordinator) -> Cycle:
     if node.settings.hardware is not None:
         await_robots(node, cycle)
     node.state, node.decisions = cycle.state, node.box.decide_us
+    keep_pace(node)
     if not node.state.over:
         open_cycle(node)
     node.link.publish(keys.events(node.game), encode(events_of(node.game, cycle)))

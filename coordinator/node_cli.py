@@ -18,7 +18,12 @@ from chaincatch.coordinator.engine import Placement, random_start, start_game
 from chaincatch.coordinator.hardware import HardwareSettings
 from chaincatch.coordinator.node import CoordinatorSettings, run_coordinator
 from chaincatch.coordinator.play import PlayOptions
-from chaincatch.coordinator.play_cli import add_timing_options, recording, report
+from chaincatch.coordinator.play_cli import (
+    add_timing_options,
+    rate_from_args,
+    recording,
+    report,
+)
 from chaincatch.coordinator.simulate_cli import add_output_options
 from chaincatch.errors import ConfigError
 from chaincatch.options import add_game_options, game_from_args
@@ -94,6 +99,7 @@ def run(args: argparse.Namespace) -> int:
         join_timeout=PlayOptions(args.join_timeout).timeout_for(params.agents),
         deadline=args.deadline,
         hardware=hardware,
+        rate=rate_from_args(args),
     )
     network = options_from_args(args).with_defaults(listen=[DEFAULT_LISTEN])
     inbox: Inbox = queue.SimpleQueue()

@@ -54,6 +54,7 @@ class PlayOptions:
     hardware: HardwareSettings | None = None  # robots behind a gateway (see the module doc)
     log_dir: str | None = None  # agents' stderr logs (default: a temporary directory)
     on_frame: FrameSink | None = None  # the coordinator's monitor frames (an MCAP recording)
+    rate: float = 0.0  # at most this many cycles a second (0: as fast as possible)
 
     def timeout_for(self, agents: int) -> float:
         return self.join_timeout if self.join_timeout is not None else 60.0 + 1.0 * agents
@@ -219,6 +220,7 @@ def play(
         deadline=options.deadline,
         hardware=options.hardware,
         on_frame=options.on_frame,
+        rate=options.rate,
     )
     with coordinator_session() as (link, endpoint):
         print(f"chaincatch play: game {game} on {endpoint}", file=sys.stderr)

@@ -8,6 +8,7 @@ the coordinator's monitor frames (presence and decision times included) at wall 
 from __future__ import annotations
 
 import argparse
+import math
 import queue
 import sys
 from collections.abc import Callable, Iterator
@@ -19,11 +20,14 @@ from chaincatch.coordinator.play import PlayOptions, play
 from chaincatch.coordinator.rules import Cycle
 from chaincatch.coordinator.simulate_cli import add_output_options, print_result, progress_bar
 from chaincatch.coordinator.trace import TraceWriter
+from chaincatch.errors import ConfigError
 from chaincatch.options import add_game_options, game_from_args
 from chaincatch.protocol.foxglove_frames import McapRecording
 from chaincatch.protocol.state import GameState
 from chaincatch.protocol.transport import Inbox, Stop, next_event, stop_on_signals
 from chaincatch.protocol.zconfig import ZenohOptions
+
+WATCHED_RATE = 10.0  # cycles a second of `play --monitor`: a game a person can follow
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -80,6 +84,28 @@ def add_timing_options(parser: argparse.ArgumentParser) -> None:
         metavar="S",
         help="seconds to wait for every robot to join (default 60 + 1 per agent)",
     )
+    t.add_argument(
+        "--rate",
+        type=float,
+        default=None,
+        metavar="HZ",
+        help="at most HZ cycles a second: a cycle takes at least 1/HZ s (0: as fast as "
+        f"possible; default 0, and {WATCHED_RATE:g} for play --monitor so that it can be "
+        "watched, unless robots behind a gateway set the pace); the game and its trace "
+        "do not change",
+    )
+
+
+def rate_from_args(args: argparse.Namespace, watched: bool = False) -> float:
+    """--rate, checked; unset: WATCHED_RATE for a game someone watches, else 0 (no limit)."""
+    if args.rate is None:
+        return WATCHED_RATE if watched else 0.0
+    if not math.isfinite(args.rate) or args.rate < 0:
+        raise ConfigError(
+            f"--rate {args.rate:g} is not a rate: give cycles per second >= 0 "
+            "(0: as fast as possible)"
+        )
+    return float(args.rate)
 
 
 @dataclass
@@ -162,7 +188,10 @@ def keep_monitor_open(inbox: Inbox) -> None:
 def run(args: argparse.Namespace) -> int:
     params, placement = game_from_args(args)
     options = PlayOptions(
-        join_timeout=args.join_timeout, deadline=args.deadline, log_dir=args.agent_logs
+        join_timeout=args.join_timeout,
+        deadline=args.deadline,
+        log_dir=args.agent_logs,
+        rate=rate_from_args(args, watched=args.monitor and not args.hardware),
     )
     inbox: Inbox = queue.SimpleQueue()
     stop_on_signals(inbox)

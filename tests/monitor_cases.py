@@ -32,7 +32,7 @@ class PlayGame:
 
 @contextmanager
 def play_game(
-    tmp_path: Path, agents: int = 4, seed: int = 2, max_steps: int = 400
+    tmp_path: Path, agents: int = 4, seed: int = 2, max_steps: int = 400, *extra: str
 ) -> Iterator[PlayGame]:
     """Start `chaincatch play` (coordinator + one process per agent); killed on exit if alive."""
     trace = tmp_path / "play.jsonl"
@@ -52,6 +52,7 @@ def play_game(
             str(trace),
             "--quiet",
             "--json",
+            *extra,
         ],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,

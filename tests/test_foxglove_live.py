@@ -163,7 +163,7 @@ def test_bad_foxglove_options_are_one_line_and_exit_2(args: list[str], message: 
 
 @pytest.mark.integration
 def test_a_live_play_game_reaches_a_websocket_client_through_the_monitor(tmp_path: Path) -> None:
-    with play_game(tmp_path, agents=6, seed=5, max_steps=300) as game:
+    with play_game(tmp_path, 6, 5, 100, "--rate", "25") as game:  # 4 s: time to watch
         monitor = subprocess.Popen(
             [
                 sys.executable,
@@ -197,7 +197,7 @@ def test_a_live_play_game_reaches_a_websocket_client_through_the_monitor(tmp_pat
                 )
                 by_step = {line["step"]: line for line in lines[1:-1]}
                 states = [s for s in client.on("/state") if s["step"] > 0]
-                assert len(states) >= 10
+                assert len(states) >= 50
                 assert [s["step"] for s in states] == sorted({s["step"] for s in states})
                 for state in states:
                     assert state["positions"] == by_step[state["step"]]["positions"]

@@ -297,3 +297,21 @@ def test_a_100_agent_game_at_50_cycles_per_second(page) -> None:
     )  # one draw per frame at most (+ header, result)
     events = sum(len(f["catches"]) + len(f["rejected"]) for f in game[1:-1])
     assert page.locator("#timeline li").count() == events
+
+
+@pytest.mark.parametrize(
+    ("extra", "shown"),
+    [
+        ({"rate": 10.0, "hardware": False}, "at most 10 cycles/s"),
+        ({"rate": 0.0, "hardware": False}, "as fast as possible"),
+        ({"rate": 0.0, "hardware": True}, "the robots set the pace"),
+        ({}, ""),  # a trace's header: no pace
+    ],
+)
+def test_the_page_shows_the_pace_of_a_live_game(page, extra: dict, shown: str) -> None:
+    game = list(synthetic_game(agents=5, width=20, height=20, steps=3))
+    game[0] = {**game[0], **extra}
+    with MonitorServer(source=MemorySource(game)) as server:
+        page.goto(server.url)
+        page.wait_for_function("window.chaincatch.view.header !== null", timeout=WAIT_MS)
+        assert page.inner_text("#pace") == shown

@@ -458,6 +458,15 @@
     const p = header.params;
     $("#strategies").textContent =
       `${header.width}×${header.height} · D ${header.diameter} · escapee ${p.escapee} · chain ${p.chain} · catch by ${p.catch_by} · seed ${header.seed}`;
+    $("#pace").textContent = paceText(header);
+  }
+
+  // A live game's pace, from its header: the coordinator's --rate, or the robots' own.
+  function paceText(header) {
+    if (typeof header.rate !== "number") return "";
+    const limit = header.rate > 0 ? `at most ${header.rate} cycles/s` : "";
+    if (header.hardware) return limit ? `the robots set the pace (${limit})` : "the robots set the pace";
+    return limit || "as fast as possible";
   }
 
   let renderedEvents = 0;

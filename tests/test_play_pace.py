@@ -1,0 +1,58 @@
+"""--rate: a watchable pace that changes only the time, never the game.
+
+`play --rate 20` must give simulate's trace and result byte for byte, and its cycles
+must take at least 1/20 s each: the recording's wall times (`--mcap`, stamped when each
+cycle's monitor frame goes out) span at least 29 periods over 30 cycles.
+"""
+
+from __future__ import annotations
+
+import itertools
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from mcap_cases import read_mcap
+
+pytestmark = pytest.mark.integration
+
+CLI = [sys.executable, "-m", "chaincatch"]
+GAME = ["--agents", "5", "--seed", "4", "--max-steps", "30"]
+RATE = 20.0
+
+
+def run(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=240, check=False)
+
+
+def test_a_paced_game_is_the_same_game_with_cycles_at_least_one_period_apart(
+    tmp_path: Path,
+) -> None:
+    paced, plain = tmp_path / "paced.jsonl", tmp_path / "simulate.jsonl"
+    mcap = tmp_path / "paced.mcap"
+    played = run(
+        "play", *GAME, "--rate", f"{RATE:g}", "--trace", str(paced), "--mcap", str(mcap), "--json"
+    )
+    assert played.returncode == 0, played.stderr
+    simulated = run("simulate", *GAME, "--trace", str(plain), "--json")
+    assert simulated.returncode == 0, simulated.stderr
+    assert played.stdout == simulated.stdout
+    assert paced.read_bytes() == plain.read_bytes()
+    times = [m.log_time for m in read_mcap(mcap) if m.topic == "/state"][1:]  # cycles 1..30
+    assert len(times) == 30
+    period = 1e9 / RATE
+    # cycle k's frame goes out once cycle k+1's state is due: so from frame 1 to frame 30
+    # at least 29 periods pass (less only the time to send frame 1), and no two frames
+    # come together (a frame's own sending time shifts each one a little)
+    assert times[-1] - times[0] >= 29 * period - 0.02e9, (times[-1] - times[0]) / 1e6
+    gaps = [b - a for a, b in itertools.pairwise(times)]
+    assert min(gaps) >= period / 2, f"two cycles {min(gaps) / 1e6:.1f} ms apart"
+
+
+@pytest.mark.parametrize("command", ["play", "coordinator"])
+@pytest.mark.parametrize("rate", ["-1", "nan", "inf"])
+def test_a_rate_that_is_not_a_rate_is_one_line_and_exit_2(command: str, rate: str) -> None:
+    done = run(command, "--rate", rate)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.count("\n") == 1 and "--rate" in done.stderr and "as fast as" in done.stderr
