@@ -5,6 +5,7 @@ progress bar) and the report at its end."""
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from collections.abc import Callable, Iterator
 from contextlib import ExitStack, contextmanager
@@ -12,10 +13,13 @@ from dataclasses import dataclass
 
 from chaincatch.coordinator.node import FrameSink, Outcome
 from chaincatch.coordinator.rules import Cycle
-from chaincatch.coordinator.simulate_cli import print_result, progress_bar
+from chaincatch.coordinator.simulate_cli import open_trace, print_result, progress_bar
 from chaincatch.coordinator.trace import TraceWriter
+from chaincatch.errors import ConfigError
 from chaincatch.protocol.foxglove_frames import McapRecording
 from chaincatch.protocol.state import GameState
+
+WATCHED_RATE = 10.0  # cycles a second of `play --monitor`: a game a person can follow
 
 
 def join_timeout_for(agents: int, given: float | None = None) -> float:
@@ -40,6 +44,28 @@ def add_timing_options(parser: argparse.ArgumentParser) -> None:
         metavar="S",
         help="seconds to wait for every robot to join (default 60 + 1 per agent)",
     )
+    t.add_argument(
+        "--rate",
+        type=float,
+        default=None,
+        metavar="HZ",
+        help="at most HZ cycles a second: a cycle takes at least 1/HZ s (0: as fast as "
+        f"possible; default 0, and {WATCHED_RATE:g} for play --monitor so that it can be "
+        "watched, unless robots behind a gateway set the pace); the game and its trace "
+        "do not change",
+    )
+
+
+def rate_from_args(args: argparse.Namespace, watched: bool = False) -> float:
+    """--rate, checked; unset: WATCHED_RATE for a game someone watches, else 0 (no limit)."""
+    if args.rate is None:
+        return WATCHED_RATE if watched else 0.0
+    if not math.isfinite(args.rate) or args.rate < 0:
+        raise ConfigError(
+            f"--rate {args.rate:g} is not a rate: give cycles per second >= 0 "
+            "(0: as fast as possible)"
+        )
+    return float(args.rate)
 
 
 @dataclass
@@ -56,7 +82,7 @@ class Recording:
 def recording(args: argparse.Namespace, total: int) -> Iterator[Recording]:
     """The trace (`--trace`), MCAP file (`--mcap`) and progress bar (tqdm on a tty)."""
     with ExitStack() as stack:
-        trace = stack.enter_context(TraceWriter(args.trace)) if args.trace else None
+        trace = open_trace(stack, args)
         mcap = stack.enter_context(McapRecording(args.mcap)) if args.mcap else None
         bar = stack.enter_context(progress_bar(total, args))
 

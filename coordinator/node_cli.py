@@ -18,6 +18,7 @@ from chaincatch.coordinator.engine import Placement, random_start, start_game
 from chaincatch.coordinator.game_cli import (
     add_timing_options,
     join_timeout_for,
+    rate_from_args,
     recording,
     report,
 )
@@ -98,6 +99,7 @@ def run(args: argparse.Namespace) -> int:
         join_timeout=join_timeout_for(params.agents, args.join_timeout),
         deadline=args.deadline,
         hardware=hardware,
+        rate=rate_from_args(args),
     )
     network = options_from_args(args).with_defaults(listen=[DEFAULT_LISTEN])
     inbox: Inbox = queue.SimpleQueue()

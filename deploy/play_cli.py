@@ -14,7 +14,12 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import replace
 
-from chaincatch.coordinator.game_cli import add_timing_options, recording, report
+from chaincatch.coordinator.game_cli import (
+    add_timing_options,
+    rate_from_args,
+    recording,
+    report,
+)
 from chaincatch.coordinator.simulate_cli import add_output_options
 from chaincatch.deploy.play import PlayOptions, play
 from chaincatch.options import add_game_options, game_from_args
@@ -100,7 +105,10 @@ def keep_monitor_open(inbox: Inbox) -> None:
 def run(args: argparse.Namespace) -> int:
     params, placement = game_from_args(args)
     options = PlayOptions(
-        join_timeout=args.join_timeout, deadline=args.deadline, log_dir=args.agent_logs
+        join_timeout=args.join_timeout,
+        deadline=args.deadline,
+        log_dir=args.agent_logs,
+        rate=rate_from_args(args, watched=args.monitor and not args.hardware),
     )
     inbox: Inbox = queue.SimpleQueue()
     stop_on_signals(inbox)
