@@ -23,12 +23,14 @@ from typing import Any, TypeVar, cast
 import numba
 import numpy as np
 
+from chaincatch.protocol.state import CATCHER, ESCAPEE
+
 F = TypeVar("F", bound=Callable[..., Any])
 njit = cast(Callable[[F], F], numba.njit(cache=True, nogil=True))
 
 # cost codes: which cost a row of the group uses (GIVEN: computed by the reference)
 GIVEN, ZERO, CATCHER_NEAREST, NAIVE, K_CIRCLE, K_CIRCLE_ROTATION, SLIDING_SLOPE = range(-1, 6)
-TAGGING, VARIANCE = 6, 7
+TAGGING, VARIANCE, RANDOM_CHAIN = 6, 7, 8
 
 _K3 = np.uint64(0x8EBC6AF09C88C6E3)
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
@@ -39,7 +41,7 @@ _NO_DRAW = np.uint64(np.iinfo(np.uint64).max)
 
 
 @njit
-def _draw(head: np.uint64, agent: int, column: int) -> np.uint64:
+def draw(head: np.uint64, agent: int, column: int) -> np.uint64:
     """geometry.mix for one (agent, candidate): splitmix64's finaliser of the mixed word."""
     z = (np.uint64(agent) * _K3 + head) ^ (np.uint64(column + 1) * _GOLDEN)
     z = (z ^ (z >> np.uint64(30))) * _MUL1
@@ -48,7 +50,7 @@ def _draw(head: np.uint64, agent: int, column: int) -> np.uint64:
 
 
 @njit
-def _nearest(positions: np.ndarray, x: int, y: int, refs: np.ndarray) -> tuple[int, int]:
+def nearest_to(positions: np.ndarray, x: int, y: int, refs: np.ndarray) -> tuple[int, int]:
     """The ref nearest to (x, y) and its squared distance; refs ascending, ties: lowest id."""
     best, best_d2 = refs[0], _FAR
     for r in refs:
@@ -86,15 +88,14 @@ def _nnd2(
     me: int,
     cx: np.ndarray,
     cy: np.ndarray,
-    starts: np.ndarray,
-    bucket_ids: np.ndarray,
-    rows: int,
+    buckets: tuple[np.ndarray, np.ndarray, int],
     size: int,
     reach2: float,
     best: np.ndarray,
 ) -> None:
     """Squared distance from each candidate cell to the nearest fellow escapee within
     `reach` of the agent's cell (sqrt(reach2) <= bucket size: the 3 x 3 buckets hold them)."""
+    starts, bucket_ids, rows = buckets
     hx, hy = positions[me, 0], positions[me, 1]
     best[:] = _FAR
     bx, by = hx // size, hy // size
@@ -103,7 +104,8 @@ def _nnd2(
             b = ux * rows + uy
             if b + 1 >= starts.size:
                 continue
-            for f in bucket_ids[starts[b] : starts[b + 1]]:
+            for q in range(starts[b], starts[b + 1]):  # no slices: each would be an allocation
+                f = bucket_ids[q]
                 if f == me:
                     continue
                 fx, fy = positions[f, 0], positions[f, 1]
@@ -151,16 +153,31 @@ def _slope_step(
 
 
 @njit
+def snapshot(
+    positions: np.ndarray, roles: np.ndarray, chain: np.ndarray, width: int, height: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """GameState's blocked_grid, escapees and pursuers_by_id, made here rather than in numpy."""
+    blocked = np.zeros((width, height), dtype=np.bool_)
+    blocked[0, :] = True
+    blocked[-1, :] = True
+    blocked[:, 0] = True
+    blocked[:, -1] = True
+    for i in range(positions.shape[0]):
+        blocked[positions[i, 0], positions[i, 1]] = True
+    escapees = np.flatnonzero(roles == ESCAPEE)
+    pursuers = np.sort(chain) if chain.size else np.flatnonzero(roles == CATCHER)
+    return blocked, escapees, pursuers
+
+
+@njit
 def decide_cells(
     positions: np.ndarray,
-    blocked: np.ndarray,
+    roles: np.ndarray,
+    chain: np.ndarray,
     ids: np.ndarray,
-    codes: np.ndarray,
+    by_role: np.ndarray,
     moves: np.ndarray,
     given: np.ndarray,
-    escapees: np.ndarray,
-    pursuers: np.ndarray,
-    chain: np.ndarray,
     leader: int,
     target: int,
     fparams: np.ndarray,
@@ -169,104 +186,179 @@ def decide_cells(
     on_band: np.ndarray,
     head: np.uint64,
 ) -> np.ndarray:
-    """The cell each of `ids` moves to: `codes` says each row's cost, `given` holds the
+    """The cell each of `ids` moves to: `by_role` says each role's cost, `given` holds the
     reference's costs of GIVEN rows, `rotation` the rotation points of rows `on_band`.
 
-    fparams: k, k2, nsd, maxconstant, leader_distance, r_safe, r1, r2, radius, tie eps;
-    iparams: width, height, slope_leg, catch by any (0/1).
+    fparams: k, k2, nsd, maxconstant, leader_distance, r_safe, r1, r2, radius, tie eps,
+    the squared link band (lo, hi); iparams: width, height, slope_leg, catch by any, literal.
     """
-    k_, nsd, maxconstant, leader_distance = fparams[0], fparams[2], fparams[3], fparams[4]
-    r_safe, r1, r2, radius, tie_eps = fparams[5], fparams[6], fparams[7], fparams[8], fparams[9]
-    width, height, slope_leg, by_any = iparams[0], iparams[1], iparams[2], iparams[3]
+    blocked, escapees, pursuers = snapshot(positions, roles, chain, iparams[0], iparams[1])
+    nsd = fparams[2]
+    size = math.ceil(nsd + 1.5)
+    buckets = _fellow_buckets(positions, escapees, size, iparams[0], iparams[1])
+    index_of = np.full(positions.shape[0], -1, dtype=np.int64)
+    for i in range(chain.size):
+        index_of[chain[i]] = i
     n_moves = moves.shape[0]
     cells = np.empty((ids.size, 2), dtype=np.int64)
     cost = np.empty(n_moves)
     cx = np.empty(n_moves, dtype=np.int64)
     cy = np.empty(n_moves, dtype=np.int64)
     best2 = np.empty(n_moves, dtype=np.int64)
-    size = math.ceil(nsd + 1.5)
-    starts, bucket_ids, rows = _fellow_buckets(positions, escapees, size, width, height)
-    reach2 = (nsd + 1.5) ** 2
-    index_of = np.full(positions.shape[0], -1, dtype=np.int64)
-    for i in range(chain.size):
-        index_of[chain[i]] = i
-    m = chain.size
-    lead_index = index_of[leader] if leader >= 0 else -1
-    ready = leader >= 0 and target >= 0 and m >= 2
-    r_c = (r1 + r2) / 2.0
     for row in range(ids.size):
         me = ids[row]
         hx, hy = positions[me, 0], positions[me, 1]
         for j in range(n_moves):
             cx[j] = hx + moves[j, 0]
             cy[j] = hy + moves[j, 1]
-        code = codes[row]
+        code = by_role[roles[me]]
+        cost[:] = 0.0
         if code == GIVEN:
-            cost[:] = given[row]
+            for j in range(n_moves):
+                cost[j] = given[row, j]
         elif code == CATCHER_NEAREST and escapees.size > 0:
-            t, _ = _nearest(positions, hx, hy, escapees)
+            t, _ = nearest_to(positions, hx, hy, escapees)
             for j in range(n_moves):
                 cost[j] = _dist(cx[j], cy[j], positions[t, 0], positions[t, 1])
         elif code >= NAIVE and code <= SLIDING_SLOPE:
-            rep, _ = _nearest(positions, hx, hy, pursuers)
+            rep, _ = nearest_to(positions, hx, hy, pursuers)
             rx, ry = positions[rep, 0], positions[rep, 1]
             if code == NAIVE:
                 for j in range(n_moves):
-                    cost[j] = maxconstant - _dist(cx[j], cy[j], rx, ry)
+                    cost[j] = fparams[3] - _dist(cx[j], cy[j], rx, ry)
             elif code == K_CIRCLE_ROTATION and on_band[row]:
                 for j in range(n_moves):
                     ex, ey = cx[j] - rotation[row, 0], cy[j] - rotation[row, 1]
                     cost[j] = math.sqrt(ex * ex + ey * ey)
             else:
-                _nnd2(positions, me, cx, cy, starts, bucket_ids, rows, size, reach2, best2)
-                for j in range(n_moves):
-                    crowd = 0.0
-                    if float(best2[j]) < nsd * nsd:
-                        nnd = math.sqrt(float(best2[j]))
-                        if nnd < nsd:
-                            crowd = nsd - nnd
-                    cost[j] = abs(k_ - _dist(cx[j], cy[j], rx, ry)) + crowd
+                _nnd2(positions, me, cx, cy, buckets, size, (nsd + 1.5) ** 2, best2)
+                _k_circle(cx, cy, rx, ry, fparams[0], nsd, best2, cost)
                 if code == SLIDING_SLOPE:
-                    on, sx, sy = _slope_step(hx, hy, rx, ry, width, height, slope_leg)
-                    if on:
-                        free_slide = False
-                        for j in range(n_moves):
-                            is_slide = cx[j] == hx + sx and cy[j] == hy + sy
-                            if is_slide and not (blocked[cx[j], cy[j]] and j < 8):
-                                free_slide = True
-                        if free_slide:
-                            for j in range(n_moves):
-                                if not (cx[j] == hx + sx and cy[j] == hy + sy):
-                                    cost[j] = np.inf
-        elif code in (TAGGING, VARIANCE) and ready:
-            index = index_of[me]
-            towards = index + 1 if index < lead_index else index - 1
-            nb = chain[min(max(towards, 0), m - 1)]
-            tx, ty = positions[target, 0], positions[target, 1]
-            nx, ny = positions[nb, 0], positions[nb, 1]
-            is_leader = index == lead_index
-            if code == TAGGING:
-                for j in range(n_moves):
-                    if is_leader:
-                        cost[j] = abs(leader_distance - _dist(cx[j], cy[j], tx, ty))
-                    else:
-                        cost[j] = abs(r_safe - _dist(cx[j], cy[j], nx, ny))
-            else:
-                i = index + 1
-                steps = abs(lead_index - index) if by_any else min(i - 1, m - i)
-                spread = leader_distance + radius * steps
-                for j in range(n_moves):
-                    c = abs(spread - _dist(cx[j], cy[j], tx, ty))
-                    d_c = _dist(cx[j], cy[j], nx, ny)
-                    if not (r1 < d_c and d_c < r2) and not is_leader:
-                        c = c + abs(r_c - d_c)
-                    else:
-                        c = c + 0.0
-                    cost[j] = c
-        else:
-            cost[:] = 0.0
-        _choose_one(cost, blocked, cx, cy, hx, hy, me, head, tie_eps, cells[row])
+                    _slide(hx, hy, rx, ry, cx, cy, blocked, iparams, cost)
+        elif code in (TAGGING, VARIANCE) and leader >= 0 and target >= 0 and chain.size >= 2:
+            _chain_cost(code, positions, chain, index_of, me, leader, target, cx, cy, fparams,
+                        iparams[3] == 1, cost)  # fmt: skip
+        elif code == RANDOM_CHAIN and iparams[4] == 0 and chain.size >= 2:
+            _link_breaks(positions, chain, index_of[me], cx, cy, fparams[10], fparams[11], cost)
+        _choose_one(cost, blocked, cx, cy, hx, hy, me, head, fparams[9], cells, row)
     return cells
+
+
+@njit
+def _k_circle(
+    cx: np.ndarray,
+    cy: np.ndarray,
+    rx: int,
+    ry: int,
+    k: float,
+    nsd: float,
+    best2: np.ndarray,
+    cost: np.ndarray,
+) -> None:
+    """strategies.k_circle (eq 7) from the squared NND of each candidate."""
+    for j in range(cx.size):
+        crowd = 0.0
+        if float(best2[j]) < nsd * nsd:
+            nnd = math.sqrt(float(best2[j]))
+            if nnd < nsd:
+                crowd = nsd - nnd
+        cost[j] = abs(k - _dist(cx[j], cy[j], rx, ry)) + crowd
+
+
+@njit
+def _slide(
+    hx: int,
+    hy: int,
+    rx: int,
+    ry: int,
+    cx: np.ndarray,
+    cy: np.ndarray,
+    blocked: np.ndarray,
+    iparams: np.ndarray,
+    cost: np.ndarray,
+) -> None:
+    """strategies.sliding_slope's restriction: on a slope only the slide, if it is free."""
+    on, sx, sy = _slope_step(hx, hy, rx, ry, iparams[0], iparams[1], iparams[2])
+    if not on:
+        return
+    free_slide = False
+    for j in range(cx.size):
+        is_slide = cx[j] == hx + sx and cy[j] == hy + sy
+        if is_slide and not (blocked[cx[j], cy[j]] and j < 8):
+            free_slide = True
+    if free_slide:
+        for j in range(cx.size):
+            if not (cx[j] == hx + sx and cy[j] == hy + sy):
+                cost[j] = np.inf
+
+
+@njit
+def _chain_cost(
+    code: int,
+    positions: np.ndarray,
+    chain: np.ndarray,
+    index_of: np.ndarray,
+    me: int,
+    leader: int,
+    target: int,
+    cx: np.ndarray,
+    cy: np.ndarray,
+    fparams: np.ndarray,
+    by_any: bool,
+    cost: np.ndarray,
+) -> None:
+    """strategies.tagging (eq 12-14) and variance (eq 15-18, D11) for one member."""
+    leader_distance, r_safe, r1, r2, radius = (
+        fparams[4], fparams[5], fparams[6], fparams[7], fparams[8],
+    )  # fmt: skip
+    m = chain.size
+    index, lead_index = index_of[me], index_of[leader]
+    towards = index + 1 if index < lead_index else index - 1
+    nb = chain[min(max(towards, 0), m - 1)]
+    tx, ty = positions[target, 0], positions[target, 1]
+    nx, ny = positions[nb, 0], positions[nb, 1]
+    is_leader = index == lead_index
+    if code == TAGGING:
+        for j in range(cx.size):
+            if is_leader:
+                cost[j] = abs(leader_distance - _dist(cx[j], cy[j], tx, ty))
+            else:
+                cost[j] = abs(r_safe - _dist(cx[j], cy[j], nx, ny))
+        return
+    i = index + 1
+    steps = abs(lead_index - index) if by_any else min(i - 1, m - i)
+    spread = leader_distance + radius * steps
+    r_c = (r1 + r2) / 2.0
+    for j in range(cx.size):
+        c = abs(spread - _dist(cx[j], cy[j], tx, ty))
+        d_c = _dist(cx[j], cy[j], nx, ny)
+        if not (r1 < d_c and d_c < r2) and not is_leader:
+            c = c + abs(r_c - d_c)
+        cost[j] = c
+
+
+@njit
+def _link_breaks(
+    positions: np.ndarray,
+    chain: np.ndarray,
+    index: int,
+    cx: np.ndarray,
+    cy: np.ndarray,
+    lo: float,
+    hi: float,
+    cost: np.ndarray,
+) -> None:
+    """strategies.random_chain (D12): 1 for a cell that puts a link out of the band, else 0."""
+    cost[:] = 0.0
+    for beside in (index - 1, index + 1):
+        if beside < 0 or beside >= chain.size:
+            continue
+        wx, wy = positions[chain[beside], 0], positions[chain[beside], 1]
+        for j in range(cx.size):
+            dx, dy = cx[j] - wx, cy[j] - wy
+            d2 = dx * dx + dy * dy
+            if d2 < lo or d2 > hi:
+                cost[j] = 1.0
 
 
 @njit
@@ -280,7 +372,8 @@ def _choose_one(
     me: int,
     head: np.uint64,
     tie_eps: float,
-    out: np.ndarray,
+    cells: np.ndarray,
+    row: int,
 ) -> None:
     """strategies.choose for one agent: the cheapest unblocked cell, ties by the seeded
     draw, staying when every cell is blocked (the stay candidate, index 8, never is)."""
@@ -293,11 +386,11 @@ def _choose_one(
             if math.isnan(best):
                 break  # as numpy's min: nothing ties with NaN, the first cell is taken
     if math.isinf(best):
-        out[0], out[1] = hx, hy
+        cells[row, 0], cells[row, 1] = hx, hy
         return
     pick, pick_draw = 0, _NO_DRAW
     for j in range(cost.size):
-        draw = _draw(head, me, j) if cost[j] <= best + tie_eps else _NO_DRAW
-        if draw < pick_draw:
-            pick, pick_draw = j, draw
-    out[0], out[1] = cx[pick], cy[pick]
+        d = draw(head, me, j) if cost[j] <= best + tie_eps else _NO_DRAW
+        if d < pick_draw:
+            pick, pick_draw = j, d
+    cells[row, 0], cells[row, 1] = cx[pick], cy[pick]

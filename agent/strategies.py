@@ -11,13 +11,13 @@ equations (numbers in the docstrings); SPEC section 2 and decisions D7–D11 fil
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable
-from functools import cached_property, lru_cache
+from functools import cached_property
 from types import ModuleType
 
 import numpy as np
 
+from chaincatch import compiled
 from chaincatch.protocol.geometry import (
     SQRT2,
     fellows_near_on_grid,
@@ -443,19 +443,8 @@ def _role_costs(
 # --- the compiled path (agent/kernels.py) ------------------------------------------
 
 
-CORE_ENV = "CHAINCATCH_CORE"  # "numpy": never use the compiled kernels
-
-
-@lru_cache(maxsize=1)
 def _kernels() -> ModuleType | None:
-    """agent/kernels.py, imported on first use; None without numba or with CORE_ENV=numpy."""
-    if os.environ.get(CORE_ENV, "") == "numpy":
-        return None
-    try:
-        from chaincatch.agent import kernels
-    except ImportError:
-        return None
-    return kernels
+    return compiled.kernels("chaincatch.agent.kernels")
 
 
 def _kernel_code(k: ModuleType, cost_fn: CostFn) -> int:
@@ -469,64 +458,84 @@ def _kernel_code(k: ModuleType, cost_fn: CostFn) -> int:
         sliding_slope: k.SLIDING_SLOPE,
         tagging: k.TAGGING,
         variance: k.VARIANCE,
+        random_chain: k.RANDOM_CHAIN,
     }
     return codes.get(cost_fn, k.GIVEN)
+
+
+_PARAMS_CACHE: dict[int, tuple[Params, tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
+
+
+def _kernel_params(p: Params) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The game's numbers as the kernels take them, kept per Params object (hashing and
+    comparing a Params costs more than a whole cycle's choice)."""
+    hit = _PARAMS_CACHE.get(id(p))
+    if hit is not None and hit[0] is p:
+        return hit[1]
+    lo, hi = p.link_band()
+    radius = p.diameter / 2.0
+    costs = (p.k, p.k2, p.nsd, p.maxconstant, p.leader_distance, p.r_safe, p.r1, p.r2, radius)
+    fparams = np.array([*costs, TIE_EPS, lo, hi], dtype=np.float64)
+    iparams = np.array(
+        [p.width, p.height, p.slope_leg, p.catch_by != "ends", p.literal], dtype=np.int64
+    )
+    if len(_PARAMS_CACHE) >= 64:
+        _PARAMS_CACHE.clear()
+    _PARAMS_CACHE[id(p)] = (p, (fparams, iparams, MOVES[: 9 if p.allow_stay else 8]))
+    return _PARAMS_CACHE[id(p)][1]
+
+
+_NONE_GIVEN = (np.zeros((0, 9)), np.zeros((0, 2)), np.zeros(0, dtype=bool))
 
 
 def _decide_compiled(
     k: ModuleType, state: GameState, ids: np.ndarray, escapee: str | None, chain: str | None
 ) -> np.ndarray:
-    s, p = state, state.params
-    n_moves = 9 if p.allow_stay else 8
+    s = state
+    fparams, iparams, moves = _kernel_params(s.params)
+    role_costs = _role_costs(s, escapee, chain)
+    by_role = tuple(_kernel_code(k, fn) for _, fn in role_costs)
+    given, rotation, on_band = _NONE_GIVEN
+    if k.GIVEN in by_role or k.K_CIRCLE_ROTATION in by_role:
+        given, rotation, on_band = _given_costs(k, s, ids, role_costs, by_role)
+    return k.decide_cells(
+        s.positions, s.roles, s.chain_array, ids, _by_role_array(by_role), moves, given,
+        s.leader, s.target, fparams, iparams, rotation, on_band,
+        np.uint64(mix_head(s.params.seed, s.step + 1, TIE_SALT)),
+    )  # fmt: skip
+
+
+_BY_ROLE: dict[tuple[int, ...], np.ndarray] = {}
+
+
+def _by_role_array(by_role: tuple[int, ...]) -> np.ndarray:
+    if by_role not in _BY_ROLE:
+        _BY_ROLE[by_role] = np.array(by_role, dtype=np.int64)
+    return _BY_ROLE[by_role]
+
+
+def _given_costs(
+    k: ModuleType,
+    s: GameState,
+    ids: np.ndarray,
+    role_costs: list[tuple[int, CostFn]],
+    by_role: tuple[int, ...],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What the kernels take from numpy: the costs of cost functions they do not know,
+    and k-circle-rotation's rotation points."""
     roles = s.roles[ids]
-    codes = np.full(ids.size, k.ZERO, dtype=np.int64)
-    given = np.zeros((ids.size, n_moves))
+    given = np.zeros((ids.size, 9 if s.params.allow_stay else 8))
     rotation = np.zeros((ids.size, 2))
     on_band = np.zeros(ids.size, dtype=bool)
-    for role, cost_fn in _role_costs(state, escapee, chain):
+    for role, cost_fn in role_costs:
         rows = np.flatnonzero(roles == role)
         if not rows.size:
             continue
-        code = _kernel_code(k, cost_fn)
-        codes[rows] = code
-        if code == k.GIVEN:
+        if by_role[role] == k.GIVEN:
             given[rows] = cost_fn(Candidates(s, ids[rows]))
-        elif code == k.K_CIRCLE_ROTATION:
+        elif by_role[role] == k.K_CIRCLE_ROTATION:
             on_band[rows], rotation[rows] = _rotation_points(s, ids[rows])
-    fparams = np.array(
-        [
-            p.k,
-            p.k2,
-            p.nsd,
-            p.maxconstant,
-            p.leader_distance,
-            p.r_safe,
-            p.r1,
-            p.r2,
-            p.diameter / 2.0,
-            TIE_EPS,
-        ],
-        dtype=np.float64,
-    )
-    iparams = np.array([p.width, p.height, p.slope_leg, p.catch_by != "ends"], dtype=np.int64)
-    return k.decide_cells(
-        s.positions,
-        s.blocked_grid,
-        ids,
-        codes,
-        MOVES[:n_moves],
-        given,
-        s.escapees,
-        s.pursuers_by_id,
-        np.asarray(s.chain, dtype=np.int64),
-        s.leader,
-        s.target,
-        fparams,
-        iparams,
-        rotation,
-        on_band,
-        np.uint64(mix_head(p.seed, s.step + 1, TIE_SALT)),
-    )
+    return given, rotation, on_band
 
 
 def _rotation_points(s: GameState, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -11,10 +11,19 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
+from types import ModuleType
 
 import numpy as np
 
-from chaincatch.protocol.geometry import BRUTE_FORCE_PAIRS, mix, nearest, pairs_within, sqdist
+from chaincatch import compiled
+from chaincatch.protocol.geometry import (
+    BRUTE_FORCE_PAIRS,
+    mix,
+    mix_head,
+    nearest,
+    pairs_within,
+    sqdist,
+)
 from chaincatch.protocol.params import Params
 from chaincatch.protocol.state import CATCHER, CHAIN, ESCAPEE, NO_AGENT, GameState, is_wall
 
@@ -115,15 +124,27 @@ def judge_chain(
     ids = np.asarray(chain, dtype=np.int64)
     d2 = sqdist(positions[ids[:-1]], positions[ids[1:]])
     lo, hi = p.link_band()
-    in_band = (d2 >= lo) & (d2 <= hi)
-    links = links_of(chain)
-    still = frozenset(
-        link for link, ok in zip(links, in_band, strict=True) if link in grace and not ok
-    )
-    broken = any(not ok and link not in grace for link, ok in zip(links, in_band, strict=True))
-    if broken:
+    out = np.flatnonzero((d2 < lo) | (d2 > hi)).tolist()
+    ends_d2 = int(sqdist(positions[ids[0]], positions[ids[-1]])) if len(chain) >= 3 else -1
+    return chain_fault(p, chain, grace, out, ends_d2)
+
+
+def chain_fault(
+    p: Params,
+    chain: tuple[int, ...],
+    grace: frozenset[tuple[int, int]],
+    out: list[int],
+    ends_d2: int,
+) -> tuple[str | None, frozenset[tuple[int, int]]]:
+    """`judge_chain` from the links out of the band (by index: chain[i] to chain[i + 1])
+    and the squared distance of the ends (-1 for a chain of two)."""
+    if len(chain) < 2:
+        return None, grace
+    out_links = [link_key(chain[i], chain[i + 1]) for i in out]
+    still = frozenset(link for link in out_links if link in grace)
+    if len(still) < len(out_links):  # a link out of the band and not in grace
         return BROKEN_LINK, still
-    if len(chain) >= 3 and sqdist(positions[ids[0]], positions[ids[-1]]) <= p.ends_apart**2:
+    if ends_d2 >= 0 and ends_d2 <= p.ends_apart**2:
         return ENDS_MEET, still
     return None, still
 
@@ -183,7 +204,15 @@ def choose_leader(
         return NO_AGENT, NO_AGENT
     candidates = catching_members(p, roles, chain)
     targets, d2 = nearest(positions[candidates], positions[escapees], escapees, ids_sorted=True)
-    best = int(np.argmin(d2))  # candidates are sorted by id: ties go to the lowest id
+    return keep_leader(p, candidates, targets, d2, previous)
+
+
+def keep_leader(
+    p: Params, candidates: np.ndarray, targets: np.ndarray, d2: np.ndarray, previous: int
+) -> tuple[int, int]:
+    """The nearest candidate to its nearest escapee leads, unless the previous leader is
+    within the hysteresis of it (candidates ascending: ties go to the lowest id)."""
+    best = int(np.argmin(d2))
     if previous != candidates[best] and previous in candidates:
         kept = int(np.flatnonzero(candidates == previous)[0])
         if np.sqrt(d2[kept]) - np.sqrt(d2[best]) <= p.leader_hysteresis:
@@ -195,19 +224,41 @@ def choose_leader(
 
 
 def apply_cycle(state: GameState, targets: np.ndarray, missed: tuple[int, ...] = ()) -> Cycle:
-    """Apply every agent's chosen cell (`targets`, (n, 2)) to `state`: one cycle."""
+    """Apply every agent's chosen cell (`targets`, (n, 2)) to `state`: one cycle.
+
+    The array work goes through coordinator/kernels.py when numba is installed (the `fast`
+    extra), through the numpy above otherwise; both make the same cycle.
+    """
+    return _apply(state, targets, missed, compiled.kernels("chaincatch.coordinator.kernels"))
+
+
+def apply_cycle_reference(
+    state: GameState, targets: np.ndarray, missed: tuple[int, ...] = ()
+) -> Cycle:
+    """`apply_cycle` by the numpy functions above only: the reference the kernels match."""
+    return _apply(state, targets, missed, None)
+
+
+def _apply(
+    state: GameState, targets: np.ndarray, missed: tuple[int, ...], k: ModuleType | None
+) -> Cycle:
     p = state.params
     step = state.step + 1
     targets = np.asarray(targets, dtype=np.int64).reshape(state.n, 2)
-    legal = legal_targets(state, targets)
-    targets = np.where(legal[:, None], targets, state.positions)
-    positions = resolve_conflicts(state, targets)
-    fault, grace = judge_chain(p, positions, state.chain, state.grace)
+    if k is None:
+        legal = legal_targets(state, targets)
+        positions = resolve_conflicts(state, np.where(legal[:, None], targets, state.positions))
+        fault, grace = judge_chain(p, positions, state.chain, state.grace)
+        found = find_catches(p, positions, state.roles, state.chain)
+        illegal = np.flatnonzero(~legal).tolist()
+        lead = (NO_AGENT, NO_AGENT)
+    else:
+        positions, illegal, fault, grace, found, lead = _compiled_rules(state, targets, k)
     roles = state.roles.copy()
     chain = state.chain
     catches: list[Catch] = []
     rejected: list[RejectedCatch] = []
-    for by, caught in find_catches(p, positions, roles, state.chain):
+    for by, caught in found:
         if fault is not None:
             rejected.append(RejectedCatch(step, by, caught, fault))
             continue
@@ -217,9 +268,65 @@ def apply_cycle(state: GameState, targets: np.ndarray, missed: tuple[int, ...] =
         chain = new_chain
         roles[list(chain)] = CHAIN
         catches.append(Catch(step, by, caught))
-    leader, target = choose_leader(p, positions, roles, chain, state.leader)
-    after = GameState(
-        p, step, positions, roles, chain, leader, target, frozenset(grace), state.names
-    )
-    refused = tuple(int(i) for i in np.flatnonzero(~legal) if int(i) not in missed)
+    if k is None or catches:
+        lead = _leader(p, positions, roles, chain, state.leader, k)
+    after = GameState(p, step, positions, roles, chain, *lead, frozenset(grace), state.names)
+    refused = tuple(i for i in illegal if i not in missed)
     return Cycle(after, tuple(catches), tuple(rejected), tuple(missed), refused)
+
+
+_RULE_PARAMS: dict[int, tuple[Params, np.ndarray, np.ndarray]] = {}
+
+
+def _rule_params(p: Params) -> tuple[np.ndarray, np.ndarray]:
+    """The kernel's numbers of a game, kept per Params object (hashing one is slow)."""
+    hit = _RULE_PARAMS.get(id(p))
+    if hit is None or hit[0] is not p:
+        if len(_RULE_PARAMS) >= 64:
+            _RULE_PARAMS.clear()
+        lo, hi = p.link_band()
+        fparams = np.array([lo, hi, p.leader_hysteresis], dtype=np.float64)
+        by_any = p.catch_by != "ends"
+        iparams = np.array([p.width, p.height, by_any, p.diameter**2], dtype=np.int64)
+        hit = _RULE_PARAMS[id(p)] = (p, fparams, iparams)
+    return hit[1], hit[2]
+
+
+def _compiled_rules(state: GameState, targets: np.ndarray, k: ModuleType) -> tuple[
+    np.ndarray,
+    list[int],
+    str | None,
+    frozenset[tuple[int, int]],
+    list[tuple[int, int]],
+    tuple[int, int],
+]:  # fmt: skip
+    """The moves, the ids refused, the chain's fault, the catches and, for a cycle without
+    catches, the leader and its target, in one call of the rules' kernel."""
+    p = state.params
+    fparams, iparams = _rule_params(p)
+    head = np.uint64(mix_head(p.seed, state.step + 1, CONFLICT_SALT))
+    positions, illegal, out, ends_d2, by, caught, leader, target = k.rules_cycle(
+        state.positions, targets, state.roles, state.chain_array, fparams, iparams, head,
+        state.leader,
+    )  # fmt: skip
+    fault, grace = chain_fault(p, state.chain, state.grace, out.tolist(), int(ends_d2))
+    found = list(zip(by.tolist(), caught.tolist(), strict=True))
+    return positions, illegal.tolist(), fault, grace, found, (int(leader), int(target))
+
+
+def _leader(
+    p: Params,
+    positions: np.ndarray,
+    roles: np.ndarray,
+    chain: tuple[int, ...],
+    previous: int,
+    k: ModuleType | None,
+) -> tuple[int, int]:
+    if k is None:
+        return choose_leader(p, positions, roles, chain, previous)
+    escapees = np.flatnonzero(roles == ESCAPEE)
+    if escapees.size == 0:
+        return NO_AGENT, NO_AGENT
+    candidates = catching_members(p, roles, chain)
+    targets, d2 = k.nearest_of(positions, candidates, escapees)
+    return keep_leader(p, candidates, targets, d2, previous)

@@ -9,9 +9,10 @@ arrays are read-only and a cycle makes a new state.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from functools import cached_property, lru_cache
-from typing import Any
+from functools import lru_cache
+from typing import Any, Generic, TypeVar, overload
 
 import numpy as np
 
@@ -28,6 +29,31 @@ MOVES = np.array(
     dtype=np.int64,
 )
 STAY = 8
+
+
+T = TypeVar("T")
+
+
+class cached(Generic[T]):
+    """functools.cached_property without its lock (Python 3.11 takes an RLock for every
+    value it computes, and a simulated cycle computes five): computed on first read, then
+    kept in the instance's __dict__."""
+
+    def __init__(self, compute: Callable[[Any], T]) -> None:
+        self.compute = compute
+        self.name = compute.__name__
+        self.__doc__ = compute.__doc__
+
+    @overload
+    def __get__(self, obj: None, owner: type | None = None) -> cached[T]: ...
+    @overload
+    def __get__(self, obj: object, owner: type | None = None) -> T: ...
+    def __get__(self, obj: object | None, owner: type | None = None) -> T | cached[T]:
+        if obj is None:
+            return self
+        value = self.compute(obj)
+        obj.__dict__[self.name] = value
+        return value
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
@@ -68,18 +94,23 @@ class GameState:
     def ids_with(self, role: int) -> np.ndarray:
         return np.flatnonzero(self.roles == role)
 
-    @cached_property
+    @cached
     def escapees(self) -> np.ndarray:
         return self.ids_with(ESCAPEE)
 
-    @cached_property
+    @cached
+    def chain_array(self) -> np.ndarray:
+        """The chain's member ids as an array, from one end to the other."""
+        return np.asarray(self.chain, dtype=np.int64)
+
+    @cached
     def pursuers(self) -> np.ndarray:
         """The catcher before the first catch, the chain's members after it."""
         if self.chain:
             return np.asarray(self.chain, dtype=np.int64)
         return self.ids_with(CATCHER)
 
-    @cached_property
+    @cached
     def pursuers_by_id(self) -> np.ndarray:
         """The pursuers in ascending id order (for nearest-agent ties: lowest id)."""
         return np.sort(self.pursuers)
@@ -88,7 +119,7 @@ class GameState:
     def over(self) -> bool:
         return self.escapees.size == 0 or self.step >= self.params.max_steps
 
-    @cached_property
+    @cached
     def blocked_grid(self) -> np.ndarray:
         """(width, height) bool grid: wall (D1) or occupied at this snapshot (D3)."""
         grid = wall_grid(self.params.width, self.params.height).copy()

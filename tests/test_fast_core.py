@@ -1,7 +1,9 @@
-"""The compiled core (agent/kernels.py, the `fast` extra) against the numpy reference.
+"""The compiled core (agent/ and coordinator/kernels.py, the `fast` extra) against the
+numpy reference.
 
-Every strategy combination, and random games (Hypothesis), played with both: the same
-moves every cycle, and so the same trace and result.
+Every strategy combination, and random games (Hypothesis), played with both the
+strategies' and the rules' kernels and with the reference: the same moves every cycle,
+the same trace.
 """
 
 from __future__ import annotations
@@ -16,9 +18,10 @@ import pytest
 from hypothesis import given, settings
 from test_properties import games
 
+from chaincatch import compiled
 from chaincatch.agent import strategies as S
 from chaincatch.coordinator.engine import start_game
-from chaincatch.coordinator.rules import apply_cycle
+from chaincatch.coordinator.rules import Cycle, apply_cycle, apply_cycle_reference
 from chaincatch.coordinator.trace import step_line
 from chaincatch.protocol.params import (
     CATCH_BY,
@@ -32,15 +35,16 @@ from chaincatch.protocol.state import GameState
 pytest.importorskip("numba")
 
 Decide = Callable[[GameState, np.ndarray], np.ndarray]
+Apply = Callable[[GameState, np.ndarray], Cycle]
 
 
-def play(p: Params, decide: Decide) -> tuple[list[np.ndarray], list[object]]:
-    """The moves and the trace's step lines of a whole game decided by `decide`."""
+def play(p: Params, decide: Decide, apply: Apply) -> tuple[list[np.ndarray], list[object]]:
+    """The moves and the trace's step lines of a whole game played by `decide` and `apply`."""
     state = start_game(p)
     moves, lines = [], []
     while not state.over:
         chosen = decide(state, np.arange(state.n))
-        cycle = apply_cycle(state, chosen)
+        cycle = apply(state, chosen)
         moves.append(chosen)
         lines.append(step_line(cycle))
         state = cycle.state
@@ -48,8 +52,8 @@ def play(p: Params, decide: Decide) -> tuple[list[np.ndarray], list[object]]:
 
 
 def assert_same_game(p: Params) -> None:
-    ref_moves, ref_lines = play(p, S.decide_reference)
-    moves, lines = play(p, S.decide)
+    ref_moves, ref_lines = play(p, S.decide_reference, apply_cycle_reference)
+    moves, lines = play(p, S.decide, apply_cycle)
     assert len(moves) == len(ref_moves)
     for step, (a, b) in enumerate(zip(moves, ref_moves, strict=True)):
         assert np.array_equal(a, b), f"cycle {step + 1}: {p.escapee}/{p.chain}/{p.catch_by}"
@@ -57,7 +61,23 @@ def assert_same_game(p: Params) -> None:
 
 
 def test_the_compiled_path_is_taken() -> None:
-    assert S._kernels() is not None
+    assert compiled.kernels("chaincatch.agent.kernels") is not None
+    assert compiled.kernels("chaincatch.coordinator.kernels") is not None
+
+
+def test_illegal_and_conflicting_moves_are_judged_as_the_reference_judges_them() -> None:
+    """Targets the strategies never choose: walls, far cells, occupied cells, one cell for
+    many movers."""
+    p = make_params(agents=30, width=12, height=12, seed=7)
+    state = start_game(p)
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        targets = state.positions + rng.integers(-2, 3, size=(state.n, 2))
+        targets[rng.random(state.n) < 0.2] = rng.integers(-1, 13, size=2)
+        a, b = apply_cycle(state, targets), apply_cycle_reference(state, targets)
+        assert a.state.same_as(b.state) and step_line(a) == step_line(b)
+        assert a.refused == b.refused
+        state = a.state
 
 
 @pytest.mark.parametrize(
