@@ -26,7 +26,7 @@ DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 DEFAULT_GAME = "default"
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = sub.add_parser(
         "agent",
         help="one robot's agent process",

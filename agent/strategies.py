@@ -65,13 +65,15 @@ class Candidates:
 
     @property
     def shape(self) -> tuple[int, int]:
-        return self.cx.shape
+        shape: tuple[int, int] = self.cx.shape
+        return shape
 
     def dist(self, points: np.ndarray) -> np.ndarray:
         """(k, M) distances from each candidate cell to one point per agent ((k, 2))."""
         dx = self.cx - points[:, 0:1]
         dy = self.cy - points[:, 1:2]
-        return np.sqrt(dx * dx + dy * dy)
+        distances: np.ndarray = np.sqrt(dx * dx + dy * dy)
+        return distances
 
 
 CostFn = Callable[[Candidates], np.ndarray]
@@ -102,7 +104,8 @@ def representation_points(s: GameState, here: np.ndarray) -> np.ndarray:
     """Eq 3: the chain member nearest to each escapee (the catcher before the first catch)."""
     pursuers = s.pursuers_by_id
     rep, _ = nearest(here, s.positions[pursuers], pursuers, ids_sorted=True)
-    return s.positions[rep]
+    points: np.ndarray = s.positions[rep]
+    return points
 
 
 def catcher_distance(c: Candidates) -> np.ndarray:
@@ -306,7 +309,8 @@ def variance_distance(view: ChainView, p: Params) -> np.ndarray:
         steps = np.minimum(i - 1, view.m - i)
     else:
         steps = np.abs(view.lead_index - view.index)
-    return p.leader_distance + radius * steps
+    distances: np.ndarray = p.leader_distance + radius * steps
+    return distances
 
 
 def variance(c: Candidates) -> np.ndarray:
@@ -321,7 +325,8 @@ def variance(c: Candidates) -> np.ndarray:
     d_c = c.dist(s.positions[view.neighbour])
     r_c = (p.r1 + p.r2) / 2.0
     outside = ~((p.r1 < d_c) & (d_c < p.r2)) & ~view.is_leader[:, None]
-    return cost + np.where(outside, np.abs(r_c - d_c), 0.0)
+    total: np.ndarray = cost + np.where(outside, np.abs(r_c - d_c), 0.0)
+    return total
 
 
 ESCAPEE_COSTS: dict[str, CostFn] = {
@@ -357,7 +362,7 @@ def choose(c: Candidates, cost: np.ndarray) -> np.ndarray:
     pick = np.argmin(np.where(tied, draw, NO_DRAW), axis=1)
     stuck = np.isinf(best[:, 0])  # every cell blocked: stay
     rows = np.arange(cost.shape[0])
-    cells = np.empty_like(c.here)
+    cells: np.ndarray = np.empty_like(c.here)
     cells[:, 0] = c.cx[rows, pick]
     cells[:, 1] = c.cy[rows, pick]
     cells[stuck] = c.here[stuck]

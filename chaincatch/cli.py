@@ -5,8 +5,9 @@ that `chaincatch --help` stays fast (no Zenoh or numpy import until a command ru
 each part adds its options in its own module through `register(subparsers)`.
 A command module provides::
 
-    def register(sub: argparse._SubParsersAction) -> None  # adds its parser, sets func=run
-    def run(args: argparse.Namespace) -> int               # returns the exit code
+    # adds its parser, sets func=run
+    def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
+    def run(args: argparse.Namespace) -> int  # returns the exit code
 """
 
 from __future__ import annotations

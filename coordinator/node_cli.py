@@ -30,7 +30,7 @@ from chaincatch.protocol.zenoh_transport import ZenohTransport
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = sub.add_parser(
         "coordinator",
         help="the coordinator of a game over several machines",

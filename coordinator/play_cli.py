@@ -24,7 +24,7 @@ from chaincatch.protocol.transport import Inbox, Stop, next_event, stop_on_signa
 from chaincatch.protocol.zconfig import ZenohOptions
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = sub.add_parser(
         "play",
         help="one game: a coordinator and one process per agent over Zenoh on this machine",

@@ -66,7 +66,8 @@ def legal_targets(state: GameState, targets: np.ndarray) -> np.ndarray:
     inside = ~is_wall(state.params, x, y)
     free = np.zeros(state.n, dtype=bool)
     free[inside] = ~state.blocked_grid[x[inside], y[inside]]
-    return stay | ((step == 1) & free)
+    legal: np.ndarray = stay | ((step == 1) & free)
+    return legal
 
 
 def resolve_conflicts(state: GameState, targets: np.ndarray) -> np.ndarray:

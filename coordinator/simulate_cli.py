@@ -14,7 +14,7 @@ from chaincatch.coordinator.trace import TraceWriter
 from chaincatch.options import add_game_options, game_from_args
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = sub.add_parser(
         "simulate",
         help="one game in one process",

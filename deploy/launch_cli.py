@@ -27,7 +27,7 @@ from chaincatch.protocol.transport import Inbox, Stop, next_event, stop_on_signa
 GRACE = 15.0  # seconds between SIGINT and SIGKILL
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = sub.add_parser(
         "launch",
         help="start this host's part of a deployment file",

@@ -31,7 +31,7 @@ from chaincatch.protocol.params import ESCAPEE_STRATEGIES, make_params
 PER_GAME = ("agents", "seed", "escapee", "chain", "catch_by")
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = sub.add_parser(
         "experiment",
         help="the paper's evaluation: every strategy combination over many starts",

@@ -32,7 +32,7 @@ from chaincatch.protocol.zenoh_transport import ZenohTransport
 DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser(
         "gateway",
         help="the XBee gateway: the game's moves to the robots' radio",

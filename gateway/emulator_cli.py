@@ -26,7 +26,7 @@ from chaincatch.gateway.emulator import (
 )
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser(
         "emulate-radio", help="an emulated XBee radio with virtual robots", description=__doc__
     )

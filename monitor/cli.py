@@ -21,7 +21,7 @@ from chaincatch.monitor.terminal import follow
 from chaincatch.protocol.zconfig import add_zenoh_options, options_from_args
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = sub.add_parser(
         "monitor",
         help="watch live games in a web page on 127.0.0.1 (or in the terminal)",

@@ -20,7 +20,7 @@ from chaincatch.monitor.sources import paced
 from chaincatch.monitor.terminal import follow
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = sub.add_parser(
         "replay",
         help="show a recorded game (a --trace file) in the monitor page",

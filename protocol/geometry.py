@@ -36,7 +36,8 @@ def _finalize(z: np.ndarray) -> np.ndarray:
     """splitmix64's finaliser: a bijective mix of 64-bit words."""
     z = (z ^ (z >> np.uint64(30))) * _MUL1
     z = (z ^ (z >> np.uint64(27))) * _MUL2
-    return z ^ (z >> np.uint64(31))
+    mixed: np.ndarray = z ^ (z >> np.uint64(31))
+    return mixed
 
 
 def _splitmix(x: int) -> int:
@@ -63,7 +64,7 @@ def _columns(width: int) -> np.ndarray:
 
 def sqdist(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Squared Euclidean distances of broadcast (..., 2) integer points."""
-    dx = a[..., 0] - b[..., 0]
+    dx: np.ndarray = a[..., 0] - b[..., 0]
     dy = a[..., 1] - b[..., 1]
     dx *= dx
     dy *= dy

@@ -28,7 +28,7 @@ from chaincatch.protocol.zenoh_transport import ZenohTransport
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = sub.add_parser(
         "router",
         help="a Zenoh router for games over several machines",

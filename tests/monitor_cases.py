@@ -25,7 +25,7 @@ def wait_for(condition: Callable[[], object], what: str, seconds: float = 10.0) 
 class PlayGame:
     """A `chaincatch play` game running in its own processes, and where to follow it."""
 
-    process: subprocess.Popen
+    process: subprocess.Popen[str]
     endpoint: str
     trace: Path
 
@@ -63,7 +63,7 @@ def play_game(
         stop_process(process)
 
 
-def stop_process(process: subprocess.Popen) -> None:
+def stop_process(process: subprocess.Popen[str]) -> None:
     """Kill `process` if it still runs, and close its pipes."""
     if process.poll() is None:
         process.kill()
@@ -73,7 +73,7 @@ def stop_process(process: subprocess.Popen) -> None:
             stream.close()
 
 
-def play_endpoint(process: subprocess.Popen) -> str:
+def play_endpoint(process: subprocess.Popen[str]) -> str:
     """The coordinator's endpoint, from play's first lines on stderr."""
     assert process.stderr is not None
     for _ in range(50):

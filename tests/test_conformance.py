@@ -47,7 +47,7 @@ def test_every_strategy_conforms(escapee: str, chain: str, catch_by: str) -> Non
         chosen = decide(state, ids)
         assert_legal(state, chosen)
         assert np.array_equal(chosen, decide(state, ids)), "deterministic"
-        alone = np.concatenate([decide(state, [i]) for i in ids])
+        alone = np.concatenate([decide(state, [int(i)]) for i in ids])
         assert np.array_equal(chosen, alone), "all at once equals one at a time"
         state = apply_cycle(state, chosen).state
         if state.over:

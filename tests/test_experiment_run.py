@@ -15,6 +15,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -38,7 +39,7 @@ SMALL_ARGS = [
 ]  # fmt: skip
 
 
-def cli(*args: str, **kw) -> subprocess.CompletedProcess:
+def cli(*args: str, **kw: Any) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         [sys.executable, "-m", "chaincatch", "experiment", "--quiet", *args],
         capture_output=True,
@@ -49,13 +50,13 @@ def cli(*args: str, **kw) -> subprocess.CompletedProcess:
 
 
 @pytest.fixture(scope="module")
-def small_run(tmp_path_factory) -> Path:
+def small_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("run")
     assert main(SMALL, out, jobs=1, progress=False) == 0
     return out
 
 
-def test_outputs_are_present_and_well_formed(small_run: Path):
+def test_outputs_are_present_and_well_formed(small_run: Path) -> None:
     rows = load_results(small_run / "results.csv")
     assert len(rows) == 12
     assert len({row_key(r) for r in rows}) == 12
@@ -77,7 +78,7 @@ def test_outputs_are_present_and_well_formed(small_run: Path):
     assert not list(small_run.glob(".*.tmp"))
 
 
-def test_table_equals_numbers_recomputed_from_results(small_run: Path):
+def test_table_equals_numbers_recomputed_from_results(small_run: Path) -> None:
     rows = load_results(small_run / "results.csv")
     with open(small_run / "table.csv", newline="") as f:
         table = {r["chain"]: r for r in csv.DictReader(f)}
@@ -95,7 +96,9 @@ def test_table_equals_numbers_recomputed_from_results(small_run: Path):
             assert float(got[f"{escapee} std"]) == pytest.approx(spread)
 
 
-def test_rerun_plays_only_the_missing_games(small_run: Path, tmp_path: Path, capsys):
+def test_rerun_plays_only_the_missing_games(
+    small_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out = tmp_path / "resume"
     out.mkdir()
     for name in ("run.json", "results.csv"):
@@ -112,7 +115,9 @@ def test_rerun_plays_only_the_missing_games(small_run: Path, tmp_path: Path, cap
     )
 
 
-def test_report_only_plays_nothing_and_marks_an_incomplete_run(small_run: Path, tmp_path: Path):
+def test_report_only_plays_nothing_and_marks_an_incomplete_run(
+    small_run: Path, tmp_path: Path
+) -> None:
     out = tmp_path / "partial"
     out.mkdir()
     (out / "run.json").write_bytes((small_run / "run.json").read_bytes())
@@ -124,7 +129,7 @@ def test_report_only_plays_nothing_and_marks_an_incomplete_run(small_run: Path, 
     assert (out / "table.md").read_text().startswith("**INCOMPLETE RUN")
 
 
-def test_other_options_are_refused_in_the_same_directory(small_run: Path):
+def test_other_options_are_refused_in_the_same_directory(small_run: Path) -> None:
     done = cli(*SMALL_ARGS, "--out", str(small_run))
     assert done.returncode == 0, done.stderr
     assert "0 played now" in done.stderr
@@ -144,14 +149,16 @@ def test_other_options_are_refused_in_the_same_directory(small_run: Path):
         (["--catch-by", "any"], "--catch-by is part of each chain method"),
     ],
 )
-def test_bad_options_give_one_line_and_exit_code_2(tmp_path: Path, args, message):
+def test_bad_options_give_one_line_and_exit_code_2(
+    tmp_path: Path, args: list[str], message: str
+) -> None:
     done = cli(*args, "--out", str(tmp_path / "x"))
     assert done.returncode == 2
     assert done.stderr.count("\n") == 1 and message in done.stderr, done.stderr
     assert not (tmp_path / "x").exists()
 
 
-def wait_for_rows(path: Path, rows: int, proc: subprocess.Popen, limit: float = 200) -> None:
+def wait_for_rows(path: Path, rows: int, proc: subprocess.Popen[str], limit: float = 200) -> None:
     start = time.monotonic()
     while time.monotonic() - start < limit and proc.poll() is None:
         if path.exists() and path.read_text().count("\n") > rows:
@@ -170,7 +177,7 @@ KILL_ARGS = ["--agents", "3:8", "--experiments", "2", "--max-steps", "200", "--j
 
 
 @pytest.mark.parametrize("how", [signal.SIGKILL, signal.SIGINT])
-def test_an_interrupted_run_is_readable_and_resumes(tmp_path: Path, how):
+def test_an_interrupted_run_is_readable_and_resumes(tmp_path: Path, how: signal.Signals) -> None:
     out = tmp_path / "killed"
     proc = subprocess.Popen(
         [
@@ -204,6 +211,6 @@ def test_an_interrupted_run_is_readable_and_resumes(tmp_path: Path, how):
     assert len(rows) == len({row_key(r) for r in rows}) == 50
 
 
-def test_two_runs_cannot_share_a_directory(tmp_path: Path):
+def test_two_runs_cannot_share_a_directory(tmp_path: Path) -> None:
     with exclusive(tmp_path), pytest.raises(ConfigError, match="another chaincatch experiment"):
         execute(SMALL, tmp_path, jobs=1, progress=False)

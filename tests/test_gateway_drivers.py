@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from typing import Any
 
 import pytest
 from hypothesis import given
@@ -103,7 +104,8 @@ def test_a_move_longer_than_one_cell_is_refused() -> None:
 @pytest.mark.parametrize("field", ["cell_cm", "speed_cm_s", "turn_deg_s"])
 def test_calibration_must_be_positive(field: str) -> None:
     with pytest.raises(ConfigError, match=field):
-        Calibration(**{field: 0.0})
+        values: dict[str, Any] = {field: 0.0}
+        Calibration(**values)
 
 
 # --- grid ----------------------------------------------------------------------------------

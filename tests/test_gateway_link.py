@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections import Counter
+from typing import Any
 
 import pytest
 from hypothesis import given, settings
@@ -135,7 +136,7 @@ def test_a_clean_game_delivers_every_move_once(frames: str) -> None:
     assert len(results) == 3 * 21
     assert all(isinstance(r, MoveDone) for r in results.values())
     for name, _, x, y, _ in STARTS:
-        assert sim.net.robots[name].cell() == expected_cell((x, y), 20)  # type: ignore[union-attr]
+        assert sim.net.robots[name].cell() == expected_cell((x, y), 20)
         assert results[(name, 20)].cell == expected_cell((x, y), 20)  # type: ignore[union-attr]
     assert grid_model(sim, "g1").model.moves_executed == 18  # two of the 20 cycles are stays
     health = sim.link.health()
@@ -188,7 +189,7 @@ def test_a_dead_robot_is_reported_unreachable_and_comes_back() -> None:
     sim.play(2)
     results = sim.results()
     assert isinstance(results[("g1", 0)], MoveFailed)
-    assert "unreachable" in results[("g1", 0)].reason  # type: ignore[union-attr]
+    assert "unreachable" in results[("g1", 0)].reason
     assert isinstance(results[("g1", 2)], MoveFailed)
     assert all(isinstance(results[(n, c)], MoveDone) for n in ("fb", "g2") for c in range(3))
     assert sim.link.health()["g1"].unreachable
@@ -290,7 +291,7 @@ def test_a_rebooted_grid_robot_gets_its_start_again_and_the_game_goes_on() -> No
     sim.run_until_idle()
     results = sim.results()
     assert isinstance(results[("g1", 3)], MoveFailed)
-    assert "restarted" in results[("g1", 3)].reason  # type: ignore[union-attr]
+    assert "restarted" in results[("g1", 3)].reason
     done = results[("g1", 4)]
     assert isinstance(done, MoveDone)
     model = grid_model(sim, "g1").model
@@ -335,7 +336,7 @@ def rx_frame(name: str, data: bytes) -> xbee.AnyFrame:
 
 @settings(max_examples=150, deadline=None)
 @given(actions)
-def test_whatever_the_radio_says_every_job_ends_exactly_once(script: list[tuple]) -> None:
+def test_whatever_the_radio_says_every_job_ends_exactly_once(script: list[tuple[Any, ...]]) -> None:
     link = RadioLink(config(job_timeout_s=1.0, max_attempts=3))
     now, cycle, events = 0.0, 0, []
     link.start_game(STARTS, now)

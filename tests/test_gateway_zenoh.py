@@ -249,7 +249,8 @@ def bridge_thread(faults: Faults | None = None) -> Iterator[tuple[MemoryTranspor
 
 
 def frame(data: dict[str, Any]) -> bytes:
-    return msgpack.packb({**data, "game": GAME, "v": VERSION}, use_bin_type=True)
+    packed: bytes = msgpack.packb({**data, "game": GAME, "v": VERSION}, use_bin_type=True)
+    return packed
 
 
 def next_report(feed: Inbox, cycle: int, timeout: float = 10.0) -> MovesReport:
@@ -374,7 +375,9 @@ def test_the_health_map_is_what_the_monitor_reads_as_link_health() -> None:
     from chaincatch.coordinator.trace import step_line
     from chaincatch.monitor.frames import check_step
 
-    health = decode_health(encode(MESSAGES[-1][0]), GAME)
+    report = MESSAGES[-1][0]
+    assert isinstance(report, HealthReport)
+    health = decode_health(encode(report), GAME)
     cycle = cycle_at(1)
     head = header_line(cycle.state)
     check_step({**step_line(cycle), "link_health": health.robots}, head)

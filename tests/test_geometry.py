@@ -18,7 +18,9 @@ points = st.integers(1, 400).flatmap(
 
 
 @given(points, points, st.floats(0.5, 15))
-def test_bucket_pairs_equal_all_pairs(a, b, radius) -> None:
+def test_bucket_pairs_equal_all_pairs(
+    a: list[tuple[int, int]], b: list[tuple[int, int]], radius: float
+) -> None:
     pa, pb = np.array(a), np.array(b)
     i, j = np.nonzero(sqdist(pa[:, None, :], pb[None, :, :]) <= radius * radius)
     bi, bj = _pairs_by_buckets(pa, pb, radius)
@@ -33,7 +35,7 @@ def test_nearest_breaks_ties_to_the_lowest_id() -> None:
 
 
 @given(st.integers(20, 700), st.integers(0, 2**31), st.sampled_from(["k-circle", "random"]))
-def test_every_nnd_path_gives_the_all_pairs_answer(agents, seed, escapee) -> None:
+def test_every_nnd_path_gives_the_all_pairs_answer(agents: int, seed: int, escapee: str) -> None:
     size = int(np.clip(np.sqrt(agents) * 4, 20, 80))
     p = make_params(agents=agents, width=size, height=size, seed=seed, escapee=escapee)
     state = start_game(p)

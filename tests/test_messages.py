@@ -65,7 +65,8 @@ def test_a_state_message_gives_back_the_state() -> None:
 def body(msg: Any, **change: Any) -> bytes:
     data = msgpack.unpackb(encode(msg))
     data.update(change)
-    return msgpack.packb(data)
+    packed: bytes = msgpack.packb(data)
+    return packed
 
 
 MOVE = MoveMsg(GAME, 3, 2, "ab12", 4, 5, 250)

@@ -13,6 +13,7 @@ import sys
 from collections import Counter
 from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import pytest
 from monitor_cases import play_game, wait_for
@@ -24,6 +25,9 @@ from chaincatch.monitor.sources import MemorySource, paced
 from chaincatch.monitor.synthetic import looping_game, synthetic_game
 from chaincatch.monitor.zenoh_live import open_live_source
 from chaincatch.protocol.zconfig import ZenohOptions
+
+if TYPE_CHECKING:  # imported by the fixture, which skips without playwright
+    from playwright.sync_api import Browser, Page
 
 WAIT_MS = 20_000
 
@@ -38,7 +42,7 @@ pytestmark = [
 
 
 @pytest.fixture(scope="module")
-def browser() -> Iterator[object]:
+def browser() -> Iterator[Browser]:
     sync_api = pytest.importorskip(
         "playwright.sync_api", reason="needs playwright (pip install playwright)"
     )
@@ -72,7 +76,7 @@ def real_trace(tmp_path_factory: pytest.TempPathFactory) -> Trace:
 
 
 @pytest.fixture
-def page(browser):
+def page(browser: Browser) -> Iterator[Page]:
     context = browser.new_context(viewport={"width": 1280, "height": 860})
     page = context.new_page()
     errors: list[str] = []
@@ -83,7 +87,7 @@ def page(browser):
 
 
 @pytest.fixture
-def replay_page(page, real_trace: Trace):
+def replay_page(page: Page, real_trace: Trace) -> Iterator[Page]:
     with MonitorServer(replay=compact_trace(real_trace, "seed1")) as server:
         page.goto(server.url)
         page.wait_for_function(
@@ -92,14 +96,14 @@ def replay_page(page, real_trace: Trace):
         yield page
 
 
-def role_counts(page) -> dict[str, int]:
+def role_counts(page: Page) -> dict[str, int]:
     return {
         role: int(page.inner_text(f'.count[data-role="{role}"]'))
         for role in ("catcher", "escapee", "chain")
     }
 
 
-def seek(page, cycle: int) -> None:
+def seek(page: Page, cycle: int) -> None:
     page.locator("#slider").fill(str(cycle))
     page.wait_for_function(
         f"document.querySelector('#cycle').textContent === '{cycle}'", timeout=WAIT_MS
@@ -111,7 +115,7 @@ def expected_counts(roles: list[str]) -> dict[str, int]:
     return {role: counts[role] for role in ("catcher", "escapee", "chain")}
 
 
-def test_replay_shows_every_agent_with_its_role(replay_page, real_trace: Trace) -> None:
+def test_replay_shows_every_agent_with_its_role(replay_page: Page, real_trace: Trace) -> None:
     agents = real_trace.header["agents"]
     assert replay_page.inner_text("#agent-count") == str(len(agents)) == "10"
     assert role_counts(replay_page) == {"catcher": 1, "escapee": 9, "chain": 0}
@@ -123,7 +127,7 @@ def test_replay_shows_every_agent_with_its_role(replay_page, real_trace: Trace) 
     assert replay_page.locator("#replay-controls").is_visible()
 
 
-def test_the_slider_shows_the_positions_of_cycle_k(replay_page, real_trace: Trace) -> None:
+def test_the_slider_shows_the_positions_of_cycle_k(replay_page: Page, real_trace: Trace) -> None:
     first_catch = real_trace.result["catches"][0]["step"] if real_trace.result else 1
     for k in (1, 17, first_catch, real_trace.last_step // 2, real_trace.last_step):
         seek(replay_page, k)
@@ -142,7 +146,7 @@ def test_the_slider_shows_the_positions_of_cycle_k(replay_page, real_trace: Trac
         assert replay_page.locator("#timeline li").count() == catches
 
 
-def test_play_advances_the_cycles_and_pause_stops_them(replay_page) -> None:
+def test_play_advances_the_cycles_and_pause_stops_them(replay_page: Page) -> None:
     seek(replay_page, 0)
     replay_page.select_option("#speed", "250")
     replay_page.click("#play")
@@ -154,7 +158,7 @@ def test_play_advances_the_cycles_and_pause_stops_them(replay_page) -> None:
     assert replay_page.inner_text("#cycle") == str(paused_at)
 
 
-def test_the_result_is_shown_at_the_end(replay_page, real_trace: Trace) -> None:
+def test_the_result_is_shown_at_the_end(replay_page: Page, real_trace: Trace) -> None:
     assert real_trace.result is not None
     seek(replay_page, real_trace.last_step - 15)
     assert replay_page.locator("#result").is_hidden()
@@ -167,14 +171,16 @@ def test_the_result_is_shown_at_the_end(replay_page, real_trace: Trace) -> None:
     assert replay_page.inner_text("#cycle") == str(real_trace.last_step)
 
 
-def test_a_timeline_entry_takes_the_replay_to_its_cycle(replay_page, real_trace: Trace) -> None:
+def test_a_timeline_entry_takes_the_replay_to_its_cycle(
+    replay_page: Page, real_trace: Trace
+) -> None:
     seek(replay_page, real_trace.last_step)
     replay_page.locator("#timeline li").last.click()
     first = real_trace.result["catches"][0]["step"] if real_trace.result else 0
     replay_page.wait_for_function(f"window.chaincatch.state.step === {first}", timeout=WAIT_MS)
 
 
-def test_a_live_game_appears_moves_on_and_ends(page) -> None:
+def test_a_live_game_appears_moves_on_and_ends(page: Page) -> None:
     game = list(
         synthetic_game(
             agents=20,
@@ -208,7 +214,7 @@ def test_a_live_game_appears_moves_on_and_ends(page) -> None:
         _check_robot_columns(page, last)
 
 
-def _check_robot_columns(page, last: dict) -> None:
+def _check_robot_columns(page: Page, last: dict[str, Any]) -> None:
     presence = page.eval_on_selector_all(
         "#robots td.presence", "cells => cells.map(c => c.textContent)"
     )
@@ -218,7 +224,7 @@ def _check_robot_columns(page, last: dict) -> None:
     assert page.inner_text('#robots tr[data-agent-id="1"] td.link') == "degraded"
 
 
-def test_the_page_lets_the_user_choose_among_games(page) -> None:
+def test_the_page_lets_the_user_choose_among_games(page: Page) -> None:
     first = list(synthetic_game(agents=6, width=20, height=20, steps=5))
     second = [
         {**f, "game": "arena-2"} for f in synthetic_game(agents=9, width=30, height=30, steps=5)
@@ -244,7 +250,7 @@ def test_the_page_lets_the_user_choose_among_games(page) -> None:
         )
 
 
-def test_a_trapped_game_is_flagged(page) -> None:
+def test_a_trapped_game_is_flagged(page: Page) -> None:
     with MonitorServer(source=MemorySource(looping_game())) as server:
         page.goto(server.url)
         page.wait_for_selector("#trap", state="visible", timeout=WAIT_MS)
@@ -252,7 +258,7 @@ def test_a_trapped_game_is_flagged(page) -> None:
 
 
 @pytest.mark.integration
-def test_the_page_follows_a_real_play_game(page, tmp_path: Path) -> None:
+def test_the_page_follows_a_real_play_game(page: Page, tmp_path: Path) -> None:
     with play_game(tmp_path, agents=6, seed=3) as play:
         source = open_live_source(ZenohOptions(connect=(play.endpoint,)), None)
         with MonitorServer(source=source) as server:
@@ -268,6 +274,7 @@ def test_the_page_follows_a_real_play_game(page, tmp_path: Path) -> None:
                 page.evaluate("window.chaincatch.state.positions") == trace.steps[-1]["positions"]
             )
             assert role_counts(page) == expected_counts(trace.steps[-1]["roles"])
+            assert trace.result is not None
             assert (
                 f"Tc = {trace.result['steps']}" in page.inner_text("#result")
                 or not trace.result["finished"]
@@ -278,7 +285,7 @@ def test_the_page_follows_a_real_play_game(page, tmp_path: Path) -> None:
             assert set(presence) <= {"alive", "missing"} and len(presence) == 6
 
 
-def test_a_100_agent_game_at_50_cycles_per_second(page) -> None:
+def test_a_100_agent_game_at_50_cycles_per_second(page: Page) -> None:
     game = list(synthetic_game(agents=100, width=75, height=75, steps=100, catch_every=10))
     with MonitorServer() as server:
         page.goto(server.url)

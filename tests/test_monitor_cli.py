@@ -9,7 +9,9 @@ import subprocess
 import sys
 import threading
 import urllib.request
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
 from monitor_cases import stop_process, wait_for
@@ -48,16 +50,19 @@ class Output(io.StringIO):
         return next(word for word in self.getvalue().split() if word.startswith("http://"))
 
 
-def serve_in_thread(target, **kwargs) -> tuple[threading.Thread, Output, threading.Event]:
+def serve_in_thread(
+    target: Callable[..., object], **kwargs: Any
+) -> tuple[threading.Thread, Output, threading.Event]:
     out, stop = Output(), threading.Event()
     thread = threading.Thread(target=target, kwargs={**kwargs, "out": out, "stop": stop})
     thread.start()
     return thread, out, stop
 
 
-def get_json(url: str) -> dict:
+def get_json(url: str) -> dict[str, Any]:
     with urllib.request.urlopen(url, timeout=10) as response:
-        return json.loads(response.read())
+        info: dict[str, Any] = json.loads(response.read())
+    return info
 
 
 def test_the_replay_and_monitor_options() -> None:
@@ -95,7 +100,9 @@ def test_replay_serves_the_trace_until_stopped(trace: Path) -> None:
     assert not thread.is_alive()
 
 
-def test_a_broken_trace_exits_2_naming_the_line(tmp_path: Path, trace: Path, capsys) -> None:
+def test_a_broken_trace_exits_2_naming_the_line(
+    tmp_path: Path, trace: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     lines = trace.read_text().splitlines()
     lines[4] = lines[4][:20]
     broken = tmp_path / "broken.jsonl"

@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import copy
+from collections.abc import Callable
+from typing import Any
 
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
 from chaincatch.errors import ProtocolError
-from chaincatch.monitor.frames import check_header, check_step, frame_type, merge_steps
+from chaincatch.monitor.frames import Frame, check_header, check_step, frame_type, merge_steps
 from chaincatch.monitor.hub import Hub
 from chaincatch.monitor.record import start_record
 from chaincatch.monitor.synthetic import looping_game, synthetic_game
@@ -37,7 +39,7 @@ def test_synthetic_frames_pass_every_check() -> None:
         (lambda f: f["agents"][0].update(role="boss"), "unknown role 'boss'"),
     ],
 )
-def test_a_bad_header_is_named(change, message) -> None:
+def test_a_bad_header_is_named(change: Callable[[Frame], object], message: str) -> None:
     header = copy.deepcopy(HEADER)
     change(header)
     with pytest.raises(ProtocolError, match=message):
@@ -60,7 +62,7 @@ def test_a_bad_header_is_named(change, message) -> None:
         (lambda f: f.update(link_health=[1]), "'link_health' must map robot names"),
     ],
 )
-def test_a_bad_step_is_named(change, message) -> None:
+def test_a_bad_step_is_named(change: Callable[[Frame], object], message: str) -> None:
     step = copy.deepcopy(STEPS[0])
     change(step)
     with pytest.raises(ProtocolError, match=message):
@@ -68,7 +70,7 @@ def test_a_bad_step_is_named(change, message) -> None:
 
 
 @pytest.mark.parametrize("frame", [None, [], {"type": "cycle"}, {"no": "type"}])
-def test_not_a_frame(frame) -> None:
+def test_not_a_frame(frame: Any) -> None:
     with pytest.raises(ProtocolError):
         frame_type(frame)
 
@@ -85,7 +87,9 @@ def test_the_record_refuses_frames_out_of_order() -> None:
         start_record(STEPS[0])
 
 
-def _events(frames: list[dict]) -> tuple[list, list, list]:
+def _events(
+    frames: list[Frame],
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]], list[str]]:
     return (
         [e for f in frames for e in f["catches"]],
         [e for f in frames for e in f["rejected"]],

@@ -4,25 +4,28 @@ from __future__ import annotations
 
 import queue
 import threading
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import msgpack
 import pytest
 from monitor_cases import play_game, wait_for
 
+from chaincatch.monitor.frames import Frame
 from chaincatch.monitor.hub import Hub
 from chaincatch.monitor.replay import read_trace
 from chaincatch.monitor.server import MonitorServer
 from chaincatch.monitor.synthetic import synthetic_game
 from chaincatch.monitor.zenoh_live import LiveSource, decode_frame, open_live_source
 from chaincatch.protocol import keys
-from chaincatch.protocol.transport import Asked, MemoryBus, MemoryTransport
+from chaincatch.protocol.transport import Asked, Inbox, MemoryBus, MemoryTransport, Stop
 from chaincatch.protocol.zconfig import ZenohOptions
 
 pytestmark = pytest.mark.timeout(120)
 
 
-def game_frames(game: str, **options) -> list[dict]:
+def game_frames(game: str, **options: Any) -> list[Frame]:
     settings = {"agents": 5, "width": 16, "height": 16, "steps": 20, "catch_every": 5}
     return [{**frame, "game": game, "v": 1} for frame in synthetic_game(**{**settings, **options})]
 
@@ -30,11 +33,11 @@ def game_frames(game: str, **options) -> list[dict]:
 class FakeCoordinator:
     """Publishes a game's monitor frames and answers its header query (a thread)."""
 
-    def __init__(self, bus: MemoryBus, frames: list[dict]) -> None:
+    def __init__(self, bus: MemoryBus, frames: list[Frame]) -> None:
         self.link = bus.transport()
         self.frames = frames
         self.game = frames[0]["game"]
-        self.inbox: queue.SimpleQueue = queue.SimpleQueue()
+        self.inbox: Inbox = queue.SimpleQueue()
         self.link.serve(keys.monitor_header(self.game), self.inbox)
         self.thread = threading.Thread(target=self._answer, daemon=True)
         self.thread.start()
@@ -46,17 +49,17 @@ class FakeCoordinator:
                 return
             event.answer(msgpack.packb(self.frames[0]))
 
-    def publish(self, frames: list[dict] | None = None) -> None:
+    def publish(self, frames: list[Frame] | None = None) -> None:
         for frame in self.frames if frames is None else frames:
             self.link.publish(keys.monitor(self.game), msgpack.packb(frame))
 
     def stop(self) -> None:
-        self.inbox.put(None)
+        self.inbox.put(Stop())
 
 
-def collect(source: LiveSource, until_results: int = 1) -> tuple[threading.Thread, list[dict]]:
+def collect(source: LiveSource, until_results: int = 1) -> tuple[threading.Thread, list[Frame]]:
     """Read `source` in a thread until that many results came (or it is closed)."""
-    seen: list[dict] = []
+    seen: list[Frame] = []
 
     def read() -> None:
         for frame in source.frames():
@@ -69,7 +72,7 @@ def collect(source: LiveSource, until_results: int = 1) -> tuple[threading.Threa
     return thread, seen
 
 
-def subscribed(bus: MemoryBus, count: int = 1):
+def subscribed(bus: MemoryBus, count: int = 1) -> Callable[[], bool]:
     return lambda: sum(expr.endswith("/monitor") for expr, _, _ in bus.subscribers) >= count
 
 
@@ -175,6 +178,7 @@ def test_a_real_play_game_is_followed_over_zenoh(tmp_path: Path) -> None:
     (record,) = hub.games.values()
     assert record.header["agents"] == trace.header["agents"]
     assert record.latest is not None and record.latest["positions"] == trace.steps[-1]["positions"]
+    assert trace.result is not None
     assert record.result is not None and record.result["steps"] == trace.result["steps"]
     assert set(record.latest["presence"].values()) <= {"alive", "missing"}
 

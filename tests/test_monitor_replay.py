@@ -103,7 +103,7 @@ moves = st.tuples(st.integers(-1, 1), st.integers(-1, 1))
 
 @settings(max_examples=50)
 @given(st.lists(st.tuples(cells, moves), min_size=1, max_size=40))
-def test_move_codes_invert(agents: list) -> None:
+def test_move_codes_invert(agents: list[tuple[tuple[int, int], tuple[int, int]]]) -> None:
     before = [[x, y] for (x, y), _ in agents]
     after = [[x + dx, y + dy] for (x, y), (dx, dy) in agents]
     codes = move_codes(before, after)

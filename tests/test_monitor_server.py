@@ -7,10 +7,12 @@ import json
 import urllib.error
 import urllib.request
 from collections.abc import Iterator
+from typing import Any
 
 import pytest
 from monitor_cases import wait_for
 
+from chaincatch.monitor.frames import Frame
 from chaincatch.monitor.replay import compact_trace, parse_trace
 from chaincatch.monitor.server import MonitorServer
 from chaincatch.monitor.sources import MemorySource, paced
@@ -20,7 +22,7 @@ from chaincatch.monitor.synthetic import synthetic_game
 pytestmark = pytest.mark.timeout(60)
 
 
-def small_game(**options) -> list[dict]:
+def small_game(**options: Any) -> list[Frame]:
     settings = {"agents": 6, "width": 20, "height": 20, "steps": 40, "catch_every": 8}
     return list(synthetic_game(**{**settings, **options}))
 
@@ -32,8 +34,8 @@ def get(url: str, headers: dict[str, str] | None = None) -> tuple[int, dict[str,
 
 
 def until_result(
-    events: Iterator[tuple[str, dict]], limit: int = 100_000
-) -> list[tuple[str, dict]]:
+    events: Iterator[tuple[str, Frame]], limit: int = 100_000
+) -> list[tuple[str, Frame]]:
     seen = []
     for kind, frame in events:
         seen.append((kind, frame))
@@ -148,7 +150,8 @@ def test_a_viewer_chooses_its_game() -> None:
 
 def test_bad_frames_are_counted_and_the_feed_goes_on() -> None:
     game = small_game()
-    source = MemorySource([game[0], {"type": "step"}, "junk", {"type": "warp"}, *game[1:]])
+    junk: Any = "junk"  # not even a dict: the feed must count it and go on
+    source = MemorySource([game[0], {"type": "step"}, junk, {"type": "warp"}, *game[1:]])
     with MonitorServer(source=source) as server:
         wait_for(
             lambda: server.hub.games.get("game") is not None and server.hub.games["game"].over,
@@ -160,7 +163,7 @@ def test_bad_frames_are_counted_and_the_feed_goes_on() -> None:
 
 def test_a_failing_source_ends_the_feed_not_the_server() -> None:
     class Broken:
-        def frames(self):
+        def frames(self) -> Iterator[Frame]:
             yield small_game()[0]
             raise OSError("the network went away")
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
@@ -9,7 +11,13 @@ from hypothesis import strategies as st
 from chaincatch.coordinator.engine import cycles, simulate, start_game
 from chaincatch.coordinator.rules import judge_chain
 from chaincatch.coordinator.trace import step_line
-from chaincatch.protocol.params import CATCH_BY, CHAIN_STRATEGIES, ESCAPEE_STRATEGIES, make_params
+from chaincatch.protocol.params import (
+    CATCH_BY,
+    CHAIN_STRATEGIES,
+    ESCAPEE_STRATEGIES,
+    Params,
+    make_params,
+)
 from chaincatch.protocol.state import CATCHER, CHAIN, ESCAPEE, is_wall
 
 games = st.builds(
@@ -39,7 +47,7 @@ games = st.builds(
 
 
 @given(games)
-def test_invariants_hold_every_cycle(p) -> None:
+def test_invariants_hold_every_cycle(p: Params) -> None:
     state = start_game(p)
     for cycle in cycles(state):
         new = cycle.state
@@ -64,9 +72,9 @@ def test_invariants_hold_every_cycle(p) -> None:
 
 
 @given(games)
-def test_same_seed_same_game(p) -> None:
-    def trace_of() -> list[dict]:
-        lines: list[dict] = []
+def test_same_seed_same_game(p: Params) -> None:
+    def trace_of() -> list[dict[str, Any]]:
+        lines: list[dict[str, Any]] = []
         result = simulate(p, on_cycle=lambda c: lines.append(step_line(c)))
         return [*lines, result]
 
@@ -74,7 +82,7 @@ def test_same_seed_same_game(p) -> None:
 
 
 @given(games)
-def test_result_reports_tc_as_the_last_catch_or_the_cap(p) -> None:
+def test_result_reports_tc_as_the_last_catch_or_the_cap(p: Params) -> None:
     result = simulate(p)
     if result["finished"]:
         assert result["steps"] == result["catches"][-1]["step"]

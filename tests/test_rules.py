@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 from gamecases import state, stay
@@ -13,7 +15,7 @@ from chaincatch.coordinator.rules import (
     judge_chain,
 )
 from chaincatch.protocol.geometry import mix
-from chaincatch.protocol.state import CATCHER, CHAIN, ESCAPEE
+from chaincatch.protocol.state import CATCHER, CHAIN, ESCAPEE, GameState
 
 
 def test_catch_at_exactly_d_and_not_beyond() -> None:
@@ -41,7 +43,7 @@ def test_catch_is_judged_after_the_moves() -> None:
     assert c.state.escapees.size == 0 and c.state.over
 
 
-def line_chain(catch_by: str, escapee_at: tuple[int, int]):
+def line_chain(catch_by: str, escapee_at: tuple[int, int]) -> GameState:
     # chain 0-1-2 along y = 10, links 4 long, ends 8 apart
     return state(
         [(5, 10), (9, 10), (13, 10), escapee_at],
@@ -107,7 +109,7 @@ def test_ends_apart_is_strict() -> None:
 
 def test_join_grace_exempts_a_new_link_until_it_first_lies_in_the_band() -> None:
     cells = [(5, 18), (5, 10), (8, 10), (8, 13)]  # link 0-1 is 8 long: out of band
-    kwargs = dict(members=(0, 1, 2), leader=2, target=3)
+    kwargs: dict[str, Any] = dict(members=(0, 1, 2), leader=2, target=3)
     graced = state(cells, "mmme", grace=frozenset({(0, 1)}), **kwargs)
     c = apply_cycle(graced, stay(graced))
     assert [(k.by, k.caught) for k in c.catches] == [(2, 3)]

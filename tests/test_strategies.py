@@ -3,20 +3,22 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
 from gamecases import state
 
 from chaincatch.agent import strategies as S
-from chaincatch.protocol.state import MOVES
+from chaincatch.protocol.state import MOVES, GameState
 
 
-def costs_of(fn, s, agent: int) -> dict[tuple[int, int], float]:
+def costs_of(fn: S.CostFn, s: GameState, agent: int) -> dict[tuple[int, int], float]:
     c = S.Candidates(s, np.array([agent]))
     cost = fn(c)[0]
     here = s.positions[agent]
-    return {tuple(int(v) for v in here + m): float(cost[i]) for i, m in enumerate(MOVES[:8])}
+    cells = [(int(x), int(y)) for x, y in here + MOVES[:8]]
+    return {cell: float(cost[i]) for i, cell in enumerate(cells)}
 
 
 def test_catcher_cost_is_distance_to_the_nearest_escapee() -> None:
@@ -111,7 +113,7 @@ def test_off_the_slopes_sliding_slope_is_k_circle() -> None:
     assert np.allclose(S.sliding_slope(c), S.k_circle(c))
 
 
-def chain_of_three(**given):
+def chain_of_three(**given: Any) -> GameState:
     # chain 0-1-2, leader 0 (an end), target escapee 3
     return state(
         [(5, 10), (9, 10), (13, 10), (5, 15)],

@@ -96,7 +96,7 @@ def to_digi(frame: xbee.AnyFrame, mode: OperatingMode) -> Any:
 
 
 # Status codes are ones Digi's enums know; every type, special bytes in every field.
-FRAMES = [
+FRAMES: list[xbee.Frame] = [
     xbee.TransmitRequest(1, A64, b"move" + SPECIAL, 0xFFFE),
     xbee.TransmitRequest(0x7E, xbee.BROADCAST_64, SPECIAL * 10, 0x1311, radius=2, options=0x01),
     xbee.TransmitStatus(0x7D, 0x00, 0x7D33, retries=1, discovery=0x00),

@@ -26,7 +26,7 @@ from chaincatch.protocol.xbee import (
 ADDR64 = 0x0013A20040A1B27E  # ends in 7E: escaped in mode 2
 SPECIAL = bytes((0x7E, 0x7D, 0x11, 0x13))
 
-FRAMES = [
+FRAMES: list[xbee.Frame] = [
     TransmitRequest(1, ADDR64, b"\x01\x02hello", 0xFFFE),
     TransmitRequest(255, xbee.BROADCAST_64, SPECIAL * 4, 0x1311, radius=3, options=0x08),
     TransmitRequest(0, 0, b""),

@@ -10,6 +10,7 @@ import queue
 import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from typing import TypeVar
 
 import pytest
 
@@ -62,7 +63,10 @@ def network(request: pytest.FixtureRequest) -> Iterator[Callable[[], Transport]]
         yield factory
 
 
-def wait_for(inbox: Inbox, kind: type, seconds: float = 5.0) -> Event:
+E = TypeVar("E", bound=Event)
+
+
+def wait_for(inbox: Inbox, kind: type[E], seconds: float = 5.0) -> E:
     for _ in range(100):
         event = next_event(inbox, seconds / 100)
         if isinstance(event, kind):
