@@ -25,7 +25,7 @@ from chaincatch.monitor.sources import FrameSource
 from chaincatch.protocol.foxglove_frames import GameChannels, require_foxglove
 
 if TYPE_CHECKING:
-    import foxglove
+    from foxglove.websocket import WebSocketServer
 
 log = logging.getLogger("chaincatch.monitor")
 
@@ -43,7 +43,7 @@ class FoxgloveServer:
         self.context = foxglove.Context()
         self.channels = GameChannels(self.context)
         try:
-            self.server: foxglove.WebSocketServer = foxglove.start_server(
+            self.server: WebSocketServer = foxglove.start_server(
                 name="chaincatch",
                 host=host,
                 port=port,

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -12,10 +14,11 @@ from pettingzoo.test import parallel_api_test, parallel_seed_test
 from chaincatch.agent.strategies import decide
 from chaincatch.coordinator.engine import simulate
 from chaincatch.env import parallel_env
+from chaincatch.env.parallel import ChainCatchEnv
 from chaincatch.protocol.params import make_params
 from chaincatch.protocol.state import MOVES
 
-SMALL = {"agents": 6, "width": 20, "height": 20, "max_steps": 120}
+SMALL: dict[str, Any] = {"agents": 6, "width": 20, "height": 20, "max_steps": 120}
 
 
 def test_parallel_api_test_passes() -> None:
@@ -30,7 +33,7 @@ def test_parallel_seed_test_passes() -> None:
     parallel_seed_test(lambda: parallel_env(**SMALL), num_cycles=200)
 
 
-def builtin_actions(env) -> dict[str, int]:
+def builtin_actions(env: ChainCatchEnv) -> dict[str, int]:
     """The action of each of the env's agents that the game's own strategies would take."""
     s = env.state
     ids = [env.names.index(a) for a in env.agents]
@@ -50,7 +53,9 @@ def builtin_actions(env) -> dict[str, int]:
         (["robot-0", "robot-2"], {"seed": 5, "catch_by": "any"}),
     ],
 )
-def test_driven_by_the_builtins_moves_it_is_the_game_of_simulate(controlled, game) -> None:
+def test_driven_by_the_builtins_moves_it_is_the_game_of_simulate(
+    controlled: str | list[str], game: dict[str, Any]
+) -> None:
     env = parallel_env(controlled, **SMALL, **game)
     env.reset(seed=game["seed"])
     while env.agents:
