@@ -315,7 +315,9 @@ def test_a_100_agent_game_at_50_cycles_per_second(page: Page) -> None:
         ({}, ""),  # a trace's header: no pace
     ],
 )
-def test_the_page_shows_the_pace_of_a_live_game(page, extra: dict, shown: str) -> None:
+def test_the_page_shows_the_pace_of_a_live_game(
+    page: Page, extra: dict[str, Any], shown: str
+) -> None:
     game = list(synthetic_game(agents=5, width=20, height=20, steps=3))
     game[0] = {**game[0], **extra}
     with MonitorServer(source=MemorySource(game)) as server:
