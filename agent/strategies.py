@@ -68,16 +68,28 @@ class Candidates:
 
     @property
     def shape(self) -> tuple[int, int]:
-        return self.cx.shape
+        shape: tuple[int, int] = self.cx.shape
+        return shape
 
     def dist(self, points: np.ndarray) -> np.ndarray:
         """(k, M) distances from each candidate cell to one point per agent ((k, 2))."""
         dx = self.cx - points[:, 0:1]
         dy = self.cy - points[:, 1:2]
-        return np.sqrt(dx * dx + dy * dy)
+        distances: np.ndarray = np.sqrt(dx * dx + dy * dy)
+        return distances
 
 
 CostFn = Callable[[Candidates], np.ndarray]
+CostTerms = dict[str, np.ndarray]  # a cost split into named terms (--explain); their sum is it
+
+
+def total(terms: CostTerms) -> np.ndarray:
+    """The cost a set of terms makes: their sum, in their order."""
+    parts = iter(terms.values())
+    cost = next(parts)
+    for part in parts:
+        cost = cost + part
+    return cost
 
 
 # --- the catcher (eq 1-2) -------------------------------------------------------------
@@ -105,7 +117,8 @@ def representation_points(s: GameState, here: np.ndarray) -> np.ndarray:
     """Eq 3: the chain member nearest to each escapee (the catcher before the first catch)."""
     pursuers = s.pursuers_by_id
     rep, _ = nearest(here, s.positions[pursuers], pursuers, ids_sorted=True)
-    return s.positions[rep]
+    points: np.ndarray = s.positions[rep]
+    return points
 
 
 def catcher_distance(c: Candidates) -> np.ndarray:
@@ -189,10 +202,14 @@ def _nnd2_from_pairs(
 
 def k_circle(c: Candidates) -> np.ndarray:
     """Eq 7: |K - CD|, plus NSD - NND where NND < NSD."""
+    return total(k_circle_terms(c))
+
+
+def k_circle_terms(c: Candidates) -> CostTerms:
     p = c.state.params
     nnd = nearest_neighbour_distance(c, p.nsd)
     crowd = np.where(nnd < p.nsd, p.nsd - nnd, 0.0)
-    return np.abs(p.k - catcher_distance(c)) + crowd
+    return {"|K - CD|": np.abs(p.k - catcher_distance(c)), "NSD - NND": crowd}
 
 
 def k_circle_rotation(c: Candidates) -> np.ndarray:
@@ -201,19 +218,26 @@ def k_circle_rotation(c: Candidates) -> np.ndarray:
     The rotation point is on the K circle at angle theta + dtheta (D8: counter-clockwise),
     clipped into the arena when it falls beyond a wall; off the band, eq 7.
     """
+    return total(k_circle_rotation_terms(c))
+
+
+def k_circle_rotation_terms(c: Candidates) -> CostTerms:
+    """On the band, the distance to the rotation point; off it, the K circle's terms."""
     p = c.state.params
     rep = c.rep
     offset = (c.here - rep).astype(np.float64)
     cd_here = np.hypot(offset[:, 0], offset[:, 1])
     on_band = (p.k - p.k2 <= cd_here) & (cd_here < p.k + p.k2)
-    cost = k_circle(c)
-    if on_band.any():
-        theta = np.arctan2(offset[:, 1], offset[:, 0]) + np.radians(p.dtheta)
-        rx = np.clip(rep[:, 0] + p.k * np.cos(theta), 1, p.width - 2)
-        ry = np.clip(rep[:, 1] + p.k * np.sin(theta), 1, p.height - 2)
-        rot = np.sqrt((c.cx - rx[:, None]) ** 2 + (c.cy - ry[:, None]) ** 2)
-        cost = np.where(on_band[:, None], rot, cost)
-    return cost
+    terms = k_circle_terms(c)
+    if not on_band.any():
+        return terms
+    theta = np.arctan2(offset[:, 1], offset[:, 0]) + np.radians(p.dtheta)
+    rx = np.clip(rep[:, 0] + p.k * np.cos(theta), 1, p.width - 2)
+    ry = np.clip(rep[:, 1] + p.k * np.sin(theta), 1, p.height - 2)
+    rot = np.sqrt((c.cx - rx[:, None]) ** 2 + (c.cy - ry[:, None]) ** 2)
+    band = on_band[:, None]
+    off = {name: np.where(band, 0.0, term) for name, term in terms.items()}
+    return {**off, "to rotation point": np.where(band, rot, 0.0)}
 
 
 def slope_corners(p: Params) -> list[tuple[int, int, int, int]]:
@@ -253,15 +277,20 @@ def slope_moves(c: Candidates) -> tuple[np.ndarray, np.ndarray]:
 def sliding_slope(c: Candidates) -> np.ndarray:
     """K circle (eq 7) plus the virtual slopes of D9: on a slope, only the slide is legal,
     unless the slide's cell is blocked, which lifts the restriction for this cycle."""
-    cost = k_circle(c)
+    return total(sliding_slope_terms(c))
+
+
+def sliding_slope_terms(c: Candidates) -> CostTerms:
+    """The K circle's terms, and `slope`: inf for the cells a slope bars this cycle."""
+    terms = k_circle_terms(c)
     on, step = slope_moves(c)
-    if on.any():
-        slide = c.here + step
-        is_slide = (c.cx == slide[:, 0:1]) & (c.cy == slide[:, 1:2])
-        free_slide = (is_slide & ~c.blocked).any(axis=1)
-        restricted = on & free_slide
-        cost = np.where(restricted[:, None] & ~is_slide, np.inf, cost)
-    return cost
+    if not on.any():
+        return terms
+    slide = c.here + step
+    is_slide = (c.cx == slide[:, 0:1]) & (c.cy == slide[:, 1:2])
+    free_slide = (is_slide & ~c.blocked).any(axis=1)
+    restricted = on & free_slide
+    return {**terms, "slope": np.where(restricted[:, None] & ~is_slide, np.inf, 0.0)}
 
 
 # --- the chain (eq 12-18) -------------------------------------------------------------
@@ -290,15 +319,21 @@ def _chain_ready(c: Candidates) -> bool:
 def tagging(c: Candidates) -> np.ndarray:
     """Eq 12-14: the leader keeps `leader_distance` from its target; every other member
     keeps R_safe = 1.5 D from its neighbour towards the leader (the member it is tagged to)."""
+    return total(tagging_terms(c))
+
+
+def tagging_terms(c: Candidates) -> CostTerms:
     if not _chain_ready(c):
-        return random_move(c)
+        return {"random": random_move(c)}
     s, p = c.state, c.state.params
     view = ChainView(s, c.ids)
     to_target = c.dist(np.broadcast_to(s.positions[s.target], c.here.shape))
     to_tag = c.dist(s.positions[view.neighbour])
-    return np.where(
-        view.is_leader[:, None], np.abs(p.leader_distance - to_target), np.abs(p.r_safe - to_tag)
-    )
+    lead = view.is_leader[:, None]
+    return {
+        "|leader_distance - D_l|": np.where(lead, np.abs(p.leader_distance - to_target), 0.0),
+        "|R_safe - D_tag|": np.where(lead, 0.0, np.abs(p.r_safe - to_tag)),
+    }
 
 
 def variance_distance(view: ChainView, p: Params) -> np.ndarray:
@@ -309,22 +344,29 @@ def variance_distance(view: ChainView, p: Params) -> np.ndarray:
         steps = np.minimum(i - 1, view.m - i)
     else:
         steps = np.abs(view.lead_index - view.index)
-    return p.leader_distance + radius * steps
+    distances: np.ndarray = p.leader_distance + radius * steps
+    return distances
 
 
 def variance(c: Candidates) -> np.ndarray:
     """Eq 16-17: |Variance[i] - D_e| to the target, plus |R_c - D_c| when the cell is
     outside (r1, r2) from the neighbour towards the leader (the leader has no link term)."""
+    return total(variance_terms(c))
+
+
+def variance_terms(c: Candidates) -> CostTerms:
     if not _chain_ready(c):
-        return random_move(c)
+        return {"random": random_move(c)}
     s, p = c.state, c.state.params
     view = ChainView(s, c.ids)
     to_target = c.dist(np.broadcast_to(s.positions[s.target], c.here.shape))
-    cost = np.abs(variance_distance(view, p)[:, None] - to_target)
     d_c = c.dist(s.positions[view.neighbour])
     r_c = (p.r1 + p.r2) / 2.0
     outside = ~((p.r1 < d_c) & (d_c < p.r2)) & ~view.is_leader[:, None]
-    return cost + np.where(outside, np.abs(r_c - d_c), 0.0)
+    return {
+        "|Variance[i] - D_e|": np.abs(variance_distance(view, p)[:, None] - to_target),
+        "|R_c - D_c|": np.where(outside, np.abs(r_c - d_c), 0.0),
+    }
 
 
 def random_chain(c: Candidates) -> np.ndarray:
@@ -365,13 +407,31 @@ CHAIN_COSTS: dict[str, CostFn] = {"random": random_chain, "tagging": tagging, "v
 assert tuple(ESCAPEE_COSTS) == ESCAPEE_STRATEGIES and tuple(CHAIN_COSTS) == CHAIN_STRATEGIES
 
 
+# The cost functions whose cost is a sum of several named terms (the others have one).
+COST_TERMS: dict[CostFn, Callable[[Candidates], CostTerms]] = {
+    k_circle: k_circle_terms,
+    k_circle_rotation: k_circle_rotation_terms,
+    sliding_slope: sliding_slope_terms,
+    tagging: tagging_terms,
+    variance: variance_terms,
+}
+
+
 def cost_function(role: int, escapee: str, chain: str) -> CostFn:
-    """The cost an agent of `role` uses; the catcher moves at random with a random chain."""
+    """The cost an agent of `role` uses; the catcher moves at random with a random chain
+    and chases the nearest escapee with any other (a plugin's too)."""
     if role == ESCAPEE:
-        return ESCAPEE_COSTS[escapee]
+        return ESCAPEE_COSTS.get(escapee) or plugin_costs(escapee)
     if role == CHAIN:
-        return CHAIN_COSTS[chain]
+        return CHAIN_COSTS.get(chain) or plugin_costs(chain)
     return random_move if chain == "random" else catcher_nearest
+
+
+def plugin_costs(name: str) -> CostFn:
+    """A plugin's checked costs (agent/plugins.py; imported here, as it builds on this module)."""
+    from chaincatch.agent import plugins
+
+    return plugins.load(name).costs
 
 
 # --- the choice ----------------------------------------------------------------------
@@ -387,7 +447,7 @@ def choose(c: Candidates, cost: np.ndarray) -> np.ndarray:
     pick = np.argmin(np.where(tied, draw, NO_DRAW), axis=1)
     stuck = np.isinf(best[:, 0])  # every cell blocked: stay
     rows = np.arange(cost.shape[0])
-    cells = np.empty_like(c.here)
+    cells: np.ndarray = np.empty_like(c.here)
     cells[:, 0] = c.cx[rows, pick]
     cells[:, 1] = c.cy[rows, pick]
     cells[stuck] = c.here[stuck]
@@ -460,7 +520,8 @@ def _kernel_code(k: ModuleType, cost_fn: CostFn) -> int:
         variance: k.VARIANCE,
         random_chain: k.RANDOM_CHAIN,
     }
-    return codes.get(cost_fn, k.GIVEN)
+    code: int = codes.get(cost_fn, k.GIVEN)
+    return code
 
 
 _PARAMS_CACHE: dict[int, tuple[Params, tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
@@ -498,11 +559,12 @@ def _decide_compiled(
     given, rotation, on_band = _NONE_GIVEN
     if k.GIVEN in by_role or k.K_CIRCLE_ROTATION in by_role:
         given, rotation, on_band = _given_costs(k, s, ids, role_costs, by_role)
-    return k.decide_cells(
+    cells: np.ndarray = k.decide_cells(
         s.positions, s.roles, s.chain_array, ids, _by_role_array(by_role), moves, given,
         s.leader, s.target, fparams, iparams, rotation, on_band,
         np.uint64(mix_head(s.params.seed, s.step + 1, TIE_SALT)),
     )  # fmt: skip
+    return cells
 
 
 _BY_ROLE: dict[tuple[int, ...], np.ndarray] = {}

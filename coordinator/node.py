@@ -12,9 +12,18 @@ Everything arrives through one inbox read by one loop (`_wait`); `handle` is the
 place where an event changes the coordinator's view. A bad message is rejected, counted
 and logged (`Rejections`), never fatal. The clock is injected, so tests can drive it.
 
-The hook for robots (hardware mode): `barrier(cycle)` is called after each cycle's moves
-are applied and before the next state is published; the XBee gateway's barrier waits
-there, with its own timeout, until every robot reports "move done".
+For an XBee gateway, the coordinator publishes a `GameStart` before the first cycle (and
+answers it on `start` with the game as it is then), and after each cycle's moves are
+applied, before the next state, the cycle's `CycleGoal`. In hardware mode
+(`settings.hardware`) it first waits for the gateway's liveliness token, and each cycle for
+the gateway's `MovesReport` of that cycle, repeating the goal (coordinator/hardware.py).
+These waits are conditions of the same loop: joins, presence changes and Ctrl-C are
+handled while it waits.
+
+The pace (`settings.rate`, cycles per second; 0: as fast as the moves come): a cycle's
+state goes out at least 1/rate seconds after the previous one, the loop handling events
+while it waits. Only the time changes, never the game: the same moves, the same trace.
+The header frame carries the rate (and whether robots set the pace) for the monitor.
 """
 
 from __future__ import annotations
@@ -31,6 +40,7 @@ import msgpack
 import numpy as np
 
 from chaincatch.coordinator.engine import Record, result_object
+from chaincatch.coordinator.hardware import BarrierStats, HardwareSettings
 from chaincatch.coordinator.rules import Cycle, apply_cycle
 from chaincatch.coordinator.trace import header_line, step_line
 from chaincatch.errors import GameError
@@ -38,13 +48,16 @@ from chaincatch.protocol import keys
 from chaincatch.protocol.messages import (
     VERSION,
     Bounds,
+    CycleGoal,
     EventsMsg,
     GameOverMsg,
+    GameStart,
     JoinRefused,
     JoinReply,
     JoinRequest,
     MessageRejected,
     MoveMsg,
+    MovesReport,
     Rejections,
     StateMsg,
     decode,
@@ -56,7 +69,6 @@ from chaincatch.protocol.transport import next_event as _next
 
 log = logging.getLogger("chaincatch.coordinator")
 
-Barrier = Callable[[Cycle], None]
 FrameSink = Callable[[dict[str, Any]], None]
 Clock = Callable[[], float]
 
@@ -70,8 +82,9 @@ class CoordinatorSettings:
     deadline: float = 10.0  # seconds a cycle waits for moves; generous: no move is late
     resend: float = 0.5  # the state is published again this often while moves are missing
     linger: float = 3.0  # after game over: seconds to wait for the agents to leave
-    barrier: Barrier | None = None  # hardware mode: wait for "move done" (see module doc)
+    hardware: HardwareSettings | None = None  # robots: wait for "move done" (module doc)
     on_frame: FrameSink | None = None  # every monitor frame too (an MCAP recording)
+    rate: float = 0.0  # at most this many cycles a second (0: as fast as possible)
 
 
 @dataclass
@@ -164,13 +177,27 @@ class Coordinator:
     over: bool = False
     state_bytes: bytes = b""  # the open cycle's state message
     decisions: dict[int, int] = field(default_factory=dict)  # last cycle's decide_us by id
+    gateway_up: bool = False  # hardware mode: the gateway's token is alive
+    awaiting: int | None = None  # hardware mode: the cycle whose report the loop waits for
+    report: MovesReport | None = None  # ... and that report, once it came
+    robots: BarrierStats = field(default_factory=BarrierStats)
+    opened_at: float = 0.0  # when the open cycle's state first went out (the pace)
 
     def __post_init__(self) -> None:
         self.roster = Roster(self.state.names)
         self.box = MoveBox(self.state.step + 1)
         self.bounds = Bounds.of(self.state.params)
-        self.header = {**header_line(self.state), "game": self.settings.game, "v": VERSION}
+        self.header = {
+            **header_line(self.state),
+            "game": self.settings.game,
+            "v": VERSION,
+            "rate": self.settings.rate,
+            "hardware": self.settings.hardware is not None,
+        }
         self.keys_moves = keys.moves(self.settings.game)
+        self.done_key = keys.gateway_done(self.settings.game)
+        self.gateway_key = keys.gateway_alive(self.settings.game)
+        self.start_key = keys.start(self.settings.game)
 
     @property
     def game(self) -> str:
@@ -185,11 +212,17 @@ def handle(node: Coordinator, event: Event) -> None:
         raise Stopped(event.reason)
     try:
         if isinstance(event, Received):
-            on_move(node, event)
+            if event.key == node.done_key:
+                on_report(node, event)
+            else:
+                on_move(node, event)
         elif isinstance(event, Asked):
             on_query(node, event)
         elif isinstance(event, Presence):
-            on_presence(node, event)
+            if event.key == node.gateway_key:
+                on_gateway(node, event)
+            else:
+                on_presence(node, event)
     except MessageRejected as exc:
         node.rejections.note(exc, event.key)
 
@@ -202,6 +235,9 @@ def on_move(node: Coordinator, event: Received) -> None:
 
 
 def on_query(node: Coordinator, event: Asked) -> None:
+    if event.key == node.start_key:  # a gateway that arrives: the robots as they are now
+        event.answer(encode(GameStart.of(node.game, node.state)))
+        return
     if event.key == keys.monitor_header(node.game):
         event.answer(msgpack.packb(node.header, use_bin_type=True))
         return
@@ -259,6 +295,24 @@ def on_presence(node: Coordinator, event: Presence) -> None:
         )
 
 
+def on_report(node: Coordinator, event: Received) -> None:
+    """The gateway's moves-done report: kept if it is the one the loop waits for."""
+    report = decode(MovesReport, event.payload, node.game)
+    if report.cycle != node.awaiting:
+        if report.failed:
+            log.warning("gateway: cycle %d (late): failed %s", report.cycle, dict(report.failed))
+        return
+    node.report = report
+
+
+def on_gateway(node: Coordinator, event: Presence) -> None:
+    if node.gateway_up and not event.alive:
+        log.warning("the gateway left at cycle %d: its robots stand still", node.box.cycle)
+    elif event.alive and not node.gateway_up:
+        log.info("the gateway is here")
+    node.gateway_up = event.alive
+
+
 # --- waiting --------------------------------------------------------------------------------
 
 
@@ -299,6 +353,40 @@ def wait_for_robots(node: Coordinator) -> None:
         )
 
 
+def wait_for_gateway(node: Coordinator) -> None:
+    """Hardware mode: block until the gateway's token is seen, or GameError."""
+    timeout = node.settings.join_timeout
+    if not wait_until(node, lambda: node.gateway_up, timeout):
+        raise GameError(
+            f"no gateway of game {node.game!r} appeared within {timeout:g} s; "
+            "start chaincatch gateway with the same --game and --connect"
+        )
+
+
+def send_goal(node: Coordinator, cycle: Cycle) -> Callable[[], None]:
+    """Publish where every robot must stand after `cycle`; the same again, as a function."""
+    positions = tuple(map(tuple, cycle.state.positions.tolist()))
+    goal = encode(CycleGoal(node.game, cycle.state.step, positions))
+    key = keys.gateway_goal(node.game)
+
+    def again() -> None:
+        node.link.publish(key, goal)
+
+    again()
+    return again
+
+
+def await_robots(node: Coordinator, cycle: Cycle, goal_again: Callable[[], None]) -> None:
+    """Hardware mode: handle events until the gateway reports `cycle`, repeating its goal."""
+    hardware = node.settings.hardware
+    assert hardware is not None
+    started, step = node.clock(), cycle.state.step
+    node.awaiting, node.report = step, None
+    wait_until(node, lambda: node.report is not None, hardware.timeout, goal_again, hardware.resend)
+    node.awaiting = None
+    node.robots.record(step, node.report, hardware, node.clock() - started)
+
+
 # --- one cycle ------------------------------------------------------------------------------
 
 
@@ -306,7 +394,17 @@ def open_cycle(node: Coordinator) -> None:
     """Publish the state and start collecting the moves of the next cycle."""
     node.box = MoveBox(node.state.step + 1)
     node.state_bytes = encode(StateMsg.of(node.game, node.state))
+    node.opened_at = node.clock()
     send_state(node)
+
+
+def keep_pace(node: Coordinator) -> None:
+    """With a rate: handle events until 1/rate has passed since the open cycle began."""
+    if node.settings.rate <= 0:
+        return
+    left = node.opened_at + 1.0 / node.settings.rate - node.clock()
+    if left > 0:
+        wait_until(node, lambda: False, left)
 
 
 def send_state(node: Coordinator) -> None:
@@ -329,9 +427,11 @@ def play_cycle(node: Coordinator) -> Cycle:
     )
     targets, missed = node.box.targets(state)
     cycle = apply_cycle(state, targets, missed=missed)
-    if node.settings.barrier is not None:
-        node.settings.barrier(cycle)
+    goal_again = send_goal(node, cycle)  # for a gateway: it moves its robots there
+    if node.settings.hardware is not None:
+        await_robots(node, cycle, goal_again)
     node.state, node.decisions = cycle.state, node.box.decide_us
+    keep_pace(node)
     if not node.state.over:
         open_cycle(node)
     node.link.publish(keys.events(node.game), encode(events_of(node.game, cycle)))
@@ -377,6 +477,7 @@ class Outcome:
     aborted: bool
     rejected: dict[str, int]
     played: int  # cycles played
+    robots: BarrierStats | None = None  # hardware mode: what the robots' reports said
 
 
 @contextmanager
@@ -393,7 +494,11 @@ def coordinator_node(
     link.subscribe(keys.moves(game), inbox)
     link.serve(keys.join(game), inbox)
     link.serve(keys.monitor_header(game), inbox)
+    link.serve(keys.start(game), inbox)
     link.watch(keys.all_alive(game), inbox)
+    if settings.hardware is not None:
+        link.subscribe(keys.gateway_done(game), inbox)
+        link.watch(keys.gateway_alive(game), inbox)
     link.announce(keys.coordinator(game))
     yield node
 
@@ -412,7 +517,10 @@ def run_coordinator(
         record = Record()
         aborted = False
         try:
+            if settings.hardware is not None:
+                wait_for_gateway(node)
             wait_for_robots(node)
+            link.publish(node.start_key, encode(GameStart.of(node.game, node.state)))
             if not node.state.over:
                 open_cycle(node)
             while not node.state.over:
@@ -426,7 +534,8 @@ def run_coordinator(
             aborted = True
         result = result_object(node.state, record)
         finish(node, result, aborted)
-        return Outcome(result, aborted, dict(node.rejections.counts), node.state.step)
+        robots = node.robots if settings.hardware is not None else None
+        return Outcome(result, aborted, dict(node.rejections.counts), node.state.step, robots)
 
 
 def finish(node: Coordinator, result: dict[str, Any], aborted: bool) -> None:

@@ -15,10 +15,15 @@ from dataclasses import replace
 
 from chaincatch.agent.node_cli import add_node_options, setup_logging
 from chaincatch.coordinator.engine import Placement, random_start, start_game
-from chaincatch.coordinator.hardware import HardwareBarrier
+from chaincatch.coordinator.hardware import HardwareSettings
 from chaincatch.coordinator.node import CoordinatorSettings, run_coordinator
 from chaincatch.coordinator.play import PlayOptions
-from chaincatch.coordinator.play_cli import add_timing_options, recording, report
+from chaincatch.coordinator.play_cli import (
+    add_timing_options,
+    rate_from_args,
+    recording,
+    report,
+)
 from chaincatch.coordinator.simulate_cli import add_output_options
 from chaincatch.errors import ConfigError
 from chaincatch.options import add_game_options, game_from_args
@@ -31,7 +36,7 @@ from chaincatch.protocol.zenoh_transport import ZenohTransport
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = sub.add_parser(
         "coordinator",
         help="the coordinator of a game over several machines",
@@ -84,12 +89,17 @@ def run(args: argparse.Namespace) -> int:
         args.agents = len(args.robots.split(","))
     params, placement = game_from_args(args)
     start = start_game(params, with_names(params, placement, args.robots))
-    barrier = HardwareBarrier(args.hardware_timeout, robots=start.names) if args.hardware else None
+    hardware = (
+        HardwareSettings(args.hardware_timeout, robots=frozenset(start.names))
+        if args.hardware
+        else None
+    )
     settings = CoordinatorSettings(
         args.game,
         join_timeout=PlayOptions(args.join_timeout).timeout_for(params.agents),
         deadline=args.deadline,
-        barrier=barrier,
+        hardware=hardware,
+        rate=rate_from_args(args),
     )
     network = options_from_args(args).with_defaults(listen=[DEFAULT_LISTEN])
     inbox: Inbox = queue.SimpleQueue()
@@ -103,14 +113,11 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
             flush=True,
         )
-        if barrier is not None:
-            barrier.attach(link, args.game)
-            barrier.wait_for_gateway(settings.join_timeout)
         recorded.on_start(start)
         settings = replace(settings, on_frame=recorded.on_frame)
         outcome = run_coordinator(link, inbox, start, settings, on_cycle=recorded.on_cycle)
         ignore_signals()
         report(outcome, recorded, args.json)
-    if barrier is not None:
-        print(barrier.stats.line(), file=sys.stderr, flush=True)
+    if outcome.robots is not None:
+        print(outcome.robots.line(), file=sys.stderr, flush=True)
     return 0

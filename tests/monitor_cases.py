@@ -25,14 +25,14 @@ def wait_for(condition: Callable[[], object], what: str, seconds: float = 10.0) 
 class PlayGame:
     """A `chaincatch play` game running in its own processes, and where to follow it."""
 
-    process: subprocess.Popen
+    process: subprocess.Popen[str]
     endpoint: str
     trace: Path
 
 
 @contextmanager
 def play_game(
-    tmp_path: Path, agents: int = 4, seed: int = 2, max_steps: int = 400
+    tmp_path: Path, agents: int = 4, seed: int = 2, max_steps: int = 400, *extra: str
 ) -> Iterator[PlayGame]:
     """Start `chaincatch play` (coordinator + one process per agent); killed on exit if alive."""
     trace = tmp_path / "play.jsonl"
@@ -52,6 +52,7 @@ def play_game(
             str(trace),
             "--quiet",
             "--json",
+            *extra,
         ],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -63,7 +64,7 @@ def play_game(
         stop_process(process)
 
 
-def stop_process(process: subprocess.Popen) -> None:
+def stop_process(process: subprocess.Popen[str]) -> None:
     """Kill `process` if it still runs, and close its pipes."""
     if process.poll() is None:
         process.kill()
@@ -73,7 +74,7 @@ def stop_process(process: subprocess.Popen) -> None:
             stream.close()
 
 
-def play_endpoint(process: subprocess.Popen) -> str:
+def play_endpoint(process: subprocess.Popen[str]) -> str:
     """The coordinator's endpoint, from play's first lines on stderr."""
     assert process.stderr is not None
     for _ in range(50):

@@ -12,6 +12,7 @@ import itertools
 import subprocess
 import sys
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import pytest
@@ -38,7 +39,7 @@ Decide = Callable[[GameState, np.ndarray], np.ndarray]
 Apply = Callable[[GameState, np.ndarray], Cycle]
 
 
-def play(p: Params, decide: Decide, apply: Apply) -> tuple[list[np.ndarray], list[object]]:
+def play(p: Params, decide: Decide, apply: Apply) -> tuple[list[np.ndarray], list[dict[str, Any]]]:
     """The moves and the trace's step lines of a whole game played by `decide` and `apply`."""
     state = start_game(p)
     moves, lines = [], []
