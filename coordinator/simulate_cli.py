@@ -17,7 +17,7 @@ from chaincatch.protocol.foxglove_frames import FixedTimeline, McapRecording
 from chaincatch.protocol.state import GameState
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = sub.add_parser(
         "simulate",
         help="one game in one process",

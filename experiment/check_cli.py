@@ -10,7 +10,7 @@ from chaincatch.experiment.conformance import ROLES, check, render, roles_of
 from chaincatch.protocol.params import CHAIN_STRATEGIES, ESCAPEE_STRATEGIES, strategy_name_problem
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = sub.add_parser(
         "check-strategy",
         help="check a strategy (built-in or plugin): legal, deterministic, the same alone",

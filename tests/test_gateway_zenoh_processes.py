@@ -73,8 +73,10 @@ def drain(inbox: Inbox, game: str, until: Callable[[Seen], bool], timeout: float
     while not until(out) and (left := deadline - time.monotonic()) > 0:
         event = next_event(inbox, left)
         if isinstance(event, Received):
-            kind = MovesReport if event.key == done_key(game) else HealthReport
-            out.append(decode(kind, event.payload, game))
+            if event.key == done_key(game):
+                out.append(decode(MovesReport, event.payload, game))
+            else:
+                out.append(decode(HealthReport, event.payload, game))
     return out
 
 

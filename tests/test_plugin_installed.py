@@ -16,6 +16,7 @@ import subprocess
 import sys
 import sysconfig
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -78,7 +79,7 @@ def run(python: Path, *args: str, cwd: Path | None = None) -> subprocess.Complet
 def same_game(a: str, b: str) -> bool:
     """Two result objects equal but for the strategies' names."""
 
-    def plain(text: str) -> dict:
+    def plain(text: str) -> dict[str, Any]:
         r = json.loads(text)
         r["params"] = {k: v for k, v in r["params"].items() if k not in ("escapee", "chain")}
         return {k: v for k, v in r.items() if k not in ("escapee", "chain")}
