@@ -25,6 +25,8 @@ says how to get it.
 
 from __future__ import annotations
 
+import functools
+import json
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -51,6 +53,9 @@ ROLE_COLOURS = {  # the monitor page's colours (monitor/static/style.css)
     "chain": (0x2A, 0x9D, 0x5C),
 }
 WALL_COLOUR = (0x3B, 0x42, 0x52)
+NAME_COLOUR = (0x1D, 0x23, 0x30)
+LEADER_COLOUR = (0xFF, 0xC8, 0x00)
+TARGET_COLOUR = (0xE0, 0x46, 0x2F)
 MISSING_COLOUR = (0xC8, 0xC8, 0xC8)
 
 STATE_SCHEMA: dict[str, Any] = {
@@ -204,6 +209,11 @@ def catch_lines(frame: Frame, names: Sequence[str]) -> list[tuple[bool, str]]:
     return lines
 
 
+def _json(message: dict[str, Any]) -> bytes:
+    """A JSON message, compact (the SDK's own encoding puts a space after every separator)."""
+    return json.dumps(message, separators=(",", ":")).encode()
+
+
 def _agent_or_none(value: Any) -> int:
     return value if isinstance(value, int) and not isinstance(value, bool) else -1
 
@@ -211,25 +221,38 @@ def _agent_or_none(value: Any) -> int:
 # --- the scene --------------------------------------------------------------------------------
 
 
-def _colour(rgb: tuple[int, int, int], alpha: float = 1.0) -> Color:
-    from foxglove.messages import Color
+@functools.cache
+def _messages() -> Any:
+    """foxglove.messages, imported once (a scene of 100 agents builds 600 objects a cycle)."""
+    import foxglove.messages
 
-    return Color(r=rgb[0] / 255, g=rgb[1] / 255, b=rgb[2] / 255, a=alpha)
+    return foxglove.messages
+
+
+@functools.cache
+def _colour(rgb: tuple[int, int, int], alpha: float = 1.0) -> Color:
+    return _messages().Color(r=rgb[0] / 255, g=rgb[1] / 255, b=rgb[2] / 255, a=alpha)
+
+
+@functools.cache
+def _upright() -> Any:
+    return _messages().Quaternion(x=0, y=0, z=0, w=1)
 
 
 def _pose(x: float, y: float, z: float = 0.0) -> Any:
-    from foxglove.messages import Pose, Quaternion, Vector3
-
-    return Pose(position=Vector3(x=x, y=y, z=z), orientation=Quaternion(x=0, y=0, z=0, w=1))
+    fm = _messages()
+    return fm.Pose(position=fm.Vector3(x=x, y=y, z=z), orientation=_upright())
 
 
 def walls_entity(width: int, height: int, stamp: Any) -> SceneEntity:
     """The border cells as four boxes (cell (x, y) is centred on (x, y))."""
-    from foxglove.messages import CubePrimitive, SceneEntity, Vector3
+    fm = _messages()
 
-    def box(cx: float, cy: float, sx: float, sy: float) -> CubePrimitive:
-        return CubePrimitive(
-            pose=_pose(cx, cy, 0.25), size=Vector3(x=sx, y=sy, z=0.5), color=_colour(WALL_COLOUR)
+    def box(cx: float, cy: float, sx: float, sy: float) -> Any:
+        return fm.CubePrimitive(
+            pose=_pose(cx, cy, 0.25),
+            size=fm.Vector3(x=sx, y=sy, z=0.5),
+            color=_colour(WALL_COLOUR),
         )
 
     mid_x, mid_y = (width - 1) / 2, (height - 1) / 2
@@ -239,83 +262,77 @@ def walls_entity(width: int, height: int, stamp: Any) -> SceneEntity:
         box(0, mid_y, 1, height - 2),
         box(width - 1, mid_y, 1, height - 2),
     ]
-    return SceneEntity(timestamp=stamp, frame_id=SCENE_FRAME, id="walls", cubes=cubes)
+    return fm.SceneEntity(timestamp=stamp, frame_id=SCENE_FRAME, id="walls", cubes=cubes)
 
 
 def agents_entity(frame: Frame, names: Sequence[str], stamp: Any) -> SceneEntity:
     """One cylinder per agent coloured by role (grey if its robot is missing), its name above."""
-    from foxglove.messages import CylinderPrimitive, SceneEntity, TextPrimitive, Vector3
-
+    fm = _messages()
     presence = frame.get("presence") or {}
+    body, ink = fm.Vector3(x=0.8, y=0.8, z=0.6), _colour(NAME_COLOUR)
     cylinders, texts = [], []
     for robot, ((x, y), role) in enumerate(zip(frame["positions"], frame["roles"], strict=True)):
         missing = presence.get(names[robot]) == "missing"
         colour = _colour(MISSING_COLOUR if missing else ROLE_COLOURS.get(role, MISSING_COLOUR))
         cylinders.append(
-            CylinderPrimitive(
-                pose=_pose(x, y, 0.3),
-                size=Vector3(x=0.8, y=0.8, z=0.6),
-                bottom_scale=1.0,
-                top_scale=1.0,
-                color=colour,
+            fm.CylinderPrimitive(
+                pose=_pose(x, y, 0.3), size=body, bottom_scale=1.0, top_scale=1.0, color=colour
             )
         )
         texts.append(
-            TextPrimitive(
+            fm.TextPrimitive(
                 pose=_pose(x, y, 1.0),
                 billboard=True,
                 font_size=12.0,
                 scale_invariant=True,
-                color=_colour((0x1D, 0x23, 0x30)),
+                color=ink,
                 text=names[robot],
             )
         )
-    return SceneEntity(
+    return fm.SceneEntity(
         timestamp=stamp, frame_id=SCENE_FRAME, id="agents", cylinders=cylinders, texts=texts
     )
 
 
 def chain_entity(frame: Frame, stamp: Any) -> SceneEntity:
     """The chain as a line through its members in order, the leader ringed, its target marked."""
-    from foxglove.messages import LinePrimitive, Point3, SceneEntity
-
+    fm = _messages()
     positions = frame["positions"]
     lines = []
     if len(frame["chain"]) > 1:
-        points = [Point3(x=positions[i][0], y=positions[i][1], z=0.3) for i in frame["chain"]]
+        points = [fm.Point3(x=positions[i][0], y=positions[i][1], z=0.3) for i in frame["chain"]]
         lines.append(
-            LinePrimitive(thickness=0.15, points=points, color=_colour(ROLE_COLOURS["chain"], 0.9))
+            fm.LinePrimitive(
+                thickness=0.15, points=points, color=_colour(ROLE_COLOURS["chain"], 0.9)
+            )
         )
     leader, target = _agent_or_none(frame.get("leader")), _agent_or_none(frame.get("target"))
     if leader >= 0:
-        lines.append(_ring(positions[leader], 0.75, (0xFF, 0xC8, 0x00)))
+        lines.append(_ring(positions[leader], 0.75, LEADER_COLOUR))
     if target >= 0:
-        lines.append(_ring(positions[target], 0.6, (0xE0, 0x46, 0x2F)))
-    return SceneEntity(timestamp=stamp, frame_id=SCENE_FRAME, id="chain", lines=lines)
+        lines.append(_ring(positions[target], 0.6, TARGET_COLOUR))
+    return fm.SceneEntity(timestamp=stamp, frame_id=SCENE_FRAME, id="chain", lines=lines)
+
+
+RING = [(math.cos(2 * math.pi * k / 16), math.sin(2 * math.pi * k / 16)) for k in range(17)]
 
 
 def _ring(cell: Sequence[int], radius: float, rgb: tuple[int, int, int]) -> Any:
-    from foxglove.messages import LinePrimitive, LinePrimitiveLineType, Point3
-
+    fm = _messages()
     x, y = cell
-    points = [
-        Point3(
-            x=x + radius * math.cos(2 * math.pi * k / 16),
-            y=y + radius * math.sin(2 * math.pi * k / 16),
-            z=0.65,
-        )
-        for k in range(17)
-    ]
-    return LinePrimitive(
-        type=LinePrimitiveLineType.LineStrip, thickness=0.1, points=points, color=_colour(rgb)
+    points = [fm.Point3(x=x + radius * c, y=y + radius * s, z=0.65) for c, s in RING]
+    return fm.LinePrimitive(
+        type=fm.LinePrimitiveLineType.LineStrip, thickness=0.1, points=points, color=_colour(rgb)
     )
 
 
-def scene_update(header: Frame, frame: Frame, names: Sequence[str], time_ns: int) -> Any:
-    from foxglove.messages import SceneUpdate, Timestamp
+def _stamp(time_ns: int) -> Any:
+    return _messages().Timestamp(sec=time_ns // 1_000_000_000, nsec=time_ns % 1_000_000_000)
 
-    stamp = Timestamp(sec=time_ns // 1_000_000_000, nsec=time_ns % 1_000_000_000)
-    return SceneUpdate(
+
+def scene_update(header: Frame, frame: Frame, names: Sequence[str], time_ns: int) -> Any:
+    stamp = _stamp(time_ns)
+    return _messages().SceneUpdate(
         entities=[
             walls_entity(int(header["width"]), int(header["height"]), stamp),
             agents_entity(frame, names, stamp),
@@ -375,7 +392,7 @@ class GameChannels:
             self._step(frame, time_ns)
         elif kind == "result":
             result = {k: v for k, v in frame.items() if k != "v"}  # no transport envelope
-            self.result.log({**result, "game": self._game_id(frame)}, log_time=time_ns)
+            self.result.log(_json({**result, "game": self._game_id(frame)}), log_time=time_ns)
         self.logged += 1
 
     def _game_id(self, frame: Frame) -> str:
@@ -390,21 +407,19 @@ class GameChannels:
         game.missed_total += len(frame["missed"])
         name = self._game_id(frame)
         self.scene.log(scene_update(game.header, frame, game.names, time_ns), log_time=time_ns)
-        self.state.log(state_message(name, frame, game.missed_total), log_time=time_ns)
-        self.robots.log(robots_message(name, frame, game.names, game.missed), log_time=time_ns)
+        self.state.log(_json(state_message(name, frame, game.missed_total)), log_time=time_ns)
+        robots = robots_message(name, frame, game.names, game.missed)
+        self.robots.log(_json(robots), log_time=time_ns)
         self._catches(frame, time_ns)
 
     def _catches(self, frame: Frame, time_ns: int) -> None:
-        from foxglove.messages import Log, LogLevel, Timestamp
-
+        fm = _messages()
         assert self.game is not None
-        stamp = Timestamp(sec=time_ns // 1_000_000_000, nsec=time_ns % 1_000_000_000)
         for accepted, text in catch_lines(frame, self.game.names):
-            level = LogLevel.Info if accepted else LogLevel.Warning
+            level = fm.LogLevel.Info if accepted else fm.LogLevel.Warning
             name = "catch" if accepted else "rejected"
-            self.catches.log(
-                Log(timestamp=stamp, level=level, message=text, name=name), log_time=time_ns
-            )
+            log = fm.Log(timestamp=_stamp(time_ns), level=level, message=text, name=name)
+            self.catches.log(log, log_time=time_ns)
 
 
 class McapRecording(Closing):
