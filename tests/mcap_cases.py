@@ -71,3 +71,53 @@ def on(messages: list[Read], topic: str) -> list[Any]:
 
 def trace_lines(path: Path) -> list[dict[str, Any]]:
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def expected_catches(steps: list[dict[str, Any]], names: list[str]) -> list[tuple[int, str]]:
+    """(level, text) of every catch, then every rejected catch, of each cycle in order."""
+    out: list[tuple[int, str]] = []
+    for s in steps:
+        out += [
+            (2, f"cycle {s['step']}: {names[c['by']]} caught {names[c['caught']]}")
+            for c in s["catches"]
+        ]
+        out += [
+            (
+                3,
+                f"cycle {s['step']}: {names[r['by']]} did not catch {names[r['caught']]} "
+                f"({r['reason']})",
+            )
+            for r in s["rejected"]
+        ]
+    return out
+
+
+def check_against_trace(messages: list[Read], lines: list[dict[str, Any]]) -> None:
+    """Each cycle and catch of the trace is in the recording, in order."""
+    header, steps, result = lines[0], lines[1:-1], lines[-1]
+    names = [a["name"] for a in header["agents"]]
+    states = on(messages, "/state")
+    assert [s["step"] for s in states] == list(range(len(steps) + 1))
+    assert states[0]["positions"] == [[a["x"], a["y"]] for a in header["agents"]]
+    for state, step in zip(states[1:], steps, strict=True):
+        assert state["positions"] == step["positions"]
+        assert state["roles"] == step["roles"]
+        assert state["chain"] == step["chain"]
+        assert state["chain_length"] == len(step["chain"])
+        assert state["leader"] == step["leader"] and state["target"] == step["target"]
+    scenes = on(messages, "/scene")
+    assert len(scenes) == len(states)
+    for scene, state in zip(scenes, states, strict=True):
+        agents = next(e for e in scene.entities if e.id == "agents")
+        drawn = [[round(c.pose.position.x), round(c.pose.position.y)] for c in agents.cylinders]
+        assert drawn == state["positions"]
+        assert [t.text for t in agents.texts] == names
+    logs = on(messages, "/catches")
+    assert [(int(log.level), log.message) for log in logs] == expected_catches(steps, names)
+    assert len([log for log in logs if log.name == "catch"]) == len(result["catches"])
+    assert on(messages, "/result") == [{**result, "game": on(messages, "/result")[0]["game"]}]
+    robots = on(messages, "/robots")
+    assert [r["step"] for r in robots] == [s["step"] for s in states]
+    assert [sum(r["missed_total"] for r in m["robots"]) for m in robots] == [
+        s["missed_total"] for s in states
+    ]

@@ -19,6 +19,7 @@ from typing import Any
 import msgpack
 import pytest
 import zenoh
+from mcap_cases import check_against_trace, read_mcap, trace_lines
 
 from chaincatch.coordinator.play import free_port
 from chaincatch.monitor.frames import check_header, check_result, check_step
@@ -68,6 +69,7 @@ def finish(proc: subprocess.Popen[str], timeout: float = 120) -> tuple[int, str,
 
 def test_two_games_share_one_router(tmp_path: Path) -> None:
     games = {"g-a": ["--seed", "1"], "g-b": ["--seed", "2", "--escapee", "naive"]}
+    paced = {"g-a": [], "g-b": ["--rate", "100"]}  # the pace changes no byte of the trace
     with router() as endpoint:
         coords = {}
         agents = []
@@ -87,7 +89,10 @@ def test_two_games_share_one_router(tmp_path: Path) -> None:
                         endpoint,
                         "--trace",
                         str(tmp_path / f"{game}.jsonl"),
+                        "--mcap",
+                        str(tmp_path / f"{game}.mcap"),
                         "--json",
+                        *paced[game],
                     )
                 )
             for game in games:
@@ -128,6 +133,8 @@ def test_two_games_share_one_router(tmp_path: Path) -> None:
         )
         assert sim.returncode == 0
         assert (tmp_path / f"{game}.jsonl").read_bytes() == (tmp_path / "sim.jsonl").read_bytes()
+        trace = tmp_path / f"{game}.jsonl"
+        check_against_trace(read_mcap(tmp_path / f"{game}.mcap"), trace_lines(trace))
 
 
 @contextmanager
