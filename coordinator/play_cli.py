@@ -18,7 +18,12 @@ from dataclasses import dataclass, replace
 from chaincatch.coordinator.node import FrameSink, Outcome
 from chaincatch.coordinator.play import PlayOptions, play
 from chaincatch.coordinator.rules import Cycle
-from chaincatch.coordinator.simulate_cli import add_output_options, print_result, progress_bar
+from chaincatch.coordinator.simulate_cli import (
+    add_output_options,
+    open_trace,
+    print_result,
+    progress_bar,
+)
 from chaincatch.coordinator.trace import TraceWriter
 from chaincatch.errors import ConfigError
 from chaincatch.options import add_game_options, game_from_args
@@ -30,7 +35,7 @@ from chaincatch.protocol.zconfig import ZenohOptions
 WATCHED_RATE = 10.0  # cycles a second of `play --monitor`: a game a person can follow
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = sub.add_parser(
         "play",
         help="one game: a coordinator and one process per agent over Zenoh on this machine",
@@ -122,7 +127,7 @@ class Recording:
 def recording(args: argparse.Namespace, total: int) -> Iterator[Recording]:
     """The trace (`--trace`), MCAP file (`--mcap`) and progress bar (tqdm on a tty)."""
     with ExitStack() as stack:
-        trace = stack.enter_context(TraceWriter(args.trace)) if args.trace else None
+        trace = open_trace(stack, args)
         mcap = stack.enter_context(McapRecording(args.mcap)) if args.mcap else None
         bar = stack.enter_context(progress_bar(total, args))
 

@@ -33,7 +33,8 @@ def protobuf_class(schema: Schema) -> type[Message]:
     pool = descriptor_pool.DescriptorPool()
     for file in files.file:
         pool.Add(file)
-    return message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name))
+    cls: type[Message] = message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name))
+    return cls
 
 
 def read_mcap(path: Path) -> list[Read]:

@@ -10,6 +10,7 @@ import itertools
 import subprocess
 import sys
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import pytest
@@ -34,7 +35,7 @@ pytest.importorskip("numba")
 Decide = Callable[[GameState, np.ndarray], np.ndarray]
 
 
-def play(p: Params, decide: Decide) -> tuple[list[np.ndarray], list[object]]:
+def play(p: Params, decide: Decide) -> tuple[list[np.ndarray], list[dict[str, Any]]]:
     """The moves and the trace's step lines of a whole game decided by `decide`."""
     state = start_game(p)
     moves, lines = [], []
