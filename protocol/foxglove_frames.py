@@ -231,7 +231,8 @@ def _messages() -> Any:
 
 @functools.cache
 def _colour(rgb: tuple[int, int, int], alpha: float = 1.0) -> Color:
-    return _messages().Color(r=rgb[0] / 255, g=rgb[1] / 255, b=rgb[2] / 255, a=alpha)
+    colour: Color = _messages().Color(r=rgb[0] / 255, g=rgb[1] / 255, b=rgb[2] / 255, a=alpha)
+    return colour
 
 
 @functools.cache
@@ -262,7 +263,10 @@ def walls_entity(width: int, height: int, stamp: Any) -> SceneEntity:
         box(0, mid_y, 1, height - 2),
         box(width - 1, mid_y, 1, height - 2),
     ]
-    return fm.SceneEntity(timestamp=stamp, frame_id=SCENE_FRAME, id="walls", cubes=cubes)
+    walls: SceneEntity = fm.SceneEntity(
+        timestamp=stamp, frame_id=SCENE_FRAME, id="walls", cubes=cubes
+    )
+    return walls
 
 
 def agents_entity(frame: Frame, names: Sequence[str], stamp: Any) -> SceneEntity:
@@ -289,9 +293,10 @@ def agents_entity(frame: Frame, names: Sequence[str], stamp: Any) -> SceneEntity
                 text=names[robot],
             )
         )
-    return fm.SceneEntity(
+    agents: SceneEntity = fm.SceneEntity(
         timestamp=stamp, frame_id=SCENE_FRAME, id="agents", cylinders=cylinders, texts=texts
     )
+    return agents
 
 
 def chain_entity(frame: Frame, stamp: Any) -> SceneEntity:
@@ -311,7 +316,10 @@ def chain_entity(frame: Frame, stamp: Any) -> SceneEntity:
         lines.append(_ring(positions[leader], 0.75, LEADER_COLOUR))
     if target >= 0:
         lines.append(_ring(positions[target], 0.6, TARGET_COLOUR))
-    return fm.SceneEntity(timestamp=stamp, frame_id=SCENE_FRAME, id="chain", lines=lines)
+    chain: SceneEntity = fm.SceneEntity(
+        timestamp=stamp, frame_id=SCENE_FRAME, id="chain", lines=lines
+    )
+    return chain
 
 
 RING = [(math.cos(2 * math.pi * k / 16), math.sin(2 * math.pi * k / 16)) for k in range(17)]
