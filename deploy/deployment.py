@@ -16,6 +16,12 @@
     join_timeout = 120
     trace = "lab.jsonl"         # optional, as --trace
 
+    [gateway]                   # optional: the robots' radio; the coordinator then runs
+    host = "base"               #   in hardware mode (it waits for every move done)
+    port = "/dev/ttyUSB0"       # the base station's serial port, or "emulated"
+    robots = "lab-robots.toml"  # the robot file (docs/robots.md), relative to this file
+    baud = 9600                 # optional: instead of the robot file's
+
     [hosts.pi-a]                # endpoints of every process on that host, unless its own
     connect = ["tcp/192.168.1.10:7447"]
 
@@ -28,6 +34,8 @@
 Any process may also give `config = "configs/client.json5"` (a Zenoh config file, relative
 to the deployment file), `mode`, `listen` and `cfg = ["KEY:VALUE", ...]`. `commands_for`
 turns the file into this host's command lines; the launcher (launch_cli.py) runs them.
+With `port = "emulated"` the gateway's host also runs `chaincatch emulate-radio` for the
+robot file, and the gateway opens the URL it prints (`EMULATOR_URL` in the plan).
 """
 
 from __future__ import annotations
@@ -48,7 +56,11 @@ from chaincatch.protocol.params import (
 from chaincatch.protocol.zconfig import MODES, ZenohOptions
 
 PROCESS_KEYS = {"host", "config", "mode", "connect", "listen", "cfg"}
-COORDINATOR_KEYS = PROCESS_KEYS | {"deadline", "join_timeout", "trace", "json"}
+COORDINATOR_KEYS = PROCESS_KEYS | {"deadline", "join_timeout", "hardware_timeout", "trace", "json"}
+GATEWAY_KEYS = PROCESS_KEYS | {"port", "robots", "baud"}
+EMULATED = "emulated"  # [gateway] port: an emulated radio on the gateway's host
+EMULATOR_URL = "{the URL emulate-radio prints}"  # the launcher puts it in the gateway's argv
+SERVICES = frozenset({"router", "emulator"})  # run for the game's processes, then stopped
 ROBOT_KEYS = PROCESS_KEYS | {"name", "escapee", "chain"}
 BOOLEAN_FLAGS = {"allow_stay", "join_grace"}  # --x / --no-x
 
@@ -57,7 +69,7 @@ BOOLEAN_FLAGS = {"allow_stay", "join_grace"}  # --x / --no-x
 class Process:
     """One process of a deployment: its role, its host and its command-line arguments."""
 
-    role: str  # "router", "coordinator" or "agent"
+    role: str  # "router", "coordinator", "agent", "gateway" or "emulator"
     name: str
     host: str
     argv: tuple[str, ...]
@@ -89,7 +101,7 @@ def load_deployment(path: str | Path) -> Deployment:
 
 def parse_deployment(data: dict[str, Any], base: Path = Path(".")) -> Deployment:
     """A deployment from the TOML's tables; ConfigError naming the key that is wrong."""
-    _only(data, {"game", "router", "coordinator", "hosts", "robots"}, "the deployment")
+    _only(data, {"game", "router", "coordinator", "gateway", "hosts", "robots"}, "the deployment")
     game_table = dict(data.get("game", {}))
     game = check_name(str(game_table.pop("id", "default")), "game id")
     robots = data.get("robots") or []
@@ -105,7 +117,11 @@ def parse_deployment(data: dict[str, Any], base: Path = Path(".")) -> Deployment
         processes.append(_router(data["router"], hosts, base))
     if "coordinator" not in data:
         raise ConfigError("the deployment has no [coordinator]; say on which host it runs")
-    processes.append(_coordinator(data["coordinator"], hosts, base, game, names, game_args))
+    hardware = "gateway" in data
+    if hardware:
+        processes += _gateway(data["gateway"], hosts, base, game)
+    coordinator = _coordinator(data["coordinator"], hosts, base, game, names, game_args, hardware)
+    processes.append(coordinator)
     processes += [_agent(r, hosts, base, game) for r in robots]
     return Deployment(game, tuple(processes), names)
 
@@ -183,16 +199,44 @@ def _coordinator(
     game: str,
     names: tuple[str, ...],
     game_args: list[str],
+    hardware: bool,
 ) -> Process:
     _only(table, COORDINATOR_KEYS, "[coordinator]")
     host, net = _network(table, hosts, base, "[coordinator]")
     argv = ["coordinator", "--game", game, "--robots", ",".join(names), *game_args]
-    for key in ("deadline", "join_timeout", "trace"):
+    if hardware:
+        argv.append("--hardware")
+    for key in ("deadline", "join_timeout", "hardware_timeout", "trace"):
         if key in table:
             argv += ["--" + key.replace("_", "-"), str(table[key])]
     if table.get("json"):
         argv.append("--json")
     return Process("coordinator", "coordinator", host, (*argv, "--quiet", *net.argv()))
+
+
+def _gateway(table: dict[str, Any], hosts: dict[str, Any], base: Path, game: str) -> list[Process]:
+    """The gateway (and, for an emulated radio, the emulator) on the [gateway]'s host."""
+    _only(table, GATEWAY_KEYS, "[gateway]")
+    host, net = _network(table, hosts, base, "[gateway]")
+    port, robots, baud = table.get("port"), table.get("robots"), table.get("baud")
+    if not isinstance(port, str) or not port:
+        raise ConfigError(
+            '[gateway] needs port = "/dev/ttyUSB0" (the base station\'s serial port) '
+            'or port = "emulated"'
+        )
+    if not isinstance(robots, str) or not robots:
+        raise ConfigError('[gateway] needs robots = "FILE" (the robot file of docs/robots.md)')
+    if baud is not None and (type(baud) is not int or baud <= 0):
+        raise ConfigError("[gateway] baud must be a positive integer, e.g. baud = 9600")
+    robots_file = str(base / robots)
+    speed = ("--baud", str(baud)) if baud is not None else ()
+    out = []
+    if port == EMULATED:
+        emulator = ("emulate-radio", "--robots", robots_file, "--tcp", "0", *speed)
+        out.append(Process("emulator", "emulate-radio", host, emulator))
+        port = EMULATOR_URL
+    argv = ("gateway", "--port", port, "--robots", robots_file, "--game", game, *speed)
+    return [*out, Process("gateway", "gateway", host, (*argv, *net.argv()))]
 
 
 def _agent(table: dict[str, Any], hosts: dict[str, Any], base: Path, game: str) -> Process:

@@ -10,7 +10,7 @@ from typing import Any
 import pytest
 
 from chaincatch.cli import main
-from chaincatch.deploy.deployment import load_deployment, parse_deployment
+from chaincatch.deploy.deployment import EMULATOR_URL, load_deployment, parse_deployment
 from chaincatch.errors import ConfigError
 
 LAB = Path(__file__).resolve().parent.parent / "deploy" / "lab.toml"
@@ -25,8 +25,8 @@ def test_the_example_deployment_puts_each_process_on_its_host() -> None:
     assert plan.game == "lab"
     assert plan.robots == ("fb1", "fb2", "fb3", "fb4", "fb5", "fb6")
     assert plan.hosts() == ["base", "pi-a", "pi-b"]
-    assert [p.role for p in plan.on("base")] == ["router", "coordinator"]
-    coordinator = plan.on("base")[1].argv
+    assert [p.role for p in plan.on("base")] == ["router", "gateway", "coordinator"]
+    coordinator = plan.on("base")[2].argv
     assert coordinator[:5] == (
         "coordinator",
         "--game",
@@ -35,6 +35,18 @@ def test_the_example_deployment_puts_each_process_on_its_host() -> None:
         "fb1,fb2,fb3,fb4,fb5,fb6",
     )
     assert "--seed" in coordinator and "--connect" in coordinator
+    assert "--hardware" in coordinator  # the lab names its robots' radio
+    gateway = plan.on("base")[1].argv
+    assert gateway[:7] == (
+        "gateway",
+        "--port",
+        "/dev/ttyUSB0",
+        "--robots",
+        gateway[4],
+        "--game",
+        "lab",
+    )
+    assert gateway[4].endswith("deploy/lab-robots.toml") and gateway[7:9] == ("--baud", "9600")
     fb3 = next(p for p in plan.on("pi-a") if p.name == "fb3").argv
     assert fb3 == (
         "agent",
@@ -55,13 +67,34 @@ def test_the_launcher_prints_a_hosts_commands(capsys: pytest.CaptureFixture[str]
     assert main(["launch", str(LAB), "--host", "pi-a", "--dry-run"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert len(lines) == 3 and all(" agent --robot fb" in line for line in lines)
+    assert main(["launch", str(LAB), "--host", "base", "--dry-run"]) == 0
+    base = capsys.readouterr().out.splitlines()
+    assert [line.split(" -m chaincatch ")[1].split()[0] for line in base] == [
+        "router",
+        "gateway",
+        "coordinator",
+    ]
+    assert " --hardware " in base[2] and "--port /dev/ttyUSB0" in base[1]
     assert main(["launch", str(LAB), "--host", "elsewhere", "--dry-run"]) == 2
+
+
+def test_an_emulated_radio_runs_beside_the_gateway_and_without_a_gateway_no_hardware() -> None:
+    data = lab()
+    data["gateway"].update(port="emulated")
+    plan = parse_deployment(data, LAB.parent)
+    emulator, gateway = plan.on("base")[1:3]
+    assert emulator.argv[:2] == ("emulate-radio", "--robots") and "--tcp" in emulator.argv
+    assert gateway.argv[:3] == ("gateway", "--port", EMULATOR_URL)
+    del data["gateway"]
+    plan = parse_deployment(data, LAB.parent)
+    assert [p.role for p in plan.on("base")] == ["router", "coordinator"]
+    assert "--hardware" not in plan.on("base")[1].argv
 
 
 def test_boolean_parameters_become_flags() -> None:
     data = lab()
     data["game"].update(allow_stay=True, join_grace=False, literal=True)
-    argv = parse_deployment(data).on("base")[1].argv
+    argv = next(p.argv for p in parse_deployment(data).on("base") if p.role == "coordinator")
     assert "--allow-stay" in argv and "--no-join-grace" in argv and "--literal" in argv
 
 
@@ -86,6 +119,10 @@ def broken(change: Any) -> dict[str, Any]:
         (lambda d: d["robots"][0].update(speed=2), "unknown key"),
         (lambda d: d["coordinator"].update(mode="hub"), "mode 'hub'"),
         (lambda d: d["router"].update(listen=[7447]), "list of strings"),
+        (lambda d: d["gateway"].pop("port"), "needs port"),
+        (lambda d: d["gateway"].update(robots=""), "needs robots"),
+        (lambda d: d["gateway"].update(baud="fast"), "baud must be a positive integer"),
+        (lambda d: d["gateway"].update(speed=2), "unknown key"),
     ],
 )
 def test_a_broken_deployment_names_what_is_wrong(change: Any, message: str) -> None:

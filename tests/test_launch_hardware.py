@@ -1,0 +1,76 @@
+"""`chaincatch launch` of a deployment that names its robots' radio (`[gateway]`, here an
+emulated one): router, emulated radio, gateway, coordinator in hardware mode and agents, each
+a real process over Zenoh on 127.0.0.1, and the game is the one `simulate` plays."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from chaincatch.deploy.hardware_play import robots_toml
+from chaincatch.deploy.processes import chaincatch_argv, free_port
+
+pytestmark = pytest.mark.integration
+
+NAMES = [f"robot-{i}" for i in range(4)]
+GAME = {"seed": 5, "width": 20, "height": 20}
+
+
+def deployment(tmp: Path, endpoint: str) -> Path:
+    connect = f'connect = ["{endpoint}"]'
+    lines = [
+        "[game]",
+        'id = "launch-hw"',
+        *(f"{key} = {value}" for key, value in GAME.items()),
+        "[router]",
+        'host = "here"',
+        f'listen = ["{endpoint}"]',
+        "[coordinator]",
+        'host = "here"',
+        connect,
+        f'trace = "{tmp / "launch.jsonl"}"',
+        "json = true",
+        "[gateway]",
+        'host = "here"',
+        connect,
+        'port = "emulated"',
+        'robots = "robots.toml"',
+    ]
+    for name in NAMES:
+        lines += ["[[robots]]", f'name = "{name}"', 'host = "here"', connect]
+    (tmp / "robots.toml").write_text(robots_toml(NAMES), encoding="utf-8")
+    path = tmp / "deployment.toml"
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
+
+
+def test_a_deployment_with_an_emulated_radio_plays_simulates_game_through_the_gateway(
+    tmp_path: Path,
+) -> None:
+    plan = deployment(tmp_path, f"tcp/127.0.0.1:{free_port()}")
+    launched = subprocess.run(
+        chaincatch_argv("launch", str(plan), "--host", "here"),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert launched.returncode == 0, launched.stderr[-3000:]
+    options = [f"--{key}={value}" for key, value in GAME.items()]
+    simulated = subprocess.run(
+        chaincatch_argv(
+            "simulate", "--agents", "4", *options, "--json", "--trace", str(tmp_path / "sim.jsonl")
+        ),
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=True,
+    )
+    assert json.loads(launched.stdout) == json.loads(simulated.stdout)
+    assert (tmp_path / "launch.jsonl").read_bytes() == (tmp_path / "sim.jsonl").read_bytes()
+    steps = json.loads(launched.stdout)["steps"]
+    # the coordinator waited for the gateway's report of every cycle
+    assert f"hardware: {steps} cycle(s), {steps} reported, 0 without a report" in launched.stderr
+    assert "gateway: game launch-hw" in launched.stderr  # the gateway's own summary line
