@@ -238,7 +238,7 @@ def on_query(node: Coordinator, event: Asked) -> None:
     if event.key == node.start_key:  # a gateway that arrives: the robots as they are now
         event.answer(encode(GameStart.of(node.game, node.state)))
         return
-    if event.key == keys.monitor_header(node.game):
+    if keys.matches(event.key, keys.monitor_header(node.game)):  # `*` for every game too
         event.answer(msgpack.packb(node.header, use_bin_type=True))
         return
     try:

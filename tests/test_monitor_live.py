@@ -172,6 +172,10 @@ def test_a_real_play_game_is_followed_over_zenoh(tmp_path: Path) -> None:
         if thread.is_alive():
             source.close()
             thread.join(5)
+        assert play.process.stderr is not None
+        # the monitor asked every game's header (`chaincatch/*/monitor/header`): answered,
+        # not taken for a malformed join request
+        assert "rejected messages" not in play.process.stderr.read()
     trace = read_trace(play.trace)
     hub = Hub()
     assert all(hub.publish_or_count(frame) for frame in seen), hub.last_error
