@@ -21,7 +21,7 @@ import pytest
 import zenoh
 from mcap_cases import check_against_trace, read_mcap, trace_lines
 
-from chaincatch.coordinator.play import free_port
+from chaincatch.deploy.processes import free_port
 from chaincatch.monitor.frames import check_header, check_result, check_step
 from chaincatch.protocol import keys
 from chaincatch.protocol.zconfig import ZenohOptions, build_config

@@ -14,7 +14,7 @@ from typing import TypeVar
 
 import pytest
 
-from chaincatch.coordinator.play import free_port
+from chaincatch.deploy.processes import free_port
 from chaincatch.protocol.transport import (
     Asked,
     Event,
