@@ -18,11 +18,13 @@ import time
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 from chaincatch.errors import TransportError
 
 GRACE = 10.0  # seconds between SIGINT and SIGKILL
 Process = subprocess.Popen[bytes]
+AnyProcess = subprocess.Popen[Any]  # what stop() accepts: a text-mode child too
 
 
 def chaincatch_argv(command: str, *args: str, python: str = sys.executable) -> list[str]:
@@ -63,7 +65,7 @@ def spawn(
         )
 
 
-def stop(proc: Process, grace: float = GRACE) -> int:
+def stop(proc: AnyProcess, grace: float = GRACE) -> int:
     """SIGINT, then SIGKILL after `grace` seconds; the exit code."""
     if proc.poll() is None:
         proc.send_signal(signal.SIGINT)
@@ -74,7 +76,7 @@ def stop(proc: Process, grace: float = GRACE) -> int:
         return proc.wait()
 
 
-def wait_all(procs: Iterable[Process], seconds: float) -> None:
+def wait_all(procs: Iterable[AnyProcess], seconds: float) -> None:
     """Wait up to `seconds` in all for every process to end (those that do not are left)."""
     deadline = time.monotonic() + seconds
     for proc in procs:
@@ -84,7 +86,7 @@ def wait_all(procs: Iterable[Process], seconds: float) -> None:
             continue
 
 
-def stop_all(procs: Iterable[Process], grace: float = GRACE) -> list[int]:
+def stop_all(procs: Iterable[AnyProcess], grace: float = GRACE) -> list[int]:
     """SIGINT every process at once, SIGKILL those still running `grace` s later; exit codes."""
     procs = list(procs)
     for proc in procs:

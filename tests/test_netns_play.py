@@ -11,13 +11,14 @@ from __future__ import annotations
 
 import os
 import shutil
-import signal
 import subprocess
 import sys
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+
+from chaincatch.deploy.processes import stop_all
 
 pytestmark = pytest.mark.integration
 
@@ -124,14 +125,7 @@ def test_a_game_across_three_namespaces_equals_simulate(namespaces: None, tmp_pa
         for ns, proc in procs.items():
             outputs[ns], _ = proc.communicate(timeout=240)
     finally:
-        for proc in procs.values():
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGINT)
-                try:
-                    proc.wait(timeout=20)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-                    proc.wait()
+        stop_all(procs.values(), grace=20)
     assert {ns: p.returncode for ns, p in procs.items()} == {A: 0, B: 0, C: 0}, outputs
     simulated = subprocess.run(
         [
