@@ -8,6 +8,15 @@ given, nothing is discovered by accident.
 
 Mode: given, else from the config file, else `client` when only `--connect` is given
 (a process behind a router runs as a client: SPEC section 6), else `peer`.
+
+Liveliness (issue 10): a process that hangs (SIGSTOP) or a machine that vanishes without
+closing its socket loses its liveliness tokens when ITS OWN lease runs out (the lease a
+session announces is the one its peers hold it to: measured, a stopped client with a 1 s
+lease behind a router with 10 s was seen gone after 1 s, the reverse after 10 s). So every
+process gets `LEASE_MS` (1.5 s: a hung robot is reported within 2 s) with a keep-alive
+every 250 ms, and a client that lost its router tries again every 0.2-0.5 s, so that a
+restarted router has every process back within about a second. A config file or a
+`--cfg` that sets these keys wins.
 """
 
 from __future__ import annotations
@@ -23,6 +32,14 @@ import zenoh
 from chaincatch.errors import ConfigError
 
 MODES = ("peer", "client", "router")
+LEASE_MS = 1500  # Zenoh's default is 10 000: a hung agent would cost a 10 s cycle
+KEEP_ALIVE = 6  # keep-alives per lease: one every 250 ms
+CONNECT_RETRY = "{period_init_ms: 200, period_max_ms: 500, period_increase_factor: 1.5}"
+LIVELINESS_DEFAULTS = (
+    ("lease", "transport/link/tx/lease", str(LEASE_MS)),
+    ("keep_alive", "transport/link/tx/keep_alive", str(KEEP_ALIVE)),
+    ("retry", "connect/retry", CONNECT_RETRY),
+)
 
 
 @dataclass(frozen=True)
@@ -101,6 +118,9 @@ def build_config(options: ZenohOptions) -> zenoh.Config:
     config, file_text = _base(options.config)
     if "multicast" not in file_text:
         _insert(config, "scouting/multicast/enabled", "false")
+    for word, key, value in LIVELINESS_DEFAULTS:
+        if word not in file_text:
+            _insert(config, key, value)
     mode = options.mode or _file_mode(config, file_text)
     if mode is None:
         mode = "client" if options.connect and not options.listen else "peer"

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from chaincatch.errors import ConfigError
-from chaincatch.protocol.zconfig import ZenohOptions, build_config, mode_of
+from chaincatch.protocol.zconfig import LEASE_MS, ZenohOptions, build_config, mode_of
 
 
 def get(config: object, key: str) -> object:
@@ -90,3 +90,18 @@ def test_options_survive_the_command_line() -> None:
         "--cfg",
         "k:1",
     ]
+
+
+def test_every_process_gets_the_short_lease_unless_told_otherwise(tmp_path: Path) -> None:
+    """A hung process is reported after its own lease: 1.5 s, not Zenoh's 10 s (issue 10)."""
+    config = build_config(ZenohOptions(connect=("tcp/127.0.0.1:1",)))
+    assert get(config, "transport/link/tx/lease") == LEASE_MS == 1500
+    assert get(config, "transport/link/tx/keep_alive") == 6
+    assert get(config, "connect/retry")["period_max_ms"] == 500  # type: ignore[index]
+    path = tmp_path / "z.json5"
+    path.write_text("{ transport: { link: { tx: { lease: 4000, keep_alive: 4 } } } }")
+    from_file = build_config(ZenohOptions(config=str(path)))
+    assert get(from_file, "transport/link/tx/lease") == 4000
+    assert get(from_file, "transport/link/tx/keep_alive") == 4
+    overridden = build_config(ZenohOptions(cfg=("transport/link/tx/lease:2500",)))
+    assert get(overridden, "transport/link/tx/lease") == 2500
