@@ -8,8 +8,13 @@ role in the state (an escapee that is caught decides as a chain member from then
 `escapee`/`chain` override the game's strategies for this robot only.
 
 `run_agent` is the loop: it ends with 0 on game over or a Stop event (SIGINT, SIGTERM),
-with 1 when the coordinator left before the game was over. Bad messages are counted and
-logged, never fatal.
+with 1 when the coordinator stayed away for longer than `coordinator_grace`. A coordinator
+whose token disappears is waited for, not given up on: it may have been restarted (it
+resumes from its journal), the router may be restarting, or this very process may have
+been stopped for longer than its lease (its session closed and came back, and with it
+every token it sees). When the coordinator's token is back, the agent asks for its seat
+again (same id; the coordinator may give a fresh token) and plays on from the next state.
+Bad messages are counted and logged, never fatal.
 """
 
 from __future__ import annotations
@@ -21,7 +26,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from chaincatch.agent.strategies import decide
-from chaincatch.errors import GameError
+from chaincatch.errors import ConfigError, GameError
 from chaincatch.protocol import keys
 from chaincatch.protocol.messages import (
     Bounds,
@@ -55,8 +60,16 @@ class AgentSettings:
     escapee: str | None = None  # this robot's own escapee strategy (default: the game's)
     chain: str | None = None  # this robot's own chain strategy (default: the game's)
     join_timeout: float = 60.0
+    coordinator_grace: float = 60.0  # seconds to wait for a coordinator that left
     ask_timeout: float = 2.0
     retry: float = 0.3  # seconds between join attempts while no coordinator answers
+
+    def __post_init__(self) -> None:
+        if not self.coordinator_grace > 0:
+            raise ConfigError(
+                f"--coordinator-grace {self.coordinator_grace:g}: give the seconds to wait "
+                "for a coordinator that left, more than 0"
+            )
 
 
 @dataclass(frozen=True)
@@ -84,8 +97,46 @@ class Answered:
     rejections: Rejections = field(default_factory=lambda: Rejections("agent"))
 
 
+@dataclass
+class CoordinatorWatch:
+    """Whether the coordinator is here, since when it is gone, and if the seat is to be asked."""
+
+    grace: float
+    gone_since: float | None = None
+    reseat: bool = False  # it came back: ask for the seat again before answering
+
+    def left(self, now: float) -> None:
+        if self.gone_since is None:
+            self.gone_since = now
+
+    def back(self) -> bool:
+        """It is here again; whether it had been gone."""
+        was_gone, self.gone_since = self.gone_since is not None, None
+        self.reseat = self.reseat or was_gone
+        return was_gone
+
+    def given_up(self, now: float) -> bool:
+        return self.gone_since is not None and now - self.gone_since >= self.grace
+
+    def wait_s(self, now: float) -> float:
+        """How long the loop may wait for an event before it must look at the grace again."""
+        if self.gone_since is None:
+            return 1.0
+        return max(0.0, min(1.0, self.gone_since + self.grace - now))
+
+
 class Interrupted(Exception):
     """A Stop event arrived before the agent was seated."""
+
+
+def ask_seat(link: Transport, settings: AgentSettings) -> Seat | None:
+    """One join query; the seat, or None when no coordinator answered (GameError: refused)."""
+    request = encode(JoinRequest(settings.game, settings.name))
+    for raw in link.ask(keys.join(settings.game), request, settings.ask_timeout):
+        seat = read_seat(raw, settings)
+        if seat is not None:
+            return seat
+    return None
 
 
 def join_game(
@@ -95,13 +146,11 @@ def join_game(
     clock: Callable[[], float] = time.monotonic,
 ) -> Seat:
     """Ask for a seat until one is given; GameError if refused or nobody answers in time."""
-    request = encode(JoinRequest(settings.game, settings.name))
     deadline = clock() + settings.join_timeout
     while True:
-        for raw in link.ask(keys.join(settings.game), request, settings.ask_timeout):
-            seat = read_seat(raw, settings)
-            if seat is not None:
-                return seat
+        seat = ask_seat(link, settings)
+        if seat is not None:
+            return seat
         if clock() >= deadline:
             raise GameError(
                 f"no coordinator of game {settings.game!r} answered within "
@@ -188,13 +237,28 @@ def run_agent(
         return EXIT_OVER
     link.announce(keys.alive(game, settings.name))
     done = Answered()
+    watch = CoordinatorWatch(settings.coordinator_grace)
     while True:
-        event = next_event(inbox, 1.0)
+        if watch.given_up(clock()):
+            log.error(
+                "the coordinator of game %s has been gone for %g s (--coordinator-grace): "
+                "giving up; restart it with the same command line (and --journal) to go on",
+                game,
+                settings.coordinator_grace,
+            )
+            return EXIT_LOST
+        if watch.reseat:
+            try:
+                seat, done = reseat(link, settings, seat, done, watch)
+            except GameError as exc:  # refused: the game is over, or another game took its id
+                log.error("%s", exc)
+                return EXIT_LOST
+        event = next_event(inbox, watch.wait_s(clock()))
         if isinstance(event, Stop):
             return EXIT_OVER
-        if isinstance(event, Presence) and not event.alive:
-            log.warning("the coordinator of game %s left before the game was over", game)
-            return EXIT_LOST
+        if isinstance(event, Presence):
+            on_coordinator_presence(watch, event.alive, game, clock())
+            continue
         if not isinstance(event, Received) or event.key != feed:
             continue
         try:
@@ -202,3 +266,34 @@ def run_agent(
                 return EXIT_OVER
         except MessageRejected as exc:
             done.rejections.note(exc, event.key)
+
+
+def on_coordinator_presence(watch: CoordinatorWatch, alive: bool, game: str, now: float) -> None:
+    if not alive:
+        log.warning(
+            "the coordinator of game %s is gone: waiting up to %g s for it to come back",
+            game,
+            watch.grace,
+        )
+        watch.left(now)
+    elif watch.back():
+        log.warning("the coordinator of game %s is back: asking for this robot's seat", game)
+
+
+def reseat(
+    link: Transport, settings: AgentSettings, seat: Seat, done: Answered, watch: CoordinatorWatch
+) -> tuple[Seat, Answered]:
+    """The seat again from a coordinator that came back; the old one until it answers.
+
+    A new seat may carry a fresh token: the move cached for a repeated state is dropped,
+    so the next state is answered under the new token.
+    """
+    if watch.gone_since is not None:
+        return seat, done  # gone again: ask once it is back
+    fresh = ask_seat(link, settings)
+    if fresh is None:
+        return seat, done
+    watch.reseat = False
+    if fresh.id != seat.id:
+        log.warning("robot %s now has id %d (was %d)", settings.name, fresh.id, seat.id)
+    return fresh, Answered(rejections=done.rejections)

@@ -2,7 +2,7 @@
 
 Connects to the game's Zenoh network (default: a coordinator or router on
 tcp/127.0.0.1:7447), joins as NAME, plays until game over; exit code 0 on game over,
-SIGINT and SIGTERM, 1 when the coordinator left first.
+SIGINT and SIGTERM, 1 when the coordinator was gone for longer than --coordinator-grace.
 """
 
 from __future__ import annotations
@@ -44,6 +44,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         choices=CHAIN_STRATEGIES,
         help="this robot's chain strategy (default: the game's)",
     )
+    parser.add_argument(
+        "--coordinator-grace",
+        type=float,
+        default=60.0,
+        metavar="S",
+        help="seconds to keep the seat and wait for a coordinator that left (restarted, or "
+        "a router restarting) before exiting with 1 (default 60)",
+    )
     add_zenoh_options(parser)
     parser.set_defaults(func=run)
 
@@ -75,7 +83,14 @@ def setup_logging(verbose: bool) -> None:
 
 def run(args: argparse.Namespace) -> int:
     setup_logging(args.verbose)
-    settings = AgentSettings(args.game, args.robot, args.escapee, args.chain, args.join_timeout)
+    settings = AgentSettings(
+        args.game,
+        args.robot,
+        args.escapee,
+        args.chain,
+        args.join_timeout,
+        coordinator_grace=args.coordinator_grace,
+    )
     return main(settings, options_from_args(args))
 
 

@@ -77,7 +77,7 @@ def test_a_killed_agent_is_missed_then_rejoins_with_its_id(
 
 
 def test_a_hung_agent_costs_one_deadline_per_cycle_then_plays_on() -> None:
-    """SIGSTOP: its token stays (no lease expiry in 1 s), so each cycle waits the deadline."""
+    """SIGSTOP for 3 cycles (0.9 s): its token stays (1.5 s lease), so each waits the deadline."""
     params = make_params(agents=4, seed=12, max_steps=40, width=30, height=30)
     options = PlayOptions(deadline=0.3)
     seen: dict[str, Any] = {}
@@ -103,3 +103,52 @@ def test_a_hung_agent_costs_one_deadline_per_cycle_then_plays_on() -> None:
     assert outcome.result["missed_moves"] == len(hung)
     assert set(codes.values()) == {0}
     assert outcome.rejected.get("stale", 0) >= 1  # its late moves came, and were refused
+
+
+def test_an_agent_stopped_for_15_s_is_reported_within_the_lease_and_plays_on(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    """SIGSTOP for 15 s (ten leases): seen missing when its lease ends, not waited for after
+    that; SIGCONT: its session comes back, it asks for its seat again and plays to the end."""
+    caplog.set_level(logging.WARNING, logger="chaincatch.coordinator")
+    params = make_params(agents=4, seed=11, max_steps=900, width=60, height=60, chain="random")
+    options = PlayOptions(deadline=10.0)
+    seen: dict[str, Any] = {}
+    steps: list[dict[str, Any]] = []
+    took: list[float] = []  # each cycle's wall time, from the previous cycle's end
+    victim = 2
+
+    def on_ready(game: str, endpoint: str, agents: AgentProcesses) -> None:
+        seen["proc"] = agents.procs[f"robot-{victim}"]
+
+    def on_cycle(cycle: Cycle) -> None:
+        now = time.monotonic()
+        took.append(now - seen.get("last", now))
+        seen["last"] = now
+        steps.append(step_line(cycle))
+        if cycle.state.step == 20:
+            seen["proc"].send_signal(signal.SIGSTOP)
+            seen["stopped"] = now
+        if "stopped" in seen and "continued" not in seen and now - seen["stopped"] >= 15.0:
+            seen["proc"].send_signal(signal.SIGCONT)
+            seen["continued"] = cycle.state.step
+        time.sleep(0.02)  # about 40 cycles a second: the game outlasts the stop
+
+    try:
+        outcome, codes = play(params, options=options, on_ready=on_ready, on_cycle=on_cycle)
+    finally:
+        seen["proc"].send_signal(signal.SIGCONT)  # never leave it stopped (no-op once reaped)
+    missed = [i + 1 for i, s in enumerate(steps) if victim in s["missed"]]
+    assert missed, "the stopped agent was never missed"
+    first, last = missed[0], missed[-1]
+    slow = [k + 1 for k, t in enumerate(took) if t > 0.5 * options.deadline]
+    print(f"\nSIGSTOP at cycle 20: cycle {first} took {took[first - 1]:.2f} s; slow cycles {slow}")
+    assert first == 21 and missed == list(range(first, last + 1))  # one run of missed moves
+    assert took[first - 1] < 0.8 * options.deadline, "the stop was seen only at the deadline"
+    assert len(slow) == 0, "a cycle waited the deadline for the stopped agent"
+    assert seen["continued"] < last < len(steps) - 100, "it never played again after SIGCONT"
+    assert all(s["missed"] == [] for s in steps[last:])
+    assert outcome.result["missed_moves"] == len(missed)
+    assert codes == {f"robot-{i}": 0 for i in range(4)}
+    assert f"robot robot-{victim} (id {victim}) is missing" in caplog.text
+    assert f"robot robot-{victim} (id {victim}) is back" in caplog.text
