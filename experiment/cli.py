@@ -21,6 +21,8 @@ from chaincatch.experiment.plan import (
     DEFAULT_EXPERIMENTS,
     Plan,
     check_experiments,
+    is_chain_plugin,
+    is_escapee_plugin,
     parse_agents,
     parse_names,
 )
@@ -65,12 +67,12 @@ def add_experiment_options(parser: argparse.ArgumentParser) -> None:
     e.add_argument(
         "--escapees",
         metavar="LIST",
-        help=f"escapee strategies, comma-separated (default all: {','.join(ESCAPEE_STRATEGIES)})",
+        help=f"escapee strategies or plugins, comma-separated (default all: {','.join(ESCAPEE_STRATEGIES)})",
     )
     e.add_argument(
         "--chains",
         metavar="LIST",
-        help=f"chain methods, comma-separated (default all: {','.join(CHAIN_METHODS)})",
+        help=f"chain methods, comma-separated; a plugin as NAME-ends or NAME-any (default all: {','.join(CHAIN_METHODS)})",
     )
     e.add_argument(
         "--seed",
@@ -79,6 +81,13 @@ def add_experiment_options(parser: argparse.ArgumentParser) -> None:
         help="run seed: each experiment's seed derives from it (default 0)",
     )
     e.add_argument("--jobs", type=int, help="worker processes (default: every core)")
+    e.add_argument(
+        "--dask",
+        metavar="ADDRESS",
+        help="play the games on the Dask scheduler at ADDRESS (e.g. tcp://host:8786) and its "
+        "workers, on any number of machines, instead of local worker processes (--jobs is "
+        "then the cluster's business); needs pip install 'chaincatch[dask]'",
+    )
     e.add_argument(
         "--out",
         default="runs/experiment",
@@ -113,8 +122,8 @@ def plan_from_args(args: argparse.Namespace) -> Plan:
         agents=parse_agents(args.agents),
         experiments=check_experiments(args.experiments),
         seed=args.seed,
-        escapees=parse_names(args.escapees, ESCAPEE_STRATEGIES, "--escapees"),
-        chains=parse_names(args.chains, tuple(CHAIN_METHODS), "--chains"),
+        escapees=parse_names(args.escapees, ESCAPEE_STRATEGIES, "--escapees", is_escapee_plugin),
+        chains=parse_names(args.chains, tuple(CHAIN_METHODS), "--chains", is_chain_plugin),
         literal=bool(args.literal),
         options=tuple(sorted(options.items())),
     )
@@ -132,13 +141,22 @@ def run(args: argparse.Namespace) -> int:
     plan = plan_from_args(args)
     jobs = jobs_from_args(args)
     out = Path(args.out)
-    return main(plan, out, jobs, progress=not args.quiet, play_games=not args.report_only)
+    return main(
+        plan, out, jobs, progress=not args.quiet, play_games=not args.report_only, dask=args.dask
+    )
 
 
-def main(plan: Plan, out: Path, jobs: int, progress: bool = True, play_games: bool = True) -> int:
+def main(
+    plan: Plan,
+    out: Path,
+    jobs: int,
+    progress: bool = True,
+    play_games: bool = True,
+    dask: str | None = None,
+) -> int:
     """Play the run into `out` and write its outputs; the exit code."""
     try:
-        summary = execute(plan, out, jobs, progress, play_games)
+        summary = execute(plan, out, jobs, progress, play_games, dask)
     except Interrupted as stop:
         say(
             f"interrupted: {stop.done} of {stop.total} games are in {out / 'results.csv'}; "
