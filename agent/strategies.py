@@ -11,13 +11,13 @@ equations (numbers in the docstrings); SPEC section 2 and decisions D7–D11 fil
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable
-from functools import cached_property, lru_cache
+from functools import cached_property
 from types import ModuleType
 
 import numpy as np
 
+from chaincatch import compiled
 from chaincatch.protocol.geometry import (
     SQRT2,
     fellows_near_on_grid,
@@ -68,16 +68,28 @@ class Candidates:
 
     @property
     def shape(self) -> tuple[int, int]:
-        return self.cx.shape
+        shape: tuple[int, int] = self.cx.shape
+        return shape
 
     def dist(self, points: np.ndarray) -> np.ndarray:
         """(k, M) distances from each candidate cell to one point per agent ((k, 2))."""
         dx = self.cx - points[:, 0:1]
         dy = self.cy - points[:, 1:2]
-        return np.sqrt(dx * dx + dy * dy)
+        distances: np.ndarray = np.sqrt(dx * dx + dy * dy)
+        return distances
 
 
 CostFn = Callable[[Candidates], np.ndarray]
+CostTerms = dict[str, np.ndarray]  # a cost split into named terms (--explain); their sum is it
+
+
+def total(terms: CostTerms) -> np.ndarray:
+    """The cost a set of terms makes: their sum, in their order."""
+    parts = iter(terms.values())
+    cost = next(parts)
+    for part in parts:
+        cost = cost + part
+    return cost
 
 
 # --- the catcher (eq 1-2) -------------------------------------------------------------
@@ -105,7 +117,8 @@ def representation_points(s: GameState, here: np.ndarray) -> np.ndarray:
     """Eq 3: the chain member nearest to each escapee (the catcher before the first catch)."""
     pursuers = s.pursuers_by_id
     rep, _ = nearest(here, s.positions[pursuers], pursuers, ids_sorted=True)
-    return s.positions[rep]
+    points: np.ndarray = s.positions[rep]
+    return points
 
 
 def catcher_distance(c: Candidates) -> np.ndarray:
@@ -189,10 +202,14 @@ def _nnd2_from_pairs(
 
 def k_circle(c: Candidates) -> np.ndarray:
     """Eq 7: |K - CD|, plus NSD - NND where NND < NSD."""
+    return total(k_circle_terms(c))
+
+
+def k_circle_terms(c: Candidates) -> CostTerms:
     p = c.state.params
     nnd = nearest_neighbour_distance(c, p.nsd)
     crowd = np.where(nnd < p.nsd, p.nsd - nnd, 0.0)
-    return np.abs(p.k - catcher_distance(c)) + crowd
+    return {"|K - CD|": np.abs(p.k - catcher_distance(c)), "NSD - NND": crowd}
 
 
 def k_circle_rotation(c: Candidates) -> np.ndarray:
@@ -201,19 +218,26 @@ def k_circle_rotation(c: Candidates) -> np.ndarray:
     The rotation point is on the K circle at angle theta + dtheta (D8: counter-clockwise),
     clipped into the arena when it falls beyond a wall; off the band, eq 7.
     """
+    return total(k_circle_rotation_terms(c))
+
+
+def k_circle_rotation_terms(c: Candidates) -> CostTerms:
+    """On the band, the distance to the rotation point; off it, the K circle's terms."""
     p = c.state.params
     rep = c.rep
     offset = (c.here - rep).astype(np.float64)
     cd_here = np.hypot(offset[:, 0], offset[:, 1])
     on_band = (p.k - p.k2 <= cd_here) & (cd_here < p.k + p.k2)
-    cost = k_circle(c)
-    if on_band.any():
-        theta = np.arctan2(offset[:, 1], offset[:, 0]) + np.radians(p.dtheta)
-        rx = np.clip(rep[:, 0] + p.k * np.cos(theta), 1, p.width - 2)
-        ry = np.clip(rep[:, 1] + p.k * np.sin(theta), 1, p.height - 2)
-        rot = np.sqrt((c.cx - rx[:, None]) ** 2 + (c.cy - ry[:, None]) ** 2)
-        cost = np.where(on_band[:, None], rot, cost)
-    return cost
+    terms = k_circle_terms(c)
+    if not on_band.any():
+        return terms
+    theta = np.arctan2(offset[:, 1], offset[:, 0]) + np.radians(p.dtheta)
+    rx = np.clip(rep[:, 0] + p.k * np.cos(theta), 1, p.width - 2)
+    ry = np.clip(rep[:, 1] + p.k * np.sin(theta), 1, p.height - 2)
+    rot = np.sqrt((c.cx - rx[:, None]) ** 2 + (c.cy - ry[:, None]) ** 2)
+    band = on_band[:, None]
+    off = {name: np.where(band, 0.0, term) for name, term in terms.items()}
+    return {**off, "to rotation point": np.where(band, rot, 0.0)}
 
 
 def slope_corners(p: Params) -> list[tuple[int, int, int, int]]:
@@ -253,15 +277,20 @@ def slope_moves(c: Candidates) -> tuple[np.ndarray, np.ndarray]:
 def sliding_slope(c: Candidates) -> np.ndarray:
     """K circle (eq 7) plus the virtual slopes of D9: on a slope, only the slide is legal,
     unless the slide's cell is blocked, which lifts the restriction for this cycle."""
-    cost = k_circle(c)
+    return total(sliding_slope_terms(c))
+
+
+def sliding_slope_terms(c: Candidates) -> CostTerms:
+    """The K circle's terms, and `slope`: inf for the cells a slope bars this cycle."""
+    terms = k_circle_terms(c)
     on, step = slope_moves(c)
-    if on.any():
-        slide = c.here + step
-        is_slide = (c.cx == slide[:, 0:1]) & (c.cy == slide[:, 1:2])
-        free_slide = (is_slide & ~c.blocked).any(axis=1)
-        restricted = on & free_slide
-        cost = np.where(restricted[:, None] & ~is_slide, np.inf, cost)
-    return cost
+    if not on.any():
+        return terms
+    slide = c.here + step
+    is_slide = (c.cx == slide[:, 0:1]) & (c.cy == slide[:, 1:2])
+    free_slide = (is_slide & ~c.blocked).any(axis=1)
+    restricted = on & free_slide
+    return {**terms, "slope": np.where(restricted[:, None] & ~is_slide, np.inf, 0.0)}
 
 
 # --- the chain (eq 12-18) -------------------------------------------------------------
@@ -290,15 +319,21 @@ def _chain_ready(c: Candidates) -> bool:
 def tagging(c: Candidates) -> np.ndarray:
     """Eq 12-14: the leader keeps `leader_distance` from its target; every other member
     keeps R_safe = 1.5 D from its neighbour towards the leader (the member it is tagged to)."""
+    return total(tagging_terms(c))
+
+
+def tagging_terms(c: Candidates) -> CostTerms:
     if not _chain_ready(c):
-        return random_move(c)
+        return {"random": random_move(c)}
     s, p = c.state, c.state.params
     view = ChainView(s, c.ids)
     to_target = c.dist(np.broadcast_to(s.positions[s.target], c.here.shape))
     to_tag = c.dist(s.positions[view.neighbour])
-    return np.where(
-        view.is_leader[:, None], np.abs(p.leader_distance - to_target), np.abs(p.r_safe - to_tag)
-    )
+    lead = view.is_leader[:, None]
+    return {
+        "|leader_distance - D_l|": np.where(lead, np.abs(p.leader_distance - to_target), 0.0),
+        "|R_safe - D_tag|": np.where(lead, 0.0, np.abs(p.r_safe - to_tag)),
+    }
 
 
 def variance_distance(view: ChainView, p: Params) -> np.ndarray:
@@ -309,22 +344,29 @@ def variance_distance(view: ChainView, p: Params) -> np.ndarray:
         steps = np.minimum(i - 1, view.m - i)
     else:
         steps = np.abs(view.lead_index - view.index)
-    return p.leader_distance + radius * steps
+    distances: np.ndarray = p.leader_distance + radius * steps
+    return distances
 
 
 def variance(c: Candidates) -> np.ndarray:
     """Eq 16-17: |Variance[i] - D_e| to the target, plus |R_c - D_c| when the cell is
     outside (r1, r2) from the neighbour towards the leader (the leader has no link term)."""
+    return total(variance_terms(c))
+
+
+def variance_terms(c: Candidates) -> CostTerms:
     if not _chain_ready(c):
-        return random_move(c)
+        return {"random": random_move(c)}
     s, p = c.state, c.state.params
     view = ChainView(s, c.ids)
     to_target = c.dist(np.broadcast_to(s.positions[s.target], c.here.shape))
-    cost = np.abs(variance_distance(view, p)[:, None] - to_target)
     d_c = c.dist(s.positions[view.neighbour])
     r_c = (p.r1 + p.r2) / 2.0
     outside = ~((p.r1 < d_c) & (d_c < p.r2)) & ~view.is_leader[:, None]
-    return cost + np.where(outside, np.abs(r_c - d_c), 0.0)
+    return {
+        "|Variance[i] - D_e|": np.abs(variance_distance(view, p)[:, None] - to_target),
+        "|R_c - D_c|": np.where(outside, np.abs(r_c - d_c), 0.0),
+    }
 
 
 def random_chain(c: Candidates) -> np.ndarray:
@@ -365,6 +407,16 @@ CHAIN_COSTS: dict[str, CostFn] = {"random": random_chain, "tagging": tagging, "v
 assert tuple(ESCAPEE_COSTS) == ESCAPEE_STRATEGIES and tuple(CHAIN_COSTS) == CHAIN_STRATEGIES
 
 
+# The cost functions whose cost is a sum of several named terms (the others have one).
+COST_TERMS: dict[CostFn, Callable[[Candidates], CostTerms]] = {
+    k_circle: k_circle_terms,
+    k_circle_rotation: k_circle_rotation_terms,
+    sliding_slope: sliding_slope_terms,
+    tagging: tagging_terms,
+    variance: variance_terms,
+}
+
+
 def cost_function(role: int, escapee: str, chain: str) -> CostFn:
     """The cost an agent of `role` uses; the catcher moves at random with a random chain
     and chases the nearest escapee with any other (a plugin's too)."""
@@ -395,7 +447,7 @@ def choose(c: Candidates, cost: np.ndarray) -> np.ndarray:
     pick = np.argmin(np.where(tied, draw, NO_DRAW), axis=1)
     stuck = np.isinf(best[:, 0])  # every cell blocked: stay
     rows = np.arange(cost.shape[0])
-    cells = np.empty_like(c.here)
+    cells: np.ndarray = np.empty_like(c.here)
     cells[:, 0] = c.cx[rows, pick]
     cells[:, 1] = c.cy[rows, pick]
     cells[stuck] = c.here[stuck]
@@ -451,19 +503,8 @@ def _role_costs(
 # --- the compiled path (agent/kernels.py) ------------------------------------------
 
 
-CORE_ENV = "CHAINCATCH_CORE"  # "numpy": never use the compiled kernels
-
-
-@lru_cache(maxsize=1)
 def _kernels() -> ModuleType | None:
-    """agent/kernels.py, imported on first use; None without numba or with CORE_ENV=numpy."""
-    if os.environ.get(CORE_ENV, "") == "numpy":
-        return None
-    try:
-        from chaincatch.agent import kernels
-    except ImportError:
-        return None
-    return kernels
+    return compiled.kernels("chaincatch.agent.kernels")
 
 
 def _kernel_code(k: ModuleType, cost_fn: CostFn) -> int:
@@ -477,64 +518,86 @@ def _kernel_code(k: ModuleType, cost_fn: CostFn) -> int:
         sliding_slope: k.SLIDING_SLOPE,
         tagging: k.TAGGING,
         variance: k.VARIANCE,
+        random_chain: k.RANDOM_CHAIN,
     }
-    return codes.get(cost_fn, k.GIVEN)
+    code: int = codes.get(cost_fn, k.GIVEN)
+    return code
+
+
+_PARAMS_CACHE: dict[int, tuple[Params, tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
+
+
+def _kernel_params(p: Params) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The game's numbers as the kernels take them, kept per Params object (hashing and
+    comparing a Params costs more than a whole cycle's choice)."""
+    hit = _PARAMS_CACHE.get(id(p))
+    if hit is not None and hit[0] is p:
+        return hit[1]
+    lo, hi = p.link_band()
+    radius = p.diameter / 2.0
+    costs = (p.k, p.k2, p.nsd, p.maxconstant, p.leader_distance, p.r_safe, p.r1, p.r2, radius)
+    fparams = np.array([*costs, TIE_EPS, lo, hi], dtype=np.float64)
+    iparams = np.array(
+        [p.width, p.height, p.slope_leg, p.catch_by != "ends", p.literal], dtype=np.int64
+    )
+    if len(_PARAMS_CACHE) >= 64:
+        _PARAMS_CACHE.clear()
+    _PARAMS_CACHE[id(p)] = (p, (fparams, iparams, MOVES[: 9 if p.allow_stay else 8]))
+    return _PARAMS_CACHE[id(p)][1]
+
+
+_NONE_GIVEN = (np.zeros((0, 9)), np.zeros((0, 2)), np.zeros(0, dtype=bool))
 
 
 def _decide_compiled(
     k: ModuleType, state: GameState, ids: np.ndarray, escapee: str | None, chain: str | None
 ) -> np.ndarray:
-    s, p = state, state.params
-    n_moves = 9 if p.allow_stay else 8
+    s = state
+    fparams, iparams, moves = _kernel_params(s.params)
+    role_costs = _role_costs(s, escapee, chain)
+    by_role = tuple(_kernel_code(k, fn) for _, fn in role_costs)
+    given, rotation, on_band = _NONE_GIVEN
+    if k.GIVEN in by_role or k.K_CIRCLE_ROTATION in by_role:
+        given, rotation, on_band = _given_costs(k, s, ids, role_costs, by_role)
+    cells: np.ndarray = k.decide_cells(
+        s.positions, s.roles, s.chain_array, ids, _by_role_array(by_role), moves, given,
+        s.leader, s.target, fparams, iparams, rotation, on_band,
+        np.uint64(mix_head(s.params.seed, s.step + 1, TIE_SALT)),
+    )  # fmt: skip
+    return cells
+
+
+_BY_ROLE: dict[tuple[int, ...], np.ndarray] = {}
+
+
+def _by_role_array(by_role: tuple[int, ...]) -> np.ndarray:
+    if by_role not in _BY_ROLE:
+        _BY_ROLE[by_role] = np.array(by_role, dtype=np.int64)
+    return _BY_ROLE[by_role]
+
+
+def _given_costs(
+    k: ModuleType,
+    s: GameState,
+    ids: np.ndarray,
+    role_costs: list[tuple[int, CostFn]],
+    by_role: tuple[int, ...],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What the kernels take from numpy: the costs of cost functions they do not know,
+    and k-circle-rotation's rotation points."""
     roles = s.roles[ids]
-    codes = np.full(ids.size, k.ZERO, dtype=np.int64)
-    given = np.zeros((ids.size, n_moves))
+    given = np.zeros((ids.size, 9 if s.params.allow_stay else 8))
     rotation = np.zeros((ids.size, 2))
     on_band = np.zeros(ids.size, dtype=bool)
-    for role, cost_fn in _role_costs(state, escapee, chain):
+    for role, cost_fn in role_costs:
         rows = np.flatnonzero(roles == role)
         if not rows.size:
             continue
-        code = _kernel_code(k, cost_fn)
-        codes[rows] = code
-        if code == k.GIVEN:
+        if by_role[role] == k.GIVEN:
             given[rows] = cost_fn(Candidates(s, ids[rows]))
-        elif code == k.K_CIRCLE_ROTATION:
+        elif by_role[role] == k.K_CIRCLE_ROTATION:
             on_band[rows], rotation[rows] = _rotation_points(s, ids[rows])
-    fparams = np.array(
-        [
-            p.k,
-            p.k2,
-            p.nsd,
-            p.maxconstant,
-            p.leader_distance,
-            p.r_safe,
-            p.r1,
-            p.r2,
-            p.diameter / 2.0,
-            TIE_EPS,
-        ],
-        dtype=np.float64,
-    )
-    iparams = np.array([p.width, p.height, p.slope_leg, p.catch_by != "ends"], dtype=np.int64)
-    return k.decide_cells(
-        s.positions,
-        s.blocked_grid,
-        ids,
-        codes,
-        MOVES[:n_moves],
-        given,
-        s.escapees,
-        s.pursuers_by_id,
-        np.asarray(s.chain, dtype=np.int64),
-        s.leader,
-        s.target,
-        fparams,
-        iparams,
-        rotation,
-        on_band,
-        np.uint64(mix_head(p.seed, s.step + 1, TIE_SALT)),
-    )
+    return given, rotation, on_band
 
 
 def _rotation_points(s: GameState, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -12,11 +12,18 @@ Everything arrives through one inbox read by one loop (`_wait`); `handle` is the
 place where an event changes the coordinator's view. A bad message is rejected, counted
 and logged (`Rejections`), never fatal. The clock is injected, so tests can drive it.
 
-Hardware mode (robots behind an XBee gateway, `settings.hardware`): the coordinator first
-waits for the gateway's liveliness token, then after each cycle's moves are applied and
-before the next state is published, it publishes the cycle's `CycleGoal` and waits for the
-gateway's `MovesReport` of that cycle (coordinator/hardware.py). Both waits are conditions
-of the same loop: joins, presence changes and Ctrl-C are handled while it waits.
+For an XBee gateway, the coordinator publishes a `GameStart` before the first cycle (and
+answers it on `start` with the game as it is then), and after each cycle's moves are
+applied, before the next state, the cycle's `CycleGoal`. In hardware mode
+(`settings.hardware`) it first waits for the gateway's liveliness token, and each cycle for
+the gateway's `MovesReport` of that cycle, repeating the goal (coordinator/hardware.py).
+These waits are conditions of the same loop: joins, presence changes and Ctrl-C are
+handled while it waits.
+
+The pace (`settings.rate`, cycles per second; 0: as fast as the moves come): a cycle's
+state goes out at least 1/rate seconds after the previous one, the loop handling events
+while it waits. Only the time changes, never the game: the same moves, the same trace.
+The header frame carries the rate (and whether robots set the pace) for the monitor.
 """
 
 from __future__ import annotations
@@ -44,6 +51,7 @@ from chaincatch.protocol.messages import (
     CycleGoal,
     EventsMsg,
     GameOverMsg,
+    GameStart,
     JoinRefused,
     JoinReply,
     JoinRequest,
@@ -76,6 +84,7 @@ class CoordinatorSettings:
     linger: float = 3.0  # after game over: seconds to wait for the agents to leave
     hardware: HardwareSettings | None = None  # robots: wait for "move done" (module doc)
     on_frame: FrameSink | None = None  # every monitor frame too (an MCAP recording)
+    rate: float = 0.0  # at most this many cycles a second (0: as fast as possible)
 
 
 @dataclass
@@ -172,15 +181,23 @@ class Coordinator:
     awaiting: int | None = None  # hardware mode: the cycle whose report the loop waits for
     report: MovesReport | None = None  # ... and that report, once it came
     robots: BarrierStats = field(default_factory=BarrierStats)
+    opened_at: float = 0.0  # when the open cycle's state first went out (the pace)
 
     def __post_init__(self) -> None:
         self.roster = Roster(self.state.names)
         self.box = MoveBox(self.state.step + 1)
         self.bounds = Bounds.of(self.state.params)
-        self.header = {**header_line(self.state), "game": self.settings.game, "v": VERSION}
+        self.header = {
+            **header_line(self.state),
+            "game": self.settings.game,
+            "v": VERSION,
+            "rate": self.settings.rate,
+            "hardware": self.settings.hardware is not None,
+        }
         self.keys_moves = keys.moves(self.settings.game)
         self.done_key = keys.gateway_done(self.settings.game)
         self.gateway_key = keys.gateway_alive(self.settings.game)
+        self.start_key = keys.start(self.settings.game)
 
     @property
     def game(self) -> str:
@@ -218,7 +235,10 @@ def on_move(node: Coordinator, event: Received) -> None:
 
 
 def on_query(node: Coordinator, event: Asked) -> None:
-    if event.key == keys.monitor_header(node.game):
+    if event.key == node.start_key:  # a gateway that arrives: the robots as they are now
+        event.answer(encode(GameStart.of(node.game, node.state)))
+        return
+    if keys.matches(event.key, keys.monitor_header(node.game)):  # `*` for every game too
         event.answer(msgpack.packb(node.header, use_bin_type=True))
         return
     try:
@@ -343,20 +363,26 @@ def wait_for_gateway(node: Coordinator) -> None:
         )
 
 
-def await_robots(node: Coordinator, cycle: Cycle) -> None:
-    """Hardware mode: publish the cycle's goal, handle events until the gateway reports it."""
+def send_goal(node: Coordinator, cycle: Cycle) -> Callable[[], None]:
+    """Publish where every robot must stand after `cycle`; the same again, as a function."""
+    positions = tuple(map(tuple, cycle.state.positions.tolist()))
+    goal = encode(CycleGoal(node.game, cycle.state.step, positions))
+    key = keys.gateway_goal(node.game)
+
+    def again() -> None:
+        node.link.publish(key, goal)
+
+    again()
+    return again
+
+
+def await_robots(node: Coordinator, cycle: Cycle, goal_again: Callable[[], None]) -> None:
+    """Hardware mode: handle events until the gateway reports `cycle`, repeating its goal."""
     hardware = node.settings.hardware
     assert hardware is not None
     started, step = node.clock(), cycle.state.step
-    positions = tuple(map(tuple, cycle.state.positions.tolist()))
-    goal = encode(CycleGoal(node.game, step, positions))
     node.awaiting, node.report = step, None
-
-    def send_goal() -> None:
-        node.link.publish(keys.gateway_goal(node.game), goal)
-
-    send_goal()
-    wait_until(node, lambda: node.report is not None, hardware.timeout, send_goal, hardware.resend)
+    wait_until(node, lambda: node.report is not None, hardware.timeout, goal_again, hardware.resend)
     node.awaiting = None
     node.robots.record(step, node.report, hardware, node.clock() - started)
 
@@ -368,7 +394,17 @@ def open_cycle(node: Coordinator) -> None:
     """Publish the state and start collecting the moves of the next cycle."""
     node.box = MoveBox(node.state.step + 1)
     node.state_bytes = encode(StateMsg.of(node.game, node.state))
+    node.opened_at = node.clock()
     send_state(node)
+
+
+def keep_pace(node: Coordinator) -> None:
+    """With a rate: handle events until 1/rate has passed since the open cycle began."""
+    if node.settings.rate <= 0:
+        return
+    left = node.opened_at + 1.0 / node.settings.rate - node.clock()
+    if left > 0:
+        wait_until(node, lambda: False, left)
 
 
 def send_state(node: Coordinator) -> None:
@@ -391,9 +427,11 @@ def play_cycle(node: Coordinator) -> Cycle:
     )
     targets, missed = node.box.targets(state)
     cycle = apply_cycle(state, targets, missed=missed)
+    goal_again = send_goal(node, cycle)  # for a gateway: it moves its robots there
     if node.settings.hardware is not None:
-        await_robots(node, cycle)
+        await_robots(node, cycle, goal_again)
     node.state, node.decisions = cycle.state, node.box.decide_us
+    keep_pace(node)
     if not node.state.over:
         open_cycle(node)
     node.link.publish(keys.events(node.game), encode(events_of(node.game, cycle)))
@@ -456,6 +494,7 @@ def coordinator_node(
     link.subscribe(keys.moves(game), inbox)
     link.serve(keys.join(game), inbox)
     link.serve(keys.monitor_header(game), inbox)
+    link.serve(keys.start(game), inbox)
     link.watch(keys.all_alive(game), inbox)
     if settings.hardware is not None:
         link.subscribe(keys.gateway_done(game), inbox)
@@ -481,6 +520,7 @@ def run_coordinator(
             if settings.hardware is not None:
                 wait_for_gateway(node)
             wait_for_robots(node)
+            link.publish(node.start_key, encode(GameStart.of(node.game, node.state)))
             if not node.state.over:
                 open_cycle(node)
             while not node.state.over:

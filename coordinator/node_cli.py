@@ -15,10 +15,15 @@ from dataclasses import replace
 
 from chaincatch.agent.node_cli import add_node_options, setup_logging
 from chaincatch.coordinator.engine import Placement, random_start, start_game
+from chaincatch.coordinator.game_cli import (
+    add_timing_options,
+    join_timeout_for,
+    rate_from_args,
+    recording,
+    report,
+)
 from chaincatch.coordinator.hardware import HardwareSettings
 from chaincatch.coordinator.node import CoordinatorSettings, run_coordinator
-from chaincatch.coordinator.play import PlayOptions
-from chaincatch.coordinator.play_cli import add_timing_options, recording, report
 from chaincatch.coordinator.simulate_cli import add_output_options
 from chaincatch.errors import ConfigError
 from chaincatch.options import add_game_options, game_from_args
@@ -31,7 +36,7 @@ from chaincatch.protocol.zenoh_transport import ZenohTransport
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = sub.add_parser(
         "coordinator",
         help="the coordinator of a game over several machines",
@@ -91,9 +96,10 @@ def run(args: argparse.Namespace) -> int:
     )
     settings = CoordinatorSettings(
         args.game,
-        join_timeout=PlayOptions(args.join_timeout).timeout_for(params.agents),
+        join_timeout=join_timeout_for(params.agents, args.join_timeout),
         deadline=args.deadline,
         hardware=hardware,
+        rate=rate_from_args(args),
     )
     network = options_from_args(args).with_defaults(listen=[DEFAULT_LISTEN])
     inbox: Inbox = queue.SimpleQueue()
