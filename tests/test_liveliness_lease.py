@@ -79,7 +79,8 @@ def watcher(endpoint: str, inbox: Inbox) -> ZenohTransport:
 
 def wait_presence(inbox: Inbox, keys: list[str], alive: bool, timeout: float) -> dict[str, float]:
     """Seconds until each key of `keys` is seen alive (or gone); keys not seen are left out."""
-    t0, seen = time.monotonic(), {}
+    t0 = time.monotonic()
+    seen: dict[str, float] = {}
     while len(seen) < len(keys) and (left := t0 + timeout - time.monotonic()) > 0:
         event = next_event(inbox, left)
         if isinstance(event, Presence) and event.key in keys and event.alive == alive:
