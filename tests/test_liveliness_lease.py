@@ -21,7 +21,7 @@ from contextlib import AbstractContextManager, ExitStack, contextmanager
 
 import pytest
 
-from chaincatch.coordinator.play import free_port
+from chaincatch.deploy.processes import free_port
 from chaincatch.protocol.transport import Inbox, Presence, next_event
 from chaincatch.protocol.zconfig import LEASE_MS, ZenohOptions, build_config
 from chaincatch.protocol.zenoh_transport import ZenohTransport
