@@ -52,6 +52,7 @@ from chaincatch.protocol.messages import (
     EventsMsg,
     GameOverMsg,
     GameStart,
+    HealthReport,
     JoinRefused,
     JoinReply,
     JoinRequest,
@@ -180,6 +181,7 @@ class Coordinator:
     gateway_up: bool = False  # hardware mode: the gateway's token is alive
     awaiting: int | None = None  # hardware mode: the cycle whose report the loop waits for
     report: MovesReport | None = None  # ... and that report, once it came
+    link_health: dict[str, dict[str, Any]] = field(default_factory=dict)  # the gateway's last
     robots: BarrierStats = field(default_factory=BarrierStats)
     opened_at: float = 0.0  # when the open cycle's state first went out (the pace)
 
@@ -196,6 +198,7 @@ class Coordinator:
         }
         self.keys_moves = keys.moves(self.settings.game)
         self.done_key = keys.gateway_done(self.settings.game)
+        self.health_key = keys.gateway_health(self.settings.game)
         self.gateway_key = keys.gateway_alive(self.settings.game)
         self.start_key = keys.start(self.settings.game)
 
@@ -214,6 +217,8 @@ def handle(node: Coordinator, event: Event) -> None:
         if isinstance(event, Received):
             if event.key == node.done_key:
                 on_report(node, event)
+            elif event.key == node.health_key:
+                on_health(node, event)
             else:
                 on_move(node, event)
         elif isinstance(event, Asked):
@@ -303,6 +308,11 @@ def on_report(node: Coordinator, event: Received) -> None:
             log.warning("gateway: cycle %d (late): failed %s", report.cycle, dict(report.failed))
         return
     node.report = report
+
+
+def on_health(node: Coordinator, event: Received) -> None:
+    """The gateway's link-health report: each robot's counters, for the monitor frames."""
+    node.link_health = dict(decode(HealthReport, event.payload, node.game).robots)
 
 
 def on_gateway(node: Coordinator, event: Presence) -> None:
@@ -449,15 +459,19 @@ def events_of(game: str, cycle: Cycle) -> EventsMsg:
 
 
 def monitor_step(node: Coordinator, cycle: Cycle) -> dict[str, Any]:
-    """The trace's step line, with the game, presence and each robot's decision time."""
+    """The trace's step line, with the game, presence, each robot's decision time and, in
+    hardware mode, the gateway's last link-health counters (so recordings have them too)."""
     names = node.state.names
-    return {
+    frame = {
         **step_line(cycle),
         "game": node.game,
         "v": VERSION,
         "presence": node.roster.presence(),
         "decision_ms": {names[i]: us / 1000.0 for i, us in sorted(node.decisions.items())},
     }
+    if node.link_health:
+        frame["link_health"] = node.link_health
+    return frame
 
 
 def publish_frame(node: Coordinator, frame: dict[str, Any]) -> None:
@@ -498,6 +512,7 @@ def coordinator_node(
     link.watch(keys.all_alive(game), inbox)
     if settings.hardware is not None:
         link.subscribe(keys.gateway_done(game), inbox)
+        link.subscribe(keys.gateway_health(game), inbox)
         link.watch(keys.gateway_alive(game), inbox)
     link.announce(keys.coordinator(game))
     yield node

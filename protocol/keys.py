@@ -14,7 +14,7 @@ other's data. `docs/protocol.md` lists every key with the message it carries:
     chaincatch/<game>/start              coordinator -> gateway: GameStart; queryable: the same, now
     chaincatch/<game>/gateway/goal       coordinator -> gateway: CycleGoal, each cycle
     chaincatch/<game>/gateway/done       gateway -> coordinator, monitor: MovesReport per cycle
-    chaincatch/<game>/gateway/health     gateway -> monitor: HealthReport (each robot's link)
+    chaincatch/<game>/gateway/health     gateway -> monitor, coordinator: HealthReport (each robot's link)
     chaincatch/<game>/gateway/alive      liveliness token of the gateway
 """
 

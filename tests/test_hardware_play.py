@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from mcap_cases import check_against_trace, on, read_mcap, trace_lines
 from process_cases import interrupt_after_steps
 
 pytestmark = pytest.mark.integration
@@ -47,8 +48,19 @@ def run_cli(args: list[str], timeout: float = 240) -> subprocess.CompletedProces
 
 @pytest.mark.parametrize("game", CASES, ids=lambda g: "-".join(g[1::2][:4]))
 def test_a_hardware_game_is_the_game_simulate_plays(tmp_path: Path, game: list[str]) -> None:
+    mcap = tmp_path / "hw.mcap"
     played = run_cli(
-        ["play", "--hardware", "emulated", *game, "--json", "--trace", str(tmp_path / "hw.jsonl")]
+        [
+            "play",
+            "--hardware",
+            "emulated",
+            *game,
+            "--json",
+            "--trace",
+            str(tmp_path / "hw.jsonl"),
+            "--mcap",
+            str(mcap),
+        ]
     )
     assert played.returncode == 0, played.stderr
     simulated = run_cli(["simulate", *game, "--json", "--trace", str(tmp_path / "sim.jsonl")])
@@ -60,6 +72,10 @@ def test_a_hardware_game_is_the_game_simulate_plays(tmp_path: Path, game: list[s
     steps = json.loads(played.stdout)["steps"]
     assert f"hardware: {steps} cycle(s), {steps} reported, 0 without a report" in barrier
     assert "failed moves {}, missing results {}" in barrier
+    # the recording has every cycle and, from the gateway's reports, each robot's link health
+    check_against_trace(read_mcap(mcap), trace_lines(tmp_path / "hw.jsonl"))
+    last = on(read_mcap(mcap), "/robots")[-1]["robots"]
+    assert all(isinstance(robot["link_health"], dict) for robot in last), last
 
 
 def test_sigint_stops_a_hardware_game_and_every_process_it_started(tmp_path: Path) -> None:
