@@ -102,13 +102,19 @@ def keep_monitor_open(inbox: Inbox) -> None:
         continue
 
 
+def pace(args: argparse.Namespace) -> float:
+    """play's rate: --rate, else 10 cycles/s with --monitor (its point is to be watched),
+    else as fast as possible; robots behind a gateway set their own pace."""
+    return rate_from_args(args, watched=args.monitor and not args.hardware)
+
+
 def run(args: argparse.Namespace) -> int:
     params, placement = game_from_args(args)
     options = PlayOptions(
         join_timeout=args.join_timeout,
         deadline=args.deadline,
         log_dir=args.agent_logs,
-        rate=rate_from_args(args, watched=args.monitor and not args.hardware),
+        rate=pace(args),
     )
     inbox: Inbox = queue.SimpleQueue()
     stop_on_signals(inbox)

@@ -15,6 +15,9 @@ from pathlib import Path
 import pytest
 from mcap_cases import read_mcap
 
+from chaincatch.cli import build_parser
+from chaincatch.deploy.play_cli import pace
+
 pytestmark = pytest.mark.integration
 
 CLI = [sys.executable, "-m", "chaincatch"]
@@ -56,3 +59,19 @@ def test_a_rate_that_is_not_a_rate_is_one_line_and_exit_2(command: str, rate: st
     done = run(command, "--rate", rate)
     assert done.returncode == 2, done.stderr
     assert done.stderr.count("\n") == 1 and "--rate" in done.stderr and "as fast as" in done.stderr
+
+
+@pytest.mark.parametrize(
+    ("args", "rate"),
+    [
+        ([], 0.0),
+        (["--monitor"], 10.0),
+        (["--monitor", "--rate", "0"], 0.0),
+        (["--monitor", "--rate", "2.5"], 2.5),
+        (["--monitor", "--hardware", "emulated"], 0.0),  # the robots set the pace
+        (["--hardware", "emulated", "--rate", "4"], 4.0),
+    ],
+)
+def test_play_paces_a_watched_game_at_10_by_default(args: list[str], rate: float) -> None:
+    parsed = build_parser("play").parse_args(["play", *args])
+    assert pace(parsed) == rate
