@@ -56,7 +56,7 @@ def add_foxglove_options(parser: argparse.ArgumentParser) -> None:
     fox.add_argument(
         "--foxglove",
         action="store_true",
-        help="also serve the games to the Foxglove app (foxglove.websocket.v1; "
+        help="also serve the games to the Foxglove app (its WebSocket protocol, v1; "
         "docs/monitor.md; needs the foxglove extra)",
     )
     fox.add_argument(

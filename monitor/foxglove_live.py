@@ -1,7 +1,7 @@
 """`chaincatch monitor --foxglove`: the live games in the Foxglove app, over its WebSocket protocol.
 
-foxglove-sdk's server (`foxglove.websocket.v1`) carries the channels of an MCAP recording
-(protocol/foxglove_frames.py). `FoxgloveFeed` wraps the monitor's frame source: every
+foxglove-sdk's server (Foxglove's WebSocket protocol v1; 0.30 names its subprotocol
+`foxglove.sdk.v1`) carries the channels of an MCAP recording (protocol/foxglove_frames.py). `FoxgloveFeed` wraps the monitor's frame source: every
 frame that passes through it, on its way to the page or the terminal, is also logged on
 those channels. One game is shown at a time: the one asked for (`--game`), else the game
 whose header came last.
