@@ -79,15 +79,18 @@ class Recording:
 
 
 @contextmanager
-def recording(args: argparse.Namespace, total: int) -> Iterator[Recording]:
-    """The trace (`--trace`), MCAP file (`--mcap`) and progress bar (tqdm on a tty)."""
+def recording(args: argparse.Namespace, total: int, resumed: bool = False) -> Iterator[Recording]:
+    """The trace (`--trace`), MCAP file (`--mcap`) and progress bar (tqdm on a tty).
+
+    `resumed`: the trace was continued from a journal; its header is written already.
+    """
     with ExitStack() as stack:
-        trace = open_trace(stack, args)
+        trace = open_trace(stack, args, append=resumed)
         mcap = stack.enter_context(McapRecording(args.mcap)) if args.mcap else None
         bar = stack.enter_context(progress_bar(total, args))
 
         def on_start(state: GameState) -> None:
-            if trace:
+            if trace and not resumed:
                 trace.header(state)
 
         def on_cycle(cycle: Cycle) -> None:

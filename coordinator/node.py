@@ -20,6 +20,14 @@ the gateway's `MovesReport` of that cycle, repeating the goal (coordinator/hardw
 These waits are conditions of the same loop: joins, presence changes and Ctrl-C are
 handled while it waits.
 
+A journal (`settings.journal`, coordinator/journal.py) gets every finished cycle, and the
+robots' tokens when they change, on disk before the next state is published; a game
+resumed from it (`run_coordinator(..., resumed=...)`) starts from its last cycle with the
+same tokens, waits up to one deadline for the robots to come back, and plays on.
+A cycle in which no robot is present waits its whole deadline (a router restarting must
+not let the game run to its cap in a second); when no robot has answered for
+`settings.absent_limit` seconds the game stops, with that reason (`Outcome.reason`).
+
 The pace (`settings.rate`, cycles per second; 0: as fast as the moves come): a cycle's
 state goes out at least 1/rate seconds after the previous one, the loop handling events
 while it waits. Only the time changes, never the game: the same moves, the same trace.
@@ -41,6 +49,7 @@ import numpy as np
 
 from chaincatch.coordinator.engine import Record, result_object
 from chaincatch.coordinator.hardware import BarrierStats, HardwareSettings
+from chaincatch.coordinator.journal import JournalFile
 from chaincatch.coordinator.rules import Cycle, apply_cycle
 from chaincatch.coordinator.trace import header_line, step_line
 from chaincatch.errors import GameError
@@ -86,6 +95,8 @@ class CoordinatorSettings:
     hardware: HardwareSettings | None = None  # robots: wait for "move done" (module doc)
     on_frame: FrameSink | None = None  # every monitor frame too (an MCAP recording)
     rate: float = 0.0  # at most this many cycles a second (0: as fast as possible)
+    journal: JournalFile | None = None  # every finished cycle, fsynced (the module doc)
+    absent_limit: float = 30.0  # no robot answered this long: the game stops
 
 
 @dataclass
@@ -106,6 +117,11 @@ class Roster:
         self.tokens[robot] = secrets.token_hex(8)
         self._update()
         return robot, self.tokens[robot]
+
+    def restore(self, tokens: dict[int, str]) -> None:
+        """The tokens of a resumed game: its robots' moves are taken without a new join."""
+        self.tokens.update(tokens)
+        self._update()
 
     def set_alive(self, name: str, alive: bool) -> None:
         if alive:
@@ -184,6 +200,7 @@ class Coordinator:
     link_health: dict[str, dict[str, Any]] = field(default_factory=dict)  # the gateway's last
     robots: BarrierStats = field(default_factory=BarrierStats)
     opened_at: float = 0.0  # when the open cycle's state first went out (the pace)
+    answered_at: float = 0.0  # when a cycle last had a robot's move
 
     def __post_init__(self) -> None:
         self.roster = Roster(self.state.names)
@@ -430,7 +447,7 @@ def play_cycle(node: Coordinator) -> Cycle:
     state, present = node.state, node.roster.present
     wait_until(
         node,
-        lambda: node.box.complete(present()),
+        lambda: bool(present()) and node.box.complete(present()),
         node.settings.deadline,
         tick=lambda: send_state(node),
         every=node.settings.resend,
@@ -441,6 +458,11 @@ def play_cycle(node: Coordinator) -> Cycle:
     if node.settings.hardware is not None:
         await_robots(node, cycle, goal_again)
     node.state, node.decisions = cycle.state, node.box.decide_us
+    if node.box.cells:
+        node.answered_at = node.clock()
+    if node.settings.journal is not None:  # on disk before the next state goes out
+        node.settings.journal.seats(node.roster.tokens)
+        node.settings.journal.cycle(cycle)
     keep_pace(node)
     if not node.state.over:
         open_cycle(node)
@@ -492,6 +514,21 @@ class Outcome:
     rejected: dict[str, int]
     played: int  # cycles played
     robots: BarrierStats | None = None  # hardware mode: what the robots' reports said
+    reason: str = ""  # why the game stopped early, when it was not a Stop (e.g. absent)
+
+
+@dataclass(frozen=True)
+class Resumed:
+    """A game taken up from its journal: the state after its last cycle, its record so far,
+    the robots' tokens."""
+
+    state: GameState
+    record: Record
+    tokens: dict[int, str]
+
+
+class Absent(Exception):
+    """No robot answered for the whole absent limit."""
 
 
 @contextmanager
@@ -525,17 +562,24 @@ def run_coordinator(
     settings: CoordinatorSettings,
     on_cycle: Callable[[Cycle], None] | None = None,
     clock: Clock = time.monotonic,
+    resumed: Resumed | None = None,
 ) -> Outcome:
     """Seat every robot, play every cycle, announce the end; the game's outcome."""
     with coordinator_node(link, inbox, start, settings, clock) as node:
         publish_frame(node, node.header)
-        record = Record()
-        aborted = False
+        record = take_up(node, resumed) if resumed is not None else Record()
+        aborted, reason = False, ""
         try:
             if settings.hardware is not None:
                 wait_for_gateway(node)
-            wait_for_robots(node)
+            if resumed is None:
+                wait_for_robots(node)
+            else:
+                wait_until(node, lambda: not node.roster.missing(), settings.deadline)
+            if settings.journal is not None:
+                settings.journal.seats(node.roster.tokens)
             link.publish(node.start_key, encode(GameStart.of(node.game, node.state)))
+            node.answered_at = node.clock()
             if not node.state.over:
                 open_cycle(node)
             while not node.state.over:
@@ -544,13 +588,37 @@ def run_coordinator(
                 publish_frame(node, monitor_step(node, cycle))
                 if on_cycle is not None:
                     on_cycle(cycle)
+                check_absent(node)
         except Stopped as stop:
             log.warning("coordinator stopped (%s) at cycle %d", stop, node.state.step)
             aborted = True
+        except Absent as absent:
+            log.error("%s", absent)
+            aborted, reason = True, str(absent)
         result = result_object(node.state, record)
         finish(node, result, aborted)
         robots = node.robots if settings.hardware is not None else None
-        return Outcome(result, aborted, dict(node.rejections.counts), node.state.step, robots)
+        counts = dict(node.rejections.counts)
+        return Outcome(result, aborted, counts, node.state.step, robots, reason)
+
+
+def take_up(node: Coordinator, resumed: Resumed) -> Record:
+    """The journal's game: its last state, the robots' tokens; its record so far."""
+    node.state = resumed.state
+    node.box = MoveBox(resumed.state.step + 1)
+    node.roster.restore(resumed.tokens)
+    log.warning("game %s resumed at cycle %d from its journal", node.game, node.state.step)
+    return resumed.record
+
+
+def check_absent(node: Coordinator) -> None:
+    limit = node.settings.absent_limit
+    if node.clock() - node.answered_at >= limit:
+        raise Absent(
+            f"no robot answered for {limit:g} s (--absent-limit): game {node.game} stopped "
+            f"at cycle {node.state.step}; check the router and the agents, then restart "
+            "the coordinator with its --journal to go on"
+        )
 
 
 def finish(node: Coordinator, result: dict[str, Any], aborted: bool) -> None:

@@ -4,6 +4,10 @@ Takes the game options of `simulate`, the robots' names (`--robots`, default rob
 robot-(N-1), or the scenario's names), Zenoh endpoints (default: listen on
 tcp/127.0.0.1:7447; with only `--connect`, a client of that router), and writes the same
 `--json` and `--trace` as `simulate`.
+
+With `--journal FILE` every finished cycle is on disk before the next state goes out, and
+the same command line run again after a crash resumes the game from its last cycle
+(coordinator/journal.py, coordinator/resume.py), its `--trace` continued.
 """
 
 from __future__ import annotations
@@ -11,6 +15,7 @@ from __future__ import annotations
 import argparse
 import queue
 import sys
+from contextlib import ExitStack
 from dataclasses import replace
 
 from chaincatch.agent.node_cli import add_node_options, setup_logging
@@ -23,7 +28,9 @@ from chaincatch.coordinator.game_cli import (
     report,
 )
 from chaincatch.coordinator.hardware import HardwareSettings
-from chaincatch.coordinator.node import CoordinatorSettings, run_coordinator
+from chaincatch.coordinator.journal import JournalFile
+from chaincatch.coordinator.node import CoordinatorSettings, Resumed, run_coordinator
+from chaincatch.coordinator.resume import continue_trace, resume
 from chaincatch.coordinator.simulate_cli import add_output_options
 from chaincatch.errors import ConfigError
 from chaincatch.options import add_game_options, game_from_args
@@ -65,6 +72,20 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="seconds a cycle waits for the gateway's moves-done report (default 10)",
     )
     add_output_options(parser)
+    crash = parser.add_argument_group("crashes")
+    crash.add_argument(
+        "--journal",
+        metavar="FILE",
+        help="append every finished cycle to FILE (fsynced); run the same command line "
+        "again after a crash to resume the game from FILE, its --trace continued",
+    )
+    crash.add_argument(
+        "--absent-limit",
+        type=float,
+        default=30.0,
+        metavar="S",
+        help="stop the game (exit 1) when no robot has answered for S seconds (default 30)",
+    )
     add_zenoh_options(parser)
     parser.set_defaults(func=run)
 
@@ -100,24 +121,53 @@ def run(args: argparse.Namespace) -> int:
         deadline=args.deadline,
         hardware=hardware,
         rate=rate_from_args(args),
+        absent_limit=absent_limit(args.absent_limit),
     )
     network = options_from_args(args).with_defaults(listen=[DEFAULT_LISTEN])
     inbox: Inbox = queue.SimpleQueue()
     stop_on_signals(inbox)
-    with (
-        ZenohTransport.open(build_config(network), retry_for=settings.join_timeout) as link,
-        recording(args, params.max_steps) as recorded,
-    ):
-        print(
-            f"chaincatch coordinator: game {args.game}, waiting for {params.agents} robots",
-            file=sys.stderr,
-            flush=True,
+    with ExitStack() as stack:
+        journal = (
+            stack.enter_context(JournalFile.open(args.journal, args.game, start))
+            if args.journal
+            else None
         )
+        resumed, done = resume(journal, start) if journal is not None else (None, [])
+        if resumed is not None and args.trace:
+            continue_trace(args.trace, start, done)
+        link = stack.enter_context(
+            ZenohTransport.open(build_config(network), retry_for=settings.join_timeout)
+        )
+        recorded = stack.enter_context(recording(args, params.max_steps, resumed is not None))
+        print(waiting_line(args.game, params.agents, resumed), file=sys.stderr, flush=True)
         recorded.on_start(start)
-        settings = replace(settings, on_frame=recorded.on_frame)
-        outcome = run_coordinator(link, inbox, start, settings, on_cycle=recorded.on_cycle)
+        settings = replace(settings, on_frame=recorded.on_frame, journal=journal)
+        outcome = run_coordinator(
+            link, inbox, start, settings, on_cycle=recorded.on_cycle, resumed=resumed
+        )
         ignore_signals()
         report(outcome, recorded, args.json)
     if outcome.robots is not None:
         print(outcome.robots.line(), file=sys.stderr, flush=True)
+    if outcome.reason:
+        print(f"chaincatch coordinator: {outcome.reason}", file=sys.stderr, flush=True)
+        return 1
     return 0
+
+
+def absent_limit(seconds: float) -> float:
+    if not seconds > 0:
+        raise ConfigError(
+            f"--absent-limit {seconds:g}: give the seconds without any robot's answer after "
+            "which the game stops, more than 0"
+        )
+    return seconds
+
+
+def waiting_line(game: str, agents: int, resumed: Resumed | None) -> str:
+    if resumed is None:
+        return f"chaincatch coordinator: game {game}, waiting for {agents} robots"
+    return (
+        f"chaincatch coordinator: game {game} resumed from its journal at cycle "
+        f"{resumed.state.step}, waiting for {agents} robots"
+    )

@@ -85,13 +85,19 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def open_trace(stack: ExitStack, args: argparse.Namespace) -> TraceWriter | None:
-    """The `--trace` writer (explained with `--explain`); ConfigError for --explain alone."""
+def open_trace(
+    stack: ExitStack, args: argparse.Namespace, append: bool = False
+) -> TraceWriter | None:
+    """The `--trace` writer (explained with `--explain`); ConfigError for --explain alone.
+
+    `append`: a resumed game goes on writing the trace it continued (coordinator/resume.py).
+    """
     if getattr(args, "explain", False) and not args.trace:
         raise ConfigError("--explain adds to the trace: give --trace FILE too")
     if not args.trace:
         return None
-    return stack.enter_context(TraceWriter(args.trace, explain=getattr(args, "explain", False)))
+    explain = getattr(args, "explain", False)
+    return stack.enter_context(TraceWriter(args.trace, explain=explain, append=append))
 
 
 def progress_bar(total: int, args: argparse.Namespace) -> Any:

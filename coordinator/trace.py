@@ -68,14 +68,15 @@ class TraceWriter:
     agent's decision of that cycle, from the state before it, term by term.
     """
 
-    def __init__(self, path: str | Path, explain: bool = False) -> None:
+    def __init__(self, path: str | Path, explain: bool = False, append: bool = False) -> None:
         self.path = Path(path)
         self.explain = explain
+        self.append = append  # a resumed game continues its trace (coordinator/resume.py)
         self._file: IO[str] | None = None
         self._before: GameState | None = None  # the state the next cycle decides from
 
     def __enter__(self) -> TraceWriter:
-        self._file = self.path.open("w", encoding="utf-8")
+        self._file = self.path.open("a" if self.append else "w", encoding="utf-8")
         return self
 
     def __exit__(

@@ -1,0 +1,101 @@
+"""A coordinator SIGKILLed mid-game and started again with the same command line resumes it.
+
+Every part is a separate process, as a lab runs them: `chaincatch coordinator --journal`
+listening on 127.0.0.1, four `chaincatch agent` processes connected to it. The coordinator
+is killed once its trace has 30 cycles, then run again with the very same arguments: it
+takes the game up from its journal, the agents (which waited, --coordinator-grace) ask for
+their seats again, and the game is played to its end. The finished trace is `simulate`'s,
+byte for byte: no step twice, none missing, no move missed.
+
+With `--rate 25` the kill lands almost always between two cycles (while the coordinator
+keeps the pace, after the cycle is journaled); with no rate, while a cycle collects its
+moves (the agents answer within milliseconds, so a cycle is mostly that).
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from process_cases import trace_steps
+
+from chaincatch.coordinator.journal import read_journal
+from chaincatch.deploy.processes import free_port
+
+pytestmark = pytest.mark.integration
+
+CLI = [sys.executable, "-m", "chaincatch"]
+# A random chain: the game lasts to its cap.
+GAME = [
+    "--agents",
+    "4",
+    "--seed",
+    "21",
+    "--width",
+    "30",
+    "--height",
+    "30",
+    "--max-steps",
+    "150",
+    "--chain",
+    "random",
+]
+KILL_AFTER = 30  # cycles in the trace
+
+
+def start(argv: list[str], log: Path) -> subprocess.Popen[bytes]:
+    with log.open("ab") as err:
+        return subprocess.Popen(
+            argv, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=err
+        )
+
+
+def wait_for_steps(trace: Path, steps: int, proc: subprocess.Popen[bytes]) -> None:
+    deadline = time.monotonic() + 90
+    while time.monotonic() < deadline and trace_steps(trace) < steps and proc.poll() is None:
+        time.sleep(0.02)
+    assert trace_steps(trace) >= steps, "the game did not get going"
+
+
+@pytest.mark.parametrize("rate", ["25", "0"], ids=["between-cycles", "mid-cycle"])
+def test_a_killed_coordinator_resumes_the_game_from_its_journal(tmp_path: Path, rate: str) -> None:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    trace, journal = tmp_path / "game.jsonl", tmp_path / "game.journal"
+    expected = tmp_path / "simulated.jsonl"
+    subprocess.run([*CLI, "simulate", *GAME, "--trace", str(expected)], check=True)
+    coordinator = [
+        *CLI, "coordinator", "--game", "resume", *GAME, "--listen", endpoint,
+        "--trace", str(trace), "--journal", str(journal), "--rate", rate,
+    ]  # fmt: skip
+    log = tmp_path / "coordinator.log"
+    first = start(coordinator, log)
+    agents = [
+        start([*CLI, "agent", "--robot", f"robot-{i}", "--game", "resume", "--connect", endpoint],
+              tmp_path / f"robot-{i}.log")
+        for i in range(4)
+    ]  # fmt: skip
+    try:
+        wait_for_steps(trace, KILL_AFTER, first)
+        first.send_signal(signal.SIGKILL)
+        first.wait(10)
+        killed_at = read_journal(journal.read_bytes()).last_step
+        restarted = time.monotonic()
+        second = start(coordinator, log)
+        wait_for_steps(trace, killed_at + 1, second)
+        print(f"\nkilled after cycle {killed_at}; the next cycle {time.monotonic() - restarted:.2f} s "
+              "after the restart (process start included)")  # fmt: skip
+        assert second.wait(120) == 0, log.read_text()
+        codes = [agent.wait(60) for agent in agents]
+    finally:
+        for proc in [first, *agents]:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    assert KILL_AFTER <= killed_at < 150
+    assert codes == [0, 0, 0, 0]
+    assert trace.read_text() == expected.read_text()
+    assert "resumed from its journal at cycle" in log.read_text()
