@@ -15,6 +15,7 @@ from collections.abc import Callable, Iterator
 from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, replace
 
+from chaincatch.agent import plugins
 from chaincatch.coordinator.node import FrameSink, Outcome
 from chaincatch.coordinator.play import PlayOptions, play
 from chaincatch.coordinator.rules import Cycle
@@ -192,6 +193,7 @@ def keep_monitor_open(inbox: Inbox) -> None:
 
 def run(args: argparse.Namespace) -> int:
     params, placement = game_from_args(args)
+    plugins.require(params.escapee, params.chain)  # every agent of play runs here: fail now
     options = PlayOptions(
         join_timeout=args.join_timeout,
         deadline=args.deadline,

@@ -119,6 +119,11 @@ def test_an_agent_that_cannot_load_its_strategy_refuses_its_seat() -> None:
     take_strategies(AgentSettings("g", "fb1", escapee="naive"), p)  # its own strategy loads
 
 
+def test_play_with_a_plugin_that_does_not_load_stops_before_starting(tmp_path: Path) -> None:
+    done = run_cli(["play", "--agents", "3", "--escapee", "missing.py:fn"], cwd=tmp_path)
+    assert done.returncode == 2 and "no file missing.py" in done.stderr
+
+
 @pytest.mark.integration
 def test_play_with_a_plugin_is_the_game_of_simulate(tmp_path: Path) -> None:
     game = ["--agents", "5", "--seed", "2", "--max-steps", "60", "--escapee", sample("naive_terms")]
@@ -161,3 +166,34 @@ def test_the_agent_logs_a_plugin_error_and_sends_no_move(caplog: pytest.LogCaptu
         answer_state(Link(), seat, AgentSettings("g", "robot-1"), data, Answered())  # type: ignore[arg-type]
     assert sent == []
     assert "misses its move of cycle" in caplog.text
+
+
+@pytest.mark.integration
+def test_a_robot_whose_plugin_is_missing_refuses_its_seat_over_zenoh(tmp_path: Path) -> None:
+    """The coordinator (where the file is) sends the name; the agent (where it is not) refuses."""
+    from chaincatch.coordinator.play import free_port
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    plugin_dir = tmp_path / "with"
+    plugin_dir.mkdir()
+    (plugin_dir / "mine.py").write_text(SAMPLE.read_text())
+    elsewhere = tmp_path / "without"
+    elsewhere.mkdir()
+    game = ["--game", "refuse", "--agents", "2", "--robots", "a,b", "--max-steps", "2"]
+    coordinator = subprocess.Popen(
+        [*CLI, "coordinator", *game, "--escapee", "mine.py:naive_terms", "--listen", endpoint,
+         "--join-timeout", "20", "--quiet"],
+        cwd=plugin_dir, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    try:
+        agent = subprocess.run(
+            [*CLI, "agent", "--robot", "b", "--game", "refuse", "--connect", endpoint,
+             "--join-timeout", "20"],
+            cwd=elsewhere, capture_output=True, text=True, timeout=60, check=False,
+        )  # fmt: skip
+    finally:
+        coordinator.terminate()
+        coordinator.wait(timeout=30)
+    assert agent.returncode == 2, agent.stderr
+    assert "robot 'b' cannot take its seat: strategy 'mine.py:naive_terms'" in agent.stderr
+    assert "no file mine.py" in agent.stderr
