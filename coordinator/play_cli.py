@@ -36,7 +36,7 @@ from chaincatch.protocol.zconfig import ZenohOptions
 WATCHED_RATE = 10.0  # cycles a second of `play --monitor`: a game a person can follow
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = sub.add_parser(
         "play",
         help="one game: a coordinator and one process per agent over Zenoh on this machine",

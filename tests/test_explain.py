@@ -7,6 +7,7 @@ import subprocess
 import sys
 from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pytest
@@ -20,7 +21,10 @@ from chaincatch.monitor.browser import CHROMIUM, launch
 from chaincatch.monitor.replay import compact_trace, read_trace
 from chaincatch.monitor.server import MonitorServer
 from chaincatch.protocol.params import CHAIN_STRATEGIES, ESCAPEE_STRATEGIES, make_params
-from chaincatch.protocol.state import CATCHER, CHAIN, ESCAPEE
+from chaincatch.protocol.state import CATCHER, CHAIN, ESCAPEE, GameState
+
+if TYPE_CHECKING:  # the page fixture skips without playwright
+    from playwright.sync_api import Page
 
 SAMPLE = Path(__file__).parent / "plugins" / "sample.py"
 CLI = [sys.executable, "-m", "chaincatch"]
@@ -28,7 +32,7 @@ GAME = ["--agents", "6", "--seed", "1", "--max-steps", "40", "--width", "30", "-
 SPEC_STEP_KEYS = {"type", "step", "positions", "roles", "chain", "catches", "rejected", "missed"}
 
 
-def states_of(**given: object) -> list:
+def states_of(**given: Any) -> list[GameState]:
     s = start_game(make_params(agents=12, width=30, height=30, seed=2, **given))
     out = [s]
     for _ in range(60):
@@ -78,7 +82,7 @@ def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=240, check=False)
 
 
-def lines(path: Path) -> list[dict]:
+def lines(path: Path) -> list[dict[str, Any]]:
     return [json.loads(line) for line in path.read_text().splitlines()]
 
 
@@ -110,7 +114,7 @@ def test_play_explain_writes_the_trace_of_simulate_explain(tmp_path: Path) -> No
 
 
 @pytest.fixture
-def page(tmp_path: Path) -> Iterator[object]:
+def page(tmp_path: Path) -> Iterator[Page]:
     if not CHROMIUM.exists():
         pytest.skip("needs Debian's chromium at /usr/bin/chromium (apt-get install chromium)")
     sync_api = pytest.importorskip("playwright.sync_api", reason="needs playwright")
@@ -135,11 +139,12 @@ def page(tmp_path: Path) -> Iterator[object]:
 
 
 @pytest.mark.browser
-def test_clicking_an_agent_shows_its_candidates_and_terms(page) -> None:
+def test_clicking_an_agent_shows_its_candidates_and_terms(page: Page) -> None:
     cycle = 5
     page.locator("#slider").fill(str(cycle))
     page.wait_for_function(f"document.querySelector('#cycle').textContent === '{cycle}'")
-    step = next(x for x in page.trace_lines if x.get("step") == cycle)
+    trace_lines = page.trace_lines  # type: ignore[attr-defined]
+    step = next(x for x in trace_lines if x.get("step") == cycle)
     agent = 2
     x, y = step["positions"][agent]
     px, py = page.evaluate(

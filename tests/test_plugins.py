@@ -7,6 +7,7 @@ import logging
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -23,7 +24,7 @@ from chaincatch.protocol.params import ESCAPEE_STRATEGIES, make_params
 HERE = Path(__file__).parent
 SAMPLE = HERE / "plugins" / "sample.py"
 CLI = [sys.executable, "-m", "chaincatch"]
-GAME = {"agents": 6, "seed": 3, "max_steps": 200, "width": 30, "height": 30}
+GAME: dict[str, Any] = {"agents": 6, "seed": 3, "max_steps": 200, "width": 30, "height": 30}
 
 
 def sample(fn: str) -> str:
@@ -36,7 +37,7 @@ def run_cli(args: list[str], cwd: Path | None = None) -> subprocess.CompletedPro
     )
 
 
-def without_names(result: dict) -> dict:
+def without_names(result: dict[str, Any]) -> dict[str, Any]:
     result = dict(result, escapee="", chain="")
     result["params"] = dict(result["params"], escapee="", chain="")
     return result
