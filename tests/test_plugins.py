@@ -172,7 +172,7 @@ def test_the_agent_logs_a_plugin_error_and_sends_no_move(caplog: pytest.LogCaptu
 @pytest.mark.integration
 def test_a_robot_whose_plugin_is_missing_refuses_its_seat_over_zenoh(tmp_path: Path) -> None:
     """The coordinator (where the file is) sends the name; the agent (where it is not) refuses."""
-    from chaincatch.coordinator.play import free_port
+    from chaincatch.deploy.processes import free_port
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     plugin_dir = tmp_path / "with"
