@@ -30,7 +30,8 @@ from chaincatch.coordinator.hardware import HardwareSettings
 from chaincatch.coordinator.node import CoordinatorSettings, FrameSink, Outcome, run_coordinator
 from chaincatch.coordinator.rules import Cycle
 from chaincatch.deploy.processes import (
-    Process,
+    Child,
+    Template,
     chaincatch_argv,
     free_port,
     log_dir,
@@ -83,15 +84,23 @@ def coordinator_session(tries: int = 5) -> Iterator[tuple[ZenohTransport, str]]:
 
 @dataclass
 class AgentProcesses:
-    """The agent processes of one game, by robot name; stopped with SIGINT on exit."""
+    """The agent processes of one game, by robot name; stopped with SIGINT on exit.
 
-    procs: dict[str, Process] = field(default_factory=dict)
+    With a `template` they are forked from it (same interpreter: no start-up, no imports),
+    otherwise spawned.
+    """
+
+    procs: dict[str, Child] = field(default_factory=dict)
     logs: dict[str, Path] = field(default_factory=dict)
     codes: dict[str, int] = field(default_factory=dict)
+    template: Template | None = None
 
     def start(self, name: str, argv: Sequence[str], log_path: Path) -> None:
         self.logs[name] = log_path
-        self.procs[name] = spawn(argv, log_path)
+        if self.template is not None:
+            self.procs[name] = self.template.fork(argv[3:], log_path)  # argv: python -m chaincatch
+        else:
+            self.procs[name] = spawn(argv, log_path)
 
     def failed(self) -> dict[str, int]:
         return {name: code for name, code in self.codes.items() if code != 0}
@@ -129,7 +138,7 @@ def agent_processes(
     """One agent process per robot name, started at once; all of them stopped on exit."""
     timeout = options.timeout_for(len(names))
     with log_dir(options.log_dir, "chaincatch-play-") as logs:
-        agents = AgentProcesses()
+        agents = AgentProcesses(template=Template() if Template.available(options.python) else None)
         grace = 20.0 + 0.2 * len(names)  # 100 exits are slow on two busy cores
         try:
             for name in names:

@@ -4,10 +4,21 @@ Every part runs as `python -m chaincatch COMMAND ...` (`chaincatch_argv`), its s
 log file of a log directory (`log_dir`: the one asked for, or a temporary one), stdin
 closed. It is stopped as a user stops it: SIGINT first, SIGKILL only after a grace period
 (`stop`, `stop_all`), so every part can say goodbye on Zenoh and write its last lines.
+
+Many processes of this very interpreter (play's agents) are forked instead from a template
+process (`Template`: multiprocessing's fork server) that has imported numpy, the
+strategies and the agent's modules but opened no Zenoh session: each agent is still its
+own OS process, opening its own session after the fork, but none pays Python's start and
+the imports again (on two cores, 100 agents spent 10-15 s on them). As with any
+multiprocessing program, a script that calls `play` keeps its top level under
+`if __name__ == "__main__":` (a forked child imports the script's module again);
+`python -m chaincatch`, the `chaincatch` command and pytest do.
 """
 
 from __future__ import annotations
 
+import multiprocessing
+import os
 import selectors
 import signal
 import socket
@@ -17,12 +28,29 @@ import tempfile
 import time
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
+from multiprocessing.process import BaseProcess
 from pathlib import Path
+from typing import Protocol
 
 from chaincatch.errors import TransportError
 
 GRACE = 10.0  # seconds between SIGINT and SIGKILL
 Process = subprocess.Popen[bytes]
+# what the template imports once for every agent forked from it
+TEMPLATE_PRELOAD = ("chaincatch.cli", "chaincatch.agent.node_cli", "chaincatch.deploy.processes")
+
+
+class Child(Protocol):
+    """What stopping a process needs: a spawned `Process` or a `Forked` one."""
+
+    @property
+    def pid(self) -> int: ...
+    @property
+    def returncode(self) -> int | None: ...
+    def poll(self) -> int | None: ...
+    def send_signal(self, sig: int) -> None: ...
+    def wait(self, timeout: float | None = None) -> int: ...
+    def kill(self) -> None: ...
 
 
 def chaincatch_argv(command: str, *args: str, python: str = sys.executable) -> list[str]:
@@ -63,7 +91,7 @@ def spawn(
         )
 
 
-def stop(proc: Process, grace: float = GRACE) -> int:
+def stop(proc: Child, grace: float = GRACE) -> int:
     """SIGINT, then SIGKILL after `grace` seconds; the exit code."""
     if proc.poll() is None:
         proc.send_signal(signal.SIGINT)
@@ -74,7 +102,7 @@ def stop(proc: Process, grace: float = GRACE) -> int:
         return proc.wait()
 
 
-def wait_all(procs: Iterable[Process], seconds: float) -> None:
+def wait_all(procs: Iterable[Child], seconds: float) -> None:
     """Wait up to `seconds` in all for every process to end (those that do not are left)."""
     deadline = time.monotonic() + seconds
     for proc in procs:
@@ -84,7 +112,7 @@ def wait_all(procs: Iterable[Process], seconds: float) -> None:
             continue
 
 
-def stop_all(procs: Iterable[Process], grace: float = GRACE) -> list[int]:
+def stop_all(procs: Iterable[Child], grace: float = GRACE) -> list[int]:
     """SIGINT every process at once, SIGKILL those still running `grace` s later; exit codes."""
     procs = list(procs)
     for proc in procs:
@@ -94,8 +122,7 @@ def stop_all(procs: Iterable[Process], grace: float = GRACE) -> list[int]:
     for proc in procs:
         if proc.poll() is None:
             proc.kill()
-            proc.wait()
-    return [int(proc.returncode) for proc in procs]
+    return [proc.wait() for proc in procs]
 
 
 @contextmanager
@@ -126,3 +153,75 @@ def read_line(proc: Process, timeout_s: float, what: str) -> str:
     if not line:
         raise TransportError(f"{what} exited ({proc.poll()}) before printing a line")
     return line
+
+
+# --- forked from a template ----------------------------------------------------------
+
+
+class Forked:
+    """A process forked from the `Template`, seen through what `Child` needs."""
+
+    def __init__(self, proc: BaseProcess) -> None:
+        self._proc = proc
+
+    @property
+    def pid(self) -> int:
+        assert self._proc.pid is not None
+        return self._proc.pid
+
+    @property
+    def returncode(self) -> int | None:
+        return self._proc.exitcode
+
+    def poll(self) -> int | None:
+        return self._proc.exitcode
+
+    def send_signal(self, sig: int) -> None:
+        if self._proc.exitcode is None:
+            os.kill(self.pid, sig)
+
+    def wait(self, timeout: float | None = None) -> int:
+        self._proc.join(timeout)
+        if self._proc.exitcode is None:
+            raise subprocess.TimeoutExpired(f"chaincatch process {self.pid}", timeout or 0.0)
+        return self._proc.exitcode
+
+    def kill(self) -> None:
+        if self._proc.exitcode is None:
+            self._proc.kill()
+
+
+class Template:
+    """The template process agents are forked from (multiprocessing's fork server, with
+    TEMPLATE_PRELOAD imported); None from `available` where it cannot serve."""
+
+    def __init__(self) -> None:
+        self._context = multiprocessing.get_context("forkserver")
+        self._context.set_forkserver_preload(list(TEMPLATE_PRELOAD))
+
+    @staticmethod
+    def available(python: str) -> bool:
+        """Whether agents run by `python` can be forked here (this interpreter, Unix)."""
+        same = os.path.realpath(python) == os.path.realpath(sys.executable)
+        return same and "forkserver" in multiprocessing.get_all_start_methods()
+
+    def fork(self, args: Sequence[str], log: Path | None = None) -> Forked:
+        """`chaincatch ARGS...` in a process forked from the template, stderr into `log`."""
+        proc = self._context.Process(
+            target=run_forked, args=(list(args), str(log) if log else None), daemon=False
+        )
+        proc.start()
+        return Forked(proc)
+
+
+def run_forked(args: list[str], log: str | None) -> None:
+    """The body of a forked process: `chaincatch ARGS...` as `python -m chaincatch` runs
+    it, with stdout closed and stderr into `log`."""
+    from chaincatch.cli import main
+
+    with open(os.devnull, "wb") as null:
+        os.dup2(null.fileno(), 1)
+    if log is not None:
+        with open(log, "wb") as err:
+            os.dup2(err.fileno(), 2)
+    sys.exit(main(args))

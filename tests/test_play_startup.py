@@ -1,0 +1,55 @@
+"""`play`'s agents are forked from a template process (deploy/processes.py `Template`).
+
+Each agent is still its own OS process with its own Zenoh session, opened after the fork;
+the template has imported what an agent needs and opened none. The game is simulate's.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from chaincatch.coordinator.engine import simulate
+from chaincatch.deploy.play import AgentProcesses, PlayOptions, play
+from chaincatch.deploy.processes import Forked, Template
+from chaincatch.protocol.params import make_params
+
+pytestmark = pytest.mark.integration
+
+
+def status(pid: int) -> dict[str, str]:
+    lines = Path(f"/proc/{pid}/status").read_text().splitlines()
+    return dict(line.split(":\t", 1) for line in lines if ":\t" in line)
+
+
+def test_agents_are_forked_from_a_template_without_a_session() -> None:
+    params = make_params(agents=6, seed=3, max_steps=60)
+    seen: dict[str, Any] = {}
+
+    def on_ready(game: str, endpoint: str, agents: AgentProcesses) -> None:
+        procs = list(agents.procs.values())
+        seen["forked"] = all(isinstance(p, Forked) for p in procs)
+        seen["pids"] = {p.pid for p in procs}
+        parents = {int(status(p.pid)["PPid"]) for p in procs}
+        seen["parents"] = parents
+        # one thread: the template imported zenoh but started no session (a session runs
+        # its own threads)
+        seen["template_threads"] = [int(status(pid)["Threads"]) for pid in parents]
+
+    outcome, codes = play(params, options=PlayOptions(), on_ready=on_ready)
+    assert seen["forked"]
+    assert len(seen["pids"]) == 6 and os.getpid() not in seen["pids"]
+    assert len(seen["parents"]) == 1 and os.getpid() not in seen["parents"]
+    assert seen["template_threads"] == [1]
+    assert codes == {f"robot-{i}": 0 for i in range(6)}
+    assert outcome.result == simulate(params)
+
+
+def test_another_interpreter_is_spawned() -> None:
+    """An agent python other than this one (a plugin's venv) cannot be forked from here."""
+    assert Template.available(os.path.realpath(sys.executable))
+    assert not Template.available("/usr/bin/false")
