@@ -10,7 +10,8 @@ For each agent count N (default 10, 50, 100):
   the monitor feed (`chaincatch/<game>/monitor`, `decision_ms`);
 - the ratio play / raw, and the target of issue 3: cycle <= 2 x raw + decision, where
   "decision" is the wall time the agents' decisions need on this machine's cores
-  (sum over agents / cores, median over cycles).
+  (sum over agents / cores, median over cycles);
+- issue 13's figure: play / (raw + decision), target <= 1.3.
 
     /work/venv/bin/python bench/bench_play.py [--agents 10 50 100] [--cycles 150]
 """
@@ -157,7 +158,8 @@ def main(agent_counts: list[int], cycles: int) -> int:
     cores = os.cpu_count() or 1
     print(
         f"{'N':>4} {'raw med':>8} {'raw p99':>8} {'play med':>9} {'play p99':>9} "
-        f"{'dec/agent':>9} {'dec wall':>9} {'ratio':>6} {'target':>7}  ok"
+        f"{'dec/agent':>9} {'dec wall':>9} {'ratio':>6} {'target':>7}  ok "
+        f"{'x (raw + dec)':>13}"
     )
     for n in agent_counts:
         raw = raw_round(n, cycles, state_payload(n))
@@ -168,12 +170,14 @@ def main(agent_counts: list[int], cycles: int) -> int:
             f"{n:>4} {ms(raw, 50):8.2f} {ms(raw, 99):8.2f} {ms(cycle, 50):9.2f} "
             f"{ms(cycle, 99):9.2f} {float(np.median(decisions)):9.2f} {decision_wall:9.2f} "
             f"{ms(cycle, 50) / ms(raw, 50):6.2f} {target:7.2f}  "
-            f"{'yes' if ms(cycle, 50) <= target else 'no'}",
+            f"{'yes' if ms(cycle, 50) <= target else 'no':<3} "
+            f"{ms(cycle, 50) / (ms(raw, 50) + decision_wall):13.2f}",
             flush=True,
         )
     print(
         "times in ms; dec/agent: median decision of one agent (decode + decide); dec wall: "
-        f"the agents' decisions of one cycle on {cores} cores; target = 2 x raw med + dec wall"
+        f"the agents' decisions of one cycle on {cores} cores; target = 2 x raw med + dec wall "
+        "(issue 3); x (raw + dec): play med / (raw med + dec wall), issue 13's target <= 1.3"
     )
     return 0
 
