@@ -198,3 +198,18 @@ def test_a_robot_whose_plugin_is_missing_refuses_its_seat_over_zenoh(tmp_path: P
     assert agent.returncode == 2, agent.stderr
     assert "robot 'b' cannot take its seat: strategy 'mine.py:naive_terms'" in agent.stderr
     assert "no file mine.py" in agent.stderr
+
+
+def test_a_scenario_names_a_plugin(tmp_path: Path) -> None:
+    from chaincatch.coordinator.scenario import load_scenario
+
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(
+        f'[arena]\nwidth = 20\nheight = 20\n[params]\nescapee = "{sample("naive_terms")}"\n'
+        '[[agents]]\nx = 5\ny = 5\nrole = "catcher"\n[[agents]]\nx = 9\ny = 5\nrole = "escapee"\n'
+    )
+    given, _ = load_scenario(scenario)
+    assert make_params(**given).escapee == sample("naive_terms")
+    done = run_cli(["simulate", "--scenario", str(scenario), "--max-steps", "20", "--json"])
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout)["escapee"] == sample("naive_terms")
