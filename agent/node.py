@@ -98,7 +98,7 @@ def join_game(
     request = encode(JoinRequest(settings.game, settings.name))
     deadline = clock() + settings.join_timeout
     while True:
-        for raw in link.ask(keys.join(settings.game), request, settings.ask_timeout):
+        for raw in link.ask(keys.join(settings.game, settings.name), request, settings.ask_timeout):
             seat = read_seat(raw, settings)
             if seat is not None:
                 return seat
@@ -136,7 +136,7 @@ def read_seat(raw: bytes, settings: AgentSettings) -> Seat | None:
         reply.y,
     )
     return Seat(
-        reply.id, reply.token, reply.params, reply.names, keys.move(settings.game, reply.id)
+        reply.id, reply.token, reply.params, reply.names, keys.move(settings.game, reply.name)
     )
 
 

@@ -194,7 +194,7 @@ def handle(node: Coordinator, event: Event) -> None:
 
 def on_move(node: Coordinator, event: Received) -> None:
     move = decode(MoveMsg, event.payload, node.game, node.bounds)
-    if keys.last_chunk(event.key) != str(move.id):
+    if keys.last_chunk(event.key) != node.roster.names[move.id]:
         raise MessageRejected("foreign", f"move for robot {move.id} published on {event.key}")
     node.box.offer(move, node.roster.tokens)
 
@@ -208,6 +208,9 @@ def on_query(node: Coordinator, event: Asked) -> None:
     except MessageRejected:
         event.answer(None)
         raise
+    if keys.last_chunk(event.key) != request.name:
+        event.answer(None)  # the router binds join/<name> to name's credential: keep it so
+        raise MessageRejected("foreign", f"join as {request.name!r} asked on {event.key}")
     event.answer(encode(seat_reply(node, request.name)))
 
 
@@ -387,7 +390,7 @@ def coordinator_node(
     node = Coordinator(link, inbox, settings, start, clock)
     game = settings.game
     link.subscribe(keys.moves(game), inbox)
-    link.serve(keys.join(game), inbox)
+    link.serve(keys.joins(game), inbox)
     link.serve(keys.monitor_header(game), inbox)
     link.watch(keys.all_alive(game), inbox)
     link.announce(keys.coordinator(game))

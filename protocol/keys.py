@@ -3,14 +3,18 @@
 One namespace per game, so that several games share one Zenoh network without seeing each
 other's data. `docs/protocol.md` lists every key with the message it carries:
 
-    chaincatch/<game>/join               queryable (coordinator): JoinRequest -> JoinReply
+    chaincatch/<game>/join/<name>        queryable (coordinator): JoinRequest -> JoinReply
     chaincatch/<game>/state              coordinator -> agents: StateMsg, each cycle
-    chaincatch/<game>/move/<id>          agent -> coordinator: MoveMsg for robot <id>
+    chaincatch/<game>/move/<name>        agent -> coordinator: MoveMsg for robot <name>
     chaincatch/<game>/events             coordinator -> all: EventsMsg, GameOverMsg
     chaincatch/<game>/monitor            coordinator -> monitor: header, step, result frames
     chaincatch/<game>/monitor/header     queryable (coordinator): the header frame again
     chaincatch/<game>/alive/<name>       liveliness token of each robot's agent process
     chaincatch/<game>/coordinator        liveliness token of the coordinator
+
+The robot's name is a chunk of every key only its agent writes (join, move, alive), so
+the router's access rules can bind each of them to that robot's credential
+(protocol/access.py, docs/security.md).
 """
 
 from __future__ import annotations
@@ -37,16 +41,23 @@ def prefix(game: str) -> str:
     return f"{ROOT}/{check_name(game, 'game id')}"
 
 
-def join(game: str) -> str:
-    return f"{prefix(game)}/join"
+def join(game: str, name: str) -> str:
+    """Where robot `name` asks for its seat."""
+    return f"{prefix(game)}/join/{check_name(name)}"
+
+
+def joins(game: str) -> str:
+    """Every robot's join (the coordinator's queryable)."""
+    return f"{prefix(game)}/join/*"
 
 
 def state(game: str) -> str:
     return f"{prefix(game)}/state"
 
 
-def move(game: str, robot_id: int) -> str:
-    return f"{prefix(game)}/move/{int(robot_id)}"
+def move(game: str, name: str) -> str:
+    """Where robot `name` publishes its moves."""
+    return f"{prefix(game)}/move/{check_name(name)}"
 
 
 def moves(game: str) -> str:
@@ -79,7 +90,7 @@ def coordinator(game: str) -> str:
 
 
 def last_chunk(key: str) -> str:
-    """The robot name of an `alive/<name>` key (or the id of a `move/<id>` key)."""
+    """The robot name of an `alive/<name>`, `move/<name>` or `join/<name>` key."""
     return key.rsplit("/", 1)[-1]
 
 
@@ -100,3 +111,19 @@ def _match(expr: list[str], key: list[str]) -> bool:
     if not key:
         return False
     return (head == "*" or head == key[0]) and _match(rest, key[1:])
+
+
+def intersects(a: str, b: str) -> bool:
+    """Whether some key matches both expressions (`*`: one chunk, `**`: any number)."""
+    return _meet(a.split("/"), b.split("/"))
+
+
+def _meet(a: list[str], b: list[str]) -> bool:
+    if not a or not b:
+        return all(c == "**" for c in a + b)
+    if a[0] == "**":
+        return _meet(a[1:], b) or _meet(a, b[1:])
+    if b[0] == "**":
+        return _meet(b, a)
+    head_meets = a[0] == b[0] or "*" in (a[0], b[0])
+    return head_meets and _meet(a[1:], b[1:])

@@ -205,12 +205,33 @@ def test_a_message_with_any_field_replaced_is_decoded_or_rejected(
 
 
 def test_key_expressions_stay_in_their_game() -> None:
-    assert keys.move("g1", 3) == "chaincatch/g1/move/3"
-    assert keys.matches(keys.moves("g1"), keys.move("g1", 3))
-    assert not keys.matches(keys.moves("g2"), keys.move("g1", 3))
+    assert keys.move("g1", "fb3") == "chaincatch/g1/move/fb3"
+    assert keys.join("g1", "fb3") == "chaincatch/g1/join/fb3"
+    assert keys.matches(keys.moves("g1"), keys.move("g1", "fb3"))
+    assert keys.matches(keys.joins("g1"), keys.join("g1", "fb3"))
+    assert not keys.matches(keys.moves("g2"), keys.move("g1", "fb3"))
     assert keys.matches("chaincatch/**", keys.alive("g1", "fb1"))
     assert keys.last_chunk(keys.alive("g1", "fb1")) == "fb1"
     with pytest.raises(ConfigError, match="not usable"):
         keys.alive("g1", "a/b")
+    with pytest.raises(ConfigError, match="not usable"):
+        keys.move("g1", "*")
     with pytest.raises(ConfigError):
         keys.state("*")
+
+
+@pytest.mark.parametrize(
+    ("a", "b", "meet"),
+    [
+        ("chaincatch/g/move/*", "chaincatch/g/move/fb1", True),
+        ("chaincatch/g/move/*", "chaincatch/g/state", False),
+        ("chaincatch/**", "chaincatch/g/alive/fb1", True),
+        ("chaincatch/*/monitor", "chaincatch/g/monitor/header", False),
+        ("chaincatch/**/header", "chaincatch/g/monitor/*", True),
+        ("chaincatch/g/**", "chaincatch/g", True),
+        ("chaincatch/g/join/fb1", "chaincatch/g/join/fb2", False),
+    ],
+)
+def test_key_expressions_intersect_as_zenoh_says(a: str, b: str, meet: bool) -> None:
+    assert keys.intersects(a, b) is meet
+    assert keys.intersects(b, a) is meet

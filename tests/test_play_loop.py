@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import queue
 import threading
+import time
 from collections.abc import Callable, Iterator
 from contextlib import ExitStack, contextmanager
 from typing import Any
@@ -136,8 +137,10 @@ def test_a_foreign_and_a_stale_move_are_counted_not_fatal(network: Factory) -> N
         if not rogues:
             rogues.append(network("rogue"))
         step = cycle.state.step
-        rogues[0].publish(keys.move(game, 1), encode(MoveMsg(game, step + 1, 1, "forged", 3, 3)))
-        rogues[0].publish(keys.move(game, 2), b"\x93not a move")
+        names = cycle.state.names
+        forged = encode(MoveMsg(game, step + 1, 1, "forged", 3, 3))
+        rogues[0].publish(keys.move(game, names[1]), forged)
+        rogues[0].publish(keys.move(game, names[2]), b"\x93not a move")
 
     try:
         outcome, codes = play_threads(network, params, game=game, on_cycle=on_cycle)
@@ -240,3 +243,31 @@ def test_any_small_game_over_the_memory_transport_is_the_simulated_one(
     assert steps == expected_steps
     assert outcome.result == expected_result
     assert codes == [0] * agents
+
+
+def test_a_join_asked_on_another_robots_key_gets_no_seat() -> None:
+    """The router binds `join/<name>` to robot name's credential; the coordinator keeps it so."""
+    from chaincatch.protocol.messages import JoinRequest
+
+    start = start_game(make_params(agents=3, width=16, height=16, max_steps=5))
+    bus = MemoryBus()
+    inbox: Inbox = queue.SimpleQueue()
+    outcomes: list[Any] = []
+
+    def coordinate() -> None:
+        settings = CoordinatorSettings("t6", join_timeout=30.0)
+        outcomes.append(run_coordinator(bus.transport(), inbox, start, settings))
+
+    thread = threading.Thread(target=coordinate)
+    thread.start()
+    with bus.transport() as rogue:
+        request = encode(JoinRequest("t6", "robot-1"))
+        for _ in range(200):  # until the coordinator serves
+            if bus.queryables:
+                break
+            time.sleep(0.05)
+        assert rogue.ask(keys.join("t6", "robot-0"), request, 5.0) == []
+        assert len(rogue.ask(keys.join("t6", "robot-1"), request, 5.0)) == 1
+    inbox.put(Stop("test"))
+    thread.join(timeout=30)
+    assert outcomes[0].rejected == {"foreign": 1}
