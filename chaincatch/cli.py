@@ -29,6 +29,7 @@ COMMANDS: dict[str, str] = {
     "agent": "chaincatch.agent.node_cli",
     "router": "chaincatch.protocol.router_cli",
     "launch": "chaincatch.deploy.launch_cli",
+    "secure": "chaincatch.deploy.secure",
     "gateway": "chaincatch.gateway.cli",
     "emulate-radio": "chaincatch.gateway.emulator_cli",
     "monitor": "chaincatch.monitor.cli",

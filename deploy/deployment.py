@@ -56,6 +56,7 @@ class Process:
     name: str
     host: str
     argv: tuple[str, ...]
+    net: ZenohOptions = field(default_factory=ZenohOptions)  # its endpoints (secure.py reads them)
 
 
 @dataclass(frozen=True)
@@ -168,7 +169,7 @@ def _strings(table: dict[str, Any], key: str, where: str) -> tuple[str, ...]:
 def _router(table: dict[str, Any], hosts: dict[str, Any], base: Path) -> Process:
     _only(table, PROCESS_KEYS, "[router]")
     host, net = _network(table, hosts, base, "[router]")
-    return Process("router", "router", host, ("router", *net.argv()))
+    return Process("router", "router", host, ("router", *net.argv()), net)
 
 
 def _coordinator(
@@ -187,7 +188,7 @@ def _coordinator(
             argv += ["--" + key.replace("_", "-"), str(table[key])]
     if table.get("json"):
         argv.append("--json")
-    return Process("coordinator", "coordinator", host, (*argv, "--quiet", *net.argv()))
+    return Process("coordinator", "coordinator", host, (*argv, "--quiet", *net.argv()), net)
 
 
 def _agent(table: dict[str, Any], hosts: dict[str, Any], base: Path, game: str) -> Process:
@@ -203,4 +204,4 @@ def _agent(table: dict[str, Any], hosts: dict[str, Any], base: Path, game: str) 
                     f"{where}: {key} {table[key]!r} is not one of {', '.join(choices)}"
                 )
             argv += ["--" + key, table[key]]
-    return Process("agent", name, host, (*argv, *net.argv()))
+    return Process("agent", name, host, (*argv, *net.argv()), net)

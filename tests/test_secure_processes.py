@@ -1,0 +1,282 @@
+"""A secured game against a real router running the config of `chaincatch secure`.
+
+Every attack of issue 11 is made from a process of its own, with a real credential (robot
+fb2's, the monitor's) or none, while a witness process with the credential the attack is
+aimed at (the coordinator's, robot fb1's) counts what reaches it. Each is refused at the
+router: the witness sees nothing of it, while what the same credential may do gets through.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from chaincatch.protocol import keys
+from chaincatch.protocol.messages import GameOverMsg, MoveMsg, encode
+
+pytestmark = pytest.mark.integration
+
+PROBE = str(Path(__file__).with_name("zenoh_probe.py"))
+GAME = "sec"
+ROBOTS = ("fb1", "fb2", "fb3")
+GAME_ARGS = ["--seed", "3", "--width", "20", "--height", "20", "--max-steps", "60"]
+
+
+def free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+def chaincatch(*argv: str) -> list[str]:
+    return [sys.executable, "-m", "chaincatch", *argv]
+
+
+def deployment_text(port: int) -> str:
+    robots = "".join(f'[[robots]]\nname = "{name}"\nhost = "base"\n' for name in ROBOTS)
+    return f"""
+[game]
+id = "{GAME}"
+[router]
+host = "base"
+listen = ["tcp/127.0.0.1:{port}"]
+[coordinator]
+host = "base"
+[hosts.base]
+connect = ["tcp/127.0.0.1:{port}"]
+{robots}"""
+
+
+@dataclass(frozen=True)
+class Lab:
+    creds: Path
+    port: int
+
+    def config(self, part: str) -> str:
+        return str(self.creds / f"{part}.json5")
+
+
+def wait_for_port(port: int, proc: subprocess.Popen[bytes], timeout: float = 60) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        assert proc.poll() is None, "the router exited"
+        with socket.socket() as sock:
+            if sock.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        time.sleep(0.1)
+    raise AssertionError("the router did not listen")
+
+
+@pytest.fixture(scope="module")
+def lab(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Lab]:
+    base = tmp_path_factory.mktemp("lab")
+    port = free_port()
+    (base / "lab.toml").write_text(deployment_text(port))
+    creds = base / "creds"
+    subprocess.run(chaincatch("secure", str(base / "lab.toml"), "--out", str(creds)), check=True)
+    router = subprocess.Popen(
+        chaincatch("router", "--config", str(creds / "router.json5")),
+        stdin=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        wait_for_port(port, router)
+        yield Lab(creds, port)
+    finally:
+        router.terminate()
+        router.wait(timeout=30)
+
+
+class Probe:
+    """A zenoh_probe.py process: started, ready once its declaration is made."""
+
+    def __init__(self, config: str, action: str, key: str, seconds: float, payload: bytes = b"x"):
+        argv = [sys.executable, PROBE, config, action, key, str(seconds), payload.hex()]
+        self.proc = subprocess.Popen(argv, stdout=subprocess.PIPE, text=True)
+        assert self.proc.stdout is not None
+        self.first: dict[str, Any] = json.loads(self.proc.stdout.readline() or "{}")
+
+    def result(self) -> dict[str, Any]:
+        out, _ = self.proc.communicate(timeout=120)
+        lines: list[dict[str, Any]] = [json.loads(ln) for ln in out.splitlines() if ln.strip()]
+        return lines[-1] if lines else dict(self.first)
+
+
+def run_probes(witnesses: list[Probe], attackers: list[tuple[str, str, str, bytes]]) -> list[int]:
+    """Start the attackers once every witness is ready; the count each witness saw."""
+    assert all(w.first == {"ready": True} for w in witnesses)
+    started = [Probe(cfg, action, key, 2.0, payload) for cfg, action, key, payload in attackers]
+    for probe in started:
+        assert probe.result()["opened"] is True
+    return [int(w.result()["count"]) for w in witnesses]
+
+
+def test_no_credential_cannot_connect(lab: Lab, tmp_path: Path) -> None:
+    ca = (lab.creds / "ca.pem").resolve()
+    tls_only = {
+        "mode": "client",
+        "connect": {"endpoints": [f"tls/127.0.0.1:{lab.port}"]},
+        "transport": {"link": {"tls": {"root_ca_certificate": str(ca)}}},
+    }
+    plain = {"mode": "client", "connect": {"endpoints": [f"tcp/127.0.0.1:{lab.port}"]}}
+    for name, config in (("tls-only", tls_only), ("plain", plain)):
+        path = tmp_path / f"{name}.json5"
+        path.write_text(json.dumps({**config, "scouting": {"multicast": {"enabled": False}}}))
+        assert Probe(str(path), "sub", keys.state(GAME), 0.1).result()["opened"] is False, name
+
+
+def test_robot_b_cannot_move_join_end_or_be_robot_a(lab: Lab) -> None:
+    fb2 = lab.config("robot-fb2")
+    over = encode(GameOverMsg(GAME, 1, {"finished": True}, False))
+    forged = encode(MoveMsg(GAME, 1, 0, "sniffed", 3, 3))
+    witnesses = [
+        Probe(lab.config("coordinator"), "sub", keys.move(GAME, "fb1"), 8),
+        Probe(lab.config("coordinator"), "serve", keys.join(GAME, "fb1"), 8),
+        Probe(lab.config("coordinator"), "watch", keys.alive(GAME, "fb1"), 8),
+        Probe(lab.config("robot-fb1"), "sub", keys.state(GAME), 8),
+        Probe(lab.config("robot-fb1"), "sub", keys.events(GAME), 8),
+        # the same credential on its own keys: these get through
+        Probe(lab.config("coordinator"), "sub", keys.move(GAME, "fb2"), 8),
+        Probe(lab.config("coordinator"), "watch", keys.alive(GAME, "fb2"), 8),
+    ]
+    counts = run_probes(
+        witnesses,
+        [
+            (fb2, "put", keys.move(GAME, "fb1"), forged),
+            (fb2, "query", keys.join(GAME, "fb1"), b"join"),
+            (fb2, "token", keys.alive(GAME, "fb1"), b""),
+            (fb2, "put", keys.state(GAME), over),
+            (fb2, "put", keys.events(GAME), over),
+            (fb2, "put", keys.move(GAME, "fb2"), forged),
+            (fb2, "token", keys.alive(GAME, "fb2"), b""),
+        ],
+    )
+    assert counts[:5] == [0, 0, 0, 0, 0]
+    assert counts[5] > 0 and counts[6] > 0
+
+
+def test_a_rogue_join_queryable_is_never_asked(lab: Lab) -> None:
+    rogue = Probe(lab.config("robot-fb2"), "serve", keys.joins(GAME), 8, b"rogue seat")
+    asker = Probe(lab.config("robot-fb1"), "query", keys.join(GAME, "fb1"), 2)
+    assert asker.result() == {"opened": True, "count": 0}
+    assert rogue.result()["count"] == 0
+
+
+def test_the_monitor_watches_and_cannot_publish(lab: Lab) -> None:
+    monitor = lab.config("monitor")
+    witnesses = [
+        Probe(lab.config("robot-fb1"), "sub", keys.state(GAME), 8),
+        Probe(lab.config("coordinator"), "sub", keys.moves(GAME), 8),
+        Probe(monitor, "sub", keys.monitor(GAME), 8),  # what the monitor may do
+    ]
+    counts = run_probes(
+        witnesses,
+        [
+            (monitor, "put", keys.state(GAME), b"x"),
+            (monitor, "put", keys.move(GAME, "fb1"), b"x"),
+            (lab.config("coordinator"), "put", keys.monitor(GAME), b"frame"),
+        ],
+    )
+    assert counts[:2] == [0, 0]
+    assert counts[2] > 0
+
+
+def simulated(tmp_path: Path) -> dict[str, object]:
+    done = subprocess.run(
+        chaincatch("simulate", "--agents", str(len(ROBOTS)), *GAME_ARGS, "--json"),
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    result: dict[str, object] = json.loads(done.stdout)
+    return result
+
+
+def plain_listener(port: int, seen: list[bytes], stop: threading.Event) -> None:
+    """A plain TCP client on the router's port, reading whatever comes."""
+    with socket.create_connection(("127.0.0.1", port), timeout=0.2) as sock:
+        sock.sendall(b"\x00" * 16)
+        while not stop.is_set():
+            try:
+                data = sock.recv(65536)
+            except TimeoutError:
+                continue
+            if not data:
+                return
+            seen.append(data)
+
+
+def test_the_secured_game_equals_simulate_while_robot_b_attacks(lab: Lab, tmp_path: Path) -> None:
+    expected = simulated(tmp_path)
+    fb2 = lab.config("robot-fb2")
+    names = {i: name for i, name in enumerate(ROBOTS)}
+    over = encode(GameOverMsg(GAME, 1, expected, False))
+    attackers = [
+        Probe(fb2, "put", keys.move(GAME, names[0]), 60, b"\x93not a move"),
+        Probe(fb2, "put", keys.state(GAME), 60, over),
+        Probe(fb2, "query", keys.join(GAME, names[0]), 60, b"join"),
+        Probe(fb2, "serve", keys.joins(GAME), 60, b"rogue"),
+        Probe(fb2, "token", keys.alive(GAME, names[0]), 60),
+        Probe(lab.config("monitor"), "sub", keys.moves(GAME), 60),
+        Probe(lab.config("monitor"), "sub", keys.monitor(GAME), 60),
+    ]
+    seen: list[bytes] = []
+    stop = threading.Event()
+    sniffer = threading.Thread(target=plain_listener, args=(lab.port, seen, stop))
+    sniffer.start()
+    coordinator = subprocess.Popen(
+        chaincatch(
+            "coordinator",
+            "--game",
+            GAME,
+            "--robots",
+            ",".join(ROBOTS),
+            *GAME_ARGS,
+            "--json",
+            "--quiet",
+            "--config",
+            lab.config("coordinator"),
+        ),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    agents = [
+        subprocess.Popen(
+            chaincatch(
+                "agent", "--robot", name, "--game", GAME, "--config", lab.config(f"robot-{name}")
+            ),
+            stderr=subprocess.DEVNULL,
+        )
+        for name in ROBOTS
+    ]
+    try:
+        out, err = coordinator.communicate(timeout=240)
+        codes = [agent.wait(timeout=60) for agent in agents]
+    finally:
+        stop.set()
+        procs: list[subprocess.Popen[Any]] = [coordinator, *agents, *(p.proc for p in attackers)]
+        for proc in procs:
+            if proc.poll() is None:
+                proc.terminate()
+                proc.wait(timeout=30)
+        sniffer.join(timeout=10)
+    assert coordinator.returncode == 0, err
+    assert json.loads(out) == expected  # no missed move: no cycle waited its deadline
+    assert "rejected messages" not in err  # nothing forged reached the coordinator
+    assert codes == [0, 0, 0]
+    results = [p.result() for p in attackers]
+    assert results[3]["count"] == 0  # the rogue queryable was never asked
+    assert results[5]["count"] == 0  # the monitor saw no move (moves carry tokens)
+    assert int(results[6]["count"]) > 0
+    assert b"chaincatch" not in b"".join(seen) and GAME.encode() not in b"".join(seen)
