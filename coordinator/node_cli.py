@@ -25,7 +25,12 @@ from chaincatch.options import add_game_options, game_from_args
 from chaincatch.protocol.keys import check_name
 from chaincatch.protocol.params import Params
 from chaincatch.protocol.transport import Inbox, ignore_signals, stop_on_signals
-from chaincatch.protocol.zconfig import add_zenoh_options, build_config, options_from_args
+from chaincatch.protocol.zconfig import (
+    add_zenoh_options,
+    build_config,
+    exposure_warning,
+    options_from_args,
+)
 from chaincatch.protocol.zenoh_transport import ZenohTransport
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
@@ -92,10 +97,14 @@ def run(args: argparse.Namespace) -> int:
         barrier=barrier,
     )
     network = options_from_args(args).with_defaults(listen=[DEFAULT_LISTEN])
+    config = build_config(network)
+    warning = exposure_warning(config, "coordinator")
+    if warning:
+        print(warning, file=sys.stderr, flush=True)
     inbox: Inbox = queue.SimpleQueue()
     stop_on_signals(inbox)
     with (
-        ZenohTransport.open(build_config(network), retry_for=settings.join_timeout) as link,
+        ZenohTransport.open(config, retry_for=settings.join_timeout) as link,
         recording(args, params.max_steps) as recorded,
     ):
         print(

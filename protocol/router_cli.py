@@ -21,6 +21,8 @@ from chaincatch.protocol.zconfig import (
     ZenohOptions,
     add_zenoh_options,
     build_config,
+    exposure_warning,
+    listen_endpoints,
     options_from_args,
 )
 from chaincatch.protocol.zenoh_transport import ZenohTransport
@@ -49,9 +51,13 @@ def main(network: ZenohOptions, inbox: Inbox | None = None) -> int:
         inbox = queue.SimpleQueue()
         stop_on_signals(inbox)
     options = network.with_defaults(listen=[DEFAULT_LISTEN], mode="router")
-    with ZenohTransport.open(build_config(options)):
+    config = build_config(options)
+    warning = exposure_warning(config, "router")
+    if warning:
+        print(warning, file=sys.stderr, flush=True)
+    with ZenohTransport.open(config):
         print(
-            f"chaincatch router: listening on {', '.join(options.listen)}",
+            f"chaincatch router: listening on {', '.join(listen_endpoints(config))}",
             file=sys.stderr,
             flush=True,
         )

@@ -142,3 +142,43 @@ def _insert(config: zenoh.Config, key: str, value: str) -> None:
         config.insert_json5(key, value)
     except zenoh.ZError as exc:
         raise ConfigError(f"Zenoh config key {key!r} cannot be set to {value}: {exc}") from None
+
+
+LOOPBACK_HOSTS = ("localhost", "127.", "::1", "[::1]")
+
+
+def exposure_warning(config: zenoh.Config, who: str) -> str | None:
+    """One warning line when `config` listens beyond loopback without TLS and access control."""
+    listening = [e for e in listen_endpoints(config) if not _on_loopback(e)]
+    if not listening or _secured(config, listening):
+        return None
+    return (
+        f"chaincatch {who}: warning: listening on {', '.join(listening)} without TLS and "
+        "access control: anyone on that network can drive the robots; make credentials with "
+        "'chaincatch secure DEPLOYMENT --out DIR' and give --config DIR/router.json5 "
+        "(docs/security.md)"
+    )
+
+
+def listen_endpoints(config: zenoh.Config) -> list[str]:
+    """The endpoints a session of `config` listens on (Zenoh's per-mode defaults included)."""
+    found = json.loads(config.get_json("listen/endpoints"))
+    if isinstance(found, dict):
+        found = found.get(mode_of(config)) or []
+    return [str(e) for e in found or []]
+
+
+def _on_loopback(endpoint: str) -> bool:
+    _, _, address = endpoint.partition("/")
+    return address.startswith(LOOPBACK_HOSTS)
+
+
+def _secured(config: zenoh.Config, listening: list[str]) -> bool:
+    def get(key: str) -> object:
+        return json.loads(config.get_json(key))
+
+    acl = (
+        get("access_control/enabled") is True and get("access_control/default_permission") == "deny"
+    )
+    tls = all(e.startswith(("tls/", "quic/")) for e in listening)
+    return acl and tls and get("transport/link/tls/enable_mtls") is True

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from chaincatch.errors import ConfigError
-from chaincatch.protocol.zconfig import ZenohOptions, build_config, mode_of
+from chaincatch.protocol.zconfig import ZenohOptions, build_config, exposure_warning, mode_of
 
 
 def get(config: object, key: str) -> object:
@@ -90,3 +90,34 @@ def test_options_survive_the_command_line() -> None:
         "--cfg",
         "k:1",
     ]
+
+
+SECURED = [
+    "access_control/enabled:true",
+    'access_control/default_permission:"deny"',
+    "transport/link/tls/enable_mtls:true",
+]
+
+
+@pytest.mark.parametrize(
+    ("options", "warns"),
+    [
+        (ZenohOptions(mode="router", listen=("tcp/0.0.0.0:7447",)), True),
+        (ZenohOptions(mode="router"), True),  # Zenoh's own default: tcp/[::]:7447
+        (ZenohOptions(mode="peer", listen=("tcp/192.0.2.1:7447",)), True),
+        (ZenohOptions(mode="router", listen=("tls/0.0.0.0:7447",)), True),  # TLS, no ACL
+        (ZenohOptions(mode="router", listen=("tcp/0.0.0.0:7447",), cfg=tuple(SECURED)), True),
+        (ZenohOptions(mode="router", listen=("tls/0.0.0.0:7447",), cfg=tuple(SECURED)), False),
+        (ZenohOptions(mode="router", listen=("tcp/127.0.0.1:7447",)), False),
+        (ZenohOptions(mode="peer", listen=("tcp/[::1]:7447", "tcp/localhost:7448")), False),
+        (ZenohOptions(connect=("tcp/192.0.2.1:7447",)), False),  # a client listens nowhere
+    ],
+)
+def test_listening_beyond_loopback_unsecured_gives_one_warning_line(
+    options: ZenohOptions, warns: bool
+) -> None:
+    warning = exposure_warning(build_config(options), "router")
+    assert (warning is not None) is warns
+    if warning is not None:
+        assert "\n" not in warning and "anyone on that network can drive the robots" in warning
+        assert "chaincatch secure" in warning
