@@ -19,6 +19,10 @@
     [hosts.pi-a]                # endpoints of every process on that host, unless its own
     connect = ["tcp/192.168.1.10:7447"]
 
+    [security]                  # optional: the credentials of `chaincatch secure ... --out DIR`
+    dir = "lab-creds"           # relative to this file; every process then runs with its own
+                                # DIR/<part>.json5 (TLS, its credential) instead of endpoints
+
     [[robots]]                  # one table per robot, in id order
     name = "fb1"
     host = "pi-a"
@@ -33,11 +37,12 @@ turns the file into this host's command lines; the launcher (launch_cli.py) runs
 from __future__ import annotations
 
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 from chaincatch.errors import ConfigError
+from chaincatch.protocol.access import ROBOT, Part, config_file
 from chaincatch.protocol.keys import check_name
 from chaincatch.protocol.params import (
     CHAIN_STRATEGIES,
@@ -69,6 +74,7 @@ class Deployment:
     game: str
     processes: tuple[Process, ...]
     robots: tuple[str, ...] = field(default=())
+    security: Path | None = None  # the [security] dir: the parts' secured Zenoh configs
 
     def hosts(self) -> list[str]:
         return sorted({p.host for p in self.processes})
@@ -90,7 +96,8 @@ def load_deployment(path: str | Path) -> Deployment:
 
 def parse_deployment(data: dict[str, Any], base: Path = Path(".")) -> Deployment:
     """A deployment from the TOML's tables; ConfigError naming the key that is wrong."""
-    _only(data, {"game", "router", "coordinator", "hosts", "robots"}, "the deployment")
+    _only(data, {"game", "router", "coordinator", "hosts", "robots", "security"}, "the deployment")
+    security = _security(data.get("security"), base)
     game_table = dict(data.get("game", {}))
     game = check_name(str(game_table.pop("id", "default")), "game id")
     robots = data.get("robots") or []
@@ -108,7 +115,38 @@ def parse_deployment(data: dict[str, Any], base: Path = Path(".")) -> Deployment
         raise ConfigError("the deployment has no [coordinator]; say on which host it runs")
     processes.append(_coordinator(data["coordinator"], hosts, base, game, names, game_args))
     processes += [_agent(r, hosts, base, game) for r in robots]
-    return Deployment(game, tuple(processes), names)
+    if security is not None:
+        processes = [_secured(p, security) for p in processes]
+    return Deployment(game, tuple(processes), names, security)
+
+
+def _security(table: Any, base: Path) -> Path | None:
+    """The [security] table's dir (relative to the deployment file), or None."""
+    if table is None:
+        return None
+    if not isinstance(table, dict):
+        raise ConfigError('[security] must be a table: [security] dir = "lab-creds"')
+    _only(table, {"dir"}, "[security]")
+    folder = table.get("dir")
+    if not isinstance(folder, str) or not folder:
+        raise ConfigError(
+            '[security] needs dir = "DIR", the directory of chaincatch secure FILE --out DIR'
+        )
+    return base / folder
+
+
+def secured_config(process: Process, security: Path) -> Path:
+    """The Zenoh config of `process` in a [security] dir (written by chaincatch secure)."""
+    part = Part(ROBOT, process.name) if process.role == "agent" else Part(process.role)
+    return security / config_file(part)
+
+
+def _secured(process: Process, security: Path) -> Process:
+    """`process` with its endpoints replaced by its own secured config (its cfg kept)."""
+    net_argv = process.net.argv()
+    head = list(process.argv[: len(process.argv) - len(net_argv)])
+    config = ZenohOptions(config=str(secured_config(process, security)), cfg=process.net.cfg)
+    return replace(process, argv=(*head, *config.argv()))
 
 
 def game_argv(table: dict[str, Any], agents: int) -> list[str]:

@@ -19,8 +19,9 @@ import sys
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
+from pathlib import Path
 
-from chaincatch.deploy.deployment import Process, load_deployment
+from chaincatch.deploy.deployment import Process, load_deployment, secured_config
 from chaincatch.errors import ConfigError
 from chaincatch.protocol.transport import Inbox, Stop, next_event, stop_on_signals
 
@@ -53,6 +54,8 @@ def run(args: argparse.Namespace) -> int:
             f"the deployment puts nothing on host {host!r}; its hosts are "
             f"{', '.join(deployment.hosts())} (give --host)"
         )
+    if deployment.security is not None and not args.dry_run:
+        check_credentials(mine, deployment.security, args.file)
     if args.dry_run:
         for process in mine:
             print(shlex.join(command(process)))
@@ -60,6 +63,17 @@ def run(args: argparse.Namespace) -> int:
     inbox: Inbox = queue.SimpleQueue()
     stop_on_signals(inbox)
     return launch(mine, inbox)
+
+
+def check_credentials(processes: list[Process], security: Path, file: str) -> None:
+    """ConfigError naming the first secured config this host lacks, and how to make it."""
+    for process in processes:
+        config = secured_config(process, security)
+        if not config.is_file():
+            raise ConfigError(
+                f"{config} is missing: run 'chaincatch secure {file}' on the base station "
+                f"and copy {config.name} into {security} on this host"
+            )
 
 
 def command(process: Process) -> list[str]:

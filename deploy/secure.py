@@ -33,7 +33,7 @@ from typing import Any
 
 from chaincatch.deploy.deployment import Deployment, Process, load_deployment
 from chaincatch.errors import ConfigError
-from chaincatch.protocol.access import Part, parts_of, zenoh_acl
+from chaincatch.protocol.access import Part, config_file, parts_of, zenoh_acl
 
 LOOPBACK_NAMES = ("localhost", "127.0.0.1", "::1")
 ANY_ADDRESS = {"0.0.0.0", "::", "[::]"}
@@ -156,10 +156,6 @@ def client_config(part: Part, connect: Sequence[str], ca: bytes, cert: bytes, ke
     return _json5(f"the credential of {part.common_name} (written by chaincatch secure)", config)
 
 
-def file_name(part: Part) -> str:
-    return f"{part.common_name}.json5"
-
-
 def part_connect(deployment: Deployment, part: Part) -> tuple[str, ...]:
     """A robot dials as its agent does; the others as the coordinator (the base station)."""
     wanted = ("agent", part.name) if part.role == "robot" else ("coordinator", "coordinator")
@@ -192,7 +188,7 @@ def secure_files(deployment: Deployment) -> list[SecureFile]:
         mine = issue(ca, part.common_name)
         connect = part_connect(deployment, part)
         config = client_config(part, connect, ca_pem, mine.certificate, mine.private_key)
-        files.append(SecureFile(file_name(part), config))
+        files.append(SecureFile(config_file(part), config))
     return files
 
 
@@ -228,7 +224,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "docs/security.md explains what each credential may do.",
     )
     parser.add_argument("file", metavar="DEPLOYMENT", help="the deployment file (TOML)")
-    parser.add_argument("--out", required=True, metavar="DIR", help="where to write them")
+    parser.add_argument(
+        "--out",
+        metavar="DIR",
+        help="where to write them (default: the deployment's [security] dir)",
+    )
     parser.add_argument(
         "--force", action="store_true", help="replace the credentials of an existing DIR"
     )
@@ -237,7 +237,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 def run(args: argparse.Namespace) -> int:
     deployment = load_deployment(args.file)
-    out = Path(args.out)
+    out = Path(args.out) if args.out else deployment.security
+    if out is None:
+        raise ConfigError('give --out DIR, or add [security] dir = "DIR" to the deployment file')
     written = write_files(secure_files(deployment), out, args.force)
     print(f"chaincatch secure: wrote {len(written)} files to {out}", file=sys.stderr)
     print(

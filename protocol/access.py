@@ -84,6 +84,11 @@ class Part:
         return f"robot-{self.name}" if self.role == ROBOT else self.role
 
 
+def config_file(part: Part) -> str:
+    """The name of `part`'s Zenoh config in the directory of `chaincatch secure`."""
+    return f"{part.common_name}.json5"
+
+
 def parts_of(robots: Sequence[str]) -> tuple[Part, ...]:
     """Every credential of a game with these robots."""
     named = tuple(Part(ROBOT, keys.check_name(name)) for name in robots)

@@ -20,8 +20,14 @@ def lab() -> dict[str, Any]:
     return tomllib.loads(LAB.read_text())
 
 
+def plain_lab() -> dict[str, Any]:
+    data = lab()
+    data.pop("security")
+    return data
+
+
 def test_the_example_deployment_puts_each_process_on_its_host() -> None:
-    plan = load_deployment(LAB)
+    plan = parse_deployment(plain_lab(), LAB.parent)
     assert plan.game == "lab"
     assert plan.robots == ("fb1", "fb2", "fb3", "fb4", "fb5", "fb6")
     assert plan.hosts() == ["base", "pi-a", "pi-b"]
@@ -51,6 +57,41 @@ def test_the_example_deployment_puts_each_process_on_its_host() -> None:
     assert fb4[-2] == "--config" and fb4[-1].endswith("deploy/configs/client.json5")
 
 
+def test_with_security_each_process_runs_with_its_own_secured_config() -> None:
+    plan = load_deployment(LAB)
+    creds = LAB.parent / "lab-creds"
+    assert plan.security == creds
+    configs = {p.name: p.argv[p.argv.index("--config") + 1] for p in plan.processes}
+    assert configs == {
+        "router": str(creds / "router.json5"),
+        "coordinator": str(creds / "coordinator.json5"),
+        **{f"fb{i}": str(creds / f"robot-fb{i}.json5") for i in range(1, 7)},
+    }
+    for process in plan.processes:
+        assert "--connect" not in process.argv and "--listen" not in process.argv
+    fb3 = next(p for p in plan.on("pi-a") if p.name == "fb3")
+    assert fb3.argv[:7] == (
+        "agent",
+        "--robot",
+        "fb3",
+        "--game",
+        "lab",
+        "--escapee",
+        "k-circle-rotation",
+    )
+    assert fb3.net.connect == ("tcp/192.168.1.10:7447",)  # what `secure` reads
+
+
+def test_launch_refuses_to_start_a_secured_part_without_its_credential(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    dep = tmp_path / "lab.toml"
+    dep.write_text(LAB.read_text().replace('dir = "lab-creds"', 'dir = "nowhere"'))
+    assert main(["launch", str(dep), "--host", "pi-a"]) == 2
+    err = capsys.readouterr().err
+    assert "robot-fb1.json5" in err and "chaincatch secure" in err
+
+
 def test_the_launcher_prints_a_hosts_commands(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["launch", str(LAB), "--host", "pi-a", "--dry-run"]) == 0
     lines = capsys.readouterr().out.splitlines()
@@ -75,6 +116,8 @@ def broken(change: Any) -> dict[str, Any]:
     ("change", "message"),
     [
         (lambda d: d.update(extra={}), "unknown key"),
+        (lambda d: d.update(security={"dir": ""}), "needs dir"),
+        (lambda d: d.update(security={"folder": "x"}), "unknown key"),
         (lambda d: d["game"].update(agents=6), "must not set agents"),
         (lambda d: d["game"].update(escapee="fast"), "unknown escapee"),
         (lambda d: d.pop("coordinator"), "no \\[coordinator\\]"),

@@ -104,3 +104,24 @@ def test_a_deployment_that_cannot_be_secured_says_why(
     err = capsys.readouterr().err
     assert says in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "out").exists()
+
+
+def test_out_defaults_to_the_deployments_security_dir(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    dep = tmp_path / "lab.toml"
+    (tmp_path / "configs").mkdir()
+    for conf in (LAB.parent / "configs").iterdir():
+        (tmp_path / "configs" / conf.name).write_text(conf.read_text())
+    dep.write_text(LAB.read_text())
+    assert main(["secure", str(dep)]) == 0
+    assert (tmp_path / "lab-creds" / "robot-fb1.json5").is_file()
+    dep.write_text(
+        "\n".join(
+            ln
+            for ln in LAB.read_text().splitlines()
+            if "lab-creds" not in ln and ln != "[security]"
+        )
+    )
+    assert main(["secure", str(dep)]) == 2
+    assert "give --out DIR" in capsys.readouterr().err
