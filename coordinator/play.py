@@ -25,7 +25,7 @@ import tempfile
 import time
 import uuid
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from contextlib import contextmanager
+from contextlib import AbstractContextManager, contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -49,6 +49,19 @@ log = logging.getLogger("chaincatch.play")
 
 
 @dataclass(frozen=True)
+class PlayNetwork:
+    """Where a game's processes meet: the coordinator's link, and each agent's options."""
+
+    link: ZenohTransport
+    endpoint: str  # printed, and given to on_ready
+    agent_options: Callable[[str], ZenohOptions]  # robot name -> its Zenoh options
+
+
+# (robot names, game id) -> the network, open while the context lasts
+NetworkFactory = Callable[[Sequence[str], str], AbstractContextManager[PlayNetwork]]
+
+
+@dataclass(frozen=True)
 class PlayOptions:
     """How `play` runs its processes (plain values: tests call `play` without a shell)."""
 
@@ -58,6 +71,7 @@ class PlayOptions:
     python: str = sys.executable
     barrier: Barrier | None = None  # the hardware hook (see the module doc)
     log_dir: str | None = None  # agents' stderr logs (default: a temporary directory)
+    network: NetworkFactory | None = None  # None: loopback_network (--secure: TLS and ACL)
     on_frame: FrameSink | None = None  # the coordinator's monitor frames (an MCAP recording)
 
     def timeout_for(self, agents: int) -> float:
@@ -85,6 +99,13 @@ def coordinator_session(tries: int = 5) -> Iterator[tuple[ZenohTransport, str]]:
         with link:
             yield link, endpoint
         return
+
+
+@contextmanager
+def loopback_network(names: Sequence[str], game: str) -> Iterator[PlayNetwork]:
+    """The coordinator's peer session on a free 127.0.0.1 port; agents are its clients."""
+    with coordinator_session() as (link, endpoint):
+        yield PlayNetwork(link, endpoint, lambda name: ZenohOptions(connect=(endpoint,)))
 
 
 @dataclass
@@ -130,8 +151,15 @@ def wait_all(procs: Iterable[subprocess.Popen[bytes]], seconds: float) -> None:
 
 
 def agent_argv(
-    options: PlayOptions, name: str, game: str, endpoint: str, timeout: float
+    options: PlayOptions,
+    name: str,
+    game: str,
+    endpoint: str,
+    timeout: float,
+    network: ZenohOptions | None = None,
 ) -> list[str]:
+    """The agent's command line: `network` if given, else a client of `endpoint`."""
+    network = network or ZenohOptions(connect=(endpoint,))
     return [
         options.python,
         "-m",
@@ -141,8 +169,7 @@ def agent_argv(
         name,
         "--game",
         game,
-        "--connect",
-        endpoint,
+        *network.argv(),
         "--join-timeout",
         f"{timeout:g}",
         *options.agent_argv,
@@ -151,7 +178,11 @@ def agent_argv(
 
 @contextmanager
 def agent_processes(
-    names: Sequence[str], game: str, endpoint: str, options: PlayOptions
+    names: Sequence[str],
+    game: str,
+    endpoint: str,
+    options: PlayOptions,
+    network: Callable[[str], ZenohOptions] | None = None,
 ) -> Iterator[AgentProcesses]:
     """One agent process per robot name, started at once; all of them stopped on exit."""
     timeout = options.timeout_for(len(names))
@@ -160,9 +191,9 @@ def agent_processes(
         grace = 20.0 + 0.2 * len(names)  # 100 exits are slow on two busy cores
         try:
             for name in names:
-                agents.start(
-                    name, agent_argv(options, name, game, endpoint, timeout), logs / f"{name}.log"
-                )
+                mine = network(name) if network is not None else None
+                argv = agent_argv(options, name, game, endpoint, timeout, mine)
+                agents.start(name, argv, logs / f"{name}.log")
             yield agents
         except BaseException:
             agents.stop(grace, wait_first=False)  # no game over will come: stop them now
@@ -225,10 +256,12 @@ def play(
         barrier=options.barrier,
         on_frame=options.on_frame,
     )
-    with coordinator_session() as (link, endpoint):
+    network = options.network or loopback_network
+    with network(start.names, game) as net:
+        endpoint = net.endpoint
         print(f"chaincatch play: game {game} on {endpoint}", file=sys.stderr)
-        with agent_processes(start.names, game, endpoint, options) as agents:
+        with agent_processes(start.names, game, endpoint, options, net.agent_options) as agents:
             if on_ready is not None:
                 on_ready(game, endpoint, agents)
-            outcome = run_coordinator(link, inbox, start, settings, on_cycle=on_cycle)
+            outcome = run_coordinator(net.link, inbox, start, settings, on_cycle=on_cycle)
     return outcome, agents.codes

@@ -15,10 +15,11 @@ from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, replace
 
 from chaincatch.coordinator.node import FrameSink, Outcome
-from chaincatch.coordinator.play import PlayOptions, play
+from chaincatch.coordinator.play import NetworkFactory, PlayOptions, play
 from chaincatch.coordinator.rules import Cycle
 from chaincatch.coordinator.simulate_cli import add_output_options, print_result, progress_bar
 from chaincatch.coordinator.trace import TraceWriter
+from chaincatch.errors import ConfigError
 from chaincatch.options import add_game_options, game_from_args
 from chaincatch.protocol.foxglove_frames import McapRecording
 from chaincatch.protocol.state import GameState
@@ -60,6 +61,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=None,
         help="robots behind an XBee gateway: 'emulated' sends every move through "
         "chaincatch gateway and an emulated radio (docs/robots.md)",
+    )
+    parser.add_argument(
+        "--secure",
+        action="store_true",
+        help="play over TLS with throwaway credentials, every message through a router's "
+        "access rules (deny by default), as a secured lab does (docs/security.md)",
     )
     parser.set_defaults(func=run)
 
@@ -159,11 +166,24 @@ def keep_monitor_open(inbox: Inbox) -> None:
         continue
 
 
+def secure_network(args: argparse.Namespace) -> NetworkFactory:
+    """`--secure`: the network of deploy/secure_play.py (checked before anything starts)."""
+    if args.hardware or args.monitor:
+        raise ConfigError(
+            "--secure does not combine with --hardware or --monitor yet; drop one of them"
+        )
+    from chaincatch.deploy.secure_play import secure_network  # play moves to deploy/ (issue 9)
+
+    return secure_network
+
+
 def run(args: argparse.Namespace) -> int:
     params, placement = game_from_args(args)
     options = PlayOptions(
         join_timeout=args.join_timeout, deadline=args.deadline, log_dir=args.agent_logs
     )
+    if args.secure:
+        options = replace(options, network=secure_network(args))
     inbox: Inbox = queue.SimpleQueue()
     stop_on_signals(inbox)
     with (

@@ -61,6 +61,7 @@ connect = ["tcp/127.0.0.1:{port}"]
 class Lab:
     creds: Path
     port: int
+    router_log: Path
 
     def config(self, part: str) -> str:
         return str(self.creds / f"{part}.json5")
@@ -84,17 +85,28 @@ def lab(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Lab]:
     (base / "lab.toml").write_text(deployment_text(port))
     creds = base / "creds"
     subprocess.run(chaincatch("secure", str(base / "lab.toml"), "--out", str(creds)), check=True)
-    router = subprocess.Popen(
-        chaincatch("router", "--config", str(creds / "router.json5")),
-        stdin=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
+    router_log = base / "router.log"
+    with router_log.open("wb") as log:
+        router = subprocess.Popen(
+            chaincatch("router", "--config", str(creds / "router.json5")),
+            stdin=subprocess.DEVNULL,
+            stderr=log,
+        )
     try:
         wait_for_port(port, router)
-        yield Lab(creds, port)
+        yield Lab(creds, port, router_log)
     finally:
         router.terminate()
         router.wait(timeout=30)
+
+
+def test_the_secured_router_listens_on_tls_only_without_the_warning(lab: Lab) -> None:
+    deadline = time.monotonic() + 30
+    while "listening" not in lab.router_log.read_text() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert lab.router_log.read_text().splitlines() == [
+        f"chaincatch router: listening on tls/127.0.0.1:{lab.port}"
+    ]
 
 
 class Probe:
@@ -280,3 +292,33 @@ def test_the_secured_game_equals_simulate_while_robot_b_attacks(lab: Lab, tmp_pa
     assert results[5]["count"] == 0  # the monitor saw no move (moves carry tokens)
     assert int(results[6]["count"]) > 0
     assert b"chaincatch" not in b"".join(seen) and GAME.encode() not in b"".join(seen)
+
+
+def test_play_secure_is_the_simulated_game_over_tls_and_the_access_rules(tmp_path: Path) -> None:
+    game = ["--agents", "5", "--seed", "8", "--width", "24", "--height", "24", "--max-steps", "80"]
+    simulate = subprocess.run(
+        chaincatch("simulate", *game, "--json", "--trace", str(tmp_path / "sim.jsonl")),
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    played = subprocess.run(
+        chaincatch("play", "--secure", *game, "--json", "--trace", str(tmp_path / "play.jsonl")),
+        capture_output=True,
+        text=True,
+        timeout=240,
+    )
+    assert played.returncode == 0, played.stderr
+    assert played.stdout == simulate.stdout
+    assert (tmp_path / "play.jsonl").read_bytes() == (tmp_path / "sim.jsonl").read_bytes()
+    assert " on tls/127.0.0.1:" in played.stderr
+
+
+def test_play_secure_refuses_what_it_cannot_secure_yet() -> None:
+    done = subprocess.run(
+        chaincatch("play", "--secure", "--monitor", "--agents", "3"),
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == 2 and "--secure does not combine" in done.stderr
