@@ -12,7 +12,12 @@ For each agent count N (default 10, 50, 100):
   "decision" is the wall time the agents' decisions need on this machine's cores
   (sum over agents / cores, median over cycles).
 
-    /work/venv/bin/python bench/bench_play.py [--agents 10 50 100] [--cycles 150]
+With `--secure`: for each N, two games of `play` and two of `play --secure` (TLS, client
+certificates, the router's access rules; deploy/secure_play.py) in the order plain,
+secure, secure, plain; the cycle median and p99 of each kind, and the ratio secure /
+plain (issue 11's cost of TLS and access control).
+
+    /work/venv/bin/python bench/bench_play.py [--agents 10 50 100] [--cycles 150] [--secure]
 """
 
 from __future__ import annotations
@@ -145,6 +150,35 @@ def play_cycles(n: int, cycles: int) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return np.diff(np.asarray(marks[SKIP:])), decisions, sums
 
 
+def secure_cycles(n: int, cycles: int, secure: bool) -> np.ndarray:
+    """Seconds between the cycles of one game of `play`, or of `play --secure`."""
+    from chaincatch.deploy.secure_play import secure_network
+
+    params = make_params(agents=n, seed=1, max_steps=cycles + SKIP)
+    marks: list[float] = []
+    options = PlayOptions(join_timeout=60 + n, network=secure_network if secure else None)
+    play(params, on_cycle=lambda c: marks.append(time.perf_counter()), options=options)
+    return np.diff(np.asarray(marks[SKIP:]))
+
+
+def main_secure(agent_counts: list[int], cycles: int) -> int:
+    print(
+        f"{'N':>4} {'plain med':>9} {'plain p99':>9} {'secure med':>10} {'secure p99':>10} {'ratio':>6}"
+    )
+    for n in agent_counts:
+        games: dict[bool, list[np.ndarray]] = {False: [], True: []}
+        for secure in (False, True, True, False):  # ABBA: a drifting machine favours neither
+            games[secure].append(secure_cycles(n, cycles, secure))
+        plain, secured = np.concatenate(games[False]), np.concatenate(games[True])
+        print(
+            f"{n:>4} {ms(plain, 50):9.2f} {ms(plain, 99):9.2f} {ms(secured, 50):10.2f} "
+            f"{ms(secured, 99):10.2f} {ms(secured, 50) / ms(plain, 50):6.2f}",
+            flush=True,
+        )
+    print(f"cycle times in ms, 2 games x {cycles} cycles each; ratio: secure / plain medians")
+    return 0
+
+
 def state_payload(n: int) -> bytes:
     return encode(StateMsg.of("bench", start_game(make_params(agents=n, seed=1))))
 
@@ -182,8 +216,11 @@ if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--agents", type=int, nargs="+", default=[10, 50, 100])
     parser.add_argument("--cycles", type=int, default=150)
+    parser.add_argument("--secure", action="store_true", help="play beside play --secure")
     parser.add_argument("--echo", nargs=2, metavar=("ENDPOINT", "INDEX"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.echo:
         sys.exit(echo(args.echo[0], int(args.echo[1])))
+    if args.secure:
+        sys.exit(main_secure(args.agents, args.cycles))
     sys.exit(main(args.agents, args.cycles))

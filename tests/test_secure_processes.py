@@ -9,6 +9,7 @@ router: the witness sees nothing of it, while what the same credential may do ge
 from __future__ import annotations
 
 import json
+import signal
 import socket
 import subprocess
 import sys
@@ -322,3 +323,80 @@ def test_play_secure_refuses_what_it_cannot_secure_yet() -> None:
         timeout=60,
     )
     assert done.returncode == 2 and "--secure does not combine" in done.stderr
+
+
+def trace_steps(path: Path) -> list[dict[str, Any]]:
+    if not path.exists():
+        return []
+    lines = [json.loads(ln) for ln in path.read_text().splitlines() if ln.endswith("}")]
+    return [line for line in lines if line.get("type") == "step"]
+
+
+def wait_steps(path: Path, ok: Any, what: str, timeout: float = 120) -> list[dict[str, Any]]:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        steps = trace_steps(path)
+        if ok(steps):
+            return steps
+        time.sleep(0.1)
+    raise AssertionError(f"the game never got to: {what}")
+
+
+def test_a_robot_restarting_with_its_own_credential_gets_its_seat_back(
+    lab: Lab, tmp_path: Path
+) -> None:
+    trace = tmp_path / "trace.jsonl"
+    long_game = ["--seed", "5", "--width", "40", "--height", "40", "--max-steps", "3000"]
+    coordinator = subprocess.Popen(
+        chaincatch(
+            "coordinator",
+            "--game",
+            GAME,
+            "--robots",
+            ",".join(ROBOTS),
+            *long_game,
+            "--escapee",
+            "k-circle",
+            "--chain",
+            "random",
+            "--trace",
+            str(trace),
+            "--quiet",
+            "--config",
+            lab.config("coordinator"),
+        ),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+    def agent(name: str) -> subprocess.Popen[bytes]:
+        argv = ["agent", "--robot", name, "--game", GAME, "--config", lab.config(f"robot-{name}")]
+        return subprocess.Popen(chaincatch(*argv), stderr=subprocess.DEVNULL)
+
+    agents = [agent(name) for name in ROBOTS]
+    try:
+        wait_steps(trace, lambda s: len(s) >= 3, "cycle 3")
+        agents[0].kill()  # fb1, id 0
+        agents[0].wait(timeout=30)
+        gone = wait_steps(trace, lambda s: any(0 in st["missed"] for st in s), "fb1 missed")
+        last_missed = max(st["step"] for st in gone if 0 in st["missed"])
+        agents.append(agent("fb1"))  # the same credential, a new process
+
+        def back(steps: list[dict[str, Any]]) -> bool:
+            missed = max(st["step"] for st in steps if 0 in st["missed"])
+            return any(st["step"] > missed for st in steps if 0 not in st["missed"])
+
+        wait_steps(trace, back, "fb1 moving again")
+        coordinator.send_signal(signal.SIGINT)
+        _, err = coordinator.communicate(timeout=60)
+        assert agents[-1].wait(timeout=60) == 0
+    finally:
+        procs: list[subprocess.Popen[Any]] = [coordinator, *agents]
+        for proc in procs:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    assert coordinator.returncode == 0
+    assert "robot fb1 (id 0) is back" in err
+    assert last_missed >= 3
