@@ -46,10 +46,10 @@ TABLE: dict[str, dict[str, set[Part]]] = {
     keys.alive(GAME, "fb1"): {TOKEN: {FB1}, WATCH: {C, M}},
     keys.all_alive(GAME): {WATCH: {C, M}},
     keys.coordinator(GAME): {TOKEN: {C}, WATCH: {FB1, FB2, G, M}},
-    f"{keys.prefix(GAME)}/gateway/goal": {PUT: {C}, SUBSCRIBE: {G}},
-    f"{keys.prefix(GAME)}/gateway/done": {PUT: {G}, SUBSCRIBE: {C, M}},
-    f"{keys.prefix(GAME)}/gateway/health": {PUT: {G}, SUBSCRIBE: {M}},
-    f"{keys.prefix(GAME)}/gateway/alive": {TOKEN: {G}, WATCH: {C, M}},
+    keys.gateway_goal(GAME): {PUT: {C}, SUBSCRIBE: {G}},
+    keys.gateway_done(GAME): {PUT: {G}, SUBSCRIBE: {C, M}},
+    keys.gateway_health(GAME): {PUT: {G}, SUBSCRIBE: {M}},
+    keys.gateway_alive(GAME): {TOKEN: {G}, WATCH: {C, M}},
 }
 
 
