@@ -68,6 +68,7 @@ class PlayOptions:
     log_dir: str | None = None  # agents' stderr logs (default: a temporary directory)
     network: NetworkFactory | None = None  # None: loopback_network (--secure: TLS and ACL)
     on_frame: FrameSink | None = None  # the coordinator's monitor frames (an MCAP recording)
+    rate: float = 0.0  # at most this many cycles a second (0: as fast as possible)
 
     def timeout_for(self, agents: int) -> float:
         return self.join_timeout if self.join_timeout is not None else 60.0 + 1.0 * agents
@@ -250,6 +251,7 @@ def play(
         deadline=options.deadline,
         hardware=options.hardware,
         on_frame=options.on_frame,
+        rate=options.rate,
     )
     network = options.network or loopback_network
     with network(start.names, game) as net:

@@ -16,7 +16,7 @@ from chaincatch.monitor.replay import ReplaySource, read_trace
 from chaincatch.protocol.foxglove_frames import FixedTimeline, McapRecording
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = sub.add_parser(
         "export",
         help="convert a recorded game (a --trace file) to MCAP for Foxglove",

@@ -74,8 +74,10 @@ def drain(inbox: Inbox, game: str) -> list[MovesReport | HealthReport]:
     out: list[MovesReport | HealthReport] = []
     while (event := next_event(inbox, 0)) is not None:
         if isinstance(event, Received):
-            kind = MovesReport if event.key == done_key(game) else HealthReport
-            out.append(decode(kind, event.payload, game))
+            if event.key == done_key(game):
+                out.append(decode(MovesReport, event.payload, game))
+            else:
+                out.append(decode(HealthReport, event.payload, game))
     return out
 
 
