@@ -20,6 +20,9 @@ def lab() -> dict[str, Any]:
     return tomllib.loads(LAB.read_text())
 
 
+FB3 = ("agent", "--robot", "fb3", "--game", "lab", "--escapee", "k-circle-rotation")
+
+
 def plain_lab() -> dict[str, Any]:
     data = lab()
     data.pop("security")
@@ -42,17 +45,7 @@ def test_the_example_deployment_puts_each_process_on_its_host() -> None:
     )
     assert "--seed" in coordinator and "--connect" in coordinator
     fb3 = next(p for p in plan.on("pi-a") if p.name == "fb3").argv
-    assert fb3 == (
-        "agent",
-        "--robot",
-        "fb3",
-        "--game",
-        "lab",
-        "--escapee",
-        "k-circle-rotation",
-        "--connect",
-        "tcp/192.168.1.10:7447",
-    )
+    assert fb3 == (*FB3, "--connect", "tcp/192.168.1.10:7447")
     fb4 = plan.on("pi-b")[0].argv
     assert fb4[-2] == "--config" and fb4[-1].endswith("deploy/configs/client.json5")
 
@@ -70,15 +63,7 @@ def test_with_security_each_process_runs_with_its_own_secured_config() -> None:
     for process in plan.processes:
         assert "--connect" not in process.argv and "--listen" not in process.argv
     fb3 = next(p for p in plan.on("pi-a") if p.name == "fb3")
-    assert fb3.argv[:7] == (
-        "agent",
-        "--robot",
-        "fb3",
-        "--game",
-        "lab",
-        "--escapee",
-        "k-circle-rotation",
-    )
+    assert fb3.argv[: len(FB3)] == FB3
     assert fb3.net.connect == ("tcp/192.168.1.10:7447",)  # what `secure` reads
 
 

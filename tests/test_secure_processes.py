@@ -204,6 +204,18 @@ def test_the_monitor_watches_and_cannot_publish(lab: Lab) -> None:
     assert counts[2] > 0
 
 
+def coordinator_process(lab: Lab, *argv: str) -> subprocess.Popen[str]:
+    """The secured game's coordinator, with its own credential."""
+    names = ",".join(ROBOTS)
+    command = ["coordinator", "--game", GAME, "--robots", names, *argv, "--quiet"]
+    return subprocess.Popen(
+        chaincatch(*command, "--config", lab.config("coordinator")),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
 def simulated(tmp_path: Path) -> dict[str, object]:
     done = subprocess.run(
         chaincatch("simulate", "--agents", str(len(ROBOTS)), *GAME_ARGS, "--json"),
@@ -247,23 +259,7 @@ def test_the_secured_game_equals_simulate_while_robot_b_attacks(lab: Lab, tmp_pa
     stop = threading.Event()
     sniffer = threading.Thread(target=plain_listener, args=(lab.port, seen, stop))
     sniffer.start()
-    coordinator = subprocess.Popen(
-        chaincatch(
-            "coordinator",
-            "--game",
-            GAME,
-            "--robots",
-            ",".join(ROBOTS),
-            *GAME_ARGS,
-            "--json",
-            "--quiet",
-            "--config",
-            lab.config("coordinator"),
-        ),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    coordinator = coordinator_process(lab, *GAME_ARGS, "--json")
     agents = [
         subprocess.Popen(
             chaincatch(
@@ -347,27 +343,8 @@ def test_a_robot_restarting_with_its_own_credential_gets_its_seat_back(
 ) -> None:
     trace = tmp_path / "trace.jsonl"
     long_game = ["--seed", "5", "--width", "40", "--height", "40", "--max-steps", "3000"]
-    coordinator = subprocess.Popen(
-        chaincatch(
-            "coordinator",
-            "--game",
-            GAME,
-            "--robots",
-            ",".join(ROBOTS),
-            *long_game,
-            "--escapee",
-            "k-circle",
-            "--chain",
-            "random",
-            "--trace",
-            str(trace),
-            "--quiet",
-            "--config",
-            lab.config("coordinator"),
-        ),
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
+    coordinator = coordinator_process(
+        lab, *long_game, "--escapee", "k-circle", "--chain", "random", "--trace", str(trace)
     )
 
     def agent(name: str) -> subprocess.Popen[bytes]:
