@@ -16,8 +16,9 @@ from pathlib import Path
 
 import zenoh
 
-from chaincatch.coordinator.play import PlayNetwork, free_port
 from chaincatch.deploy.deployment import Deployment, Process
+from chaincatch.deploy.play import PlayNetwork
+from chaincatch.deploy.processes import free_port
 from chaincatch.deploy.secure import secure_files, write_files
 from chaincatch.errors import TransportError
 from chaincatch.protocol.access import COORDINATOR, ROBOT, Part, config_file
