@@ -31,7 +31,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from chaincatch.deploy.deployment import Deployment, Process, load_deployment
+from chaincatch.deploy.deployment import NO_ZENOH, Deployment, Process, load_deployment
 from chaincatch.errors import ConfigError
 from chaincatch.protocol.access import Part, config_file, parts_of, zenoh_acl
 
@@ -103,7 +103,7 @@ def router_names(deployment: Deployment, router: Process) -> list[str]:
         if host not in ANY_ADDRESS:
             names.append(host)
     for process in deployment.processes:
-        if process.role != "router":
+        if process.role not in ("router", *NO_ZENOH):
             names += [split_endpoint(e, process.name)[0] for e in connect_of(process)]
     return list(dict.fromkeys(names))
 
@@ -157,11 +157,13 @@ def client_config(part: Part, connect: Sequence[str], ca: bytes, cert: bytes, ke
 
 
 def part_connect(deployment: Deployment, part: Part) -> tuple[str, ...]:
-    """A robot dials as its agent does; the others as the coordinator (the base station)."""
-    wanted = ("agent", part.name) if part.role == "robot" else ("coordinator", "coordinator")
-    for process in deployment.processes:
-        if (process.role, process.name) == wanted:
-            return tuple(to_tls(e, process.name) for e in connect_of(process))
+    """A part dials as its process does; without one (a monitor, a gateway started by
+    hand) as the coordinator does (the base station)."""
+    wanted = ("agent", part.name) if part.role == "robot" else (part.role, part.role)
+    for fallback in (wanted, ("coordinator", "coordinator")):
+        for process in deployment.processes:
+            if (process.role, process.name) == fallback:
+                return tuple(to_tls(e, process.name) for e in connect_of(process))
     raise ConfigError(f"the deployment has no process for {part.common_name}")
 
 
