@@ -47,8 +47,8 @@ def _grants(part: str, action: str, *keys_: str) -> tuple[Grant, ...]:
 
 GRANTS: tuple[Grant, ...] = (
     # the coordinator: the only one to seat robots and to say what the game is
-    *_grants(COORDINATOR, SERVE, "join/*", "monitor/header"),
-    *_grants(COORDINATOR, PUT, "state", "events", "monitor", "gateway/goal"),
+    *_grants(COORDINATOR, SERVE, "join/*", "monitor/header", "start"),
+    *_grants(COORDINATOR, PUT, "state", "events", "monitor", "start", "gateway/goal"),
     *_grants(COORDINATOR, SUBSCRIBE, "move/*", "gateway/done"),
     *_grants(COORDINATOR, TOKEN, "coordinator"),
     *_grants(COORDINATOR, WATCH, "alive/*", "gateway/alive"),
@@ -58,9 +58,9 @@ GRANTS: tuple[Grant, ...] = (
     *_grants(ROBOT, TOKEN, "alive/{name}"),
     *_grants(ROBOT, SUBSCRIBE, "state", "events"),
     *_grants(ROBOT, WATCH, "coordinator"),
-    # the XBee gateway: the coordinator's goals and feed in, its reports out
-    *_grants(GATEWAY, SUBSCRIBE, "gateway/goal", "monitor", "events"),
-    *_grants(GATEWAY, QUERY, "monitor/header"),
+    # the XBee gateway: the coordinator's start and goals in, its reports out
+    *_grants(GATEWAY, SUBSCRIBE, "start", "gateway/goal", "events"),
+    *_grants(GATEWAY, QUERY, "start"),
     *_grants(GATEWAY, PUT, "gateway/done", "gateway/health"),
     *_grants(GATEWAY, TOKEN, "gateway/alive"),
     *_grants(GATEWAY, WATCH, "coordinator"),

@@ -70,6 +70,7 @@ def test_with_security_each_process_runs_with_its_own_secured_config() -> None:
     assert configs == {
         "router": str(creds / "router.json5"),
         "coordinator": str(creds / "coordinator.json5"),
+        "gateway": str(creds / "gateway.json5"),
         **{f"fb{i}": str(creds / f"robot-fb{i}.json5") for i in range(1, 7)},
     }
     for process in plan.processes:
@@ -77,6 +78,16 @@ def test_with_security_each_process_runs_with_its_own_secured_config() -> None:
     fb3 = next(p for p in plan.on("pi-a") if p.name == "fb3")
     assert fb3.argv[: len(FB3)] == FB3
     assert fb3.net.connect == ("tcp/192.168.1.10:7447",)  # what `secure` reads
+
+
+def test_with_security_the_emulated_radio_keeps_its_own_arguments() -> None:
+    data = lab()
+    data["gateway"]["port"] = "emulated"
+    plan = parse_deployment(data, LAB.parent)
+    emulator = next(p for p in plan.processes if p.role == "emulator")
+    gateway = next(p for p in plan.processes if p.role == "gateway")
+    assert "--config" not in emulator.argv
+    assert gateway.argv[-1] == str(LAB.parent / "lab-creds" / "gateway.json5")
 
 
 def test_launch_refuses_to_start_a_secured_part_without_its_credential(
