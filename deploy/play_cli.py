@@ -120,13 +120,19 @@ def secure_network(args: argparse.Namespace) -> NetworkFactory:
     return secure_network
 
 
+def pace(args: argparse.Namespace) -> float:
+    """play's rate: --rate, else 10 cycles/s with --monitor (its point is to be watched),
+    else as fast as possible; robots behind a gateway set their own pace."""
+    return rate_from_args(args, watched=args.monitor and not args.hardware)
+
+
 def run(args: argparse.Namespace) -> int:
     params, placement = game_from_args(args)
     options = PlayOptions(
         join_timeout=args.join_timeout,
         deadline=args.deadline,
         log_dir=args.agent_logs,
-        rate=rate_from_args(args, watched=args.monitor and not args.hardware),
+        rate=pace(args),
     )
     if args.secure:
         options = replace(options, network=secure_network(args))
