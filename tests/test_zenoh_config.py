@@ -8,7 +8,13 @@ from pathlib import Path
 import pytest
 
 from chaincatch.errors import ConfigError
-from chaincatch.protocol.zconfig import ZenohOptions, build_config, exposure_warning, mode_of
+from chaincatch.protocol.zconfig import (
+    LEASE_MS,
+    ZenohOptions,
+    build_config,
+    exposure_warning,
+    mode_of,
+)
 
 
 def get(config: object, key: str) -> object:
@@ -121,3 +127,18 @@ def test_listening_beyond_loopback_unsecured_gives_one_warning_line(
     if warning is not None:
         assert "\n" not in warning and "anyone on that network can drive the robots" in warning
         assert "chaincatch secure" in warning
+
+
+def test_every_process_gets_the_short_lease_unless_told_otherwise(tmp_path: Path) -> None:
+    """A hung process is reported after its own lease: 1.5 s, not Zenoh's 10 s (issue 10)."""
+    config = build_config(ZenohOptions(connect=("tcp/127.0.0.1:1",)))
+    assert get(config, "transport/link/tx/lease") == LEASE_MS == 1500
+    assert get(config, "transport/link/tx/keep_alive") == 6
+    assert get(config, "connect/retry")["period_max_ms"] == 500  # type: ignore[index]
+    path = tmp_path / "z.json5"
+    path.write_text("{ transport: { link: { tx: { lease: 4000, keep_alive: 4 } } } }")
+    from_file = build_config(ZenohOptions(config=str(path)))
+    assert get(from_file, "transport/link/tx/lease") == 4000
+    assert get(from_file, "transport/link/tx/keep_alive") == 4
+    overridden = build_config(ZenohOptions(cfg=("transport/link/tx/lease:2500",)))
+    assert get(overridden, "transport/link/tx/lease") == 2500
