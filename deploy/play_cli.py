@@ -14,6 +14,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import replace
 
+from chaincatch.agent import plugins
 from chaincatch.coordinator.game_cli import (
     add_timing_options,
     rate_from_args,
@@ -128,6 +129,7 @@ def pace(args: argparse.Namespace) -> float:
 
 def run(args: argparse.Namespace) -> int:
     params, placement = game_from_args(args)
+    plugins.require(params.escapee, params.chain)  # every agent of play runs here: fail now
     options = PlayOptions(
         join_timeout=args.join_timeout,
         deadline=args.deadline,
