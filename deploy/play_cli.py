@@ -22,7 +22,8 @@ from chaincatch.coordinator.game_cli import (
     report,
 )
 from chaincatch.coordinator.simulate_cli import add_output_options
-from chaincatch.deploy.play import PlayOptions, play
+from chaincatch.deploy.play import NetworkFactory, PlayOptions, play
+from chaincatch.errors import ConfigError
 from chaincatch.options import add_game_options, game_from_args
 from chaincatch.protocol.transport import Inbox, Stop, next_event, stop_on_signals
 from chaincatch.protocol.zconfig import ZenohOptions
@@ -62,6 +63,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         default=None,
         help="robots behind an XBee gateway: 'emulated' sends every move through "
         "chaincatch gateway and an emulated radio (docs/robots.md)",
+    )
+    parser.add_argument(
+        "--secure",
+        action="store_true",
+        help="play over TLS with throwaway credentials, every message through a router's "
+        "access rules (deny by default), as a secured lab does (docs/security.md)",
     )
     parser.set_defaults(func=run)
 
@@ -103,6 +110,17 @@ def keep_monitor_open(inbox: Inbox) -> None:
         continue
 
 
+def secure_network(args: argparse.Namespace) -> NetworkFactory:
+    """`--secure`: the network of deploy/secure_play.py (checked before anything starts)."""
+    if args.hardware or args.monitor:
+        raise ConfigError(
+            "--secure does not combine with --hardware or --monitor yet; drop one of them"
+        )
+    from chaincatch.deploy.secure_play import secure_network  # needs the 'secure' extra
+
+    return secure_network
+
+
 def pace(args: argparse.Namespace) -> float:
     """play's rate: --rate, else 10 cycles/s with --monitor (its point is to be watched),
     else as fast as possible; robots behind a gateway set their own pace."""
@@ -118,6 +136,8 @@ def run(args: argparse.Namespace) -> int:
         log_dir=args.agent_logs,
         rate=pace(args),
     )
+    if args.secure:
+        options = replace(options, network=secure_network(args))
     inbox: Inbox = queue.SimpleQueue()
     stop_on_signals(inbox)
     with (

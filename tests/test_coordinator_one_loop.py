@@ -60,7 +60,7 @@ def wait_for_token(link: ZenohTransport, key: str, timeout: float = 60.0) -> Non
 def rejoin(link: ZenohTransport, name: str) -> tuple[JoinReply, float]:
     """Robot `name` asks for its seat again; the reply and how long it took."""
     asked = time.monotonic()
-    replies = link.ask(keys.join(GAME), encode(JoinRequest(GAME, name)), 10.0)
+    replies = link.ask(keys.join(GAME, name), encode(JoinRequest(GAME, name)), 10.0)
     took = time.monotonic() - asked
     assert replies, f"no answer to {name}'s join within 10 s"
     return decode(JoinReply, replies[0], GAME), took
