@@ -37,7 +37,12 @@ from chaincatch.options import add_game_options, game_from_args
 from chaincatch.protocol.keys import check_name
 from chaincatch.protocol.params import Params
 from chaincatch.protocol.transport import Inbox, ignore_signals, stop_on_signals
-from chaincatch.protocol.zconfig import add_zenoh_options, build_config, options_from_args
+from chaincatch.protocol.zconfig import (
+    add_zenoh_options,
+    build_config,
+    exposure_warning,
+    options_from_args,
+)
 from chaincatch.protocol.zenoh_transport import ZenohTransport
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
@@ -124,6 +129,10 @@ def run(args: argparse.Namespace) -> int:
         absent_limit=absent_limit(args.absent_limit),
     )
     network = options_from_args(args).with_defaults(listen=[DEFAULT_LISTEN])
+    config = build_config(network)
+    warning = exposure_warning(config, "coordinator")
+    if warning:
+        print(warning, file=sys.stderr, flush=True)
     inbox: Inbox = queue.SimpleQueue()
     stop_on_signals(inbox)
     with ExitStack() as stack:
@@ -135,9 +144,7 @@ def run(args: argparse.Namespace) -> int:
         resumed, done = resume(journal, start) if journal is not None else (None, [])
         if resumed is not None and args.trace:
             continue_trace(args.trace, start, done)
-        link = stack.enter_context(
-            ZenohTransport.open(build_config(network), retry_for=settings.join_timeout)
-        )
+        link = stack.enter_context(ZenohTransport.open(config, retry_for=settings.join_timeout))
         recorded = stack.enter_context(recording(args, params.max_steps, resumed is not None))
         print(waiting_line(args.game, params.agents, resumed), file=sys.stderr, flush=True)
         recorded.on_start(start)
