@@ -10,7 +10,10 @@ and why:
 - `tie drawn`: several free cells tied (within 1e-9), and the seeded draw picked it;
 - `blocked`: every candidate was blocked, so the agent stays.
 
-A cost or term that is infinite is written as null. The trace's step line of cycle k
+Beside the terms, `measures` gives the distances the paper's equations start from, per
+candidate (not summed): `CD` (to the representation point) for the escapees, `NND` (to the
+nearest fellow, null when farther than NSD) for the K circle family, `D to target` for
+the chain's members. A cost, term or measure that is infinite is written as null. The trace's step line of cycle k
 carries the explanation of the moves of cycle k (decided from the state of cycle k - 1)
 under the key `explain`: a list indexed by agent id, like `positions`.
 """
@@ -29,10 +32,12 @@ from chaincatch.agent.strategies import (
     TIE_EPS,
     Candidates,
     CostTerms,
+    catcher_distance,
     catcher_nearest,
     choose,
     cost_function,
     naive,
+    nearest_neighbour_distance,
     random_chain,
     random_move,
     total,
@@ -83,14 +88,31 @@ def explain(
         if rows.size == 0:
             continue
         sub = cands.subset(rows)
+        name = strategy_name(role, esc, ch)
         terms = cost_terms(role, esc, ch, sub)
         cost = total(terms)
         chosen = choose(sub, cost)
+        seen = measures(role, name, sub)
         for k, agent in enumerate(rows.tolist()):
-            out[agent] = agent_explanation(
-                strategy_name(role, esc, ch), sub, k, terms, cost[k], chosen[k]
-            )
+            out[agent] = agent_explanation(name, sub, k, terms, cost[k], chosen[k])
+            out[agent]["measures"] = {m: _numbers(v[k]) for m, v in seen.items()}
     return out
+
+
+K_CIRCLE_FAMILY = ("k-circle", "k-circle-rotation", "sliding-slope")
+
+
+def measures(role: int, name: str, c: Candidates) -> CostTerms:
+    """The distances a built-in strategy's terms are made of, per candidate cell."""
+    s = c.state
+    if role == ESCAPEE and name in ESCAPEE_COSTS and name != "random":
+        found = {"CD": catcher_distance(c)}
+        if name in K_CIRCLE_FAMILY:
+            found["NND"] = nearest_neighbour_distance(c, s.params.nsd)
+        return found
+    if role == CHAIN and name in ("tagging", "variance") and s.target >= 0 and s.chain:
+        return {"D to target": c.dist(np.broadcast_to(s.positions[s.target], c.here.shape))}
+    return {}
 
 
 def agent_explanation(

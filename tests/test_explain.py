@@ -66,6 +66,10 @@ def test_k_circle_names_its_terms_and_says_why() -> None:
     cells = [tuple(c) for c in e["cells"]]
     i = cells.index((14, 15))
     assert e["terms"]["NSD - NND"][i] == pytest.approx(4 - np.sqrt(1 + 0))
+    # the distances the terms are made of: CD to the catcher, NND to the fellow at (15, 15)
+    assert e["measures"]["CD"][i] == pytest.approx(np.sqrt(16 + 25))
+    assert e["measures"]["NND"][i] == pytest.approx(1.0)
+    assert e["terms"]["|K - CD|"][i] == pytest.approx(abs(5 - np.sqrt(41)))
     random_e = explain(state([(10, 10), (5, 5)], "ce", escapee="random"))[1]
     assert random_e["why"] == "tie drawn" and random_e["terms"] == {"random": [0.0] * 8}
     boxed = explain(state([(1, 1), (2, 1), (1, 2), (2, 2)], "ceee"))[0]
@@ -158,7 +162,7 @@ def test_clicking_an_agent_shows_its_candidates_and_terms(page: Page) -> None:
     assert f"robot {agent}" in head and e["strategy"] in head and e["why"] in head
     assert f"chose ({e['chosen'][0]}, {e['chosen'][1]})" in head
     headers = page.eval_on_selector_all("#explain-terms th", "ths => ths.map(t => t.textContent)")
-    assert headers == ["cell", "cost", *e["terms"]]
+    assert headers == ["cell", "cost", *e["terms"], *e["measures"]]
     assert page.locator("#explain-terms tr.candidate").count() == len(e["cells"])
     assert page.locator("#explain-terms tr.chosen").count() == 1
     # the candidate cells are coloured on the arena: cheapest green, dearest red

@@ -495,6 +495,7 @@
     }
     head.textContent = `robot ${view.selected} · ${e.strategy} · chose (${e.chosen[0]}, ${e.chosen[1]}): ${e.why}`;
     const names = Object.keys(e.terms);
+    const seen = Object.keys(e.measures || {});
     const row = (cells, tag) => {
       const tr = document.createElement("tr");
       for (const text of cells) {
@@ -505,11 +506,12 @@
       table.appendChild(tr);
       return tr;
     };
-    row(["cell", "cost", ...names], "th");
+    const header = row(["cell", "cost", ...names, ...seen], "th");
+    seen.forEach((_, j) => header.children[2 + names.length + j].classList.add("measure"));
     const [lo, hi] = costRange(e);
     e.cells.forEach(([x, y], i) => {
       const tr = row([`(${x}, ${y})`, e.blocked[i] ? "blocked" : fmt(e.cost[i]),
-        ...names.map((n) => fmt(e.terms[n][i]))], "td");
+        ...names.map((n) => fmt(e.terms[n][i])), ...seen.map((m) => fmt(e.measures[m][i]))], "td");
       tr.className = "candidate";
       if (e.chosen[0] === x && e.chosen[1] === y) tr.classList.add("chosen");
       if (e.blocked[i]) tr.classList.add("blocked");
