@@ -377,3 +377,40 @@ def test_a_robot_restarting_with_its_own_credential_gets_its_seat_back(
     assert coordinator.returncode == 0
     assert "robot fb1 (id 0) is back" in err
     assert last_missed >= 3
+
+
+def test_a_secured_deployment_with_a_gateway_plays_simulates_game(tmp_path: Path) -> None:
+    """launch with [security]: router, emulated radio, gateway (its own credential),
+    coordinator in hardware mode and agents, every Zenoh link TLS through the rules."""
+    from test_launch_hardware import GAME as HW_GAME
+    from test_launch_hardware import NAMES, deployment
+
+    plan = deployment(tmp_path, f"tcp/127.0.0.1:{free_port()}")
+    plan.write_text(plan.read_text() + '[security]\ndir = "creds"\n')
+    subprocess.run(chaincatch("secure", str(plan)), check=True, capture_output=True)
+    launched = subprocess.run(
+        chaincatch("launch", str(plan), "--host", "here"),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert launched.returncode == 0, launched.stderr[-3000:]
+    assert (
+        "--config"
+        in subprocess.run(
+            chaincatch("launch", str(plan), "--host", "here", "--dry-run"),
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout
+    )
+    options = [f"--{key}={value}" for key, value in HW_GAME.items()]
+    simulated = subprocess.run(
+        chaincatch("simulate", "--agents", str(len(NAMES)), *options, "--json"),
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert json.loads(launched.stdout) == json.loads(simulated.stdout)
+    steps = json.loads(launched.stdout)["steps"]
+    assert f"hardware: {steps} cycle(s), {steps} reported, 0 without a report" in launched.stderr
