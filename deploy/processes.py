@@ -38,6 +38,7 @@ GRACE = 10.0  # seconds between SIGINT and SIGKILL
 Process = subprocess.Popen[bytes]
 # what the template imports once for every agent forked from it
 TEMPLATE_PRELOAD = ("chaincatch.cli", "chaincatch.agent.node_cli", "chaincatch.deploy.processes")
+SPAWN_ENV = "CHAINCATCH_SPAWN_AGENTS"  # "1": spawn every agent, never fork from a template
 
 
 class Child(Protocol):
@@ -201,9 +202,11 @@ class Template:
 
     @staticmethod
     def available(python: str) -> bool:
-        """Whether agents run by `python` can be forked here (this interpreter, Unix)."""
+        """Whether agents run by `python` can be forked here (this interpreter, Unix, and
+        not CHAINCATCH_SPAWN_AGENTS=1)."""
         same = os.path.realpath(python) == os.path.realpath(sys.executable)
-        return same and "forkserver" in multiprocessing.get_all_start_methods()
+        forks = "forkserver" in multiprocessing.get_all_start_methods()
+        return same and forks and os.environ.get(SPAWN_ENV, "") != "1"
 
     def fork(self, args: Sequence[str], log: Path | None = None) -> Forked:
         """`chaincatch ARGS...` in a process forked from the template, stderr into `log`."""

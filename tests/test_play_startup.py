@@ -15,7 +15,7 @@ import pytest
 
 from chaincatch.coordinator.engine import simulate
 from chaincatch.deploy.play import AgentProcesses, PlayOptions, play
-from chaincatch.deploy.processes import Forked, Template
+from chaincatch.deploy.processes import SPAWN_ENV, Forked, Template
 from chaincatch.protocol.params import make_params
 
 pytestmark = pytest.mark.integration
@@ -49,7 +49,10 @@ def test_agents_are_forked_from_a_template_without_a_session() -> None:
     assert outcome.result == simulate(params)
 
 
-def test_another_interpreter_is_spawned() -> None:
-    """An agent python other than this one (a plugin's venv) cannot be forked from here."""
+def test_another_interpreter_is_spawned(monkeypatch: pytest.MonkeyPatch) -> None:
+    """An agent python other than this one (a plugin's venv) cannot be forked from here;
+    CHAINCATCH_SPAWN_AGENTS=1 spawns them all."""
     assert Template.available(os.path.realpath(sys.executable))
     assert not Template.available("/usr/bin/false")
+    monkeypatch.setenv(SPAWN_ENV, "1")
+    assert not Template.available(sys.executable)
