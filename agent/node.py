@@ -133,7 +133,7 @@ class Interrupted(Exception):
 def ask_seat(link: Transport, settings: AgentSettings) -> Seat | None:
     """One join query; the seat, or None when no coordinator answered (GameError: refused)."""
     request = encode(JoinRequest(settings.game, settings.name))
-    for raw in link.ask(keys.join(settings.game), request, settings.ask_timeout):
+    for raw in link.ask(keys.join(settings.game, settings.name), request, settings.ask_timeout):
         seat = read_seat(raw, settings)
         if seat is not None:
             return seat
@@ -187,7 +187,7 @@ def read_seat(raw: bytes, settings: AgentSettings) -> Seat | None:
         reply.y,
     )
     return Seat(
-        reply.id, reply.token, reply.params, reply.names, keys.move(settings.game, reply.id)
+        reply.id, reply.token, reply.params, reply.names, keys.move(settings.game, reply.name)
     )
 
 
