@@ -25,6 +25,10 @@
     [hosts.pi-a]                # endpoints of every process on that host, unless its own
     connect = ["tcp/192.168.1.10:7447"]
 
+    [security]                  # optional: the credentials of `chaincatch secure ... --out DIR`
+    dir = "lab-creds"           # relative to this file; every process then runs with its own
+                                # DIR/<part>.json5 (TLS, its credential) instead of endpoints
+
     [[robots]]                  # one table per robot, in id order
     name = "fb1"
     host = "pi-a"
@@ -41,11 +45,12 @@ robot file, and the gateway opens the URL it prints (`EMULATOR_URL` in the plan)
 from __future__ import annotations
 
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 from chaincatch.errors import ConfigError
+from chaincatch.protocol.access import ROBOT, Part, config_file
 from chaincatch.protocol.keys import check_name
 from chaincatch.protocol.params import (
     CHAIN_STRATEGIES,
@@ -73,6 +78,7 @@ class Process:
     name: str
     host: str
     argv: tuple[str, ...]
+    net: ZenohOptions = field(default_factory=ZenohOptions)  # its endpoints (secure.py reads them)
 
 
 @dataclass(frozen=True)
@@ -80,6 +86,7 @@ class Deployment:
     game: str
     processes: tuple[Process, ...]
     robots: tuple[str, ...] = field(default=())
+    security: Path | None = None  # the [security] dir: the parts' secured Zenoh configs
 
     def hosts(self) -> list[str]:
         return sorted({p.host for p in self.processes})
@@ -101,7 +108,9 @@ def load_deployment(path: str | Path) -> Deployment:
 
 def parse_deployment(data: dict[str, Any], base: Path = Path(".")) -> Deployment:
     """A deployment from the TOML's tables; ConfigError naming the key that is wrong."""
-    _only(data, {"game", "router", "coordinator", "gateway", "hosts", "robots"}, "the deployment")
+    tables = {"game", "router", "coordinator", "gateway", "hosts", "robots", "security"}
+    _only(data, tables, "the deployment")
+    security = _security(data.get("security"), base)
     game_table = dict(data.get("game", {}))
     game = check_name(str(game_table.pop("id", "default")), "game id")
     robots = data.get("robots") or []
@@ -123,7 +132,41 @@ def parse_deployment(data: dict[str, Any], base: Path = Path(".")) -> Deployment
     coordinator = _coordinator(data["coordinator"], hosts, base, game, names, game_args, hardware)
     processes.append(coordinator)
     processes += [_agent(r, hosts, base, game) for r in robots]
-    return Deployment(game, tuple(processes), names)
+    if security is not None:
+        processes = [_secured(p, security) if p.role not in NO_ZENOH else p for p in processes]
+    return Deployment(game, tuple(processes), names, security)
+
+
+NO_ZENOH = {"emulator"}  # roles that open no Zenoh session (the emulated radio)
+
+
+def _security(table: Any, base: Path) -> Path | None:
+    """The [security] table's dir (relative to the deployment file), or None."""
+    if table is None:
+        return None
+    if not isinstance(table, dict):
+        raise ConfigError('[security] must be a table: [security] dir = "lab-creds"')
+    _only(table, {"dir"}, "[security]")
+    folder = table.get("dir")
+    if not isinstance(folder, str) or not folder:
+        raise ConfigError(
+            '[security] needs dir = "DIR", the directory of chaincatch secure FILE --out DIR'
+        )
+    return base / folder
+
+
+def secured_config(process: Process, security: Path) -> Path:
+    """The Zenoh config of `process` in a [security] dir (written by chaincatch secure)."""
+    part = Part(ROBOT, process.name) if process.role == "agent" else Part(process.role)
+    return security / config_file(part)
+
+
+def _secured(process: Process, security: Path) -> Process:
+    """`process` with its endpoints replaced by its own secured config (its cfg kept)."""
+    net_argv = process.net.argv()
+    head = list(process.argv[: len(process.argv) - len(net_argv)])
+    config = ZenohOptions(config=str(secured_config(process, security)), cfg=process.net.cfg)
+    return replace(process, argv=(*head, *config.argv()))
 
 
 def game_argv(table: dict[str, Any], agents: int) -> list[str]:
@@ -189,7 +232,7 @@ def _strings(table: dict[str, Any], key: str, where: str) -> tuple[str, ...]:
 def _router(table: dict[str, Any], hosts: dict[str, Any], base: Path) -> Process:
     _only(table, PROCESS_KEYS, "[router]")
     host, net = _network(table, hosts, base, "[router]")
-    return Process("router", "router", host, ("router", *net.argv()))
+    return Process("router", "router", host, ("router", *net.argv()), net)
 
 
 def _coordinator(
@@ -211,7 +254,7 @@ def _coordinator(
             argv += ["--" + key.replace("_", "-"), str(table[key])]
     if table.get("json"):
         argv.append("--json")
-    return Process("coordinator", "coordinator", host, (*argv, "--quiet", *net.argv()))
+    return Process("coordinator", "coordinator", host, (*argv, "--quiet", *net.argv()), net)
 
 
 def _gateway(table: dict[str, Any], hosts: dict[str, Any], base: Path, game: str) -> list[Process]:
@@ -236,7 +279,7 @@ def _gateway(table: dict[str, Any], hosts: dict[str, Any], base: Path, game: str
         out.append(Process("emulator", "emulate-radio", host, emulator))
         port = EMULATOR_URL
     argv = ("gateway", "--port", port, "--robots", robots_file, "--game", game, *speed)
-    return [*out, Process("gateway", "gateway", host, (*argv, *net.argv()))]
+    return [*out, Process("gateway", "gateway", host, (*argv, *net.argv()), net)]
 
 
 def _agent(table: dict[str, Any], hosts: dict[str, Any], base: Path, game: str) -> Process:
@@ -251,4 +294,4 @@ def _agent(table: dict[str, Any], hosts: dict[str, Any], base: Path, game: str) 
             if problem:
                 raise ConfigError(f"{where}: {problem}")
             argv += ["--" + key, table[key]]
-    return Process("agent", name, host, (*argv, *net.argv()))
+    return Process("agent", name, host, (*argv, *net.argv()), net)

@@ -20,7 +20,7 @@ import queue
 import sys
 import uuid
 from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from contextlib import AbstractContextManager, contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -30,7 +30,8 @@ from chaincatch.coordinator.hardware import HardwareSettings
 from chaincatch.coordinator.node import CoordinatorSettings, FrameSink, Outcome, run_coordinator
 from chaincatch.coordinator.rules import Cycle
 from chaincatch.deploy.processes import (
-    Process,
+    Child,
+    Template,
     chaincatch_argv,
     free_port,
     log_dir,
@@ -49,6 +50,19 @@ log = logging.getLogger("chaincatch.play")
 
 
 @dataclass(frozen=True)
+class PlayNetwork:
+    """Where a game's processes meet: the coordinator's link, and each agent's options."""
+
+    link: ZenohTransport
+    endpoint: str  # printed, and given to on_ready
+    agent_options: Callable[[str], ZenohOptions]  # robot name -> its Zenoh options
+
+
+# (robot names, game id) -> the network, open while the context lasts
+NetworkFactory = Callable[[Sequence[str], str], AbstractContextManager[PlayNetwork]]
+
+
+@dataclass(frozen=True)
 class PlayOptions:
     """How `play` runs its processes (plain values: tests call `play` without a shell)."""
 
@@ -58,6 +72,7 @@ class PlayOptions:
     python: str = sys.executable
     hardware: HardwareSettings | None = None  # robots behind a gateway (see the module doc)
     log_dir: str | None = None  # agents' stderr logs (default: a temporary directory)
+    network: NetworkFactory | None = None  # None: loopback_network (--secure: TLS and ACL)
     on_frame: FrameSink | None = None  # the coordinator's monitor frames (an MCAP recording)
     rate: float = 0.0  # at most this many cycles a second (0: as fast as possible)
 
@@ -81,17 +96,32 @@ def coordinator_session(tries: int = 5) -> Iterator[tuple[ZenohTransport, str]]:
         return
 
 
+@contextmanager
+def loopback_network(names: Sequence[str], game: str) -> Iterator[PlayNetwork]:
+    """The coordinator's peer session on a free 127.0.0.1 port; agents are its clients."""
+    with coordinator_session() as (link, endpoint):
+        yield PlayNetwork(link, endpoint, lambda name: ZenohOptions(connect=(endpoint,)))
+
+
 @dataclass
 class AgentProcesses:
-    """The agent processes of one game, by robot name; stopped with SIGINT on exit."""
+    """The agent processes of one game, by robot name; stopped with SIGINT on exit.
 
-    procs: dict[str, Process] = field(default_factory=dict)
+    With a `template` they are forked from it (same interpreter: no start-up, no imports),
+    otherwise spawned.
+    """
+
+    procs: dict[str, Child] = field(default_factory=dict)
     logs: dict[str, Path] = field(default_factory=dict)
     codes: dict[str, int] = field(default_factory=dict)
+    template: Template | None = None
 
     def start(self, name: str, argv: Sequence[str], log_path: Path) -> None:
         self.logs[name] = log_path
-        self.procs[name] = spawn(argv, log_path)
+        if self.template is not None:
+            self.procs[name] = self.template.fork(argv[3:], log_path)  # argv: python -m chaincatch
+        else:
+            self.procs[name] = spawn(argv, log_path)
 
     def failed(self) -> dict[str, int]:
         return {name: code for name, code in self.codes.items() if code != 0}
@@ -105,16 +135,22 @@ class AgentProcesses:
 
 
 def agent_argv(
-    options: PlayOptions, name: str, game: str, endpoint: str, timeout: float
+    options: PlayOptions,
+    name: str,
+    game: str,
+    endpoint: str,
+    timeout: float,
+    network: ZenohOptions | None = None,
 ) -> list[str]:
+    """The agent's command line: `network` if given, else a client of `endpoint`."""
+    network = network or ZenohOptions(connect=(endpoint,))
     return chaincatch_argv(
         "agent",
         "--robot",
         name,
         "--game",
         game,
-        "--connect",
-        endpoint,
+        *network.argv(),
         "--join-timeout",
         f"{timeout:g}",
         *options.agent_argv,
@@ -124,18 +160,22 @@ def agent_argv(
 
 @contextmanager
 def agent_processes(
-    names: Sequence[str], game: str, endpoint: str, options: PlayOptions
+    names: Sequence[str],
+    game: str,
+    endpoint: str,
+    options: PlayOptions,
+    network: Callable[[str], ZenohOptions] | None = None,
 ) -> Iterator[AgentProcesses]:
     """One agent process per robot name, started at once; all of them stopped on exit."""
     timeout = options.timeout_for(len(names))
     with log_dir(options.log_dir, "chaincatch-play-") as logs:
-        agents = AgentProcesses()
+        agents = AgentProcesses(template=Template() if Template.available(options.python) else None)
         grace = 20.0 + 0.2 * len(names)  # 100 exits are slow on two busy cores
         try:
             for name in names:
-                agents.start(
-                    name, agent_argv(options, name, game, endpoint, timeout), logs / f"{name}.log"
-                )
+                mine = network(name) if network is not None else None
+                argv = agent_argv(options, name, game, endpoint, timeout, mine)
+                agents.start(name, argv, logs / f"{name}.log")
             yield agents
         except BaseException:
             agents.stop(grace, wait_first=False)  # no game over will come: stop them now
@@ -189,10 +229,12 @@ def play(
         on_frame=options.on_frame,
         rate=options.rate,
     )
-    with coordinator_session() as (link, endpoint):
+    network = options.network or loopback_network
+    with network(start.names, game) as net:
+        endpoint = net.endpoint
         print(f"chaincatch play: game {game} on {endpoint}", file=sys.stderr)
-        with agent_processes(start.names, game, endpoint, options) as agents:
+        with agent_processes(start.names, game, endpoint, options, net.agent_options) as agents:
             if on_ready is not None:
                 on_ready(game, endpoint, agents)
-            outcome = run_coordinator(link, inbox, start, settings, on_cycle=on_cycle)
+            outcome = run_coordinator(net.link, inbox, start, settings, on_cycle=on_cycle)
     return outcome, agents.codes
