@@ -1,0 +1,134 @@
+"""A router killed mid-game: restarted, the game heals; never restarted, the game stops.
+
+Every part a separate process on 127.0.0.1: `chaincatch router`, a `chaincatch coordinator`
+and four `chaincatch agent`s, all clients of the router. The router is SIGKILLed once the
+trace has 30 cycles. Started again 3 s later on the same port, every process reconnects
+(zconfig: a retry every 0.2-0.5 s), the agents are seen alive and play on: the cycles in
+between are in the trace with every robot missed, and after them no move is missed. Not
+started again, the coordinator stops after --absent-limit with exit code 1 and the reason,
+instead of running to its cap with every move missed.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+from process_cases import trace_steps
+
+from chaincatch.deploy.processes import free_port
+
+pytestmark = pytest.mark.integration
+
+CLI = [sys.executable, "-m", "chaincatch"]
+GAME = [
+    "--agents",
+    "4",
+    "--seed",
+    "5",
+    "--width",
+    "30",
+    "--height",
+    "30",
+    "--max-steps",
+    "160",
+    "--chain",
+    "random",
+]
+KILL_AFTER = 30
+
+
+def start(argv: list[str], log: Path) -> subprocess.Popen[bytes]:
+    with log.open("ab") as err:
+        return subprocess.Popen(
+            argv, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=err
+        )
+
+
+def router(endpoint: str, log: Path) -> subprocess.Popen[bytes]:
+    proc = start([*CLI, "router", "--listen", endpoint], log)
+    deadline = time.monotonic() + 30
+    while "listening" not in log.read_text() and time.monotonic() < deadline:
+        time.sleep(0.02)
+    return proc
+
+
+def steps_of(trace: Path) -> list[dict[str, Any]]:
+    lines = [json.loads(line) for line in trace.read_text().splitlines()]
+    return [line for line in lines if line["type"] == "step"]
+
+
+def game(tmp_path: Path, endpoint: str, *extra: str) -> list[subprocess.Popen[bytes]]:
+    """The coordinator, then four agents, all clients of the router at `endpoint`."""
+    trace = tmp_path / "game.jsonl"
+    coordinator = [*CLI, "coordinator", "--game", "heal", *GAME, "--connect", endpoint,
+                   "--trace", str(trace), "--rate", "20", *extra]  # fmt: skip
+    procs = [start(coordinator, tmp_path / "coordinator.log")]
+    for i in range(4):
+        argv = [*CLI, "agent", "--robot", f"robot-{i}", "--game", "heal", "--connect", endpoint]
+        procs.append(start(argv, tmp_path / f"robot-{i}.log"))
+    deadline = time.monotonic() + 90
+    while trace_steps(trace) < KILL_AFTER and time.monotonic() < deadline:
+        assert procs[0].poll() is None, (tmp_path / "coordinator.log").read_text()
+        time.sleep(0.02)
+    return procs
+
+
+def kill_all(procs: list[subprocess.Popen[bytes]]) -> None:
+    for proc in procs:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def test_a_router_restarted_mid_game_heals_and_the_trace_shows_the_missed_cycles(
+    tmp_path: Path,
+) -> None:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    first = router(endpoint, tmp_path / "router-1.log")
+    procs: list[subprocess.Popen[bytes]] = [first]
+    try:
+        procs += game(tmp_path, endpoint, "--deadline", "2")
+        first.send_signal(signal.SIGKILL)
+        first.wait(10)
+        time.sleep(3.0)
+        restarted = time.monotonic()
+        procs.append(router(endpoint, tmp_path / "router-2.log"))
+        codes = [proc.wait(120) for proc in procs[1:-1]]  # coordinator, agents
+        print(f"\nrouter restarted {time.monotonic() - restarted:.1f} s before the game ended")
+    finally:
+        kill_all(procs)
+    log = (tmp_path / "coordinator.log").read_text()
+    assert codes == [0] * 5, log
+    steps = steps_of(tmp_path / "game.jsonl")
+    assert len(steps) == 160
+    missed = [s["step"] for s in steps if s["missed"]]
+    assert missed, "no cycle was missed while the router was gone"
+    assert missed == list(range(missed[0], missed[-1] + 1)), missed  # one outage, one run
+    assert missed[0] > KILL_AFTER - 5 and missed[-1] < 150
+    assert all(s["missed"] == [0, 1, 2, 3] for s in steps if s["step"] in missed[1:-1])
+    print(f"cycles {missed[0]}-{missed[-1]} missed ({len(missed)})")
+
+
+def test_a_router_that_stays_gone_stops_the_game_after_the_absent_limit(tmp_path: Path) -> None:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    first = router(endpoint, tmp_path / "router.log")
+    procs: list[subprocess.Popen[bytes]] = [first]
+    try:
+        procs += game(tmp_path, endpoint, "--deadline", "1", "--absent-limit", "3")
+        first.send_signal(signal.SIGKILL)
+        first.wait(10)
+        code = procs[1].wait(60)
+    finally:
+        kill_all(procs)
+    log = (tmp_path / "coordinator.log").read_text()
+    assert code == 1, log
+    assert "no robot answered for 3 s (--absent-limit)" in log
+    steps = steps_of(tmp_path / "game.jsonl")
+    assert KILL_AFTER <= len(steps) < 100, "it ran on with every move missed"
