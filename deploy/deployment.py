@@ -15,6 +15,8 @@
     deadline = 10               # seconds a cycle waits for moves
     join_timeout = 120
     trace = "lab.jsonl"         # optional, as --trace
+    journal = "lab.journal"     # optional, as --journal (default: beside the trace,
+                                #   lab.jsonl.journal): run launch again to resume
 
     [gateway]                   # optional: the robots' radio; the coordinator then runs
     host = "base"               #   in hardware mode (it waits for every move done)
@@ -61,7 +63,15 @@ from chaincatch.protocol.params import (
 from chaincatch.protocol.zconfig import MODES, ZenohOptions
 
 PROCESS_KEYS = {"host", "config", "mode", "connect", "listen", "cfg"}
-COORDINATOR_KEYS = PROCESS_KEYS | {"deadline", "join_timeout", "hardware_timeout", "trace", "json"}
+COORDINATOR_KEYS = PROCESS_KEYS | {
+    "deadline",
+    "join_timeout",
+    "hardware_timeout",
+    "trace",
+    "json",
+    "journal",
+    "absent_limit",
+}
 GATEWAY_KEYS = PROCESS_KEYS | {"port", "robots", "baud"}
 EMULATED = "emulated"  # [gateway] port: an emulated radio on the gateway's host
 EMULATOR_URL = "{the URL emulate-radio prints}"  # the launcher puts it in the gateway's argv
@@ -249,9 +259,12 @@ def _coordinator(
     argv = ["coordinator", "--game", game, "--robots", ",".join(names), *game_args]
     if hardware:
         argv.append("--hardware")
-    for key in ("deadline", "join_timeout", "hardware_timeout", "trace"):
+    for key in ("deadline", "join_timeout", "hardware_timeout", "absent_limit", "trace"):
         if key in table:
             argv += ["--" + key.replace("_", "-"), str(table[key])]
+    journal = table.get("journal", f"{table['trace']}.journal" if "trace" in table else None)
+    if journal:  # a coordinator started again by launch resumes the game from it
+        argv += ["--journal", str(journal)]
     if table.get("json"):
         argv.append("--json")
     return Process("coordinator", "coordinator", host, (*argv, "--quiet", *net.argv()), net)

@@ -176,3 +176,17 @@ def test_a_missing_or_invalid_file(tmp_path: Path) -> None:
     bad.write_text("[game\n")
     with pytest.raises(ConfigError, match="not valid TOML"):
         load_deployment(bad)
+
+
+def test_the_coordinator_keeps_its_journal_beside_its_trace() -> None:
+    """Issue 10: `launch` run again after a crash resumes the game from the journal."""
+    data = plain_lab()
+    data["coordinator"]["trace"] = "runs/lab.jsonl"
+    argv = parse_deployment(data, LAB.parent).on("base")[2].argv
+    assert argv[argv.index("--journal") + 1] == "runs/lab.jsonl.journal"
+    data["coordinator"]["journal"] = "lab.journal"
+    argv = parse_deployment(data, LAB.parent).on("base")[2].argv
+    assert argv[argv.index("--journal") + 1] == "lab.journal"
+    data["coordinator"].pop("trace")
+    data["coordinator"].pop("journal")
+    assert "--journal" not in parse_deployment(data, LAB.parent).on("base")[2].argv
