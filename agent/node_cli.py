@@ -8,11 +8,12 @@ SIGINT and SIGTERM, 1 when the coordinator left first.
 from __future__ import annotations
 
 import argparse
-import logging
 import queue
 
 from chaincatch.agent.node import AgentSettings, run_agent
+from chaincatch.defaults import DEFAULT_ENDPOINT
 from chaincatch.errors import ConfigError
+from chaincatch.node_options import add_node_options, setup_logging
 from chaincatch.protocol.params import (
     CHAIN_STRATEGIES,
     ESCAPEE_STRATEGIES,
@@ -26,9 +27,6 @@ from chaincatch.protocol.zconfig import (
     options_from_args,
 )
 from chaincatch.protocol.zenoh_transport import ZenohTransport
-
-DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
-DEFAULT_GAME = "default"
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -50,31 +48,6 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     add_zenoh_options(parser)
     parser.set_defaults(func=run)
-
-
-def add_node_options(parser: argparse.ArgumentParser, join_timeout: bool = True) -> None:
-    """Options every game process shares: the game id, the join timeout, the log level."""
-    parser.add_argument(
-        "--game",
-        default=DEFAULT_GAME,
-        metavar="ID",
-        help=f"game id: the key namespace chaincatch/ID/ (default {DEFAULT_GAME})",
-    )
-    if join_timeout:
-        parser.add_argument(
-            "--join-timeout",
-            type=float,
-            default=60.0,
-            metavar="S",
-            help="seconds to wait for the coordinator's answer (default 60)",
-        )
-    parser.add_argument("--verbose", "-v", action="store_true", help="log what happens (INFO)")
-
-
-def setup_logging(verbose: bool) -> None:
-    logging.basicConfig(
-        level=logging.INFO if verbose else logging.WARNING, format="%(name)s: %(message)s"
-    )
 
 
 def run(args: argparse.Namespace) -> int:

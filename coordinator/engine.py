@@ -15,10 +15,10 @@ import numpy as np
 from chaincatch.agent import plugins
 from chaincatch.agent.strategies import decide
 from chaincatch.coordinator.rules import Catch, Cycle, RejectedCatch, apply_cycle, choose_leader
-from chaincatch.coordinator.trap import TrapWatch
 from chaincatch.errors import ScenarioError
 from chaincatch.protocol.params import Params
 from chaincatch.protocol.state import CATCHER, ESCAPEE, GameState, default_names
+from chaincatch.protocol.trap import TrapWatch
 
 START_SALT = 0x57A7
 

@@ -13,7 +13,6 @@ import queue
 import sys
 from dataclasses import replace
 
-from chaincatch.agent.node_cli import add_node_options, setup_logging
 from chaincatch.coordinator.engine import Placement, random_start, start_game
 from chaincatch.coordinator.hardware import HardwareSettings
 from chaincatch.coordinator.node import CoordinatorSettings, run_coordinator
@@ -26,6 +25,7 @@ from chaincatch.coordinator.play_cli import (
 )
 from chaincatch.coordinator.simulate_cli import add_output_options
 from chaincatch.errors import ConfigError
+from chaincatch.node_options import add_node_options, setup_logging
 from chaincatch.options import add_game_options, game_from_args
 from chaincatch.protocol.keys import check_name
 from chaincatch.protocol.params import Params

@@ -15,11 +15,12 @@ import argparse
 import queue
 import sys
 
-from chaincatch.agent.node_cli import add_node_options, setup_logging
+from chaincatch.defaults import DEFAULT_ENDPOINT
 from chaincatch.errors import ConfigError
 from chaincatch.gateway.bridge import BridgeSettings, run_bridge
 from chaincatch.gateway.config import load_radio_config
 from chaincatch.gateway.gateway import Gateway
+from chaincatch.node_options import add_node_options, setup_logging
 from chaincatch.protocol.transport import Inbox, ignore_signals, stop_on_signals
 from chaincatch.protocol.zconfig import (
     ZenohOptions,
@@ -28,8 +29,6 @@ from chaincatch.protocol.zconfig import (
     options_from_args,
 )
 from chaincatch.protocol.zenoh_transport import ZenohTransport
-
-DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -99,7 +98,7 @@ def main(
     config = load_radio_config(robots)
     inbox: Inbox = queue.SimpleQueue()
     stop_on_signals(inbox)
-    zconfig = build_config(network.with_defaults(connect=[DEFAULT_CONNECT]))
+    zconfig = build_config(network.with_defaults(connect=[DEFAULT_ENDPOINT]))
     with (
         Gateway.open(port, config, baud=baud, escaped=api_mode == 2) as gw,
         ZenohTransport.open(zconfig, retry_for=settings.join_timeout) as link,

@@ -25,6 +25,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
+from chaincatch.defaults import DEFAULT_GAME
 from chaincatch.errors import ProtocolError
 
 Frame = dict[str, Any]
@@ -34,7 +35,6 @@ FRAME_TYPES = ("header", "step", "result")
 ROLES = ("catcher", "escapee", "chain")
 ROLE_SET = frozenset(ROLES)
 PRESENCE = ("alive", "missing")
-DEFAULT_GAME = "game"
 
 HEADER_KEYS = ("seed", "width", "height", "diameter", "r1", "r2", "max_steps", "params", "agents")
 STEP_LISTS = ("positions", "roles", "chain", "catches", "rejected", "missed")

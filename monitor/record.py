@@ -14,7 +14,6 @@ from typing import Any
 
 import numpy as np
 
-from chaincatch.coordinator.trap import TrapWatch
 from chaincatch.errors import ChainCatchError, ProtocolError
 from chaincatch.monitor.frames import (
     Frame,
@@ -26,10 +25,11 @@ from chaincatch.monitor.frames import (
 )
 from chaincatch.protocol.params import Params
 from chaincatch.protocol.state import NO_AGENT, ROLE_CODES, GameState
+from chaincatch.protocol.trap import TrapWatch
 
 
 class FrameTrapWatch:
-    """The engine's trap detection (coordinator/trap.py: a lasting two-cycle loop) on frames.
+    """The engine's trap detection (protocol/trap.py: a lasting two-cycle loop) on frames.
 
     Off (always None) for a header whose params this release cannot read.
     """

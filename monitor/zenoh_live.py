@@ -21,6 +21,7 @@ from collections.abc import Iterator
 
 import msgpack
 
+from chaincatch.defaults import DEFAULT_ENDPOINT
 from chaincatch.errors import ChainCatchError
 from chaincatch.monitor.frames import Frame
 from chaincatch.protocol import keys
@@ -31,7 +32,6 @@ from chaincatch.protocol.zenoh_transport import ZenohTransport
 
 log = logging.getLogger("chaincatch.monitor")
 
-DEFAULT_CONNECT = "tcp/127.0.0.1:7447"  # where `chaincatch coordinator` listens by default
 ASK_TIMEOUT_S = 1.0
 POLL_S = 0.5
 
@@ -141,7 +141,7 @@ def open_live_source(
     options: ZenohOptions, game: str | None, retry_for: float = 10.0
 ) -> LiveSource:
     """A LiveSource on its own Zenoh session (default: a client of tcp/127.0.0.1:7447)."""
-    network = options.with_defaults(connect=[DEFAULT_CONNECT])
+    network = options.with_defaults(connect=[DEFAULT_ENDPOINT])
     link = ZenohTransport.open(build_config(network), retry_for=retry_for)
     try:
         return LiveSource(link, game, owns_link=True)

@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from chaincatch.closing import Closing
+from chaincatch.defaults import DEFAULT_GAME
 from chaincatch.errors import ConfigError
 
 if TYPE_CHECKING:
@@ -380,7 +381,7 @@ class GameChannels:
 
     def _game_id(self, frame: Frame) -> str:
         game = frame.get("game")
-        return game if isinstance(game, str) else "game"
+        return game if isinstance(game, str) else DEFAULT_GAME
 
     def _step(self, frame: Frame, time_ns: int) -> None:
         game = self.game

@@ -10,6 +10,7 @@ import argparse
 import queue
 import sys
 
+from chaincatch.defaults import DEFAULT_ENDPOINT
 from chaincatch.protocol.transport import (
     Inbox,
     Stop,
@@ -24,8 +25,6 @@ from chaincatch.protocol.zconfig import (
     options_from_args,
 )
 from chaincatch.protocol.zenoh_transport import ZenohTransport
-
-DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -48,7 +47,7 @@ def main(network: ZenohOptions, inbox: Inbox | None = None) -> int:
     if inbox is None:
         inbox = queue.SimpleQueue()
         stop_on_signals(inbox)
-    options = network.with_defaults(listen=[DEFAULT_LISTEN], mode="router")
+    options = network.with_defaults(listen=[DEFAULT_ENDPOINT], mode="router")
     with ZenohTransport.open(build_config(options)):
         print(
             f"chaincatch router: listening on {', '.join(options.listen)}",

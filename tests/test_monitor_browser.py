@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 import pytest
 from monitor_cases import play_game, wait_for
 
+from chaincatch.defaults import DEFAULT_GAME
 from chaincatch.monitor.browser import CHROMIUM, launch
 from chaincatch.monitor.replay import Trace, compact_trace, read_trace
 from chaincatch.monitor.server import MonitorServer
@@ -240,7 +241,7 @@ def test_the_page_lets_the_user_choose_among_games(page: Page) -> None:
             "document.querySelector('#agent-count').textContent === '9'", timeout=WAIT_MS
         )  # the newest game first
         assert page.eval_on_selector("#game", "select => select.value") == "arena-2"
-        page.select_option("#game", "game")
+        page.select_option("#game", DEFAULT_GAME)
         page.wait_for_function(
             "document.querySelector('#agent-count').textContent === '6'", timeout=WAIT_MS
         )

@@ -10,6 +10,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from chaincatch.defaults import DEFAULT_GAME
 from chaincatch.errors import ProtocolError
 from chaincatch.monitor.frames import Frame, check_header, check_step, frame_type, merge_steps
 from chaincatch.monitor.hub import Hub
@@ -145,8 +146,8 @@ def test_games_are_kept_apart_and_chosen_by_id() -> None:
         got_b = viewer_b.take(timeout=0) or []
         got_first = viewer_first.take(timeout=0) or []
     assert {m.game for m in got_b if m.kind != "games"} == {"b"}
-    assert {m.game for m in got_first if m.kind != "games"} == {"game"}
-    assert [g["game"] for g in hub.game_list()] == ["game", "b"]
+    assert {m.game for m in got_first if m.kind != "games"} == {DEFAULT_GAME}
+    assert [g["game"] for g in hub.game_list()] == [DEFAULT_GAME, "b"]
 
 
 def test_a_bad_frame_is_counted_and_changes_nothing() -> None:
@@ -156,7 +157,7 @@ def test_a_bad_frame_is_counted_and_changes_nothing() -> None:
     assert not hub.publish_or_count("not a frame")
     assert hub.rejected_frames == 2 and "JSON object" in hub.last_error
     assert hub.publish_or_count(STEPS[0])
-    assert hub.games["game"].step == 1
+    assert hub.games[DEFAULT_GAME].step == 1
 
 
 def test_closing_the_hub_wakes_its_viewers() -> None:
@@ -168,7 +169,7 @@ def test_closing_the_hub_wakes_its_viewers() -> None:
 
 
 def test_a_trapped_game_is_marked_from_the_cycle_it_is_seen() -> None:
-    from chaincatch.coordinator.trap import TRAP_WINDOW
+    from chaincatch.protocol.trap import TRAP_WINDOW
 
     hub = Hub()
     with hub.subscribe() as viewer:

@@ -12,6 +12,7 @@ from typing import Any
 import pytest
 from monitor_cases import wait_for
 
+from chaincatch.defaults import DEFAULT_GAME
 from chaincatch.monitor.frames import Frame
 from chaincatch.monitor.replay import compact_trace, parse_trace
 from chaincatch.monitor.server import MonitorServer
@@ -79,7 +80,7 @@ def test_the_stream_carries_header_steps_and_result() -> None:
     kinds = [kind for kind, _ in seen]
     assert kinds[0] == "games" and "header" in kinds and kinds[-1] == "result"
     header = next(frame for kind, frame in seen if kind == "header")
-    assert header["agents"] == game[0]["agents"] and header["game"] == "game"
+    assert header["agents"] == game[0]["agents"] and header["game"] == DEFAULT_GAME
     steps = [frame for kind, frame in seen if kind == "step"]
     assert steps[-1]["positions"] == game[-2]["positions"]
     catches = [c for step in steps for c in step["catches"]]
@@ -143,7 +144,7 @@ def test_a_viewer_chooses_its_game() -> None:
         with EventStream(server.url + "events?game=second") as stream:
             seen = until_result(stream.events())
         games = json.loads(get(server.url + "api/games")[2])["games"]
-    assert [g["game"] for g in games] == ["game", "second"]
+    assert [g["game"] for g in games] == [DEFAULT_GAME, "second"]
     header = next(frame for kind, frame in seen if kind == "header")
     assert header["game"] == "second" and len(header["agents"]) == 4
 
@@ -154,7 +155,10 @@ def test_bad_frames_are_counted_and_the_feed_goes_on() -> None:
     source = MemorySource([game[0], {"type": "step"}, junk, {"type": "warp"}, *game[1:]])
     with MonitorServer(source=source) as server:
         wait_for(
-            lambda: server.hub.games.get("game") is not None and server.hub.games["game"].over,
+            lambda: (
+                server.hub.games.get(DEFAULT_GAME) is not None
+                and server.hub.games[DEFAULT_GAME].over
+            ),
             "the game to end",
         )
         info = json.loads(get(server.url + "api/info")[2])

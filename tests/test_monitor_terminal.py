@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 from types import SimpleNamespace
 
+from chaincatch.defaults import DEFAULT_GAME
 from chaincatch.monitor.hub import Hub
 from chaincatch.monitor.record import GameRecord, start_record
 from chaincatch.monitor.synthetic import looping_game, synthetic_game
@@ -88,7 +89,7 @@ def test_follow_draws_at_most_fps_and_always_the_end() -> None:
     screens = out.getvalue().split("\n\n")
     assert len([s for s in screens if s.strip()]) < len(GAME) / 2
     assert "GAME OVER" in screens[-2] or "GAME OVER" in out.getvalue().rsplit("cycle", 1)[-1]
-    assert isinstance(hub, Hub) and hub.games["game"].over
+    assert isinstance(hub, Hub) and hub.games[DEFAULT_GAME].over
 
 
 def test_follow_waits_politely_for_a_game() -> None:

@@ -202,7 +202,7 @@ def test_case_two_leader_may_be_a_middle_member() -> None:
 
 
 def test_a_two_cycle_loop_is_reported_as_a_trap_and_a_walk_is_not() -> None:
-    from chaincatch.coordinator.trap import TrapWatch
+    from chaincatch.protocol.trap import TrapWatch
 
     a = state([(5, 5), (15, 15)], "ce")
     b = state([(6, 6), (15, 15)], "ce")
