@@ -16,6 +16,7 @@ from dataclasses import replace
 from chaincatch.coordinator.engine import Placement, random_start, start_game
 from chaincatch.coordinator.hardware import HardwareSettings
 from chaincatch.coordinator.node import CoordinatorSettings, run_coordinator
+from chaincatch.coordinator.options import add_game_options, game_from_args
 from chaincatch.coordinator.play import PlayOptions
 from chaincatch.coordinator.play_cli import (
     add_timing_options,
@@ -26,7 +27,6 @@ from chaincatch.coordinator.play_cli import (
 from chaincatch.coordinator.simulate_cli import add_output_options
 from chaincatch.errors import ConfigError
 from chaincatch.node_options import add_node_options, setup_logging
-from chaincatch.options import add_game_options, game_from_args
 from chaincatch.protocol.keys import check_name
 from chaincatch.protocol.params import Params
 from chaincatch.protocol.transport import Inbox, ignore_signals, stop_on_signals

@@ -16,6 +16,7 @@ from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, replace
 
 from chaincatch.coordinator.node import FrameSink, Outcome
+from chaincatch.coordinator.options import add_game_options, game_from_args
 from chaincatch.coordinator.play import PlayOptions, play
 from chaincatch.coordinator.rules import Cycle
 from chaincatch.coordinator.simulate_cli import (
@@ -26,7 +27,6 @@ from chaincatch.coordinator.simulate_cli import (
 )
 from chaincatch.coordinator.trace import TraceWriter
 from chaincatch.errors import ConfigError
-from chaincatch.options import add_game_options, game_from_args
 from chaincatch.protocol.foxglove_frames import McapRecording
 from chaincatch.protocol.state import GameState
 from chaincatch.protocol.transport import Inbox, Stop, next_event, stop_on_signals

@@ -9,10 +9,10 @@ from contextlib import ExitStack
 from typing import Any
 
 from chaincatch.coordinator.engine import play_game
+from chaincatch.coordinator.options import add_game_options, game_from_args
 from chaincatch.coordinator.rules import Cycle
 from chaincatch.coordinator.trace import TraceWriter, header_line, step_line
 from chaincatch.errors import ConfigError
-from chaincatch.options import add_game_options, game_from_args
 from chaincatch.protocol.foxglove_frames import FixedTimeline, McapRecording
 from chaincatch.protocol.state import GameState
 

@@ -14,6 +14,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from chaincatch.coordinator.options import add_game_options, given_options
 from chaincatch.errors import ConfigError
 from chaincatch.experiment.outputs import write_outputs
 from chaincatch.experiment.plan import (
@@ -27,7 +28,6 @@ from chaincatch.experiment.plan import (
     parse_names,
 )
 from chaincatch.experiment.runner import Interrupted, default_jobs, execute
-from chaincatch.options import add_game_options, given_options
 from chaincatch.protocol.params import ESCAPEE_STRATEGIES, make_params
 
 PER_GAME = ("agents", "seed", "escapee", "chain", "catch_by")
