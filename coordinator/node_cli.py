@@ -14,17 +14,18 @@ import sys
 from dataclasses import replace
 
 from chaincatch.coordinator.engine import Placement, random_start, start_game
-from chaincatch.coordinator.hardware import HardwareSettings
-from chaincatch.coordinator.node import CoordinatorSettings, run_coordinator
-from chaincatch.coordinator.options import add_game_options, game_from_args
-from chaincatch.coordinator.play import PlayOptions
-from chaincatch.coordinator.play_cli import (
+from chaincatch.coordinator.game_cli import (
     add_timing_options,
+    join_timeout_for,
     rate_from_args,
     recording,
     report,
 )
+from chaincatch.coordinator.hardware import HardwareSettings
+from chaincatch.coordinator.node import CoordinatorSettings, run_coordinator
+from chaincatch.coordinator.options import add_game_options, game_from_args
 from chaincatch.coordinator.simulate_cli import add_output_options
+from chaincatch.defaults import DEFAULT_ENDPOINT
 from chaincatch.errors import ConfigError
 from chaincatch.node_options import add_node_options, setup_logging
 from chaincatch.protocol.keys import check_name
@@ -32,8 +33,6 @@ from chaincatch.protocol.params import Params
 from chaincatch.protocol.transport import Inbox, ignore_signals, stop_on_signals
 from chaincatch.protocol.zconfig import add_zenoh_options, build_config, options_from_args
 from chaincatch.protocol.zenoh_transport import ZenohTransport
-
-DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -96,12 +95,12 @@ def run(args: argparse.Namespace) -> int:
     )
     settings = CoordinatorSettings(
         args.game,
-        join_timeout=PlayOptions(args.join_timeout).timeout_for(params.agents),
+        join_timeout=join_timeout_for(params.agents, args.join_timeout),
         deadline=args.deadline,
         hardware=hardware,
         rate=rate_from_args(args),
     )
-    network = options_from_args(args).with_defaults(listen=[DEFAULT_LISTEN])
+    network = options_from_args(args).with_defaults(listen=[DEFAULT_ENDPOINT])
     inbox: Inbox = queue.SimpleQueue()
     stop_on_signals(inbox)
     with (

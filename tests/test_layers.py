@@ -1,4 +1,4 @@
-"""The layering of docs/LAYERS (issue 9): which part of the package may import which.
+"""The layering of the parts (issue 9): which part of the package may import which.
 
 The import graph is read from the source with `ast` (every `import` and `from ... import`,
 inside functions too), so a test fails on the first import against the rules, naming the
@@ -40,16 +40,9 @@ MAY_IMPORT: dict[str, frozenset[str]] = {
     "deploy": BELOW_DEPLOY,
     "cli": BELOW_DEPLOY | {"deploy"},
 }
-# Imports that break a rule today and are being removed (file, part it imports). Each one
-# must still occur: once it is gone, delete it here. These three go when play, play_cli
-# and hardware_play move to deploy/ (issue 9, engineer 9a).
-KNOWN: frozenset[tuple[str, str]] = frozenset(
-    {
-        ("coordinator/play_cli.py", "monitor"),
-        ("coordinator/play_cli.py", "gateway"),
-        ("gateway/hardware_play.py", "coordinator"),
-    }
-)
+# Imports that break a rule today and are being removed: (file, part it imports). Each one
+# must still occur (a test checks): once it is gone, delete it here. Empty: every rule holds.
+KNOWN: frozenset[tuple[str, str]] = frozenset()
 
 
 @dataclass(frozen=True)
