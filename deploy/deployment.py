@@ -16,8 +16,18 @@
     join_timeout = 120
     trace = "lab.jsonl"         # optional, as --trace
 
+    [gateway]                   # optional: the robots' radio; the coordinator then runs
+    host = "base"               #   in hardware mode (it waits for every move done)
+    port = "/dev/ttyUSB0"       # the base station's serial port, or "emulated"
+    robots = "lab-robots.toml"  # the robot file (docs/robots.md), relative to this file
+    baud = 9600                 # optional: instead of the robot file's
+
     [hosts.pi-a]                # endpoints of every process on that host, unless its own
     connect = ["tcp/192.168.1.10:7447"]
+
+    [security]                  # optional: the credentials of `chaincatch secure ... --out DIR`
+    dir = "lab-creds"           # relative to this file; every process then runs with its own
+                                # DIR/<part>.json5 (TLS, its credential) instead of endpoints
 
     [[robots]]                  # one table per robot, in id order
     name = "fb1"
@@ -28,16 +38,19 @@
 Any process may also give `config = "configs/client.json5"` (a Zenoh config file, relative
 to the deployment file), `mode`, `listen` and `cfg = ["KEY:VALUE", ...]`. `commands_for`
 turns the file into this host's command lines; the launcher (launch_cli.py) runs them.
+With `port = "emulated"` the gateway's host also runs `chaincatch emulate-radio` for the
+robot file, and the gateway opens the URL it prints (`EMULATOR_URL` in the plan).
 """
 
 from __future__ import annotations
 
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 from chaincatch.errors import ConfigError
+from chaincatch.protocol.access import ROBOT, Part, config_file
 from chaincatch.protocol.keys import check_name
 from chaincatch.protocol.params import (
     CHAIN_STRATEGIES,
@@ -48,7 +61,11 @@ from chaincatch.protocol.params import (
 from chaincatch.protocol.zconfig import MODES, ZenohOptions
 
 PROCESS_KEYS = {"host", "config", "mode", "connect", "listen", "cfg"}
-COORDINATOR_KEYS = PROCESS_KEYS | {"deadline", "join_timeout", "trace", "json"}
+COORDINATOR_KEYS = PROCESS_KEYS | {"deadline", "join_timeout", "hardware_timeout", "trace", "json"}
+GATEWAY_KEYS = PROCESS_KEYS | {"port", "robots", "baud"}
+EMULATED = "emulated"  # [gateway] port: an emulated radio on the gateway's host
+EMULATOR_URL = "{the URL emulate-radio prints}"  # the launcher puts it in the gateway's argv
+SERVICES = frozenset({"router", "emulator"})  # run for the game's processes, then stopped
 ROBOT_KEYS = PROCESS_KEYS | {"name", "escapee", "chain"}
 BOOLEAN_FLAGS = {"allow_stay", "join_grace"}  # --x / --no-x
 
@@ -57,10 +74,11 @@ BOOLEAN_FLAGS = {"allow_stay", "join_grace"}  # --x / --no-x
 class Process:
     """One process of a deployment: its role, its host and its command-line arguments."""
 
-    role: str  # "router", "coordinator" or "agent"
+    role: str  # "router", "coordinator", "agent", "gateway" or "emulator"
     name: str
     host: str
     argv: tuple[str, ...]
+    net: ZenohOptions = field(default_factory=ZenohOptions)  # its endpoints (secure.py reads them)
 
 
 @dataclass(frozen=True)
@@ -68,6 +86,7 @@ class Deployment:
     game: str
     processes: tuple[Process, ...]
     robots: tuple[str, ...] = field(default=())
+    security: Path | None = None  # the [security] dir: the parts' secured Zenoh configs
 
     def hosts(self) -> list[str]:
         return sorted({p.host for p in self.processes})
@@ -89,7 +108,9 @@ def load_deployment(path: str | Path) -> Deployment:
 
 def parse_deployment(data: dict[str, Any], base: Path = Path(".")) -> Deployment:
     """A deployment from the TOML's tables; ConfigError naming the key that is wrong."""
-    _only(data, {"game", "router", "coordinator", "hosts", "robots"}, "the deployment")
+    tables = {"game", "router", "coordinator", "gateway", "hosts", "robots", "security"}
+    _only(data, tables, "the deployment")
+    security = _security(data.get("security"), base)
     game_table = dict(data.get("game", {}))
     game = check_name(str(game_table.pop("id", "default")), "game id")
     robots = data.get("robots") or []
@@ -105,9 +126,47 @@ def parse_deployment(data: dict[str, Any], base: Path = Path(".")) -> Deployment
         processes.append(_router(data["router"], hosts, base))
     if "coordinator" not in data:
         raise ConfigError("the deployment has no [coordinator]; say on which host it runs")
-    processes.append(_coordinator(data["coordinator"], hosts, base, game, names, game_args))
+    hardware = "gateway" in data
+    if hardware:
+        processes += _gateway(data["gateway"], hosts, base, game)
+    coordinator = _coordinator(data["coordinator"], hosts, base, game, names, game_args, hardware)
+    processes.append(coordinator)
     processes += [_agent(r, hosts, base, game) for r in robots]
-    return Deployment(game, tuple(processes), names)
+    if security is not None:
+        processes = [_secured(p, security) if p.role not in NO_ZENOH else p for p in processes]
+    return Deployment(game, tuple(processes), names, security)
+
+
+NO_ZENOH = {"emulator"}  # roles that open no Zenoh session (the emulated radio)
+
+
+def _security(table: Any, base: Path) -> Path | None:
+    """The [security] table's dir (relative to the deployment file), or None."""
+    if table is None:
+        return None
+    if not isinstance(table, dict):
+        raise ConfigError('[security] must be a table: [security] dir = "lab-creds"')
+    _only(table, {"dir"}, "[security]")
+    folder = table.get("dir")
+    if not isinstance(folder, str) or not folder:
+        raise ConfigError(
+            '[security] needs dir = "DIR", the directory of chaincatch secure FILE --out DIR'
+        )
+    return base / folder
+
+
+def secured_config(process: Process, security: Path) -> Path:
+    """The Zenoh config of `process` in a [security] dir (written by chaincatch secure)."""
+    part = Part(ROBOT, process.name) if process.role == "agent" else Part(process.role)
+    return security / config_file(part)
+
+
+def _secured(process: Process, security: Path) -> Process:
+    """`process` with its endpoints replaced by its own secured config (its cfg kept)."""
+    net_argv = process.net.argv()
+    head = list(process.argv[: len(process.argv) - len(net_argv)])
+    config = ZenohOptions(config=str(secured_config(process, security)), cfg=process.net.cfg)
+    return replace(process, argv=(*head, *config.argv()))
 
 
 def game_argv(table: dict[str, Any], agents: int) -> list[str]:
@@ -173,7 +232,7 @@ def _strings(table: dict[str, Any], key: str, where: str) -> tuple[str, ...]:
 def _router(table: dict[str, Any], hosts: dict[str, Any], base: Path) -> Process:
     _only(table, PROCESS_KEYS, "[router]")
     host, net = _network(table, hosts, base, "[router]")
-    return Process("router", "router", host, ("router", *net.argv()))
+    return Process("router", "router", host, ("router", *net.argv()), net)
 
 
 def _coordinator(
@@ -183,16 +242,44 @@ def _coordinator(
     game: str,
     names: tuple[str, ...],
     game_args: list[str],
+    hardware: bool,
 ) -> Process:
     _only(table, COORDINATOR_KEYS, "[coordinator]")
     host, net = _network(table, hosts, base, "[coordinator]")
     argv = ["coordinator", "--game", game, "--robots", ",".join(names), *game_args]
-    for key in ("deadline", "join_timeout", "trace"):
+    if hardware:
+        argv.append("--hardware")
+    for key in ("deadline", "join_timeout", "hardware_timeout", "trace"):
         if key in table:
             argv += ["--" + key.replace("_", "-"), str(table[key])]
     if table.get("json"):
         argv.append("--json")
-    return Process("coordinator", "coordinator", host, (*argv, "--quiet", *net.argv()))
+    return Process("coordinator", "coordinator", host, (*argv, "--quiet", *net.argv()), net)
+
+
+def _gateway(table: dict[str, Any], hosts: dict[str, Any], base: Path, game: str) -> list[Process]:
+    """The gateway (and, for an emulated radio, the emulator) on the [gateway]'s host."""
+    _only(table, GATEWAY_KEYS, "[gateway]")
+    host, net = _network(table, hosts, base, "[gateway]")
+    port, robots, baud = table.get("port"), table.get("robots"), table.get("baud")
+    if not isinstance(port, str) or not port:
+        raise ConfigError(
+            '[gateway] needs port = "/dev/ttyUSB0" (the base station\'s serial port) '
+            'or port = "emulated"'
+        )
+    if not isinstance(robots, str) or not robots:
+        raise ConfigError('[gateway] needs robots = "FILE" (the robot file of docs/robots.md)')
+    if baud is not None and (type(baud) is not int or baud <= 0):
+        raise ConfigError("[gateway] baud must be a positive integer, e.g. baud = 9600")
+    robots_file = str(base / robots)
+    speed = ("--baud", str(baud)) if baud is not None else ()
+    out = []
+    if port == EMULATED:
+        emulator = ("emulate-radio", "--robots", robots_file, "--tcp", "0", *speed)
+        out.append(Process("emulator", "emulate-radio", host, emulator))
+        port = EMULATOR_URL
+    argv = ("gateway", "--port", port, "--robots", robots_file, "--game", game, *speed)
+    return [*out, Process("gateway", "gateway", host, (*argv, *net.argv()), net)]
 
 
 def _agent(table: dict[str, Any], hosts: dict[str, Any], base: Path, game: str) -> Process:
@@ -207,4 +294,4 @@ def _agent(table: dict[str, Any], hosts: dict[str, Any], base: Path, game: str) 
             if problem:
                 raise ConfigError(f"{where}: {problem}")
             argv += ["--" + key, table[key]]
-    return Process("agent", name, host, (*argv, *net.argv()))
+    return Process("agent", name, host, (*argv, *net.argv()), net)

@@ -14,6 +14,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import replace
 
+from chaincatch.agent import plugins
 from chaincatch.coordinator.game_cli import (
     add_timing_options,
     rate_from_args,
@@ -22,7 +23,8 @@ from chaincatch.coordinator.game_cli import (
 )
 from chaincatch.coordinator.options import add_game_options, game_from_args
 from chaincatch.coordinator.simulate_cli import add_output_options
-from chaincatch.deploy.play import PlayOptions, play
+from chaincatch.deploy.play import NetworkFactory, PlayOptions, play
+from chaincatch.errors import ConfigError
 from chaincatch.protocol.transport import Inbox, Stop, next_event, stop_on_signals
 from chaincatch.protocol.zconfig import ZenohOptions
 
@@ -61,6 +63,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         default=None,
         help="robots behind an XBee gateway: 'emulated' sends every move through "
         "chaincatch gateway and an emulated radio (docs/robots.md)",
+    )
+    parser.add_argument(
+        "--secure",
+        action="store_true",
+        help="play over TLS with throwaway credentials, every message through a router's "
+        "access rules (deny by default), as a secured lab does (docs/security.md)",
     )
     parser.set_defaults(func=run)
 
@@ -102,14 +110,34 @@ def keep_monitor_open(inbox: Inbox) -> None:
         continue
 
 
+def secure_network(args: argparse.Namespace) -> NetworkFactory:
+    """`--secure`: the network of deploy/secure_play.py (checked before anything starts)."""
+    if args.hardware or args.monitor:
+        raise ConfigError(
+            "--secure does not combine with --hardware or --monitor yet; drop one of them"
+        )
+    from chaincatch.deploy.secure_play import secure_network  # needs the 'secure' extra
+
+    return secure_network
+
+
+def pace(args: argparse.Namespace) -> float:
+    """play's rate: --rate, else 10 cycles/s with --monitor (its point is to be watched),
+    else as fast as possible; robots behind a gateway set their own pace."""
+    return rate_from_args(args, watched=args.monitor and not args.hardware)
+
+
 def run(args: argparse.Namespace) -> int:
     params, placement = game_from_args(args)
+    plugins.require(params.escapee, params.chain)  # every agent of play runs here: fail now
     options = PlayOptions(
         join_timeout=args.join_timeout,
         deadline=args.deadline,
         log_dir=args.agent_logs,
-        rate=rate_from_args(args, watched=args.monitor and not args.hardware),
+        rate=pace(args),
     )
+    if args.secure:
+        options = replace(options, network=secure_network(args))
     inbox: Inbox = queue.SimpleQueue()
     stop_on_signals(inbox)
     with (

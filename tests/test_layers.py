@@ -12,7 +12,8 @@ file, the line and the rule, and on any cycle between the parts.
     monitor/    -> protocol, basics               (never coordinator/)
     experiment/ -> coordinator, agent, protocol, basics
     env         chaincatch/env/, the PettingZoo env: as experiment/
-    deploy/     -> anything below: whatever starts several parts
+    deploy/     -> anything below: whatever starts several parts (and cli, to run a
+                   command in a forked process)
     cli         chaincatch/cli.py, __main__.py: the command table, by module name
 """
 
@@ -37,7 +38,7 @@ MAY_IMPORT: dict[str, frozenset[str]] = {
     "monitor": frozenset({"protocol", "basics"}),
     "experiment": frozenset({"coordinator", "agent", "protocol", "basics"}),
     "env": frozenset({"coordinator", "agent", "protocol", "basics"}),
-    "deploy": BELOW_DEPLOY,
+    "deploy": BELOW_DEPLOY | {"cli"},  # a forked process runs `chaincatch ARGS` by the table
     "cli": BELOW_DEPLOY | {"deploy"},
 }
 # Imports that break a rule today and are being removed: (file, part it imports). Each one
