@@ -18,7 +18,6 @@ import sys
 from contextlib import ExitStack
 from dataclasses import replace
 
-from chaincatch.agent.node_cli import add_node_options, setup_logging
 from chaincatch.coordinator.engine import Placement, random_start, start_game
 from chaincatch.coordinator.game_cli import (
     add_timing_options,
@@ -30,10 +29,12 @@ from chaincatch.coordinator.game_cli import (
 from chaincatch.coordinator.hardware import HardwareSettings
 from chaincatch.coordinator.journal import JournalFile
 from chaincatch.coordinator.node import CoordinatorSettings, Resumed, run_coordinator
+from chaincatch.coordinator.options import add_game_options, game_from_args
 from chaincatch.coordinator.resume import continue_trace, resume
 from chaincatch.coordinator.simulate_cli import add_output_options
+from chaincatch.defaults import DEFAULT_ENDPOINT
 from chaincatch.errors import ConfigError
-from chaincatch.options import add_game_options, game_from_args
+from chaincatch.node_options import add_node_options, setup_logging
 from chaincatch.protocol.keys import check_name
 from chaincatch.protocol.params import Params
 from chaincatch.protocol.transport import Inbox, ignore_signals, stop_on_signals
@@ -44,8 +45,6 @@ from chaincatch.protocol.zconfig import (
     options_from_args,
 )
 from chaincatch.protocol.zenoh_transport import ZenohTransport
-
-DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -128,7 +127,7 @@ def run(args: argparse.Namespace) -> int:
         rate=rate_from_args(args),
         absent_limit=absent_limit(args.absent_limit),
     )
-    network = options_from_args(args).with_defaults(listen=[DEFAULT_LISTEN])
+    network = options_from_args(args).with_defaults(listen=[DEFAULT_ENDPOINT])
     config = build_config(network)
     warning = exposure_warning(config, "coordinator")
     if warning:

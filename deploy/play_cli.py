@@ -21,10 +21,10 @@ from chaincatch.coordinator.game_cli import (
     recording,
     report,
 )
+from chaincatch.coordinator.options import add_game_options, game_from_args
 from chaincatch.coordinator.simulate_cli import add_output_options
 from chaincatch.deploy.play import NetworkFactory, PlayOptions, play
 from chaincatch.errors import ConfigError
-from chaincatch.options import add_game_options, game_from_args
 from chaincatch.protocol.transport import Inbox, Stop, next_event, stop_on_signals
 from chaincatch.protocol.zconfig import ZenohOptions
 
