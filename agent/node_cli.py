@@ -25,6 +25,7 @@ from chaincatch.protocol.zconfig import (
     add_zenoh_options,
     build_config,
     options_from_args,
+    use_one_thread,
 )
 from chaincatch.protocol.zenoh_transport import ZenohTransport
 
@@ -82,6 +83,7 @@ def main(settings: AgentSettings, network: ZenohOptions) -> int:
     """Play one robot on the Zenoh network `network`; the exit code."""
     inbox: Inbox = queue.SimpleQueue()
     stop_on_signals(inbox)
+    use_one_thread()  # one link, two subscriptions: one thread for Zenoh's runtimes
     config = build_config(network.with_defaults(connect=[DEFAULT_ENDPOINT]))
     with ZenohTransport.open(config, retry_for=settings.join_timeout) as link:
         try:

@@ -4,10 +4,11 @@ For each agent count N (default 10, 50, 100):
 
 - raw round: a peer session publishes a payload as large as play's state message and
   waits for one reply from each of N client processes (this very file, run with
-  `--echo`), pub/sub with a loop; median and p99 over the rounds;
+  `--echo`; Zenoh on one thread, as in an agent), pub/sub with a loop; median and p99
+  over the rounds;
 - play: `chaincatch play` as a function (one process per agent), the time between
   consecutive cycles (the first cycles skipped); each agent's decision time comes from
-  the monitor feed (`chaincatch/<game>/monitor`, `decision_ms`);
+  the coordinator's monitor frames (`decision_ms`, taken in-process through `on_frame`);
 - the ratio play / raw, and the target of issue 3: cycle <= 2 x raw + decision, where
   "decision" is the wall time the agents' decisions need on this machine's cores
   (sum over agents / cores, median over cycles);
@@ -33,16 +34,14 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
 
-import msgpack
 import numpy as np
 import zenoh
 
 from chaincatch.coordinator.engine import start_game
-from chaincatch.deploy.play import AgentProcesses, PlayOptions, coordinator_session, play
-from chaincatch.protocol import keys
+from chaincatch.deploy.play import PlayOptions, coordinator_session, play
 from chaincatch.protocol.messages import StateMsg, encode
 from chaincatch.protocol.params import make_params
-from chaincatch.protocol.zconfig import ZenohOptions, build_config
+from chaincatch.protocol.zconfig import ZenohOptions, build_config, use_one_thread
 
 SKIP = 5  # first cycles / rounds left out (joins settling, caches warming)
 
@@ -51,7 +50,12 @@ SKIP = 5  # first cycles / rounds left out (joins settling, caches warming)
 
 
 def echo(endpoint: str, index: int) -> int:
-    """A client that answers every `bench/state` with one `bench/reply/<index>`; ends on b"."""
+    """A client that answers every `bench/state` with one `bench/reply/<index>`; ends on b".".
+
+    It runs Zenoh as an agent does (`use_one_thread`: every runtime on one thread), so that
+    the round is the floor of play's transport, not of another configuration.
+    """
+    use_one_thread()
     config = build_config(ZenohOptions(connect=(endpoint,)))
     with zenoh.open(config) as session:
         sub = session.declare_subscriber("bench/state", zenoh.handlers.FifoChannel(1024))
@@ -123,28 +127,20 @@ def raw_round(n: int, rounds: int, payload: bytes) -> np.ndarray:
 
 
 def play_cycles(n: int, cycles: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Seconds between cycles, each agent's decision times (ms), and per-cycle sums (ms)."""
+    """Seconds between cycles, each agent's decision times (ms), and per-cycle sums (ms).
+
+    The decision times are in the coordinator's monitor frames, taken here through
+    `PlayOptions.on_frame` (the very frames it publishes): a monitor session of its own in
+    this process would add its receiving and decoding to the cycle it measures.
+    """
     params = make_params(agents=n, seed=1, max_steps=cycles + SKIP)
     marks: list[float] = []
     frames: list[dict[str, Any]] = []
-    sessions: list[Any] = []
-
-    def on_ready(game: str, endpoint: str, agents: AgentProcesses) -> None:
-        session = zenoh.open(build_config(ZenohOptions(connect=(endpoint,))))
-        sub = session.declare_subscriber(
-            keys.monitor(game), lambda s: frames.append(msgpack.unpackb(s.payload.to_bytes()))
-        )
-        sessions.append((sub, session))
-
     play(
         params,
         on_cycle=lambda c: marks.append(time.perf_counter()),
-        on_ready=on_ready,
-        options=PlayOptions(join_timeout=60 + n),
+        options=PlayOptions(join_timeout=60 + n, on_frame=frames.append),
     )
-    for sub, session in sessions:
-        sub.undeclare()
-        session.close()
     steps = [f for f in frames if f.get("type") == "step" and f["step"] > SKIP]
     decisions = np.asarray([ms for f in steps for ms in f["decision_ms"].values()])
     sums = np.asarray([sum(f["decision_ms"].values()) for f in steps])

@@ -17,12 +17,21 @@ process gets `LEASE_MS` (1.5 s: a hung robot is reported within 2 s) with a keep
 every 250 ms, and a client that lost its router tries again every 0.2-0.5 s, so that a
 restarted router has every process back within about a second. A config file or a
 `--cfg` that sets these keys wins.
+
+Threads (issue 13): Zenoh runs five runtimes (app, acc, rx, tx, net), each on threads of
+its own. An agent has one link and two subscriptions, and `play` runs up to 100 agents on
+a few cores, where every extra thread woken per message is a context switch that evicts
+the agent's caches. `use_one_thread()`, called by the agent process before its session
+opens, hands every runtime over to one worker thread (Zenoh's `ZENOH_RUNTIME`; one set by
+the user wins). Measured with 100 agents on 2 cores: about 12% less CPU per cycle and a
+cycle 10-20% shorter (docs/protocol.md, Speed). The coordinator keeps Zenoh's default.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,6 +44,11 @@ MODES = ("peer", "client", "router")
 LEASE_MS = 1500  # Zenoh's default is 10 000: a hung agent would cost a 10 s cycle
 KEEP_ALIVE = 6  # keep-alives per lease: one every 250 ms
 CONNECT_RETRY = "{period_init_ms: 200, period_max_ms: 500, period_increase_factor: 1.5}"
+RUNTIME_ENV = "ZENOH_RUNTIME"  # read by Zenoh once, when the process first needs a runtime
+ONE_THREAD = (  # every runtime handed over to `app`, which has one worker thread
+    "(app: (worker_threads: 1), acc: (handover: app), rx: (handover: app), "
+    "tx: (handover: app), net: (handover: app))"
+)
 LIVELINESS_DEFAULTS = (
     ("lease", "transport/link/tx/lease", str(LEASE_MS)),
     ("keep_alive", "transport/link/tx/keep_alive", str(KEEP_ALIVE)),
@@ -111,6 +125,12 @@ def options_from_args(args: argparse.Namespace) -> ZenohOptions:
     return ZenohOptions(
         args.config, args.mode, tuple(args.connect), tuple(args.listen), tuple(args.cfg)
     )
+
+
+def use_one_thread() -> None:
+    """All of this process's Zenoh runtimes on one thread (module doc), unless the user set
+    ZENOH_RUNTIME. Effective only before the process's first Zenoh session."""
+    os.environ.setdefault(RUNTIME_ENV, ONE_THREAD)
 
 
 def build_config(options: ZenohOptions) -> zenoh.Config:
