@@ -11,6 +11,7 @@ PNG per chain method. Interrupted, the same command resumes where it stopped.
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from pathlib import Path
 
@@ -27,7 +28,8 @@ from chaincatch.experiment.plan import (
     parse_agents,
     parse_names,
 )
-from chaincatch.experiment.runner import Interrupted, default_jobs, execute
+from chaincatch.experiment.pool import JOBS_PER_CORE
+from chaincatch.experiment.runner import Interrupted, execute, raise_interrupt
 from chaincatch.protocol.params import ESCAPEE_STRATEGIES, make_params
 
 PER_GAME = ("agents", "seed", "escapee", "chain", "catch_by")
@@ -80,7 +82,18 @@ def add_experiment_options(parser: argparse.ArgumentParser) -> None:
         default=0,
         help="run seed: each experiment's seed derives from it (default 0)",
     )
-    e.add_argument("--jobs", type=int, help="worker processes (default: every core)")
+    e.add_argument(
+        "--jobs",
+        type=int,
+        metavar="N",
+        help="worker processes (default: every core); at most one per game left to play "
+        f"and {JOBS_PER_CORE} per core",
+    )
+    e.add_argument(
+        "--force-jobs",
+        action="store_true",
+        help=f"allow --jobs beyond {JOBS_PER_CORE} per core (still one per game at most)",
+    )
     e.add_argument(
         "--dask",
         metavar="ADDRESS",
@@ -129,34 +142,44 @@ def plan_from_args(args: argparse.Namespace) -> Plan:
     )
 
 
-def jobs_from_args(args: argparse.Namespace) -> int:
+def jobs_from_args(args: argparse.Namespace) -> int | None:
+    """The --jobs asked (None: every core); the pool is then bounded by pool.py."""
     if args.jobs is None:
-        return default_jobs()
+        return None
     if args.jobs < 1:
         raise ConfigError(f"--jobs must be at least 1 (got {args.jobs})")
     return int(args.jobs)
 
 
 def run(args: argparse.Namespace) -> int:
+    # SIGTERM stops a run as Ctrl-C does, from the first moment (pool creation included)
+    signal.signal(signal.SIGTERM, raise_interrupt)
     plan = plan_from_args(args)
     jobs = jobs_from_args(args)
     out = Path(args.out)
     return main(
-        plan, out, jobs, progress=not args.quiet, play_games=not args.report_only, dask=args.dask
+        plan,
+        out,
+        jobs,
+        progress=not args.quiet,
+        play_games=not args.report_only,
+        dask=args.dask,
+        force_jobs=args.force_jobs,
     )
 
 
 def main(
     plan: Plan,
     out: Path,
-    jobs: int,
+    jobs: int | None,
     progress: bool = True,
     play_games: bool = True,
     dask: str | None = None,
+    force_jobs: bool = False,
 ) -> int:
     """Play the run into `out` and write its outputs; the exit code."""
     try:
-        summary = execute(plan, out, jobs, progress, play_games, dask)
+        summary = execute(plan, out, jobs, progress, play_games, dask, force_jobs)
     except Interrupted as stop:
         say(
             f"interrupted: {stop.done} of {stop.total} games are in {out / 'results.csv'}; "

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import fcntl
 import json
-import multiprocessing
 import os
 import random
 import signal
@@ -28,6 +27,7 @@ from typing import Any
 from chaincatch.coordinator.engine import simulate
 from chaincatch.errors import ConfigError
 from chaincatch.experiment.plan import Game, Plan
+from chaincatch.experiment.pool import cores, pool_size, rows_in_pool
 from chaincatch.experiment.results import (
     ResultsWriter,
     Row,
@@ -118,15 +118,17 @@ def pending(games: list[Game], rows: list[Row]) -> list[Game]:
 def execute(
     plan: Plan,
     out: Path,
-    jobs: int,
+    jobs: int | None,
     progress: bool = True,
     play_games: bool = True,
     dask: str | None = None,
+    force_jobs: bool = False,
 ) -> Summary:
     """Play every game of `plan` not yet in DIR/results.csv; raise Interrupted on Ctrl-C.
 
     With `play_games` false, play none: just the rows already there. With `dask`, the
-    games go to the Dask scheduler at that address instead of a local pool.
+    games go to the Dask scheduler at that address instead of a local pool. `jobs` is
+    what was asked (None: every core); the pool is bounded by pool.py.
     """
     check_plan(plan)
     out.mkdir(parents=True, exist_ok=True)
@@ -136,10 +138,11 @@ def execute(
         rows = done_rows(load_results(out / RESULTS_FILE), games)
         todo = pending(games, rows) if play_games else []
         skipped = len(rows)
+        size = workers(jobs, len(todo), force_jobs, dask) if todo else 1
         bar = progress_bar(len(games), skipped, progress and bool(todo))
         try:
             with stop_on_sigterm(), ResultsWriter(out / RESULTS_FILE) as writer:
-                for row in play_all(todo, plan, jobs, dask):
+                for row in play_all(todo, plan, size, dask):
                     writer.append(row)
                     rows.append(row)
                     bar.update(1)
@@ -187,36 +190,20 @@ def play_all(todo: list[Game], plan: Plan, jobs: int, dask: str | None = None) -
     if jobs == 1 or len(todo) <= 1:
         yield from map(work, todo)
         return
-    chunk = max(1, min(4, len(todo) // (jobs * 8)))
-    pool = multiprocessing.Pool(jobs, initializer=_worker_signals)
-    try:
-        yield from pool.imap_unordered(work, todo, chunksize=chunk)
-    except BaseException:
-        pool.terminate()
-        raise
-    finally:
-        pool.close()
-        pool.join()
-
-
-def _worker_signals() -> None:
-    # Ctrl-C reaches the whole process group: only the parent handles it, then stops the
-    # pool with SIGTERM, which must simply end a worker (the parent's handler is inherited).
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    yield from rows_in_pool(work, todo, jobs)
 
 
 class stop_on_sigterm:
     """Within the block, SIGTERM stops the run as Ctrl-C does."""
 
     def __enter__(self) -> None:
-        self.previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+        self.previous = signal.signal(signal.SIGTERM, raise_interrupt)
 
     def __exit__(self, *exc: object) -> None:
         signal.signal(signal.SIGTERM, self.previous)
 
 
-def _raise_interrupt(signum: int, frame: FrameType | None) -> None:
+def raise_interrupt(signum: int, frame: FrameType | None) -> None:
     raise KeyboardInterrupt
 
 
@@ -236,5 +223,11 @@ def progress_bar(total: int, done: int, enabled: bool) -> Any:
     )
 
 
-def default_jobs() -> int:
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+def workers(asked: int | None, games: int, force: bool, dask: str | None) -> int:
+    """The pool size for `games` games (pool.py), saying so when it is not what was asked."""
+    if dask is not None:
+        return 1  # the cluster's business
+    size, note = pool_size(asked, games, cores(), force)
+    if note:
+        print(f"chaincatch experiment: {note}", file=sys.stderr)
+    return size

@@ -1,0 +1,194 @@
+"""`experiment --jobs`: a bounded pool that stops on Ctrl-C or SIGTERM and dies with its parent.
+
+DANGER (issue 12): a test of process counts must never fork many processes. The caps are
+asserted on the pure `pool_size`; every real run here plays at most 6 games on at most 4
+workers (one core given to the run, so 4 per core is 4), under fork_guard.py, which fails
+a run that forks more than 6 times; `--force-jobs` is never given a large --jobs.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from chaincatch.experiment.pool import JOBS_PER_CORE, pool_size
+from chaincatch.experiment.results import load_results
+
+GAMES_3 = ["--agents", "3:5", "--experiments", "1", "--escapees", "random", "--chains",
+           "random,tagging-ends,variance-any", "--max-steps", "150"]  # fmt: skip
+GAMES_6 = ["--agents", "3:5", "--experiments", "2", "--escapees", "random", "--chains",
+           "random,tagging-ends,variance-any", "--max-steps", "150"]  # fmt: skip
+# long enough games that a run is still playing when it is stopped
+SLOW_ARGS = ["--agents", "8", "--experiments", "4", "--escapees", "sliding-slope",
+             "--chains", "random", "--max-steps", "200000"]  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "asked, games, cores, force, size, note",
+    [
+        (None, 2500, 2, False, 2, ""),
+        (None, 1, 2, False, 1, ""),
+        (2, 50, 2, False, 2, ""),
+        (100000, 25, 2, False, 8, "--jobs 100000 capped at 8 workers: at most 4 per core"),
+        (100000, 5, 2, False, 5, "--jobs 100000: 5 workers, one per game left to play"),
+        (100000, 25, 2, True, 25, "--jobs 100000: 25 workers, one per game left to play"),
+        (12, 2500, 2, True, 12, ""),
+        (9, 2500, 2, False, 8, "--force-jobs to use more"),
+        (3, 0, 2, False, 1, "one per game left"),
+    ],
+)
+def test_pool_size_is_capped_with_a_line_that_says_why(
+    asked: int | None, games: int, cores: int, force: bool, size: int, note: str
+) -> None:
+    got, line = pool_size(asked, games, cores, force)
+    assert got == size
+    assert (note in line) if note else line == ""
+
+
+@given(
+    asked=st.none() | st.integers(1, 10**20),
+    games=st.integers(0, 10**6),
+    cores=st.integers(1, 512),
+    force=st.booleans(),
+)
+def test_pool_size_never_exceeds_the_games_or_unforced_the_cores(
+    asked: int | None, games: int, cores: int, force: bool
+) -> None:
+    size, line = pool_size(asked, games, cores, force)
+    assert 1 <= size <= max(1, games)
+    if not force:
+        assert size <= JOBS_PER_CORE * cores
+    if asked is not None and size != asked:
+        assert line.startswith(f"--jobs {asked}")
+    else:
+        assert line == ""
+
+
+def _one_core() -> None:
+    os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+GUARD = Path(__file__).with_name("fork_guard.py")
+
+
+def start(out: Path, *args: str) -> subprocess.Popen[str]:
+    """`experiment` in its own process group, on one core (so at most 4 workers), under a
+    hard bound on forks (fork_guard.py) should the pool be unbounded."""
+    return subprocess.Popen(
+        [sys.executable, str(GUARD), "experiment", "--quiet", *args, "--out", str(out)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        preexec_fn=_one_core,
+    )
+
+
+def group_alive(pgid: int) -> list[int]:
+    """The live (not zombie) processes of process group `pgid`."""
+    alive = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+        except OSError:
+            continue
+        fields = stat[stat.rindex(")") + 2 :].split()  # after "pid (comm) "
+        if int(fields[2]) == pgid and fields[0] not in ("Z", "X"):
+            alive.append(int(entry.name))
+    return alive
+
+
+def children_of(pid: int) -> list[int]:
+    found = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        found += [int(c) for c in (task / "children").read_text().split()]
+    return found
+
+
+def wait_until(check: object, limit: float) -> bool:
+    deadline = time.monotonic() + limit
+    while time.monotonic() < deadline:
+        if check():  # type: ignore[operator]
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def kill_group(proc: subprocess.Popen[str]) -> None:
+    """Whatever a failed test left of the run's group (never anything else)."""
+    for pid in group_alive(proc.pid):
+        os.kill(pid, signal.SIGKILL)
+    if proc.poll() is None:
+        proc.kill()
+    proc.communicate(timeout=30)
+
+
+def test_a_huge_jobs_is_capped_with_one_line_and_the_run_completes(tmp_path: Path) -> None:
+    proc = start(tmp_path / "run", *GAMES_6, "--jobs", "100000")
+    try:
+        peak = 0
+        while proc.poll() is None:
+            peak = max(peak, len(group_alive(proc.pid)) - 1)
+            time.sleep(0.02)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        kill_group(proc)
+    assert proc.returncode == 0, err
+    assert "--jobs 100000 capped at 4 workers: at most 4 per core (1 cores here)" in err
+    assert peak <= 4
+    assert len(load_results(tmp_path / "run" / "results.csv")) == 6
+
+
+def test_jobs_beyond_the_games_left_are_one_per_game(tmp_path: Path) -> None:
+    proc = start(tmp_path / "run", *GAMES_3, "--jobs", "4", "--force-jobs")
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    assert "--jobs 4: 3 workers, one per game left to play" in err
+
+
+def test_no_worker_outlives_a_sigkilled_parent(tmp_path: Path) -> None:
+    proc = start(tmp_path / "run", *SLOW_ARGS, "--jobs", "2")
+    try:
+        assert wait_until(lambda: len(children_of(proc.pid)) >= 2, 60), "no workers started"
+        workers = children_of(proc.pid)
+        os.kill(proc.pid, signal.SIGKILL)  # the parent only: its workers are not told
+        proc.wait(timeout=10)
+        assert wait_until(lambda: not group_alive(proc.pid), 5.0), (
+            f"orphaned workers {group_alive(proc.pid)} of {workers}"
+        )
+    finally:
+        kill_group(proc)
+
+
+@pytest.mark.parametrize("after", [0.05, 0.4, 0.8, 1.2, 2.5])
+def test_sigterm_at_any_moment_stops_the_run_promptly_and_whole(
+    tmp_path: Path, after: float
+) -> None:
+    """From start-up through pool creation to mid-game: a prompt stop, no traceback, no
+    worker left, every row written whole, and the same command resumes."""
+    out = tmp_path / "run"
+    proc = start(out, *SLOW_ARGS, "--jobs", "2")
+    try:
+        time.sleep(after)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=20)
+        assert wait_until(lambda: not group_alive(proc.pid), 5.0), group_alive(proc.pid)
+    finally:
+        kill_group(proc)
+    assert proc.returncode in (130, -signal.SIGTERM), err  # -15: before Python ran our code
+    assert "Traceback" not in err
+    if proc.returncode == 130:
+        assert err.count("\n") == 1, err
+    if (out / "results.csv").exists():
+        assert len(load_results(out / "results.csv")) < 4  # whole rows only
