@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from chaincatch.checks import INT64_MAX, integer, number
 from chaincatch.coordinator.engine import Placement
 from chaincatch.coordinator.scenario import load_scenario
 from chaincatch.errors import ConfigError
@@ -22,40 +23,47 @@ from chaincatch.protocol.params import (
 )
 
 # (option, type, help); defaults are None so that a scenario's values are not overridden.
+# Every type is checked (chaincatch/checks.py): exact, finite, in range.
+DISTANCE = number(low=0)
+MAX_STEPS = 10**9  # cycles: a game's cap (its trace would be terabytes beyond it)
 RULE_OPTIONS: list[tuple[str, Any, str]] = [
-    ("--link-slack", float, "slack s of the link band [r1 - s, r2 + s] (default √2; 0 literal)"),
+    ("--link-slack", DISTANCE, "slack s of the link band [r1 - s, r2 + s] (default √2; 0 literal)"),
     (
         "--ends-apart",
-        float,
+        DISTANCE,
         "the chain's ends must be more than this apart (default D; 2D literal)",
     ),
     (
         "--leader-distance",
-        float,
+        DISTANCE,
         "distance the leader aims at from its target (default 0; D literal)",
     ),
     (
         "--leader-hysteresis",
-        float,
+        DISTANCE,
         "cells by which a new leader must be nearer (default 1; 0 literal)",
     ),
-    ("--r-safe", float, "tagging: distance a member keeps from its neighbour (default 1.5 D)"),
-    ("--k", float, "K circle radius (default height / 4)"),
-    ("--k2", float, "half-width of the K band for rotation (default 1)"),
-    ("--nsd", float, "neighbour safe distance (default 4D at 3 agents to 2D at 100)"),
-    ("--dtheta", float, "rotation step in degrees, counter-clockwise (default 10)"),
-    ("--slope-leg", int, "sliding-slope: legs of each corner triangle in cells (default 9)"),
-    ("--maxconstant", float, "naive: MAXCONSTANT (default width + height)"),
+    ("--r-safe", DISTANCE, "tagging: distance a member keeps from its neighbour (default 1.5 D)"),
+    ("--k", DISTANCE, "K circle radius (default height / 4)"),
+    ("--k2", DISTANCE, "half-width of the K band for rotation (default 1)"),
+    ("--nsd", DISTANCE, "neighbour safe distance (default 4D at 3 agents to 2D at 100)"),
+    ("--dtheta", number(), "rotation step in degrees, counter-clockwise (default 10)"),
+    ("--slope-leg", integer(), "sliding-slope: legs of each corner triangle in cells (default 9)"),
+    ("--maxconstant", number(), "naive: MAXCONSTANT (default width + height)"),
 ]
 
 
 def add_game_options(parser: argparse.ArgumentParser, strategies: bool = True) -> None:
     g = parser.add_argument_group("game")
-    g.add_argument("--agents", type=int, help="all players, catcher included (default 10)")
-    g.add_argument("--width", type=int, help="arena width in cells, walls included (default 75)")
-    g.add_argument("--height", type=int, help="arena height in cells, walls included (default 75)")
+    g.add_argument("--agents", type=integer(), help="all players, catcher included (default 10)")
     g.add_argument(
-        "--diameter", type=int, help="agent diameter D in cells (default 3); r1 = D, r2 = 2D"
+        "--width", type=integer(), help="arena width in cells, walls included (default 75)"
+    )
+    g.add_argument(
+        "--height", type=integer(), help="arena height in cells, walls included (default 75)"
+    )
+    g.add_argument(
+        "--diameter", type=integer(), help="agent diameter D in cells (default 3); r1 = D, r2 = 2D"
     )
     if strategies:
         g.add_argument(
@@ -76,10 +84,14 @@ def add_game_options(parser: argparse.ArgumentParser, strategies: bool = True) -
         help="who catches: the chain's ends or any member (default ends)",
     )
     g.add_argument(
-        "--max-steps", type=int, help="cycles before the game is over unfinished (default 3000)"
+        "--max-steps",
+        type=integer(high=MAX_STEPS),
+        help="cycles before the game is over unfinished (default 3000)",
     )
     g.add_argument(
-        "--seed", type=int, help="game seed: same options and seed, same game (default 0)"
+        "--seed",
+        type=integer(0, INT64_MAX),
+        help="game seed: same options and seed, same game (default 0)",
     )
     g.add_argument(
         "--scenario", metavar="FILE", help="TOML file: arena, parameters, each agent's x, y, role"

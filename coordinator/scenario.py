@@ -14,64 +14,83 @@
     role = "catcher"    # or "escapee"; exactly one catcher
     name = "alpha"      # optional
 
-Values given on the command line win over the scenario's.
+Values given on the command line win over the scenario's. Every value is checked for its
+exact type (x = 5.9, true or "7" is not a cell), unknown keys are refused, and every error
+names the file and line (chaincatch/tomlfile.py).
 """
 
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
 from typing import Any
 
+from chaincatch.checks import exact_int, exact_list, exact_name, exact_str, exact_table, only_keys
 from chaincatch.coordinator.engine import Placement
-from chaincatch.errors import ScenarioError
+from chaincatch.errors import ConfigError, ScenarioError
+from chaincatch.protocol.params import check_param
 from chaincatch.protocol.state import CATCHER, ESCAPEE
+from chaincatch.tomlfile import Locate, load_toml, plain
 
 START_ROLES = {"catcher": CATCHER, "escapee": ESCAPEE}
+SECTIONS = ("arena", "params", "agents")
+AGENT_KEYS = ("x", "y", "role", "name")
+CELL_MAX = 2**31 - 1  # a cell coordinate (the arena's own bound is checked by the game)
 
 
 def load_scenario(path: str | Path) -> tuple[dict[str, Any], Placement]:
     """The scenario's parameters (arena included) and its placement."""
     try:
-        data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ScenarioError(f"scenario file {path} does not exist") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"scenario file {path} is not valid TOML: {exc}") from None
-    return parse_scenario(data, str(path))
+        doc = load_toml(path, "scenario file")
+        return parse_scenario(doc.data, doc.at)
+    except ScenarioError:
+        raise
+    except ConfigError as exc:
+        raise ScenarioError(str(exc)) from None
 
 
 def parse_scenario(
-    data: dict[str, Any], where: str = "scenario"
+    data: dict[str, Any], at: Locate | str = "scenario"
 ) -> tuple[dict[str, Any], Placement]:
-    unknown = set(data) - {"arena", "params", "agents"}
-    if unknown:
-        raise ScenarioError(
-            f"{where}: unknown section(s) {', '.join(sorted(unknown))}; "
-            "use [arena], [params] and [[agents]]"
-        )
-    params = dict(data.get("params", {}))
-    arena = data.get("arena", {})
-    for key in ("width", "height"):
-        if key in arena:
-            params[key] = arena[key]
-    agents = data.get("agents")
-    if not isinstance(agents, list) or not agents:
-        raise ScenarioError(f"{where}: no [[agents]]; give each agent x, y and role")
-    cells, roles, names = [], [], []
-    for i, agent in enumerate(agents):
-        try:
-            cells.append((int(agent["x"]), int(agent["y"])))
-            roles.append(START_ROLES[agent.get("role", "escapee")])
-        except KeyError as exc:
-            raise ScenarioError(
-                f"{where}: agent {i} needs x and y, and a role of "
-                f"'catcher' or 'escapee' (problem: {exc})"
-            ) from None
-        except (TypeError, ValueError):
-            raise ScenarioError(f"{where}: agent {i} has a non-integer x or y") from None
-        names.append(str(agent.get("name", f"robot-{i}")))
+    """Parameters and placement of a parsed scenario; `at` locates a key for errors."""
+    at = plain(at) if isinstance(at, str) else at
+    only_keys(data, SECTIONS, at)
+    params = scenario_params(data, at)
+    agents = exact_list(data.get("agents", []), at("agents"))
+    if not agents:
+        raise ScenarioError(f"{at()}: no [[agents]]; give each agent x, y and role")
+    placed = [agent_of(i, table, at) for i, table in enumerate(agents)]
+    names = [name for _, _, name in placed]
     if len(set(names)) != len(names):
-        raise ScenarioError(f"{where}: two agents share a name; names must be unique")
-    params["agents"] = len(cells)
-    return params, Placement(tuple(cells), tuple(roles), tuple(names))
+        twice = next(n for n in names if names.count(n) > 1)
+        raise ScenarioError(f"{at('agents')}: two agents are named {twice!r}; names must differ")
+    params["agents"] = len(placed)
+    cells = tuple(cell for cell, _, _ in placed)
+    roles = tuple(role for _, role, _ in placed)
+    return params, Placement(cells, roles, tuple(names))
+
+
+def scenario_params(data: dict[str, Any], at: Locate) -> dict[str, Any]:
+    """[params] and [arena], each value of its parameter's exact type."""
+    table = exact_table(data.get("params", {}), at("params"))
+    arena = exact_table(data.get("arena", {}), at("arena"))
+    only_keys(arena, ("width", "height"), lambda key: at("arena", key))
+    if "agents" in table:
+        raise ScenarioError(f"{at('params', 'agents')}: the scenario has one agent per [[agents]]")
+    params = {key: check_param(key, value, at("params", key)) for key, value in table.items()}
+    for key, value in arena.items():
+        params[key] = check_param(key, value, at("arena", key))
+    return params
+
+
+def agent_of(i: int, table: Any, at: Locate) -> tuple[tuple[int, int], int, str]:
+    """Agent i's cell, role and name."""
+    agent = exact_table(table, at("agents", i))
+    only_keys(agent, AGENT_KEYS, lambda key: at("agents", i, key))
+    for key in ("x", "y"):
+        if key not in agent:
+            raise ScenarioError(f"{at('agents', i)}: agent {i} needs x and y (its cell)")
+    x = exact_int(agent["x"], at("agents", i, "x"), 0, CELL_MAX)
+    y = exact_int(agent["y"], at("agents", i, "y"), 0, CELL_MAX)
+    role = exact_str(agent.get("role", "escapee"), at("agents", i, "role"), START_ROLES)
+    name = exact_name(agent.get("name", f"robot-{i}"), at("agents", i, "name"))
+    return (x, y), START_ROLES[role], name

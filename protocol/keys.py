@@ -24,21 +24,17 @@ the router's access rules can bind each of them to that robot's credential
 
 from __future__ import annotations
 
-import re
-
+from chaincatch.checks import NAME_PATTERN as NAME_PATTERN  # names: single key chunks
+from chaincatch.checks import NAME_RULE
 from chaincatch.errors import ConfigError
 
 ROOT = "chaincatch"
-# Names are single key chunks: no "/", no wildcards or Zenoh's reserved characters.
-NAME_PATTERN = re.compile(r"[A-Za-z0-9_.-]{1,64}")
 
 
 def check_name(name: str, what: str = "robot name") -> str:
     """`name` if it can be one chunk of a key expression, else a ConfigError saying why."""
     if not isinstance(name, str) or not NAME_PATTERN.fullmatch(name):
-        raise ConfigError(
-            f"{what} {name!r} is not usable in a Zenoh key: use 1-64 letters, digits, '_', '.' or '-'"
-        )
+        raise ConfigError(f"{what} {name!r} is not usable in a Zenoh key: use {NAME_RULE}")
     return name
 
 

@@ -12,6 +12,7 @@ import math
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
+from chaincatch.checks import INT64_MAX, exact_bool, exact_int, exact_number, exact_str
 from chaincatch.errors import ConfigError
 
 ESCAPEE_STRATEGIES = ("random", "naive", "k-circle", "k-circle-rotation", "sliding-slope")
@@ -132,17 +133,31 @@ _DEFAULTS = Params()
 
 def _coerce(name: str, value: Any) -> Any:
     """A value of the parameter's own type, or a ConfigError that names it."""
-    kind = type(getattr(_DEFAULTS, name))
+    return check_param(name, value, f"parameter {name}")
+
+
+def check_param(name: str, value: Any, where: str) -> Any:
+    """`value` if it is of parameter `name`'s exact type (an int for an int, a finite number
+    for a float, true/false for a flag, a string for a name), else a ConfigError at `where`.
+    Ranges are `validate`'s."""
+    if name not in _KINDS:
+        raise ConfigError(
+            f"{where}: unknown parameter {name!r}; known: {', '.join(sorted(_KINDS))}"
+        )
+    kind = _KINDS[name]
     if kind is bool:
-        if isinstance(value, bool):
-            return value
-        raise ConfigError(f"parameter {name} must be true or false (got {value!r})")
-    try:
-        if kind is int and isinstance(value, float) and not value.is_integer():
-            raise ValueError
-        return kind(value)
-    except (TypeError, ValueError):
-        raise ConfigError(f"parameter {name} must be a {kind.__name__} (got {value!r})") from None
+        return exact_bool(value, where)
+    if kind is int:
+        return exact_int(value, where, *INT_RANGES.get(name, (None, None)))
+    if kind is float:
+        return exact_number(value, where)
+    return exact_str(value, where)
+
+
+_KINDS = {f.name: type(getattr(_DEFAULTS, f.name)) for f in fields(Params) if f.name != "literal"}
+# Integer parameters whose range is an exact type's (seed: what numpy, msgpack and JSON keep).
+INT_RANGES: dict[str, tuple[int | None, int | None]] = {"seed": (0, INT64_MAX)}
+FLOATS = tuple(name for name, kind in _KINDS.items() if kind is float)
 
 
 def validate(p: Params) -> Params:
@@ -172,6 +187,13 @@ def validate(p: Params) -> Params:
             f"{p.agents} agents do not fit in the {free} free cells of a {p.width} x {p.height} arena; "
             "use fewer --agents or a larger --width/--height"
         )
+    if not 0 <= p.seed <= INT64_MAX:
+        raise ConfigError(f"--seed {p.seed}: give an integer from 0 to {INT64_MAX}")
+    for name in FLOATS:
+        if not math.isfinite(getattr(p, name)):
+            raise ConfigError(
+                f"--{name.replace('_', '-')} {getattr(p, name)}: give a finite number"
+            )
     if p.max_steps < 1:
         raise ConfigError(f"--max-steps must be at least 1 (got {p.max_steps})")
     for name in (
