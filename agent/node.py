@@ -46,6 +46,7 @@ from chaincatch.protocol.messages import (
 )
 from chaincatch.protocol.params import Params
 from chaincatch.protocol.transport import Inbox, Presence, Received, Stop, Transport, next_event
+from chaincatch.stopping import Stopped
 
 log = logging.getLogger("chaincatch.agent")
 
@@ -126,10 +127,6 @@ class CoordinatorWatch:
         return max(0.0, min(1.0, self.gone_since + self.grace - now))
 
 
-class Interrupted(Exception):
-    """A Stop event arrived before the agent was seated."""
-
-
 def ask_seat(link: Transport, settings: AgentSettings) -> Seat | None:
     """One join query; the seat, or None when no coordinator answered (GameError: refused)."""
     request = encode(JoinRequest(settings.game, settings.name))
@@ -159,7 +156,7 @@ def join_game(
             )
         event = next_event(inbox, settings.retry)
         if isinstance(event, Stop):
-            raise Interrupted(event.reason)
+            raise Stopped(event.reason)  # before the agent was seated
 
 
 def read_seat(raw: bytes, settings: AgentSettings) -> Seat | None:
@@ -253,7 +250,7 @@ def run_agent(
     link.watch(keys.coordinator(game), inbox)
     try:
         seat = join_game(link, inbox, settings, clock)
-    except Interrupted:
+    except Stopped:
         return EXIT_OVER
     link.announce(keys.alive(game, settings.name))
     done = Answered()

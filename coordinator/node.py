@@ -76,6 +76,7 @@ from chaincatch.protocol.messages import (
 from chaincatch.protocol.state import ROLE_NAMES, GameState
 from chaincatch.protocol.transport import Asked, Event, Inbox, Presence, Received, Stop, Transport
 from chaincatch.protocol.transport import next_event as _next
+from chaincatch.stopping import Stopped
 
 log = logging.getLogger("chaincatch.coordinator")
 
@@ -172,10 +173,6 @@ class MoveBox:
             targets[robot] = cell
         missed = tuple(i for i in range(state.n) if i not in self.cells)
         return targets, missed
-
-
-class Stopped(Exception):
-    """A Stop event arrived: end the game early."""
 
 
 @dataclass

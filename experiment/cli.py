@@ -27,8 +27,9 @@ from chaincatch.experiment.plan import (
     parse_agents,
     parse_names,
 )
-from chaincatch.experiment.runner import Interrupted, default_jobs, execute
+from chaincatch.experiment.runner import default_jobs, execute
 from chaincatch.protocol.params import ESCAPEE_STRATEGIES, make_params
+from chaincatch.stopping import Stopped
 
 PER_GAME = ("agents", "seed", "escapee", "chain", "catch_by")
 
@@ -157,7 +158,7 @@ def main(
     """Play the run into `out` and write its outputs; the exit code."""
     try:
         summary = execute(plan, out, jobs, progress, play_games, dask)
-    except Interrupted as stop:
+    except Stopped as stop:
         say(
             f"interrupted: {stop.done} of {stop.total} games are in {out / 'results.csv'}; "
             "run the same command again to resume"

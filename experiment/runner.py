@@ -37,6 +37,7 @@ from chaincatch.experiment.results import (
     write_atomic,
 )
 from chaincatch.protocol.params import Params, make_params
+from chaincatch.stopping import Stopped
 
 RUN_FILE = "run.json"
 RESULTS_FILE = "results.csv"
@@ -52,15 +53,6 @@ class Summary:
     skipped: int  # already in results.csv
     played: int
     rows: list[Row]  # every row of the run, old and new
-
-
-class Interrupted(Exception):
-    """The run was stopped (Ctrl-C, SIGTERM) after `done` of `total` games."""
-
-    def __init__(self, done: int, total: int) -> None:
-        super().__init__(f"{done} of {total} games done")
-        self.done = done
-        self.total = total
 
 
 def game_params(game: Game, plan: Plan) -> Params:
@@ -123,7 +115,7 @@ def execute(
     play_games: bool = True,
     dask: str | None = None,
 ) -> Summary:
-    """Play every game of `plan` not yet in DIR/results.csv; raise Interrupted on Ctrl-C.
+    """Play every game of `plan` not yet in DIR/results.csv; raise Stopped on Ctrl-C.
 
     With `play_games` false, play none: just the rows already there. With `dask`, the
     games go to the Dask scheduler at that address instead of a local pool.
@@ -144,7 +136,8 @@ def execute(
                     rows.append(row)
                     bar.update(1)
         except KeyboardInterrupt:
-            raise Interrupted(len(rows), len(games)) from None
+            done, total = len(rows), len(games)
+            raise Stopped(f"{done} of {total} games done", done, total) from None
         finally:
             bar.close()
     return Summary(len(games), skipped, len(todo), rows)
