@@ -29,8 +29,9 @@ from chaincatch.experiment.plan import (
     parse_names,
 )
 from chaincatch.experiment.pool import JOBS_PER_CORE
-from chaincatch.experiment.runner import Interrupted, execute, raise_interrupt
+from chaincatch.experiment.runner import execute, raise_interrupt
 from chaincatch.protocol.params import ESCAPEE_STRATEGIES, make_params
+from chaincatch.stopping import Stopped
 
 PER_GAME = ("agents", "seed", "escapee", "chain", "catch_by")
 
@@ -180,7 +181,7 @@ def main(
     """Play the run into `out` and write its outputs; the exit code."""
     try:
         summary = execute(plan, out, jobs, progress, play_games, dask, force_jobs)
-    except Interrupted as stop:
+    except Stopped as stop:
         say(
             f"interrupted: {stop.done} of {stop.total} games are in {out / 'results.csv'}; "
             "run the same command again to resume"
