@@ -39,10 +39,10 @@ from chaincatch.protocol.messages import (
     MoveMsg,
     Rejections,
     StateMsg,
+    build_message,
     check_envelope,
     encode,
     kind_of,
-    peek,
 )
 from chaincatch.protocol.params import Params
 from chaincatch.protocol.transport import Inbox, Presence, Received, Stop, Transport, next_event
@@ -91,7 +91,7 @@ class Seat:
 
 
 @dataclass
-class Answered:
+class LastMove:
     """The last cycle this agent moved in, and the move it sent (sent again if asked again)."""
 
     cycle: int = 0
@@ -127,10 +127,12 @@ class CoordinatorWatch:
         return max(0.0, min(1.0, self.gone_since + self.grace - now))
 
 
-def ask_seat(link: Transport, settings: AgentSettings) -> Seat | None:
+def ask_seat(transport: Transport, settings: AgentSettings) -> Seat | None:
     """One join query; the seat, or None when no coordinator answered (GameError: refused)."""
     request = encode(JoinRequest(settings.game, settings.name))
-    for raw in link.ask(keys.join(settings.game, settings.name), request, settings.ask_timeout):
+    for raw in transport.ask(
+        keys.join(settings.game, settings.name), request, settings.ask_timeout
+    ):
         seat = read_seat(raw, settings)
         if seat is not None:
             return seat
@@ -138,7 +140,7 @@ def ask_seat(link: Transport, settings: AgentSettings) -> Seat | None:
 
 
 def join_game(
-    link: Transport,
+    transport: Transport,
     inbox: Inbox,
     settings: AgentSettings,
     clock: Callable[[], float] = time.monotonic,
@@ -146,7 +148,7 @@ def join_game(
     """Ask for a seat until one is given; GameError if refused or nobody answers in time."""
     deadline = clock() + settings.join_timeout
     while True:
-        seat = ask_seat(link, settings)
+        seat = ask_seat(transport, settings)
         if seat is not None:
             return seat
         if clock() >= deadline:
@@ -165,9 +167,9 @@ def read_seat(raw: bytes, settings: AgentSettings) -> Seat | None:
         kind, data = kind_of(raw)
         check_envelope(data, kind, settings.game)
         if kind == JoinRefused.KIND:
-            refused = peek(JoinRefused, data, None)
+            refused = build_message(JoinRefused, data, None)
             raise GameError(f"robot {settings.name!r} was refused a seat: {refused.reason}")
-        reply = peek(JoinReply, data, None)
+        reply = build_message(JoinReply, data, None)
     except MessageRejected as exc:
         log.warning("bad join reply: %s", exc)
         return None
@@ -200,45 +202,45 @@ def take_strategies(settings: AgentSettings, params: Params) -> None:
 
 
 def answer_state(
-    link: Transport, seat: Seat, settings: AgentSettings, data: dict[str, Any], done: Answered
+    transport: Transport, seat: Seat, settings: AgentSettings, data: dict[str, Any], last: LastMove
 ) -> None:
     """Decide and publish this robot's move for a new state (again for a repeated one)."""
     started = time.thread_time_ns()
-    msg = peek(StateMsg, data, seat.bounds)
-    if msg.cycle < done.cycle:
+    msg = build_message(StateMsg, data, seat.bounds)
+    if msg.cycle < last.cycle:
         return  # an old state that arrived late
-    if msg.cycle > done.cycle:
+    if msg.cycle > last.cycle:
         state = msg.to_state(seat.params, seat.names)
         try:
             cell = decide(state, [seat.id], settings.escapee, settings.chain)[0]
         except StrategyError as exc:  # the robot stays; the coordinator counts a missed move
             log.warning("robot %s misses its move of cycle %d: %s", seat.id, msg.cycle, exc)
-            done.cycle, done.payload = msg.cycle, b""
+            last.cycle, last.payload = msg.cycle, b""
             return
         x, y = (int(v) for v in cell)
         took = (time.thread_time_ns() - started) // 1000
         move = MoveMsg(settings.game, msg.cycle, seat.id, seat.token, x, y, took)
-        done.cycle, done.payload = msg.cycle, encode(move)
-    if done.payload:
-        link.publish(seat.move_key, done.payload)
+        last.cycle, last.payload = msg.cycle, encode(move)
+    if last.payload:
+        transport.publish(seat.move_key, last.payload)
 
 
 def on_feed(
-    link: Transport, seat: Seat, settings: AgentSettings, raw: bytes, done: Answered
+    transport: Transport, seat: Seat, settings: AgentSettings, raw: bytes, last: LastMove
 ) -> bool:
     """Act on a message of the state feed: a state to answer, or game over (True)."""
     kind, data = kind_of(raw)
     check_envelope(data, kind, settings.game)
     if kind == GameOverMsg.KIND:
-        over = peek(GameOverMsg, data, None)
+        over = build_message(GameOverMsg, data, None)
         log.info("game over at cycle %d%s", over.cycle, " (stopped)" if over.aborted else "")
         return True
-    answer_state(link, seat, settings, data, done)
+    answer_state(transport, seat, settings, data, last)
     return False
 
 
 def run_agent(
-    link: Transport,
+    transport: Transport,
     inbox: Inbox,
     settings: AgentSettings,
     clock: Callable[[], float] = time.monotonic,
@@ -246,14 +248,14 @@ def run_agent(
     """Play robot `settings.name` until the game is over or a Stop arrives; the exit code."""
     game = settings.game
     feed = keys.state(game)
-    link.subscribe(feed, inbox)  # states, then game over
-    link.watch(keys.coordinator(game), inbox)
+    transport.subscribe(feed, inbox)  # states, then game over
+    transport.watch(keys.coordinator(game), inbox)
     try:
-        seat = join_game(link, inbox, settings, clock)
+        seat = join_game(transport, inbox, settings, clock)
     except Stopped:
         return EXIT_OVER
-    link.announce(keys.alive(game, settings.name))
-    done = Answered()
+    transport.announce(keys.alive(game, settings.name))
+    last = LastMove()
     watch = CoordinatorWatch(settings.coordinator_grace)
     while True:
         if watch.given_up(clock()):
@@ -266,7 +268,7 @@ def run_agent(
             return EXIT_LOST
         if watch.reseat:
             try:
-                seat, done = reseat(link, settings, seat, done, watch)
+                seat, last = reseat(transport, settings, seat, last, watch)
             except GameError as exc:  # refused: the game is over, or another game took its id
                 log.error("%s", exc)
                 return EXIT_LOST
@@ -279,10 +281,10 @@ def run_agent(
         if not isinstance(event, Received) or event.key != feed:
             continue
         try:
-            if on_feed(link, seat, settings, event.payload, done):
+            if on_feed(transport, seat, settings, event.payload, last):
                 return EXIT_OVER
         except MessageRejected as exc:
-            done.rejections.note(exc, event.key)
+            last.rejections.note(exc, event.key)
 
 
 def on_coordinator_presence(watch: CoordinatorWatch, alive: bool, game: str, now: float) -> None:
@@ -298,19 +300,23 @@ def on_coordinator_presence(watch: CoordinatorWatch, alive: bool, game: str, now
 
 
 def reseat(
-    link: Transport, settings: AgentSettings, seat: Seat, done: Answered, watch: CoordinatorWatch
-) -> tuple[Seat, Answered]:
+    transport: Transport,
+    settings: AgentSettings,
+    seat: Seat,
+    last: LastMove,
+    watch: CoordinatorWatch,
+) -> tuple[Seat, LastMove]:
     """The seat again from a coordinator that came back; the old one until it answers.
 
     A new seat may carry a fresh token: the move cached for a repeated state is dropped,
     so the next state is answered under the new token.
     """
     if watch.gone_since is not None:
-        return seat, done  # gone again: ask once it is back
-    fresh = ask_seat(link, settings)
+        return seat, last  # gone again: ask once it is back
+    fresh = ask_seat(transport, settings)
     if fresh is None:
-        return seat, done
+        return seat, last
     watch.reseat = False
     if fresh.id != seat.id:
         log.warning("robot %s now has id %d (was %d)", settings.name, fresh.id, seat.id)
-    return fresh, Answered(rejections=done.rejections)
+    return fresh, LastMove(rejections=last.rejections)

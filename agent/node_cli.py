@@ -83,8 +83,8 @@ def main(settings: AgentSettings, network: ZenohOptions) -> int:
     inbox: Inbox = queue.SimpleQueue()
     stop_on_signals(inbox)
     config = build_config(network.with_defaults(connect=[DEFAULT_ENDPOINT]))
-    with ZenohTransport.open(config, retry_for=settings.join_timeout) as link:
+    with ZenohTransport.open(config, retry_for=settings.join_timeout) as transport:
         try:
-            return run_agent(link, inbox, settings)
+            return run_agent(transport, inbox, settings)
         finally:
             ignore_signals()  # leaving now: closing the session must not be interrupted

@@ -87,8 +87,8 @@ def raw_round(n: int, rounds: int, payload: bytes) -> np.ndarray:
     """Seconds per round: publish `payload`, wait for the n replies of that round."""
     replies: queue.SimpleQueue[bytes] = queue.SimpleQueue()
     alive: queue.SimpleQueue[str] = queue.SimpleQueue()
-    with coordinator_session() as (link, endpoint):
-        session = link.session
+    with coordinator_session() as (transport, endpoint):
+        session = transport.session
         sub = session.declare_subscriber(
             "bench/reply/*", lambda s: replies.put(s.payload.to_bytes())
         )

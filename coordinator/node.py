@@ -1,6 +1,6 @@
 """The coordinator's loop over a `Transport`: seats, presence, cycles, events, the monitor feed.
 
-`run_coordinator(link, start, settings)` plays the game that `start_game` set up with the
+`run_coordinator(transport, start, settings)` plays the game that `start_game` set up with the
 moves of the agent processes: it answers join queries (robot name -> id, cell, role,
 params and a fresh secret token; the same name always gets the same id), waits until every
 robot is seated and alive (liveliness tokens), then for each cycle publishes the state,
@@ -179,7 +179,7 @@ class MoveBox:
 class Coordinator:
     """The coordinator's view of the game; changed only by `handle` and the cycle loop."""
 
-    link: Transport
+    transport: Transport
     inbox: Inbox
     settings: CoordinatorSettings
     state: GameState
@@ -397,7 +397,7 @@ def send_goal(node: Coordinator, cycle: Cycle) -> Callable[[], None]:
     key = keys.gateway_goal(node.game)
 
     def again() -> None:
-        node.link.publish(key, goal)
+        node.transport.publish(key, goal)
 
     again()
     return again
@@ -435,7 +435,7 @@ def keep_pace(node: Coordinator) -> None:
 
 
 def send_state(node: Coordinator) -> None:
-    node.link.publish(keys.state(node.game), node.state_bytes)
+    node.transport.publish(keys.state(node.game), node.state_bytes)
 
 
 def play_cycle(node: Coordinator) -> Cycle:
@@ -466,7 +466,7 @@ def play_cycle(node: Coordinator) -> Cycle:
     keep_pace(node)
     if not node.state.over:
         open_cycle(node)
-    node.link.publish(keys.events(node.game), encode(events_of(node.game, cycle)))
+    node.transport.publish(keys.events(node.game), encode(events_of(node.game, cycle)))
     return cycle
 
 
@@ -497,7 +497,7 @@ def monitor_step(node: Coordinator, cycle: Cycle) -> dict[str, Any]:
 
 
 def publish_frame(node: Coordinator, frame: dict[str, Any]) -> None:
-    node.link.publish(keys.monitor(node.game), msgpack.packb(frame, use_bin_type=True))
+    node.transport.publish(keys.monitor(node.game), msgpack.packb(frame, use_bin_type=True))
     if node.settings.on_frame is not None:
         node.settings.on_frame(frame)
 
@@ -533,30 +533,30 @@ class Absent(Exception):
 
 @contextmanager
 def coordinator_node(
-    link: Transport,
+    transport: Transport,
     inbox: Inbox,
     start: GameState,
     settings: CoordinatorSettings,
     clock: Clock = time.monotonic,
 ) -> Iterator[Coordinator]:
-    """The coordinator's subscriptions, queryables and token, on `link`, for one game."""
-    node = Coordinator(link, inbox, settings, start, clock)
+    """The coordinator's subscriptions, queryables and token, on `transport`, for one game."""
+    node = Coordinator(transport, inbox, settings, start, clock)
     game = settings.game
-    link.subscribe(keys.moves(game), inbox)
-    link.serve(keys.joins(game), inbox)
-    link.serve(keys.monitor_header(game), inbox)
-    link.serve(keys.start(game), inbox)
-    link.watch(keys.all_alive(game), inbox)
+    transport.subscribe(keys.moves(game), inbox)
+    transport.serve(keys.joins(game), inbox)
+    transport.serve(keys.monitor_header(game), inbox)
+    transport.serve(keys.start(game), inbox)
+    transport.watch(keys.all_alive(game), inbox)
     if settings.hardware is not None:
-        link.subscribe(keys.gateway_done(game), inbox)
-        link.subscribe(keys.gateway_health(game), inbox)
-        link.watch(keys.gateway_alive(game), inbox)
-    link.announce(keys.coordinator(game))
+        transport.subscribe(keys.gateway_done(game), inbox)
+        transport.subscribe(keys.gateway_health(game), inbox)
+        transport.watch(keys.gateway_alive(game), inbox)
+    transport.announce(keys.coordinator(game))
     yield node
 
 
 def run_coordinator(
-    link: Transport,
+    transport: Transport,
     inbox: Inbox,
     start: GameState,
     settings: CoordinatorSettings,
@@ -565,7 +565,7 @@ def run_coordinator(
     resumed: Resumed | None = None,
 ) -> Outcome:
     """Seat every robot, play every cycle, announce the end; the game's outcome."""
-    with coordinator_node(link, inbox, start, settings, clock) as node:
+    with coordinator_node(transport, inbox, start, settings, clock) as node:
         publish_frame(node, node.header)
         record = take_up(node, resumed) if resumed is not None else Record()
         aborted, reason = False, ""
@@ -578,7 +578,7 @@ def run_coordinator(
                 wait_until(node, lambda: not node.roster.missing(), settings.deadline)
             if settings.journal is not None:
                 settings.journal.seats(node.roster.tokens)
-            link.publish(node.start_key, encode(GameStart.of(node.game, node.state)))
+            transport.publish(node.start_key, encode(GameStart.of(node.game, node.state)))
             node.answered_at = node.clock()
             if not node.state.over:
                 open_cycle(node)
@@ -627,8 +627,8 @@ def finish(node: Coordinator, result: dict[str, Any], aborted: bool) -> None:
     over = encode(GameOverMsg(node.game, node.state.step, result, aborted))
 
     def send_over() -> None:  # on the agents' feed and on the observers' events
-        node.link.publish(keys.state(node.game), over)
-        node.link.publish(keys.events(node.game), over)
+        node.transport.publish(keys.state(node.game), over)
+        node.transport.publish(keys.events(node.game), over)
 
     send_over()
     publish_frame(node, {"type": "result", **result, "game": node.game, "v": VERSION})

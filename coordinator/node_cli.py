@@ -143,13 +143,15 @@ def run(args: argparse.Namespace) -> int:
         resumed, done = resume(journal, start) if journal is not None else (None, [])
         if resumed is not None and args.trace:
             continue_trace(args.trace, start, done)
-        link = stack.enter_context(ZenohTransport.open(config, retry_for=settings.join_timeout))
+        transport = stack.enter_context(
+            ZenohTransport.open(config, retry_for=settings.join_timeout)
+        )
         recorded = stack.enter_context(recording(args, params.max_steps, resumed is not None))
         print(waiting_line(args.game, params.agents, resumed), file=sys.stderr, flush=True)
         recorded.on_start(start)
         settings = replace(settings, on_frame=recorded.on_frame, journal=journal)
         outcome = run_coordinator(
-            link, inbox, start, settings, on_cycle=recorded.on_cycle, resumed=resumed
+            transport, inbox, start, settings, on_cycle=recorded.on_cycle, resumed=resumed
         )
         ignore_signals()
         report(outcome, recorded, args.json)

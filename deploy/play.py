@@ -51,9 +51,9 @@ log = logging.getLogger("chaincatch.play")
 
 @dataclass(frozen=True)
 class PlayNetwork:
-    """Where a game's processes meet: the coordinator's link, and each agent's options."""
+    """Where a game's processes meet: the coordinator's transport, and each agent's options."""
 
-    link: ZenohTransport
+    transport: ZenohTransport
     endpoint: str  # printed, and given to on_ready
     agent_options: Callable[[str], ZenohOptions]  # robot name -> its Zenoh options
 
@@ -86,21 +86,23 @@ def coordinator_session(tries: int = 5) -> Iterator[tuple[ZenohTransport, str]]:
     for attempt in range(tries):
         endpoint = f"tcp/127.0.0.1:{free_port()}"
         try:
-            link = ZenohTransport.open(build_config(ZenohOptions(mode="peer", listen=(endpoint,))))
+            transport = ZenohTransport.open(
+                build_config(ZenohOptions(mode="peer", listen=(endpoint,)))
+            )
         except TransportError:
             if attempt == tries - 1:
                 raise
             continue  # another process took the port between our probe and the bind
-        with link:
-            yield link, endpoint
+        with transport:
+            yield transport, endpoint
         return
 
 
 @contextmanager
 def loopback_network(names: Sequence[str], game: str) -> Iterator[PlayNetwork]:
     """The coordinator's peer session on a free 127.0.0.1 port; agents are its clients."""
-    with coordinator_session() as (link, endpoint):
-        yield PlayNetwork(link, endpoint, lambda name: ZenohOptions(connect=(endpoint,)))
+    with coordinator_session() as (transport, endpoint):
+        yield PlayNetwork(transport, endpoint, lambda name: ZenohOptions(connect=(endpoint,)))
 
 
 @dataclass
@@ -236,5 +238,5 @@ def play(
         with agent_processes(start.names, game, endpoint, options, net.agent_options) as agents:
             if on_ready is not None:
                 on_ready(game, endpoint, agents)
-            outcome = run_coordinator(net.link, inbox, start, settings, on_cycle=on_cycle)
+            outcome = run_coordinator(net.transport, inbox, start, settings, on_cycle=on_cycle)
     return outcome, agents.codes

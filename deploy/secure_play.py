@@ -41,7 +41,7 @@ def loopback_deployment(game: str, names: Sequence[str], endpoint: str) -> Deplo
 
 @contextmanager
 def secure_network(names: Sequence[str], game: str, tries: int = 5) -> Iterator[PlayNetwork]:
-    """A secured router on a free 127.0.0.1 port, and the coordinator's link through it."""
+    """A secured router on a free 127.0.0.1 port, and the coordinator's transport through it."""
     with tempfile.TemporaryDirectory(prefix="chaincatch-secure-") as tmp:
         creds = Path(tmp) / "creds"
         for attempt in range(tries):
@@ -54,9 +54,9 @@ def secure_network(names: Sequence[str], game: str, tries: int = 5) -> Iterator[
                     raise
                 continue  # another process took the port between our probe and the bind
             coordinator = _config(creds / config_file(Part(COORDINATOR)))
-            with router, ZenohTransport.open(coordinator, retry_for=5.0) as link:
+            with router, ZenohTransport.open(coordinator, retry_for=5.0) as transport:
                 yield PlayNetwork(
-                    link,
+                    transport,
                     endpoint.replace("tcp/", "tls/", 1),
                     lambda name: ZenohOptions(config=str(creds / config_file(Part(ROBOT, name)))),
                 )

@@ -1,6 +1,6 @@
 """The gateway's loop: the game on Zenoh in, the radio's `Gateway` out, reports back on Zenoh.
 
-`run_bridge(link, inbox, gw, settings)` is the one loop of `chaincatch gateway`. It acts on
+`run_bridge(transport, inbox, gw, settings)` is the one loop of `chaincatch gateway`. It acts on
 the coordinator's messages for a gateway alone (protocol/messages.py): the `GameStart`
 (asked on `start` until one comes, and published there before the first cycle: every
 robot's cell and role as they are now, so a gateway that arrives or restarts mid-game
@@ -68,7 +68,7 @@ class BridgeSettings:
 class Bridge:
     """The loop's view: the game followed, the cycles in flight, what was published."""
 
-    link: Transport
+    transport: Transport
     gw: Gateway
     settings: BridgeSettings
     clock: Clock
@@ -130,7 +130,7 @@ def apply(bridge: Bridge, work: Start | list[Moves]) -> None:
 
 def ask_start(bridge: Bridge) -> None:
     key = keys.start(bridge.game)
-    for raw in bridge.link.ask(key, b"", ASK_TIMEOUT_S):
+    for raw in bridge.transport.ask(key, b"", ASK_TIMEOUT_S):
         try:
             on_received(bridge, Received(key, raw))
         except MessageRejected as exc:
@@ -167,7 +167,7 @@ def on_radio(bridge: Bridge, event: GatewayEvent) -> None:
 
 def publish_report(bridge: Bridge, cycle: int) -> None:
     report = bridge.book.reports[cycle]
-    bridge.link.publish(keys.gateway_done(bridge.game), encode(report))
+    bridge.transport.publish(keys.gateway_done(bridge.game), encode(report))
     bridge.reports_sent += 1
     publish_health(bridge)
 
@@ -189,7 +189,7 @@ def health_report(bridge: Bridge) -> HealthReport:
 
 
 def publish_health(bridge: Bridge) -> None:
-    bridge.link.publish(keys.gateway_health(bridge.game), encode(health_report(bridge)))
+    bridge.transport.publish(keys.gateway_health(bridge.game), encode(health_report(bridge)))
     bridge.health_changed, bridge.health_at = False, bridge.clock()
 
 
@@ -221,7 +221,7 @@ def finished(bridge: Bridge) -> bool:
 
 
 def run_bridge(
-    link: Transport,
+    transport: Transport,
     inbox: Inbox,
     gw: Gateway,
     settings: BridgeSettings,
@@ -229,11 +229,11 @@ def run_bridge(
 ) -> int:
     """Follow game `settings.game` with the robots behind `gw` until it ends or a Stop."""
     game = settings.game
-    bridge = Bridge(link, gw, settings, clock)
-    link.subscribe(keys.start(game), inbox)
-    link.subscribe(keys.gateway_goal(game), inbox)
-    link.subscribe(keys.events(game), inbox)
-    link.announce(keys.gateway_alive(game))
+    bridge = Bridge(transport, gw, settings, clock)
+    transport.subscribe(keys.start(game), inbox)
+    transport.subscribe(keys.gateway_goal(game), inbox)
+    transport.subscribe(keys.events(game), inbox)
+    transport.announce(keys.gateway_alive(game))
     deadline, next_ask = clock() + settings.join_timeout, clock()
     while handle_inbox(bridge, inbox) and not finished(bridge):
         if not bridge.follower.started and clock() >= next_ask:

@@ -101,7 +101,7 @@ def main(
     zconfig = build_config(network.with_defaults(connect=[DEFAULT_ENDPOINT]))
     with (
         Gateway.open(port, config, baud=baud, escaped=api_mode == 2) as gw,
-        ZenohTransport.open(zconfig, retry_for=settings.join_timeout) as link,
+        ZenohTransport.open(zconfig, retry_for=settings.join_timeout) as transport,
     ):
         if check_ap:
             check_api_mode(gw, api_mode)
@@ -111,7 +111,7 @@ def main(
             flush=True,
         )
         try:
-            return run_bridge(link, inbox, gw, settings)
+            return run_bridge(transport, inbox, gw, settings)
         finally:
             ignore_signals()  # leaving now: closing the session must not be interrupted
 

@@ -49,12 +49,14 @@ def decode_frame(payload: bytes) -> Frame | None:
 
 
 class LiveSource:
-    """The monitor frames of `game` (None: every game) seen on `link`."""
+    """The monitor frames of `game` (None: every game) seen on `transport`."""
 
-    def __init__(self, link: Transport, game: str | None = None, owns_link: bool = False) -> None:
-        self.link = link
+    def __init__(
+        self, transport: Transport, game: str | None = None, owns_transport: bool = False
+    ) -> None:
+        self.transport = transport
         self.game = keys.check_name(game, "game id") if game else None
-        self.owns_link = owns_link
+        self.owns_transport = owns_transport
         self.rejected = 0
         self._inbox: Inbox = queue.SimpleQueue()
         self._headers: dict[str, Frame] = {}
@@ -74,8 +76,8 @@ class LiveSource:
 
     def frames(self) -> Iterator[Frame]:
         """Headers of the games already running, then every frame as it comes, until closed."""
-        self.link.subscribe(self.feed_key, self._inbox)
-        self.link.subscribe(self.health_key, self._inbox)
+        self.transport.subscribe(self.feed_key, self._inbox)
+        self.transport.subscribe(self.health_key, self._inbox)
         try:
             yield from self._asked_headers(self.game)
             while True:
@@ -87,8 +89,8 @@ class LiveSource:
                 elif isinstance(event, Received):
                     yield from self._received(event.payload)
         finally:
-            if self.owns_link:
-                self.link.close()
+            if self.owns_transport:
+                self.transport.close()
 
     def close(self) -> None:
         self._inbox.put(Stop("monitor closed"))
@@ -128,7 +130,7 @@ class LiveSource:
         return frame
 
     def _asked_headers(self, game: str | None) -> Iterator[Frame]:
-        for payload in self.link.ask(self.header_key(game), b"", ASK_TIMEOUT_S):
+        for payload in self.transport.ask(self.header_key(game), b"", ASK_TIMEOUT_S):
             frame = decode_frame(payload)
             name = frame.get("game") if frame else None
             if frame is None or not isinstance(name, str) or name in self._headers:
@@ -142,9 +144,9 @@ def open_live_source(
 ) -> LiveSource:
     """A LiveSource on its own Zenoh session (default: a client of tcp/127.0.0.1:7447)."""
     network = options.with_defaults(connect=[DEFAULT_ENDPOINT])
-    link = ZenohTransport.open(build_config(network), retry_for=retry_for)
+    transport = ZenohTransport.open(build_config(network), retry_for=retry_for)
     try:
-        return LiveSource(link, game, owns_link=True)
+        return LiveSource(transport, game, owns_transport=True)
     except ChainCatchError:
-        link.close()
+        transport.close()
         raise

@@ -335,7 +335,7 @@ def decode(kind: type[M], raw: bytes, game: str, bounds: Bounds | None = None) -
     """A validated message of `kind` for `game`, or MessageRejected with the reason."""
     data = unpack(raw)
     check_envelope(data, kind.KIND, game)
-    return peek(kind, data, bounds)
+    return build_message(kind, data, bounds)
 
 
 def check_envelope(data: dict[str, Any], kind: str, game: str) -> None:
@@ -349,7 +349,7 @@ def check_envelope(data: dict[str, Any], kind: str, game: str) -> None:
         raise MessageRejected("other-game", f"message of game {data.get('game')!r}, not {game!r}")
 
 
-def peek(kind: type[M], data: dict[str, Any], bounds: Bounds | None) -> M:
+def build_message(kind: type[M], data: dict[str, Any], bounds: Bounds | None) -> M:
     """Build `kind` from an unpacked map whose envelope was checked."""
     builder = _BUILDERS[kind.KIND]
     try:

@@ -42,8 +42,8 @@ class Agents:
 
     def _run(self, bus: MemoryBus, name: str, inbox: Inbox, grace: float) -> None:
         settings = AgentSettings(GAME, name, join_timeout=10.0, coordinator_grace=grace)
-        with bus.transport() as link:
-            self.codes[name] = run_agent(link, inbox, settings)
+        with bus.transport() as transport:
+            self.codes[name] = run_agent(transport, inbox, settings)
 
     def join(self, timeout: float) -> dict[str, int]:
         for thread in self.threads:
@@ -59,7 +59,7 @@ class CoordinatorThread:
     def __init__(
         self, bus: MemoryBus, params: Params, on_cycle: Any = None, **settings: Any
     ) -> None:
-        self.link: MemoryTransport = bus.transport()
+        self.transport: MemoryTransport = bus.transport()
         self.outcome: Outcome | None = None
         self.crashed = False
         self.thread = threading.Thread(
@@ -71,15 +71,17 @@ class CoordinatorThread:
         inbox: Inbox = queue.SimpleQueue()
         config = CoordinatorSettings(GAME, join_timeout=20.0, **settings)
         try:
-            self.outcome = run_coordinator(self.link, inbox, start_game(params), config, on_cycle)
+            self.outcome = run_coordinator(
+                self.transport, inbox, start_game(params), config, on_cycle
+            )
         except TransportError:
-            assert self.crashed  # its link was pulled away mid-game: as a killed process
+            assert self.crashed  # its transport was pulled away mid-game: as a killed process
         finally:
-            self.link.close()
+            self.transport.close()
 
     def crash(self) -> None:
         self.crashed = True
-        self.link.crash()
+        self.transport.crash()
 
 
 def test_agents_wait_for_a_new_coordinator_and_play_its_game_to_the_end() -> None:

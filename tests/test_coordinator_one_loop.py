@@ -46,9 +46,9 @@ def first(inbox: Inbox, wanted: type, timeout: float) -> tuple[object, float]:
     raise AssertionError(f"no {wanted.__name__} within {timeout} s")
 
 
-def wait_for_token(link: ZenohTransport, key: str, timeout: float = 60.0) -> None:
+def wait_for_token(transport: ZenohTransport, key: str, timeout: float = 60.0) -> None:
     presence: Inbox = queue.SimpleQueue()
-    link.watch(key, presence)
+    transport.watch(key, presence)
     deadline = time.monotonic() + timeout
     while (left := deadline - time.monotonic()) > 0:
         event = next_event(presence, left)
@@ -57,10 +57,10 @@ def wait_for_token(link: ZenohTransport, key: str, timeout: float = 60.0) -> Non
     raise AssertionError(f"no token {key} within {timeout} s")
 
 
-def rejoin(link: ZenohTransport, name: str) -> tuple[JoinReply, float]:
+def rejoin(transport: ZenohTransport, name: str) -> tuple[JoinReply, float]:
     """Robot `name` asks for its seat again; the reply and how long it took."""
     asked = time.monotonic()
-    replies = link.ask(keys.join(GAME, name), encode(JoinRequest(GAME, name)), 10.0)
+    replies = transport.ask(keys.join(GAME, name), encode(JoinRequest(GAME, name)), 10.0)
     took = time.monotonic() - asked
     assert replies, f"no answer to {name}'s join within 10 s"
     return decode(JoinReply, replies[0], GAME), took
@@ -86,24 +86,24 @@ def test_joins_and_ctrl_c_are_handled_while_the_coordinator_waits_for_the_gatewa
     )
     with ExitStack() as stack:
         coordinator = stack.enter_context(running(coordinator_argv, tmp_path / "coordinator.log"))
-        link = stack.enter_context(
+        transport = stack.enter_context(
             ZenohTransport.open(
                 build_config(ZenohOptions(mode="client", connect=(endpoint,))), retry_for=60
             )
         )
         goals: Inbox = queue.SimpleQueue()
         ends: Inbox = queue.SimpleQueue()
-        link.subscribe(keys.gateway_goal(GAME), goals)
-        link.subscribe(keys.events(GAME), ends)
-        wait_for_token(link, keys.coordinator(GAME))  # its queryables are declared by then
+        transport.subscribe(keys.gateway_goal(GAME), goals)
+        transport.subscribe(keys.events(GAME), ends)
+        wait_for_token(transport, keys.coordinator(GAME))  # its queryables are declared by then
 
         # 1. waiting for the gateway's token: a robot's join is answered
-        reply, took = rejoin(link, "a")
+        reply, took = rejoin(transport, "a")
         assert (reply.id, reply.cycle) == (0, 1)
         assert took < HANDLED_WITHIN, f"a join took {took:.2f} s while waiting for the gateway"
 
         # 2. the gateway is here, the agents play cycle 1, the coordinator waits for its report
-        link.announce(keys.gateway_alive(GAME))
+        transport.announce(keys.gateway_alive(GAME))
         for name in ("a", "b"):
             argv = chaincatch_argv("agent", "--robot", name, "--game", GAME, "--connect", endpoint)
             stack.enter_context(running(argv, tmp_path / f"{name}.log"))
@@ -111,7 +111,7 @@ def test_joins_and_ctrl_c_are_handled_while_the_coordinator_waits_for_the_gatewa
         assert isinstance(goal, CycleGoal) and goal.step == 1
 
         # 3. while it waits for cycle 1's report: a rejoin, then Ctrl-C
-        reply, took = rejoin(link, "b")
+        reply, took = rejoin(transport, "b")
         assert (reply.id, reply.cycle) == (1, 1)
         assert took < HANDLED_WITHIN, f"a rejoin took {took:.2f} s during the hardware wait"
         interrupted = time.monotonic()

@@ -264,12 +264,12 @@ def bridge_thread(faults: Faults | None = None) -> Iterator[tuple[MemoryTranspor
     with (
         emulated(faults) as url,
         Gateway.open(url, ROBOTS) as gw,
-        bus.transport() as link,
+        bus.transport() as transport,
         bus.transport() as coordinator,
     ):
         thread = threading.Thread(
             target=lambda: code.append(
-                run_bridge(link, inbox, gw, BridgeSettings(GAME, join_timeout=20, drain_s=5))
+                run_bridge(transport, inbox, gw, BridgeSettings(GAME, join_timeout=20, drain_s=5))
             )
         )
         thread.start()
@@ -368,10 +368,12 @@ def cycle_at(step: int) -> Cycle:
 
 
 @contextmanager
-def waiting_coordinator(link: MemoryTransport, hardware: HardwareSettings) -> Iterator[Coordinator]:
-    """A coordinator node in hardware mode on `link`, for the game of `cycle_at`."""
+def waiting_coordinator(
+    transport: MemoryTransport, hardware: HardwareSettings
+) -> Iterator[Coordinator]:
+    """A coordinator node in hardware mode on `transport`, for the game of `cycle_at`."""
     settings = CoordinatorSettings(GAME, hardware=hardware)
-    with coordinator_node(link, queue.SimpleQueue(), cycle_at(0).state, settings) as node:
+    with coordinator_node(transport, queue.SimpleQueue(), cycle_at(0).state, settings) as node:
         yield node
 
 

@@ -54,13 +54,13 @@ def process(
 
 def listen(endpoint: str, game: str) -> tuple[ZenohTransport, Inbox]:
     """A client session on `endpoint` with the gateway's report and health in one inbox."""
-    link = ZenohTransport.open(
+    transport = ZenohTransport.open(
         build_config(ZenohOptions(mode="client", connect=(endpoint,))), retry_for=10
     )
     inbox: Inbox = queue.SimpleQueue()
-    link.subscribe(done_key(game), inbox)
-    link.subscribe(health_key(game), inbox)
-    return link, inbox
+    transport.subscribe(done_key(game), inbox)
+    transport.subscribe(health_key(game), inbox)
+    return transport, inbox
 
 
 Seen = list[MovesReport | HealthReport]
@@ -94,9 +94,9 @@ def reports_of(seen: list[MovesReport | HealthReport]) -> dict[int, MovesReport]
     return {r.cycle: r for r in seen if isinstance(r, MovesReport)}
 
 
-def wait_for_gateway(link: ZenohTransport, game: str, timeout_s: float = 60.0) -> None:
+def wait_for_gateway(transport: ZenohTransport, game: str, timeout_s: float = 60.0) -> None:
     presence: Inbox = queue.SimpleQueue()
-    link.watch(alive_key(game), presence)
+    transport.watch(alive_key(game), presence)
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         event = next_event(presence, deadline - time.monotonic())
@@ -165,8 +165,8 @@ def test_the_gateway_follows_a_coordinators_game_and_delivers_every_move(tmp_pat
                 tmp_path / "coordinator.log",
             )
         )
-        link, inbox = listen(endpoint, game)
-        stack.enter_context(link)
+        transport, inbox = listen(endpoint, game)
+        stack.enter_context(transport)
         radio = stack.enter_context(
             process(
                 ["emulate-radio", "--robots", str(robots), "--tcp", "0"],
@@ -192,7 +192,7 @@ def test_the_gateway_follows_a_coordinators_game_and_delivers_every_move(tmp_pat
                 tmp_path / "gateway.log",
             )
         )
-        wait_for_gateway(link, game)  # else a fast game may be over before it listens
+        wait_for_gateway(transport, game)  # else a fast game may be over before it listens
         agents = [
             stack.enter_context(
                 process(
@@ -258,9 +258,9 @@ def test_faults_mid_game_are_survived_and_an_unreachable_robot_does_not_stop_the
     outcome, codes = play_with_emulated_radio(
         params, None, PlayOptions(), on_start, on_cycle, hardware=hardware, on_ready=on_ready
     )
-    game, link, inbox = opened[0]
+    game, transport, inbox = opened[0]
     seen = drain(inbox, game, reported(list(steps)))
-    link.close()
+    transport.close()
     assert all(code == 0 for code in codes.values()), codes
     assert outcome.result == simulate(params)
     reports = reports_of(seen)
@@ -304,9 +304,9 @@ def test_the_gateway_stops_on_sigint_and_gives_up_on_a_game_nobody_plays(tmp_pat
             endpoint,
         ]
         with process(base, tmp_path / "gw1.log") as gateway:
-            link, _ = listen(endpoint, "nobody")
-            with link:  # it is up, asking for the start of a game nobody plays
-                wait_for_gateway(link, "nobody")
+            transport, _ = listen(endpoint, "nobody")
+            with transport:  # it is up, asking for the start of a game nobody plays
+                wait_for_gateway(transport, "nobody")
             assert gateway.poll() is None
             gateway.send_signal(signal.SIGINT)
             assert wait_exit(gateway, 10) == 0, (tmp_path / "gw1.log").read_text()

@@ -37,8 +37,8 @@ import sys, time
 from chaincatch.protocol.zconfig import ZenohOptions, build_config
 from chaincatch.protocol.zenoh_transport import ZenohTransport
 endpoint, key = sys.argv[1], sys.argv[2]
-with ZenohTransport.open(build_config(ZenohOptions(connect=(endpoint,))), retry_for=10) as link:
-    link.announce(key)
+with ZenohTransport.open(build_config(ZenohOptions(connect=(endpoint,))), retry_for=10) as transport:
+    transport.announce(key)
     print("holding", flush=True)
     time.sleep(120)
 """
@@ -72,9 +72,9 @@ def holder(endpoint: str, key: str) -> AbstractContextManager[subprocess.Popen[s
 
 
 def watcher(endpoint: str, inbox: Inbox) -> ZenohTransport:
-    link = ZenohTransport.open(build_config(ZenohOptions(connect=(endpoint,))), retry_for=10)
-    link.watch("lease/**", inbox)
-    return link
+    transport = ZenohTransport.open(build_config(ZenohOptions(connect=(endpoint,))), retry_for=10)
+    transport.watch("lease/**", inbox)
+    return transport
 
 
 def wait_presence(inbox: Inbox, keys: list[str], alive: bool, timeout: float) -> dict[str, float]:

@@ -34,11 +34,11 @@ class FakeCoordinator:
     """Publishes a game's monitor frames and answers its header query (a thread)."""
 
     def __init__(self, bus: MemoryBus, frames: list[Frame]) -> None:
-        self.link = bus.transport()
+        self.transport = bus.transport()
         self.frames = frames
         self.game = frames[0]["game"]
         self.inbox: Inbox = queue.SimpleQueue()
-        self.link.serve(keys.monitor_header(self.game), self.inbox)
+        self.transport.serve(keys.monitor_header(self.game), self.inbox)
         self.thread = threading.Thread(target=self._answer, daemon=True)
         self.thread.start()
 
@@ -51,7 +51,7 @@ class FakeCoordinator:
 
     def publish(self, frames: list[Frame] | None = None) -> None:
         for frame in self.frames if frames is None else frames:
-            self.link.publish(keys.monitor(self.game), msgpack.packb(frame))
+            self.transport.publish(keys.monitor(self.game), msgpack.packb(frame))
 
     def stop(self) -> None:
         self.inbox.put(Stop())
@@ -136,7 +136,7 @@ def test_junk_on_the_feed_is_counted_and_skipped() -> None:
     source = LiveSource(bus.transport(), game="g3")
     thread, seen = collect(source)
     wait_for(subscribed(bus), "the subscription")
-    coordinator.link.publish(keys.monitor("g3"), b"\xc1junk")
+    coordinator.transport.publish(keys.monitor("g3"), b"\xc1junk")
     coordinator.publish()
     thread.join(10)
     coordinator.stop()
@@ -146,13 +146,13 @@ def test_junk_on_the_feed_is_counted_and_skipped() -> None:
 def test_the_server_shows_a_live_game_and_closes_its_source() -> None:
     bus = MemoryBus()
     coordinator = FakeCoordinator(bus, game_frames("g4"))
-    link = bus.transport()
-    with MonitorServer(source=LiveSource(link, owns_link=True)) as server:
+    transport = bus.transport()
+    with MonitorServer(source=LiveSource(transport, owns_transport=True)) as server:
         wait_for(subscribed(bus), "the subscription")
         coordinator.publish()
         wait_for(lambda: "g4" in server.hub.games and server.hub.games["g4"].over, "the game")
     coordinator.stop()
-    assert isinstance(link, MemoryTransport) and link.closed
+    assert isinstance(transport, MemoryTransport) and transport.closed
 
 
 def test_a_bad_game_id_is_a_clear_error() -> None:
@@ -201,8 +201,8 @@ def test_the_gateways_link_health_is_merged_into_the_next_step_frames() -> None:
     wait_for(lambda: len(seen) >= 3, "the first frames")
     counters = {"sent": 4, "acked": 3, "unreachable": False}
     report = HealthReport("g5", 2, True, {"robot-1": counters})
-    coordinator.link.publish(health_key("g5"), encode(report))
-    coordinator.link.publish(health_key("g5"), b"\x00junk")
+    coordinator.transport.publish(health_key("g5"), encode(report))
+    coordinator.transport.publish(health_key("g5"), b"\x00junk")
     wait_for(lambda: source.rejected >= 1, "the junk report")
     coordinator.publish(frames[3:])
     thread.join(10)

@@ -72,15 +72,15 @@ class AgentThread:
 
     def __init__(self, network: Factory, game: str, name: str, **extra: Any) -> None:
         self.inbox: Inbox = queue.SimpleQueue()
-        self.link = network(name)
+        self.transport = network(name)
         self.settings = AgentSettings(game, name, join_timeout=10.0, **extra)
         self.code: int | None = None
         self.thread = threading.Thread(target=self._run, name=name, daemon=True)
         self.thread.start()
 
     def _run(self) -> None:
-        with self.link:
-            self.code = run_agent(self.link, self.inbox, self.settings)
+        with self.transport:
+            self.code = run_agent(self.transport, self.inbox, self.settings)
 
     def stop(self) -> int | None:
         self.inbox.put(Stop("test"))
@@ -100,9 +100,9 @@ def play_threads(
     settings = CoordinatorSettings(game, join_timeout=20.0, **coord)
     inbox: Inbox = queue.SimpleQueue()
     with ExitStack() as stack:
-        link = stack.enter_context(network("coordinator"))
+        transport = stack.enter_context(network("coordinator"))
         agents = [AgentThread(network, game, name) for name in start.names]
-        outcome = run_coordinator(link, inbox, start, settings, on_cycle=on_cycle)
+        outcome = run_coordinator(transport, inbox, start, settings, on_cycle=on_cycle)
         codes = [a.stop() for a in agents]
     return outcome, codes
 
@@ -169,10 +169,10 @@ def test_a_robot_that_never_joins_is_named(network: Factory) -> None:
     params = make_params(agents=3, width=16, height=16, max_steps=5)
     start = start_game(params)
     inbox: Inbox = queue.SimpleQueue()
-    with network("coordinator") as link:
+    with network("coordinator") as transport:
         agents = [AgentThread(network, "t3", name) for name in start.names[:2]]
         with pytest.raises(GameError, match="robot-2"):
-            run_coordinator(link, inbox, start, CoordinatorSettings("t3", join_timeout=1.5))
+            run_coordinator(transport, inbox, start, CoordinatorSettings("t3", join_timeout=1.5))
         assert all(a.stop() == 0 for a in agents)
 
 
@@ -182,7 +182,7 @@ def test_missed_moves_are_stays_and_recorded(network: Factory) -> None:
     start = start_game(params)
     inbox: Inbox = queue.SimpleQueue()
     steps: list[dict[str, Any]] = []
-    with network("coordinator") as link:
+    with network("coordinator") as transport:
         agents = [AgentThread(network, "t4", name) for name in start.names]
 
         def on_cycle(cycle: Cycle) -> None:
@@ -190,7 +190,7 @@ def test_missed_moves_are_stays_and_recorded(network: Factory) -> None:
             if cycle.state.step == 1:
                 agents[2].stop()
 
-        outcome = run_coordinator(link, inbox, start, CoordinatorSettings("t4"), on_cycle)
+        outcome = run_coordinator(transport, inbox, start, CoordinatorSettings("t4"), on_cycle)
         for a in agents[:2]:
             a.stop()
     missed = [s["missed"] for s in steps]
@@ -202,17 +202,17 @@ def test_missed_moves_are_stays_and_recorded(network: Factory) -> None:
 
 
 def fake_gateway(
-    link: Transport, game: str, goals: Inbox, spy: Inbox, seen: list[tuple[int, int]]
+    transport: Transport, game: str, goals: Inbox, spy: Inbox, seen: list[tuple[int, int]]
 ) -> None:
     """Answer every goal with "all done", noting (cycle, states published so far)."""
-    link.subscribe(keys.gateway_goal(game), goals)
-    link.announce(keys.gateway_alive(game))
+    transport.subscribe(keys.gateway_goal(game), goals)
+    transport.announce(keys.gateway_alive(game))
     while not isinstance(event := goals.get(timeout=20), Stop):
         assert isinstance(event, Received)
         goal = decode(CycleGoal, event.payload, game)
         if not seen or seen[-1][0] != goal.step:  # a repeat of the goal needs no new note
             seen.append((goal.step, spy.qsize()))
-        link.publish(keys.gateway_done(game), encode(MovesReport(game, goal.step)))
+        transport.publish(keys.gateway_done(game), encode(MovesReport(game, goal.step)))
 
 
 def test_hardware_mode_waits_for_the_gateway_between_moves_and_the_next_state() -> None:

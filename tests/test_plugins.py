@@ -150,21 +150,21 @@ def test_play_with_a_raising_plugin_misses_the_moves_and_logs_why(tmp_path: Path
 
 
 def test_the_agent_logs_a_plugin_error_and_sends_no_move(caplog: pytest.LogCaptureFixture) -> None:
-    from chaincatch.agent.node import Answered, Seat, answer_state
+    from chaincatch.agent.node import LastMove, Seat, answer_state
     from chaincatch.protocol.messages import StateMsg, encode, unpack
 
     p = make_params(agents=2, width=20, height=20, escapee=sample("raises"))
     s = state([(10, 10), (13, 10)], "ce", escapee=sample("raises"))
     sent: list[bytes] = []
 
-    class Link:
+    class Publisher:
         def publish(self, key: str, payload: bytes) -> None:
             sent.append(payload)
 
     seat = Seat(1, "t", p, s.names, "move")
     data = unpack(encode(StateMsg.of("g", s.__class__(p, 1, s.positions, s.roles))))
     with caplog.at_level(logging.WARNING):
-        answer_state(Link(), seat, AgentSettings("g", "robot-1"), data, Answered())  # type: ignore[arg-type]
+        answer_state(Publisher(), seat, AgentSettings("g", "robot-1"), data, LastMove())  # type: ignore[arg-type]
     assert sent == []
     assert "misses its move of cycle" in caplog.text
 

@@ -43,17 +43,17 @@ def zenoh_pair() -> Iterator[Callable[[], Transport]]:
 
     def make() -> Transport:
         if not opened:
-            link = ZenohTransport.open(build_config(ZenohOptions(listen=(endpoint,))))
+            transport = ZenohTransport.open(build_config(ZenohOptions(listen=(endpoint,))))
         else:
-            link = ZenohTransport.open(build_config(ZenohOptions(connect=(endpoint,))), 5.0)
-        opened.append(link)
-        return link
+            transport = ZenohTransport.open(build_config(ZenohOptions(connect=(endpoint,))), 5.0)
+        opened.append(transport)
+        return transport
 
     try:
         yield make
     finally:
-        for link in reversed(opened):
-            link.close()
+        for transport in reversed(opened):
+            transport.close()
 
 
 @pytest.fixture(params=["memory", "zenoh"])
