@@ -15,6 +15,7 @@ import signal
 import sys
 from pathlib import Path
 
+from chaincatch import checks
 from chaincatch.coordinator.options import add_game_options, given_options
 from chaincatch.errors import ConfigError
 from chaincatch.experiment.outputs import write_outputs
@@ -157,7 +158,7 @@ def run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, raise_interrupt)
     plan = plan_from_args(args)
     jobs = jobs_from_args(args)
-    out = Path(args.out)
+    out = checks.out_dir(args.out)
     return main(
         plan,
         out,

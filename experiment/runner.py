@@ -32,9 +32,17 @@ from chaincatch.experiment.results import (
     ResultsWriter,
     Row,
     load_results,
+    render_results,
     row_from_result,
     row_key,
     write_atomic,
+)
+from chaincatch.experiment.resume import (
+    RUN_FORMAT,
+    check_run_file,
+    checked_rows,
+    differences,
+    replay_problem,
 )
 from chaincatch.protocol.params import Params, make_params
 from chaincatch.stopping import Stopped
@@ -42,7 +50,6 @@ from chaincatch.stopping import Stopped
 RUN_FILE = "run.json"
 RESULTS_FILE = "results.csv"
 LOCK_FILE = ".lock"
-RUN_FORMAT = 1
 
 
 @dataclass(frozen=True)
@@ -88,11 +95,10 @@ def claim_directory(out: Path, plan: Plan) -> None:
         return
     try:
         found = json.loads(run_file.read_text(encoding="utf-8"))
-    except json.JSONDecodeError:
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError):
         raise ConfigError(f"{run_file} is not JSON; use another --out") from None
-    differ = [k for k in sorted(set(wanted) | set(found)) if wanted.get(k) != found.get(k)]
-    if differ:
-        shown = "; ".join(f"{k}: {found.get(k)!r} there, {wanted.get(k)!r} now" for k in differ)
+    shown = differences(check_run_file(found, str(run_file)), wanted)
+    if shown:
         raise ConfigError(
             f"{out} holds a run with other options ({shown}); "
             "rerun with the same options to resume, or use another --out"
@@ -123,11 +129,11 @@ def execute(
     what was asked (None: every core); the pool is bounded by pool.py.
     """
     check_plan(plan)
-    out.mkdir(parents=True, exist_ok=True)
+    make_directory(out)
     with exclusive(out):
         claim_directory(out, plan)
         games = plan.games()
-        rows = done_rows(load_results(out / RESULTS_FILE), games)
+        rows = done_rows(out / RESULTS_FILE, plan, games)
         todo = pending(games, rows) if play_games else []
         skipped = len(rows)
         size = workers(jobs, len(todo), force_jobs, dask) if todo else 1
@@ -146,14 +152,35 @@ def execute(
     return Summary(len(games), skipped, len(todo), rows)
 
 
-def done_rows(rows: list[Row], games: list[Game]) -> list[Row]:
-    """The rows that stand for games of the run, the first of each game only."""
-    wanted = {g.key for g in games}
-    first: dict[tuple[int, str, str], Row] = {}
-    for row in rows:
-        if row_key(row) in wanted:
-            first.setdefault(row_key(row), row)
-    return list(first.values())
+def done_rows(path: Path, plan: Plan, games: list[Game]) -> list[Row]:
+    """The rows of results.csv that are games of the run, checked against the plan
+    (resume.py); a repeated game's later rows are reported and dropped from the file."""
+    found = load_results(path)
+    max_steps = game_params(games[0], plan).max_steps
+    rows, notes = checked_rows(found, games, max_steps, path)
+    for note in notes:
+        print(f"chaincatch experiment: {note}", file=sys.stderr)
+    if notes:
+        write_atomic(path, render_results(rows))
+    if rows:
+        replay_shortest(rows, plan, games, path)
+    return rows
+
+
+def replay_shortest(rows: list[Row], plan: Plan, games: list[Game], path: Path) -> None:
+    """Play the shortest row's game again: ConfigError if it comes out otherwise."""
+    planned = {g.key: g for g in games}
+    i, row = min(enumerate(rows), key=lambda item: item[1]["tc"])
+    problem = replay_problem(row, play(planned[row_key(row)], plan), f"{path}:{i + 2}")
+    if problem:
+        raise ConfigError(problem)
+
+
+def make_directory(out: Path) -> None:
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:  # a file in the way, no permission
+        raise ConfigError(f"--out {out}: cannot make this directory ({exc.strerror})") from None
 
 
 @contextmanager
