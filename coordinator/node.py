@@ -210,7 +210,6 @@ class Coordinator:
             "rate": self.settings.rate,
             "hardware": self.settings.hardware is not None,
         }
-        self.keys_moves = keys.moves(self.settings.game)
         self.done_key = keys.gateway_done(self.settings.game)
         self.health_key = keys.gateway_health(self.settings.game)
         self.gateway_key = keys.gateway_alive(self.settings.game)

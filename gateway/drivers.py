@@ -52,7 +52,6 @@ from chaincatch.protocol.state import ROLE_NAMES
 HEADINGS = ((1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1))
 
 FORWARD, BACK, LEFT, RIGHT, STOP = b"8", b"2", b"4", b"6", b"5"
-FIREBIRD_COMMANDS = frozenset((FORWARD, BACK, LEFT, RIGHT, STOP))
 
 
 def heading_of(dx: int, dy: int) -> int:

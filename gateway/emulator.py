@@ -91,14 +91,6 @@ class Faults:
 # --- virtual robots ----------------------------------------------------------------------
 
 
-class VirtualRobot(Protocol):
-    config: RobotConfig
-
-    def receive(self, data: bytes, at: float) -> list[tuple[float, bytes]]:
-        """Bytes from the radio at time `at`: the replies, each with the time it is sent."""
-        ...
-
-
 @dataclass
 class VirtualFirebird:
     """The stock Fire Bird V firmware: echoes each byte and keeps moving until the next."""
@@ -118,6 +110,7 @@ class VirtualFirebird:
         self.x, self.y = float(x), float(y)
 
     def receive(self, data: bytes, at: float) -> list[tuple[float, bytes]]:
+        """Bytes from the radio at time `at`: the replies, each with the time it is sent."""
         for byte in data:
             self.advance(at)
             command = bytes((byte,))
@@ -323,7 +316,9 @@ class RadioNetwork:
             )
             self._send_to_host(ack, ack_at)
 
-    def _answers(self, robot: VirtualRobot, data: bytes, at: float) -> list[tuple[float, bytes]]:
+    def _answers(
+        self, robot: VirtualFirebird | VirtualGrid, data: bytes, at: float
+    ) -> list[tuple[float, bytes]]:
         """What the robot replies; a hung (mute) robot's radio acks, but the robot is deaf."""
         if robot.config.name in self.faults.mute:
             return []
