@@ -1,6 +1,6 @@
 """Benchmark of the monitor: how fast it pushes a 100-agent game, and what a slow viewer drops.
 
-Synthetic step frames of a 100-agent game (75 x 75, chaincatch.monitor.synthetic) are fed
+Synthetic step frames of a 100-agent game (75 x 75, tests/synthetic.py) are fed
 to a real MonitorServer on 127.0.0.1 and read back over its event stream:
 
 - baseline: `json.dumps` of the same frames, in this process (the least any push costs);
@@ -45,8 +45,10 @@ from chaincatch.monitor.browser import CHROMIUM, launch
 from chaincatch.monitor.hub import Hub
 from chaincatch.monitor.server import MAX_SEND_RATE, MonitorServer
 from chaincatch.monitor.sse_client import EventStream
-from chaincatch.monitor.synthetic import synthetic_game
 from chaincatch.protocol.params import make_params
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+from synthetic import synthetic_game  # a test helper, not in the package
 
 
 def make_game(agents: int, steps: int) -> list[dict[str, Any]]:

@@ -136,10 +136,3 @@ def _alt_name(host: str) -> x509.GeneralName:
         return x509.IPAddress(ipaddress.ip_address(host))
     except ValueError:
         return x509.DNSName(host)
-
-
-def common_name_of(pem: bytes) -> str:
-    """The common name of a PEM certificate (for checks and tests)."""
-    cert = x509.load_pem_x509_certificate(pem)
-    values = cert.subject.get_attributes_for_oid(NameOID.COMMON_NAME)
-    return str(values[0].value) if values else ""

@@ -634,14 +634,6 @@ class Emulator:
         return thread
 
 
-def place_robots(network: RadioNetwork, starts: list[tuple[str, int, int]]) -> None:
-    """Put the firebird robots on their start cells (they have no start packet)."""
-    for name, x, y in starts:
-        robot = network.robots.get(name)
-        if isinstance(robot, VirtualFirebird):
-            robot.place(x, y)
-
-
 __all__ = [
     "Emulator",
     "Faults",

@@ -192,19 +192,3 @@ def compact_trace(trace: Trace, game: str = "replay") -> dict[str, Any]:
         "chain_table": chains.values,
         "rest": rest,
     }
-
-
-def expand_compact(compact: dict[str, Any]) -> list[Frame]:
-    """The step frames back from `compact_trace` (what app.js does, for the tests)."""
-    frames = []
-    positions = start_positions(compact["header"])
-    for index, step in enumerate(compact["steps"]):
-        move = compact["moves"][index]
-        positions = apply_codes(positions, move) if isinstance(move, str) else move
-        frame: Frame = {"type": "step", "step": step, "positions": positions}
-        frame["roles"] = [ROLES[int(c)] for c in compact["role_table"][compact["roles"][index]]]
-        frame["chain"] = compact["chain_table"][compact["chain"][index]]
-        frame.update({key: [] for key in ("catches", "rejected", "missed")})
-        frame.update(compact["rest"][index])
-        frames.append(frame)
-    return frames

@@ -126,17 +126,6 @@ class GameState:
         grid.setflags(write=False)
         return grid
 
-    def same_as(self, other: GameState) -> bool:
-        return (
-            self.step == other.step
-            and np.array_equal(self.positions, other.positions)
-            and np.array_equal(self.roles, other.roles)
-            and self.chain == other.chain
-            and self.leader == other.leader
-            and self.target == other.target
-            and self.grace == other.grace
-        )
-
     @classmethod
     def from_wire(
         cls, params: Params, data: dict[str, Any], names: tuple[str, ...] = ()

@@ -39,3 +39,16 @@ def state(
 def stay(s: GameState) -> np.ndarray:
     """Every agent stays where it is (a legal choice the rules must accept)."""
     return s.positions.copy()
+
+
+def same_state(a: GameState, b: GameState) -> bool:
+    """The same cycle, cells, roles, chain, leader, target and grace (the params aside)."""
+    return (
+        a.step == b.step
+        and np.array_equal(a.positions, b.positions)
+        and np.array_equal(a.roles, b.roles)
+        and a.chain == b.chain
+        and a.leader == b.leader
+        and a.target == b.target
+        and a.grace == b.grace
+    )

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from gamecases import same_state
 from hypothesis import given, settings
 from test_properties import games
 
@@ -76,7 +77,7 @@ def test_illegal_and_conflicting_moves_are_judged_as_the_reference_judges_them()
         targets = state.positions + rng.integers(-2, 3, size=(state.n, 2))
         targets[rng.random(state.n) < 0.2] = rng.integers(-1, 13, size=2)
         a, b = apply_cycle(state, targets), apply_cycle_reference(state, targets)
-        assert a.state.same_as(b.state) and step_line(a) == step_line(b)
+        assert same_state(a.state, b.state) and step_line(a) == step_line(b)
         assert a.refused == b.refused
         state = a.state
 

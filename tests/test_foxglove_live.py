@@ -21,11 +21,11 @@ import pytest
 from foxglove_client import FoxgloveClient
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from monitor_cases import play_game, stop_process, wait_for
+from synthetic import synthetic_game
 
 from chaincatch.errors import TransportError
 from chaincatch.monitor.foxglove_live import FoxgloveFeed, FoxgloveServer
 from chaincatch.monitor.sources import MemorySource
-from chaincatch.monitor.synthetic import synthetic_game
 from chaincatch.protocol.foxglove_frames import TOPICS
 
 pytestmark = pytest.mark.timeout(240)

@@ -26,7 +26,6 @@ from chaincatch.gateway.emulator import (
     TcpEndpoint,
     VirtualFirebird,
     VirtualGrid,
-    place_robots,
 )
 from chaincatch.gateway.gateway import Gateway, GatewayEvent, PortChanged
 from chaincatch.gateway.link import MoveDone, MoveFailed, RadioReset
@@ -69,6 +68,14 @@ def config(**radio: float) -> RadioConfig:
             },
         }
     )
+
+
+def place_robots(network: RadioNetwork, starts: list[tuple[str, int, int]]) -> None:
+    """Put the firebird robots on their start cells (they have no start packet)."""
+    for name, x, y in starts:
+        robot = network.robots.get(name)
+        if isinstance(robot, VirtualFirebird):
+            robot.place(x, y)
 
 
 @contextmanager

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from gamecases import same_state
 
 from chaincatch.coordinator.engine import Record, cycles, result_object, simulate, start_game
 from chaincatch.coordinator.journal import (
@@ -47,7 +48,7 @@ def test_cycles_read_back_are_the_cycles_written(tmp_path: Path) -> None:
     start = start_game(PARAMS)
     rebuilt = list(cycles_of(journal, PARAMS, start.names))
     for mine, theirs in zip(rebuilt, played(12), strict=True):
-        assert mine.state.same_as(theirs.state)
+        assert same_state(mine.state, theirs.state)
         assert (mine.catches, mine.rejected, mine.missed) == (
             theirs.catches,
             theirs.rejected,

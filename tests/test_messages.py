@@ -7,6 +7,7 @@ from typing import Any
 
 import msgpack
 import pytest
+from gamecases import same_state
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -58,7 +59,7 @@ def test_every_message_survives_its_round_trip(msg: Any) -> None:
 
 def test_a_state_message_gives_back_the_state() -> None:
     back = decode(StateMsg, encode(StateMsg.of(GAME, START)), GAME, BOUNDS)
-    assert back.to_state(PARAMS, START.names).same_as(START)
+    assert same_state(back.to_state(PARAMS, START.names), START)
     assert back.cycle == 1
 
 

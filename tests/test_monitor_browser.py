@@ -17,13 +17,13 @@ from typing import TYPE_CHECKING, Any
 
 import pytest
 from monitor_cases import play_game, wait_for
+from synthetic import looping_game, synthetic_game
 
 from chaincatch.defaults import DEFAULT_GAME
 from chaincatch.monitor.browser import CHROMIUM, launch
 from chaincatch.monitor.replay import Trace, compact_trace, read_trace
 from chaincatch.monitor.server import MonitorServer
 from chaincatch.monitor.sources import MemorySource, paced
-from chaincatch.monitor.synthetic import looping_game, synthetic_game
 from chaincatch.monitor.zenoh_live import open_live_source
 from chaincatch.protocol.zconfig import ZenohOptions
 

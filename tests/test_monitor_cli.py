@@ -15,12 +15,12 @@ from typing import Any
 
 import pytest
 from monitor_cases import stop_process, wait_for
+from synthetic import synthetic_game, write_trace
 
 from chaincatch.cli import build_parser, main
 from chaincatch.monitor import cli as monitor_cli
 from chaincatch.monitor.replay_cli import replay
 from chaincatch.monitor.sources import MemorySource
-from chaincatch.monitor.synthetic import synthetic_game, write_trace
 
 pytestmark = pytest.mark.timeout(60)
 

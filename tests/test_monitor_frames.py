@@ -9,13 +9,13 @@ from typing import Any
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+from synthetic import looping_game, synthetic_game
 
 from chaincatch.defaults import DEFAULT_GAME
 from chaincatch.errors import ProtocolError
 from chaincatch.monitor.frames import Frame, check_header, check_step, frame_type, merge_steps
 from chaincatch.monitor.hub import Hub
 from chaincatch.monitor.record import start_record
-from chaincatch.monitor.synthetic import looping_game, synthetic_game
 
 GAME = list(synthetic_game(agents=6, width=20, height=20, steps=40, catch_every=8, extras=True))
 HEADER, STEPS, RESULT = GAME[0], GAME[1:-1], GAME[-1]

@@ -11,12 +11,12 @@ from typing import Any
 import msgpack
 import pytest
 from monitor_cases import play_game, wait_for
+from synthetic import synthetic_game
 
 from chaincatch.monitor.frames import Frame
 from chaincatch.monitor.hub import Hub
 from chaincatch.monitor.replay import read_trace
 from chaincatch.monitor.server import MonitorServer
-from chaincatch.monitor.synthetic import synthetic_game
 from chaincatch.monitor.zenoh_live import LiveSource, decode_frame, open_live_source
 from chaincatch.protocol import keys
 from chaincatch.protocol.transport import Asked, Inbox, MemoryBus, MemoryTransport, Stop

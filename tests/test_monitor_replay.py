@@ -4,22 +4,41 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from synthetic import looping_game, synthetic_game, write_trace
 
+from chaincatch.monitor.frames import ROLES, Frame
 from chaincatch.monitor.replay import (
     ReplaySource,
     TraceError,
     apply_codes,
     compact_trace,
-    expand_compact,
     move_codes,
     parse_trace,
     read_trace,
+    start_positions,
 )
-from chaincatch.monitor.synthetic import looping_game, synthetic_game, write_trace
+
+
+def expand_compact(compact: dict[str, Any]) -> list[Frame]:
+    """The step frames back from `compact_trace` (what app.js does)."""
+    frames = []
+    positions = start_positions(compact["header"])
+    for index, step in enumerate(compact["steps"]):
+        move = compact["moves"][index]
+        positions = apply_codes(positions, move) if isinstance(move, str) else move
+        frame: Frame = {"type": "step", "step": step, "positions": positions}
+        frame["roles"] = [ROLES[int(c)] for c in compact["role_table"][compact["roles"][index]]]
+        frame["chain"] = compact["chain_table"][compact["chain"][index]]
+        frame.update({key: [] for key in ("catches", "rejected", "missed")})
+        frame.update(compact["rest"][index])
+        frames.append(frame)
+    return frames
+
 
 GAME = list(synthetic_game(agents=5, width=16, height=16, steps=30, catch_every=6))
 LINES = [json.dumps(frame) for frame in GAME]

@@ -11,6 +11,7 @@ from typing import Any
 
 import pytest
 from monitor_cases import wait_for
+from synthetic import synthetic_game
 
 from chaincatch.defaults import DEFAULT_GAME
 from chaincatch.monitor.frames import Frame
@@ -18,7 +19,6 @@ from chaincatch.monitor.replay import compact_trace, parse_trace
 from chaincatch.monitor.server import MonitorServer
 from chaincatch.monitor.sources import MemorySource, paced
 from chaincatch.monitor.sse_client import EventStream
-from chaincatch.monitor.synthetic import synthetic_game
 
 pytestmark = pytest.mark.timeout(60)
 

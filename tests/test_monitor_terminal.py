@@ -5,10 +5,11 @@ from __future__ import annotations
 import io
 from types import SimpleNamespace
 
+from synthetic import looping_game, synthetic_game
+
 from chaincatch.defaults import DEFAULT_GAME
 from chaincatch.monitor.hub import Hub
 from chaincatch.monitor.record import GameRecord, start_record
-from chaincatch.monitor.synthetic import looping_game, synthetic_game
 from chaincatch.monitor.terminal import choose_scale, colour, follow, render
 
 GAME = list(synthetic_game(agents=8, width=20, height=16, steps=40, catch_every=10, extras=True))

@@ -10,9 +10,9 @@ from typing import Any
 
 import pytest
 from cryptography import x509
+from cryptography.x509.oid import NameOID
 
 from chaincatch.cli import main
-from chaincatch.deploy.certs import common_name_of
 
 LAB = Path(__file__).resolve().parents[1] / "deploy" / "lab.toml"
 ROBOTS = ("fb1", "fb2", "fb3", "fb4", "fb5", "fb6")
@@ -25,6 +25,13 @@ def read_config(path: Path) -> Any:
 
 def tls_of(config: Any) -> Any:
     return config["transport"]["link"]["tls"]
+
+
+def common_name_of(pem: bytes) -> str:
+    """The common name of a PEM certificate."""
+    cert = x509.load_pem_x509_certificate(pem)
+    values = cert.subject.get_attributes_for_oid(NameOID.COMMON_NAME)
+    return str(values[0].value) if values else ""
 
 
 def pem(tls: Any, key: str) -> bytes:

@@ -1,4 +1,4 @@
-"""A synthetic game for the monitor's tests, demos and benchmark: not the rules of the game.
+"""A synthetic game for the monitor's tests and its benchmark: not the rules of the game.
 
 Agents walk at random (one cell, never into a wall or an occupied cell) and at fixed
 cycles the escapee nearest to the chain's last end is "caught"; now and then a catch is
