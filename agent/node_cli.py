@@ -11,6 +11,7 @@ import argparse
 import queue
 
 from chaincatch.agent.node import AgentSettings, run_agent
+from chaincatch.checks import key_name, number
 from chaincatch.defaults import DEFAULT_ENDPOINT
 from chaincatch.errors import ConfigError
 from chaincatch.node_options import add_node_options, setup_logging
@@ -35,7 +36,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="one robot's agent process",
         description="Join a game as one robot and decide its moves from the shared state.",
     )
-    parser.add_argument("--robot", required=True, metavar="NAME", help="this robot's name")
+    parser.add_argument(
+        "--robot", required=True, type=key_name(), metavar="NAME", help="this robot's name"
+    )
     add_node_options(parser)
     parser.add_argument(
         "--escapee",
@@ -48,7 +51,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     parser.add_argument(
         "--coordinator-grace",
-        type=float,
+        type=number(low=0),
         default=60.0,
         metavar="S",
         help="seconds to keep the seat and wait for a coordinator that left (restarted, or "

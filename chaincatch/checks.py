@@ -49,6 +49,8 @@ def int_rule(low: int | None = None, high: int | None = None) -> str:
 def number_rule(
     low: float | None = None, high: float | None = None, above: float | None = None
 ) -> str:
+    if low is not None and high is not None and above is None:
+        return f"a finite number from {low:g} to {high:g}"
     parts = [f"> {above:g}"] if above is not None else []
     parts += [f">= {low:g}"] if low is not None else []
     parts += [f"<= {high:g}"] if high is not None else []
@@ -99,7 +101,9 @@ def exact_str(value: Any, where: str, choices: Iterable[str] | None = None) -> s
 def exact_name(value: Any, where: str) -> str:
     """A robot name or game id: one chunk of a Zenoh key expression."""
     if type(value) is not str or not NAME_PATTERN.fullmatch(value):
-        raise ConfigError(f"{where} = {shown(value)}: a name is {NAME_RULE}")
+        raise ConfigError(
+            f"{where} = {shown(value)}: not usable in a Zenoh key; a name is {NAME_RULE}"
+        )
     return value
 
 
@@ -270,3 +274,19 @@ def out_dir(path: str | Path, option: str = "--out") -> Path:
     if path.exists() and not path.is_dir():
         raise ConfigError(f"{option} {path}: is a file, not a directory; give a directory")
     return path
+
+
+PORT = integer(0, 65535)  # a TCP port (0: any free one)
+
+
+def probability(text: str) -> float:
+    """An argparse type: a probability, a finite number from 0 to 1."""
+    try:
+        return number(0, 1)(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(
+            f"{text} is not a probability: give a number from 0 to 1"
+        ) from None
+
+
+PROBABILITY = probability

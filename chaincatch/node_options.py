@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import logging
 
+from chaincatch.checks import key_name, seconds
 from chaincatch.defaults import DEFAULT_GAME
 
 
@@ -17,13 +18,14 @@ def add_node_options(parser: argparse.ArgumentParser, join_timeout: bool = True)
     parser.add_argument(
         "--game",
         default=DEFAULT_GAME,
+        type=key_name("game id"),
         metavar="ID",
         help=f"game id: the key namespace chaincatch/ID/ (default {DEFAULT_GAME})",
     )
     if join_timeout:
         parser.add_argument(
             "--join-timeout",
-            type=float,
+            type=seconds,
             default=60.0,
             metavar="S",
             help="seconds to wait for the coordinator's answer (default 60)",

@@ -11,6 +11,7 @@ from collections.abc import Callable, Iterator
 from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
 
+from chaincatch.checks import number, seconds
 from chaincatch.coordinator.node import FrameSink, Outcome
 from chaincatch.coordinator.rules import Cycle
 from chaincatch.coordinator.simulate_cli import open_trace, print_result, progress_bar
@@ -32,21 +33,21 @@ def add_timing_options(parser: argparse.ArgumentParser) -> None:
     t = parser.add_argument_group("timing")
     t.add_argument(
         "--deadline",
-        type=float,
+        type=seconds,
         default=10.0,
         metavar="S",
         help="seconds a cycle waits for moves; a late move is a stay (default 10)",
     )
     t.add_argument(
         "--join-timeout",
-        type=float,
+        type=seconds,
         default=None,
         metavar="S",
         help="seconds to wait for every robot to join (default 60 + 1 per agent)",
     )
     t.add_argument(
         "--rate",
-        type=float,
+        type=number(low=0),
         default=None,
         metavar="HZ",
         help="at most HZ cycles a second: a cycle takes at least 1/HZ s (0: as fast as "

@@ -18,6 +18,7 @@ import sys
 from contextlib import ExitStack
 from dataclasses import replace
 
+from chaincatch.checks import key_names, seconds
 from chaincatch.coordinator.engine import Placement, random_start, start_game
 from chaincatch.coordinator.game_cli import (
     add_timing_options,
@@ -57,6 +58,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     add_game_options(parser)
     parser.add_argument(
         "--robots",
+        type=key_names(),
         metavar="NAMES",
         help="comma-separated robot names in id order (default robot-0, ...)",
     )
@@ -70,7 +72,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     hw.add_argument(
         "--hardware-timeout",
-        type=float,
+        type=seconds,
         default=10.0,
         metavar="S",
         help="seconds a cycle waits for the gateway's moves-done report (default 10)",
@@ -85,7 +87,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     crash.add_argument(
         "--absent-limit",
-        type=float,
+        type=seconds,
         default=30.0,
         metavar="S",
         help="stop the game (exit 1) when no robot has answered for S seconds (default 30)",

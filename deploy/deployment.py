@@ -46,21 +46,30 @@ robot file, and the gateway opens the URL it prints (`EMULATOR_URL` in the plan)
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from chaincatch.checks import (
+    exact_bool,
+    exact_list,
+    exact_name,
+    exact_number,
+    exact_str,
+    exact_table,
+    only_keys,
+)
 from chaincatch.errors import ConfigError
 from chaincatch.protocol.access import ROBOT, Part, config_file
-from chaincatch.protocol.keys import check_name
 from chaincatch.protocol.params import (
     CHAIN_STRATEGIES,
     ESCAPEE_STRATEGIES,
+    check_param,
     make_params,
     strategy_name_problem,
 )
 from chaincatch.protocol.zconfig import MODES, ZenohOptions
+from chaincatch.tomlfile import Key, Locate, load_toml, plain
 
 PROCESS_KEYS = {"host", "config", "mode", "connect", "listen", "cfg"}
 COORDINATOR_KEYS = PROCESS_KEYS | {
@@ -107,62 +116,77 @@ class Deployment:
 
 def load_deployment(path: str | Path) -> Deployment:
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ConfigError(f"deployment file {path} does not exist") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"deployment file {path} is not valid TOML: {exc}") from None
-    return parse_deployment(data, path.parent)
+    doc = load_toml(path, "deployment file")
+    return parse_deployment(doc.data, path.parent, doc.at)
 
 
-def parse_deployment(data: dict[str, Any], base: Path = Path(".")) -> Deployment:
-    """A deployment from the TOML's tables; ConfigError naming the key that is wrong."""
+def parse_deployment(
+    data: dict[str, Any], base: Path = Path("."), at: Locate | None = None
+) -> Deployment:
+    """A deployment from the TOML's tables; ConfigError naming the key that is wrong (and,
+    through `at`, its file and line)."""
+    at = at or plain("the deployment")
     tables = {"game", "router", "coordinator", "gateway", "hosts", "robots", "security"}
-    _only(data, tables, "the deployment")
-    security = _security(data.get("security"), base)
+    only_keys(data, tables, at)
+    for key in tables - {"robots"}:
+        if key in data:
+            exact_table(data[key], at(key))
+    security = _security(data.get("security"), base, at)
     game_table = dict(data.get("game", {}))
-    game = check_name(str(game_table.pop("id", "default")), "game id")
-    robots = data.get("robots") or []
+    game = exact_name(game_table.pop("id", "default"), at("game", "id"))
+    robots = exact_list(data.get("robots", []), at("robots"))
     if not robots:
-        raise ConfigError("the deployment has no [[robots]]; add one table per robot")
-    names = tuple(check_name(str(r.get("name", ""))) for r in robots)
+        raise ConfigError(f"{at()}: no [[robots]]; add one table per robot")
+    robots = [exact_table(r, at("robots", i)) for i, r in enumerate(robots)]
+    names = tuple(
+        exact_name(r.get("name", ""), at("robots", i, "name")) for i, r in enumerate(robots)
+    )
     if len(set(names)) != len(names):
-        raise ConfigError("two [[robots]] have the same name; names must be unique")
-    game_args = game_argv(game_table, len(names))
+        twice = next(n for n in names if names.count(n) > 1)
+        raise ConfigError(f"{at('robots')}: two [[robots]] have the same name {twice!r}")
+    game_args = game_argv(game_table, len(names), at)
     hosts = data.get("hosts", {})
+    for host, table in hosts.items():
+        _host_defaults(host, table, at)
     processes: list[Process] = []
     if "router" in data:
-        processes.append(_router(data["router"], hosts, base))
+        processes.append(_router(data["router"], hosts, base, at))
     if "coordinator" not in data:
-        raise ConfigError("the deployment has no [coordinator]; say on which host it runs")
+        raise ConfigError(f"{at()}: no [coordinator]; say on which host it runs")
     hardware = "gateway" in data
     if hardware:
-        processes += _gateway(data["gateway"], hosts, base, game)
-    coordinator = _coordinator(data["coordinator"], hosts, base, game, names, game_args, hardware)
+        processes += _gateway(data["gateway"], hosts, base, game, at)
+    coordinator = _coordinator(
+        data["coordinator"], hosts, base, game, names, game_args, hardware, at
+    )
     processes.append(coordinator)
-    processes += [_agent(r, hosts, base, game) for r in robots]
+    processes += [_agent(r, i, hosts, base, game, at) for i, r in enumerate(robots)]
     if security is not None:
         processes = [_secured(p, security) if p.role not in NO_ZENOH else p for p in processes]
     return Deployment(game, tuple(processes), names, security)
 
 
+def _host_defaults(host: str, table: Any, at: Locate) -> None:
+    """[hosts.NAME]: a table of the endpoints of every process on that host."""
+    only_keys(exact_table(table, at("hosts", host)), PROCESS_KEYS - {"host"},
+              lambda key: at("hosts", host, key))  # fmt: skip
+
+
 NO_ZENOH = {"emulator"}  # roles that open no Zenoh session (the emulated radio)
 
 
-def _security(table: Any, base: Path) -> Path | None:
+def _security(table: Any, base: Path, at: Locate) -> Path | None:
     """The [security] table's dir (relative to the deployment file), or None."""
     if table is None:
         return None
-    if not isinstance(table, dict):
-        raise ConfigError('[security] must be a table: [security] dir = "lab-creds"')
-    _only(table, {"dir"}, "[security]")
+    only_keys(table, {"dir"}, lambda key: at("security", key))
     folder = table.get("dir")
     if not isinstance(folder, str) or not folder:
         raise ConfigError(
-            '[security] needs dir = "DIR", the directory of chaincatch secure FILE --out DIR'
+            f'{at("security", "dir")}: [security] needs dir = "DIR", the directory of '
+            "chaincatch secure FILE --out DIR"
         )
-    return base / folder
+    return Path(base / folder)
 
 
 def secured_config(process: Process, security: Path) -> Path:
@@ -179,15 +203,20 @@ def _secured(process: Process, security: Path) -> Process:
     return replace(process, argv=(*head, *config.argv()))
 
 
-def game_argv(table: dict[str, Any], agents: int) -> list[str]:
+def game_argv(table: dict[str, Any], agents: int, at: Locate | None = None) -> list[str]:
     """The game's parameters as `chaincatch coordinator` options (checked by make_params)."""
+    at = at or plain("the deployment")
     if "agents" in table:
-        raise ConfigError("[game] must not set agents: the game has one agent per [[robots]]")
-    make_params(
-        literal=bool(table.get("literal", False)),
-        agents=agents,
-        **{k: v for k, v in table.items() if k != "literal"},
-    )
+        raise ConfigError(
+            f"{at('game', 'agents')}: [game] must not set agents: the game has one agent per "
+            "[[robots]]"
+        )
+    literal = exact_bool(table.get("literal", False), at("game", "literal"))
+    given = {k: check_param(k, v, at("game", k)) for k, v in table.items() if k != "literal"}
+    try:
+        make_params(literal=literal, agents=agents, **given)
+    except ConfigError as exc:
+        raise ConfigError(f"{at('game')}: {exc}") from None
     out: list[str] = []
     for key, value in table.items():
         flag = "--" + key.replace("_", "-")
@@ -200,48 +229,41 @@ def game_argv(table: dict[str, Any], agents: int) -> list[str]:
     return out
 
 
-def _only(table: dict[str, Any], allowed: set[str], where: str) -> None:
-    unknown = sorted(set(table) - allowed)
-    if unknown:
-        raise ConfigError(
-            f"{where}: unknown key(s) {', '.join(unknown)}; known: {', '.join(sorted(allowed))}"
-        )
-
-
 def _network(
-    table: dict[str, Any], hosts: dict[str, Any], base: Path, where: str
+    table: dict[str, Any], hosts: dict[str, Any], base: Path, at: Locate, *where: Key
 ) -> tuple[str, ZenohOptions]:
     host = table.get("host")
     if not isinstance(host, str) or not host:
-        raise ConfigError(f'{where} needs host = "NAME" (the machine it runs on)')
+        raise ConfigError(f'{at(*where)} needs host = "NAME" (the machine it runs on)')
     defaults = hosts.get(host, {})
-    _only(defaults, PROCESS_KEYS - {"host"}, f"[hosts.{host}]")
     merged = {**defaults, **{k: v for k, v in table.items() if k in PROCESS_KEYS}}
     mode = merged.get("mode")
     if mode is not None and mode not in MODES:
-        raise ConfigError(f"{where}: mode {mode!r} is not one of {', '.join(MODES)}")
-    config = str(base / merged["config"]) if merged.get("config") else None
+        raise ConfigError(f"{at(*where, 'mode')}: mode {mode!r} is not one of {', '.join(MODES)}")
+    config = merged.get("config")
+    if config is not None:
+        config = str(base / exact_str(config, at(*where, "config")))
     return host, ZenohOptions(
-        config,
+        config or None,
         mode,
-        _strings(merged, "connect", where),
-        _strings(merged, "listen", where),
-        _strings(merged, "cfg", where),
+        _strings(merged, "connect", at, *where),
+        _strings(merged, "listen", at, *where),
+        _strings(merged, "cfg", at, *where),
     )
 
 
-def _strings(table: dict[str, Any], key: str, where: str) -> tuple[str, ...]:
+def _strings(table: dict[str, Any], key: str, at: Locate, *where: Key) -> tuple[str, ...]:
     value = table.get(key, [])
     if isinstance(value, str):
         value = [value]
     if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-        raise ConfigError(f"{where}: {key} must be a list of strings")
+        raise ConfigError(f"{at(*where, key)}: {key} must be a list of strings")
     return tuple(value)
 
 
-def _router(table: dict[str, Any], hosts: dict[str, Any], base: Path) -> Process:
-    _only(table, PROCESS_KEYS, "[router]")
-    host, net = _network(table, hosts, base, "[router]")
+def _router(table: dict[str, Any], hosts: dict[str, Any], base: Path, at: Locate) -> Process:
+    only_keys(table, PROCESS_KEYS, lambda key: at("router", key))
+    host, net = _network(table, hosts, base, at, "router")
     return Process("router", "router", host, ("router", *net.argv()), net)
 
 
@@ -253,37 +275,51 @@ def _coordinator(
     names: tuple[str, ...],
     game_args: list[str],
     hardware: bool,
+    at: Locate,
 ) -> Process:
-    _only(table, COORDINATOR_KEYS, "[coordinator]")
-    host, net = _network(table, hosts, base, "[coordinator]")
+    only_keys(table, COORDINATOR_KEYS, lambda key: at("coordinator", key))
+    host, net = _network(table, hosts, base, at, "coordinator")
     argv = ["coordinator", "--game", game, "--robots", ",".join(names), *game_args]
     if hardware:
         argv.append("--hardware")
-    for key in ("deadline", "join_timeout", "hardware_timeout", "absent_limit", "trace"):
+    for key in ("deadline", "join_timeout", "hardware_timeout", "absent_limit"):
         if key in table:
+            exact_number(table[key], at("coordinator", key), above=0, high=1e9)
             argv += ["--" + key.replace("_", "-"), str(table[key])]
-    journal = table.get("journal", f"{table['trace']}.journal" if "trace" in table else None)
+    files = {
+        k: exact_str(table[k], at("coordinator", k)) for k in ("trace", "journal") if k in table
+    }
+    if "trace" in files:
+        argv += ["--trace", files["trace"]]
+    journal = files.get("journal", f"{files['trace']}.journal" if "trace" in files else None)
     if journal:  # a coordinator started again by launch resumes the game from it
-        argv += ["--journal", str(journal)]
-    if table.get("json"):
+        argv += ["--journal", journal]
+    if exact_bool(table.get("json", False), at("coordinator", "json")):
         argv.append("--json")
     return Process("coordinator", "coordinator", host, (*argv, "--quiet", *net.argv()), net)
 
 
-def _gateway(table: dict[str, Any], hosts: dict[str, Any], base: Path, game: str) -> list[Process]:
+def _gateway(
+    table: dict[str, Any], hosts: dict[str, Any], base: Path, game: str, at: Locate
+) -> list[Process]:
     """The gateway (and, for an emulated radio, the emulator) on the [gateway]'s host."""
-    _only(table, GATEWAY_KEYS, "[gateway]")
-    host, net = _network(table, hosts, base, "[gateway]")
+    only_keys(table, GATEWAY_KEYS, lambda key: at("gateway", key))
+    host, net = _network(table, hosts, base, at, "gateway")
     port, robots, baud = table.get("port"), table.get("robots"), table.get("baud")
     if not isinstance(port, str) or not port:
         raise ConfigError(
-            '[gateway] needs port = "/dev/ttyUSB0" (the base station\'s serial port) '
-            'or port = "emulated"'
+            f'{at("gateway", "port")}: [gateway] needs port = "/dev/ttyUSB0" (the base '
+            'station\'s serial port) or port = "emulated"'
         )
     if not isinstance(robots, str) or not robots:
-        raise ConfigError('[gateway] needs robots = "FILE" (the robot file of docs/robots.md)')
+        raise ConfigError(
+            f'{at("gateway", "robots")}: [gateway] needs robots = "FILE" (the robot file of '
+            "docs/robots.md)"
+        )
     if baud is not None and (type(baud) is not int or baud <= 0):
-        raise ConfigError("[gateway] baud must be a positive integer, e.g. baud = 9600")
+        raise ConfigError(
+            f"{at('gateway', 'baud')}: [gateway] baud must be a positive integer, e.g. baud = 9600"
+        )
     robots_file = str(base / robots)
     speed = ("--baud", str(baud)) if baud is not None else ()
     out = []
@@ -295,16 +331,17 @@ def _gateway(table: dict[str, Any], hosts: dict[str, Any], base: Path, game: str
     return [*out, Process("gateway", "gateway", host, (*argv, *net.argv()), net)]
 
 
-def _agent(table: dict[str, Any], hosts: dict[str, Any], base: Path, game: str) -> Process:
+def _agent(
+    table: dict[str, Any], i: int, hosts: dict[str, Any], base: Path, game: str, at: Locate
+) -> Process:
     name = str(table.get("name"))
-    where = f"robot {name}"
-    _only(table, ROBOT_KEYS, where)
-    host, net = _network(table, hosts, base, where)
+    only_keys(table, ROBOT_KEYS, lambda key: at("robots", i, key))
+    host, net = _network(table, hosts, base, at, "robots", i)
     argv = ["agent", "--robot", name, "--game", game]
     for key, choices in (("escapee", ESCAPEE_STRATEGIES), ("chain", CHAIN_STRATEGIES)):
         if key in table:
             problem = strategy_name_problem(key, table[key], choices)
             if problem:
-                raise ConfigError(f"{where}: {problem}")
+                raise ConfigError(f"{at('robots', i, key)}: robot {name}: {problem}")
             argv += ["--" + key, table[key]]
     return Process("agent", name, host, (*argv, *net.argv()), net)

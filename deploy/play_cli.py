@@ -15,6 +15,7 @@ from contextlib import contextmanager
 from dataclasses import replace
 
 from chaincatch.agent import plugins
+from chaincatch.checks import PORT
 from chaincatch.coordinator.game_cli import (
     add_timing_options,
     rate_from_args,
@@ -52,7 +53,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     parser.add_argument(
         "--monitor-port",
-        type=int,
+        type=PORT,
         default=0,
         metavar="PORT",
         help="port of the monitor page (default 0: any free port)",

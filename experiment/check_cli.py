@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
+from chaincatch.checks import integer
 from chaincatch.errors import ConfigError
 from chaincatch.experiment.conformance import ROLES, check, render, roles_of
 from chaincatch.protocol.params import CHAIN_STRATEGIES, ESCAPEE_STRATEGIES, strategy_name_problem
@@ -33,7 +34,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="the role to check it in (default: its built-in roles; both for a plugin)",
     )
     parser.add_argument(
-        "--cycles", type=int, default=20, help="cycles of each game checked (default 20)"
+        "--cycles", type=integer(1), default=20, help="cycles of each game checked (default 20)"
     )
     parser.add_argument("--json", action="store_true", help="print the reports as JSON")
     parser.set_defaults(func=run)

@@ -14,6 +14,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from chaincatch.checks import INT64_MAX, integer
 from chaincatch.coordinator.options import add_game_options, given_options
 from chaincatch.errors import ConfigError
 from chaincatch.experiment.outputs import write_outputs
@@ -60,7 +61,7 @@ def add_experiment_options(parser: argparse.ArgumentParser) -> None:
     )
     e.add_argument(
         "--experiments",
-        type=int,
+        type=integer(1),
         default=DEFAULT_EXPERIMENTS,
         metavar="K",
         help=f"number of experiments, each its own start (default {DEFAULT_EXPERIMENTS})",
@@ -77,7 +78,7 @@ def add_experiment_options(parser: argparse.ArgumentParser) -> None:
     )
     e.add_argument(
         "--seed",
-        type=int,
+        type=integer(0, INT64_MAX),
         default=0,
         help="run seed: each experiment's seed derives from it (default 0)",
     )

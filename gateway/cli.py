@@ -15,6 +15,7 @@ import argparse
 import queue
 import sys
 
+from chaincatch.checks import integer, number
 from chaincatch.defaults import DEFAULT_ENDPOINT
 from chaincatch.errors import ConfigError
 from chaincatch.gateway.bridge import BridgeSettings, run_bridge
@@ -45,10 +46,15 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="the base station's serial port: /dev/ttyUSB0, a pty, socket://HOST:PORT",
     )
     p.add_argument("--robots", required=True, metavar="FILE", help="robot config file (TOML)")
-    p.add_argument("--baud", type=int, default=None, help="serial speed (default: the file's)")
+    p.add_argument(
+        "--baud",
+        type=integer(1, 10_000_000),
+        default=None,
+        help="serial speed (default: the file's)",
+    )
     p.add_argument(
         "--api-mode",
-        type=int,
+        type=integer(),
         choices=(1, 2),
         default=2,
         help="the base station's ATAP (default 2, escaped)",
@@ -60,7 +66,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.add_argument(
         "--drain",
-        type=float,
+        type=number(low=0),
         default=10.0,
         metavar="S",
         help="after game over: seconds the robots may take to finish (default 10)",

@@ -1,6 +1,6 @@
 """The robot config file: which radio address, driver and calibration each robot has.
 
-A TOML file (read with `tomllib`; `deploy/robots.example.toml` is a commented example)::
+A TOML file (read with chaincatch/tomlfile.py, errors at FILE:LINE; `deploy/robots.example.toml` is a commented example)::
 
     [radio]                    # optional: the base station and the link's patience
     frames = "series1"         # "series1" (802.15.4: 0x00/0x01/0x89) or "zigbee" (0x10/0x8B)
@@ -24,18 +24,31 @@ A TOML file (read with `tomllib`; `deploy/robots.example.toml` is a commented ex
     speed_cm_s = 20.0
     turn_deg_s = 90.0
 
-Unknown keys are errors (a typo must not be ignored); every error says what to fix.
+Unknown keys are errors (a typo must not be ignored), every value is of its exact type, the
+broadcast addresses (16-bit FFFF, 64-bit 000000000000FFFF) are refused; every error says
+what to fix.
 """
 
 from __future__ import annotations
 
-import tomllib
+import re
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Literal, cast
 
+from chaincatch.checks import (
+    exact_bool,
+    exact_int,
+    exact_name,
+    exact_number,
+    exact_str,
+    exact_table,
+    only_keys,
+    shown,
+)
 from chaincatch.errors import ConfigError
 from chaincatch.gateway.drivers import DRIVER_NAMES, Calibration, DriverName
+from chaincatch.tomlfile import Locate, load_toml, plain
 
 FrameFlavour = Literal["series1", "zigbee"]
 FRAME_FLAVOURS: tuple[FrameFlavour, ...] = ("series1", "zigbee")
@@ -104,77 +117,95 @@ class RadioConfig:
 
 _RADIO_KEYS = {"frames", "baud"} | {f.name for f in fields(RetryPolicy)}
 _ROBOT_KEYS = {"driver", "address64", "address16", "heading", "calibration"}
-
-
-def _reject_unknown(where: str, table: dict[str, Any], known: set[str]) -> None:
-    unknown = sorted(set(table) - known)
-    if unknown:
-        raise ConfigError(
-            f"{where}: unknown key(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}"
-        )
+# Addresses a robot cannot have: the broadcast addresses (every robot would obey its moves)
+# and 16-bit FFFE, which means "no 16-bit address, use the 64-bit one".
+RESERVED = {16: {0xFFFF: "the broadcast address", 0xFFFE: "'no 16-bit address'"},
+            64: {0xFFFF: "the broadcast address"}}  # fmt: skip
 
 
 def parse_address(where: str, value: Any, bits: int) -> int:
     """An address given as an integer or a hex string ("0013A200...", "0x0001")."""
-    try:
-        number = int(value, 16) if isinstance(value, str) else int(value)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{where}: {value!r} is not a hex address") from None
-    if isinstance(value, bool) or not 0 <= number < 2**bits:
-        raise ConfigError(f"{where}: {value!r} does not fit in {bits} bits")
+    digits = value[2:] if isinstance(value, str) and value[:2].lower() == "0x" else value
+    if isinstance(digits, str) and re.fullmatch(r"[0-9A-Fa-f]{1,16}", digits):
+        number = int(digits, 16)
+    elif type(value) is int:
+        number = value
+    else:
+        raise ConfigError(f'{where} = {shown(value)}: not a hex address; give e.g. "0001"')
+    if not 0 <= number < 2**bits:
+        raise ConfigError(f"{where} = {shown(value)}: does not fit in {bits} bits")
+    if number in RESERVED[bits]:
+        raise ConfigError(
+            f"{where} = {shown(value)}: {RESERVED[bits][number]} cannot be a robot's; "
+            "give the robot's own address"
+        )
     return number
 
 
-def _calibration(name: str, table: Any) -> Calibration:
-    if not isinstance(table, dict):
-        raise ConfigError(f"robots.{name}.calibration must be a table")
-    known = {f.name for f in fields(Calibration)}
-    _reject_unknown(f"robots.{name}.calibration", table, known)
-    try:
-        return Calibration(**table)
-    except TypeError as exc:
-        raise ConfigError(f"robots.{name}.calibration: {exc}") from None
+def _calibration(table: Any, at: Locate, name: str) -> Calibration:
+    table = exact_table(table, at("robots", name, "calibration"))
+    only_keys(table, CALIBRATION_KINDS, lambda key: at("robots", name, "calibration", key))
+    values: dict[str, Any] = {
+        key: (exact_bool if CALIBRATION_KINDS[key] is bool else exact_number)(
+            value, at("robots", name, "calibration", key)
+        )
+        for key, value in table.items()
+    }
+    return Calibration(**values)
 
 
-def _robot(name: str, table: Any) -> RobotConfig:
-    if not isinstance(table, dict):
-        raise ConfigError(f"robots.{name} must be a table, e.g. [robots.{name}]")
-    _reject_unknown(f"robots.{name}", table, _ROBOT_KEYS)
+CALIBRATION_KINDS = {f.name: type(getattr(Calibration(), f.name)) for f in fields(Calibration)}
+
+
+def _robot(name: str, table: Any, at: Locate) -> RobotConfig:
+    exact_name(name, at("robots", name))
+    table = exact_table(table, at("robots", name))
+    only_keys(table, _ROBOT_KEYS, lambda key: at("robots", name, key))
     if "driver" not in table:
-        raise ConfigError(f'robots.{name} needs driver = "firebird" or "grid"')
+        raise ConfigError(f'{at("robots", name)}: needs driver = "firebird" or "grid"')
     addresses = {
-        key: parse_address(f"robots.{name}.{key}", table[key], bits)
+        key: parse_address(at("robots", name, key), table[key], bits)
         for key, bits in (("address64", 64), ("address16", 16))
         if key in table
     }
     return RobotConfig(
         name=name,
-        driver=table["driver"],
-        heading=int(table.get("heading", 0)),
-        calibration=_calibration(name, table.get("calibration", {})),
+        driver=cast(
+            DriverName, exact_str(table["driver"], at("robots", name, "driver"), DRIVER_NAMES)
+        ),
+        heading=exact_int(table.get("heading", 0), at("robots", name, "heading"), 0, 7),
+        calibration=_calibration(table.get("calibration", {}), at, name),
         **addresses,
     )
 
 
-def radio_config_from_dict(data: dict[str, Any]) -> RadioConfig:
-    """Validate a parsed robot config file."""
-    _reject_unknown("robot config", data, {"radio", "robots"})
-    radio = data.get("radio", {})
-    _reject_unknown("[radio]", radio, _RADIO_KEYS)
-    robots_table = data.get("robots", {})
+def radio_config_from_dict(data: dict[str, Any], at: Locate | str = "robot config") -> RadioConfig:
+    """Validate a parsed robot config file; `at` locates a key for errors (its file's line)."""
+    at = plain(at) if isinstance(at, str) else at
+    only_keys(data, {"radio", "robots"}, at)
+    radio = exact_table(data.get("radio", {}), at("radio"))
+    only_keys(radio, _RADIO_KEYS, lambda key: at("radio", key))
+    robots_table = exact_table(data.get("robots", {}), at("robots"))
     if not robots_table:
-        raise ConfigError("robot config has no robots: add a [robots.NAME] table per robot")
-    robots = tuple(_robot(name, table) for name, table in robots_table.items())
+        raise ConfigError(f"{at()}: no robots; add a [robots.NAME] table per robot")
+    robots = tuple(_robot(name, table, at) for name, table in robots_table.items())
     _check_unique_addresses(robots)
-    frames = radio.get("frames", "series1")
-    if frames not in FRAME_FLAVOURS:
-        raise ConfigError(f'[radio] frames = {frames!r}: use "series1" or "zigbee"')
-    policy_keys = {f.name for f in fields(RetryPolicy)}
-    try:
-        policy = RetryPolicy(**{k: v for k, v in radio.items() if k in policy_keys})
-    except TypeError as exc:
-        raise ConfigError(f"[radio]: {exc}") from None
-    return RadioConfig(robots, cast(FrameFlavour, frames), int(radio.get("baud", 9600)), policy)
+    frames = exact_str(radio.get("frames", "series1"), at("radio", "frames"), FRAME_FLAVOURS)
+    policy = RetryPolicy(
+        **{
+            f.name: _policy_value(f.name, radio[f.name], at("radio", f.name))
+            for f in fields(RetryPolicy)
+            if f.name in radio
+        }
+    )
+    baud = exact_int(radio.get("baud", 9600), at("radio", "baud"), 1, 10_000_000)
+    return RadioConfig(robots, cast(FrameFlavour, frames), baud, policy)
+
+
+def _policy_value(name: str, value: Any, where: str) -> Any:
+    if type(getattr(RetryPolicy(), name)) is int:
+        return exact_int(value, where, 1, 10_000)
+    return exact_number(value, where, above=0, high=86_400)
 
 
 def _check_unique_addresses(robots: tuple[RobotConfig, ...]) -> None:
@@ -194,11 +225,5 @@ def _check_unique_addresses(robots: tuple[RobotConfig, ...]) -> None:
 
 def load_radio_config(path: str | Path) -> RadioConfig:
     """Read and validate a robot config file."""
-    try:
-        with open(path, "rb") as f:
-            data = tomllib.load(f)
-    except FileNotFoundError:
-        raise ConfigError(f"robot config file {path} does not exist") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"robot config file {path} is not valid TOML: {exc}") from None
-    return radio_config_from_dict(data)
+    doc = load_toml(path, "robot file")
+    return radio_config_from_dict(doc.data, doc.at)

@@ -13,6 +13,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from types import FrameType
 
+from chaincatch.checks import INT64_MAX, PORT, PROBABILITY, integer, number
 from chaincatch.errors import ConfigError
 from chaincatch.gateway.config import load_radio_config
 from chaincatch.gateway.emulator import (
@@ -34,35 +35,45 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     where = p.add_mutually_exclusive_group()
     where.add_argument("--pty", action="store_true", help="serve on a pty pair (default)")
     where.add_argument(
-        "--tcp", type=int, metavar="PORT", help="serve on 127.0.0.1:PORT instead (0: any free port)"
+        "--tcp",
+        type=PORT,
+        metavar="PORT",
+        help="serve on 127.0.0.1:PORT instead (0: any free port)",
     )
-    p.add_argument("--baud", type=int, default=None, help="serial speed (default: the file's)")
-    p.add_argument("--api-mode", type=int, choices=(1, 2), default=2, help="XBee API mode")
-    p.add_argument("--latency", type=float, default=0.0, metavar="S", help="air time per packet")
+    p.add_argument(
+        "--baud",
+        type=integer(1, 10_000_000),
+        default=None,
+        help="serial speed (default: the file's)",
+    )
+    p.add_argument("--api-mode", type=integer(), choices=(1, 2), default=2, help="XBee API mode")
+    p.add_argument(
+        "--latency", type=number(low=0), default=0.0, metavar="S", help="air time per packet"
+    )
     p.add_argument(
         "--loss",
-        type=float,
+        type=PROBABILITY,
         default=0.0,
         metavar="P",
         help="probability that a frame to the gateway is lost",
     )
     p.add_argument(
         "--tx-fail",
-        type=float,
+        type=PROBABILITY,
         default=0.0,
         metavar="P",
         help="probability that a transmission fails (status NO_ACK)",
     )
     p.add_argument(
         "--noise",
-        type=float,
+        type=PROBABILITY,
         default=0.0,
         metavar="P",
         help="probability of noise bytes before a frame",
     )
     p.add_argument(
         "--corrupt",
-        type=float,
+        type=PROBABILITY,
         default=0.0,
         metavar="P",
         help="probability that a frame has a bad checksum",
@@ -70,7 +81,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--split", action="store_true", help="write in small random pieces")
     p.add_argument(
         "--grid-move",
-        type=float,
+        type=number(low=0),
         default=0.0,
         metavar="S",
         help="time a grid robot takes for one move",
@@ -91,7 +102,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.add_argument(
         "--reset-at",
-        type=float,
+        type=number(low=0),
         action="append",
         default=[],
         metavar="S",
@@ -99,13 +110,13 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.add_argument(
         "--unplug-at",
-        type=float,
+        type=number(low=0),
         action="append",
         default=[],
         metavar="S",
         help="unplug the port this many seconds in (repeatable)",
     )
-    p.add_argument("--unplug-for", type=float, default=0.5, metavar="S")
+    p.add_argument("--unplug-for", type=number(low=0), default=0.5, metavar="S")
     p.add_argument(
         "--reboot",
         action="append",
@@ -115,12 +126,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.add_argument(
         "--duration",
-        type=float,
+        type=number(low=0),
         default=None,
         metavar="S",
         help="stop after this many seconds (default: until SIGINT/SIGTERM)",
     )
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=integer(0, INT64_MAX), default=0)
     p.set_defaults(func=run)
 
 

@@ -16,6 +16,7 @@ import sys
 import threading
 from typing import TextIO
 
+from chaincatch.checks import PORT
 from chaincatch.errors import ConfigError
 from chaincatch.monitor.foxglove_live import DEFAULT_PORT, FoxgloveFeed, FoxgloveServer
 from chaincatch.monitor.replay_cli import add_page_options
@@ -61,7 +62,7 @@ def add_foxglove_options(parser: argparse.ArgumentParser) -> None:
     )
     fox.add_argument(
         "--foxglove-port",
-        type=int,
+        type=PORT,
         default=DEFAULT_PORT,
         metavar="PORT",
         help=f"port of the Foxglove WebSocket server (default {DEFAULT_PORT}; 0: any free port)",

@@ -14,6 +14,7 @@ import threading
 from pathlib import Path
 from typing import TextIO
 
+from chaincatch.checks import PORT, number
 from chaincatch.monitor.replay import ReplaySource, compact_trace, read_trace
 from chaincatch.monitor.server import MonitorServer, serve_until_stopped
 from chaincatch.monitor.sources import paced
@@ -32,7 +33,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser.add_argument("--terminal", action="store_true", help="play it in this terminal instead")
     parser.add_argument(
         "--speed",
-        type=float,
+        type=number(low=0),
         default=25.0,
         help="--terminal: cycles per second (default 25; 0: as fast as possible)",
     )
@@ -43,7 +44,7 @@ def add_page_options(parser: argparse.ArgumentParser) -> None:
     """--port and --open/--no-browser, shared with `chaincatch monitor`."""
     parser.add_argument(
         "--port",
-        type=int,
+        type=PORT,
         default=0,
         help="port on 127.0.0.1 for the page (default 0: any free port)",
     )
