@@ -18,6 +18,7 @@ the second `ConfigError` with the given `where` in front.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import re
 from collections.abc import Callable, Iterable, Mapping
@@ -245,6 +246,23 @@ def shown_size(size: float) -> str:
         if size >= factor:
             return f"{size / factor:.1f} {unit}"
     return f"{int(size)} B"
+
+
+# --- JSON that a user gives us (traces, journals) ----------------------------------------------
+
+
+def json_value(text: str | bytes) -> Any:
+    """`json.loads(text)`, with every way a line can break it a `json.JSONDecodeError` (a
+    ValueError): an array nested 100 000 deep (RecursionError in the parser) and an integer
+    of more than 4300 digits (Python's own limit) too."""
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        raise
+    except RecursionError:
+        raise json.JSONDecodeError("nested too deeply", "", 0) from None
+    except (ValueError, UnicodeDecodeError) as exc:  # int digits; bytes that are not UTF-8
+        raise json.JSONDecodeError(str(exc).split(";")[0], "", 0) from None
 
 
 # --- outputs: nothing the user wrote is lost ------------------------------------------------

@@ -15,13 +15,13 @@ rebuilds the cycles (`cycles_of`). `JournalFile` is the edge: it drops a torn la
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
+from chaincatch.checks import json_value
 from chaincatch.closing import Closing
 from chaincatch.coordinator.rules import Catch, Cycle, RejectedCatch
 from chaincatch.coordinator.trace import dumps, header_line, step_line
@@ -92,7 +92,7 @@ def read_journal(raw: bytes, path: str = "journal") -> Journal:
     records, good = [], 0
     for number, line in enumerate(whole, start=1):
         try:
-            records.append(json.loads(line))
+            records.append(json_value(line))
         except ValueError:
             if number < len(whole) or tail:
                 raise JournalError(

@@ -10,11 +10,11 @@ none missing.
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 from typing import Any
 
+from chaincatch.checks import json_value
 from chaincatch.coordinator.engine import Record
 from chaincatch.coordinator.journal import JournalFile, cycles_of
 from chaincatch.coordinator.node import Resumed
@@ -72,7 +72,7 @@ def kept_lines(path: Path, steps: int) -> list[str]:
 
 def _parsed(line: str) -> dict[str, Any] | None:
     try:
-        record = json.loads(line)
+        record = json_value(line)
     except ValueError:
         return None
     return record if isinstance(record, dict) else None

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from chaincatch.checks import json_value
 from chaincatch.errors import ProtocolError
 from chaincatch.monitor.frames import (
     ROLES,
@@ -79,7 +80,7 @@ def parse_trace(lines: Iterable[str], name: str = "trace") -> Trace:
 
 def _decode(line: str, where: str) -> Frame:
     try:
-        frame = json.loads(line)
+        frame = json_value(line)
     except json.JSONDecodeError as exc:
         raise TraceError(f"{where}: not JSON ({exc.msg} at column {exc.colno})") from exc
     if not isinstance(frame, dict):
