@@ -18,6 +18,7 @@ the second `ConfigError` with the given `where` in front.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import re
 from collections.abc import Callable, Iterable, Mapping
@@ -49,6 +50,8 @@ def int_rule(low: int | None = None, high: int | None = None) -> str:
 def number_rule(
     low: float | None = None, high: float | None = None, above: float | None = None
 ) -> str:
+    if low is not None and high is not None and above is None:
+        return f"a finite number from {low:g} to {high:g}"
     parts = [f"> {above:g}"] if above is not None else []
     parts += [f">= {low:g}"] if low is not None else []
     parts += [f"<= {high:g}"] if high is not None else []
@@ -99,7 +102,9 @@ def exact_str(value: Any, where: str, choices: Iterable[str] | None = None) -> s
 def exact_name(value: Any, where: str) -> str:
     """A robot name or game id: one chunk of a Zenoh key expression."""
     if type(value) is not str or not NAME_PATTERN.fullmatch(value):
-        raise ConfigError(f"{where} = {shown(value)}: a name is {NAME_RULE}")
+        raise ConfigError(
+            f"{where} = {shown(value)}: not usable in a Zenoh key; a name is {NAME_RULE}"
+        )
     return value
 
 
@@ -243,6 +248,23 @@ def shown_size(size: float) -> str:
     return f"{int(size)} B"
 
 
+# --- JSON that a user gives us (traces, journals) ----------------------------------------------
+
+
+def json_value(text: str | bytes) -> Any:
+    """`json.loads(text)`, with every way a line can break it a `json.JSONDecodeError` (a
+    ValueError): an array nested 100 000 deep (RecursionError in the parser) and an integer
+    of more than 4300 digits (Python's own limit) too."""
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        raise
+    except RecursionError:
+        raise json.JSONDecodeError("nested too deeply", "", 0) from None
+    except (ValueError, UnicodeDecodeError) as exc:  # int digits; bytes that are not UTF-8
+        raise json.JSONDecodeError(str(exc).split(";")[0], "", 0) from None
+
+
 # --- outputs: nothing the user wrote is lost ------------------------------------------------
 
 
@@ -270,3 +292,19 @@ def out_dir(path: str | Path, option: str = "--out") -> Path:
     if path.exists() and not path.is_dir():
         raise ConfigError(f"{option} {path}: is a file, not a directory; give a directory")
     return path
+
+
+PORT = integer(0, 65535)  # a TCP port (0: any free one)
+
+
+def probability(text: str) -> float:
+    """An argparse type: a probability, a finite number from 0 to 1."""
+    try:
+        return number(0, 1)(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(
+            f"{text} is not a probability: give a number from 0 to 1"
+        ) from None
+
+
+PROBABILITY = probability

@@ -15,7 +15,7 @@ import signal
 import sys
 from pathlib import Path
 
-from chaincatch import checks
+from chaincatch.checks import INT64_MAX, integer, out_dir
 from chaincatch.coordinator.options import add_game_options, given_options
 from chaincatch.errors import ConfigError
 from chaincatch.experiment.outputs import write_outputs
@@ -63,7 +63,7 @@ def add_experiment_options(parser: argparse.ArgumentParser) -> None:
     )
     e.add_argument(
         "--experiments",
-        type=int,
+        type=integer(1),
         default=DEFAULT_EXPERIMENTS,
         metavar="K",
         help=f"number of experiments, each its own start (default {DEFAULT_EXPERIMENTS})",
@@ -80,7 +80,7 @@ def add_experiment_options(parser: argparse.ArgumentParser) -> None:
     )
     e.add_argument(
         "--seed",
-        type=int,
+        type=integer(0, INT64_MAX),
         default=0,
         help="run seed: each experiment's seed derives from it (default 0)",
     )
@@ -158,7 +158,7 @@ def run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, raise_interrupt)
     plan = plan_from_args(args)
     jobs = jobs_from_args(args)
-    out = checks.out_dir(args.out)
+    out = out_dir(args.out)
     return main(
         plan,
         out,
