@@ -283,7 +283,9 @@ def new_file(path: str | Path | None, option: str, force: bool = False) -> None:
             f"{option} {path}: the file exists; give --force to replace it, or another name"
         )
     if not path.parent.is_dir():
-        raise ConfigError(f"{option} {path}: no directory {path.parent}; create it first")
+        raise ConfigError(
+            f"{option} {path}: no folder {path.parent}; give a path in a folder that exists"
+        )
 
 
 def out_dir(path: str | Path, option: str = "--out") -> Path:

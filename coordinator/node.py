@@ -596,6 +596,8 @@ def run_coordinator(
             log.error("%s", absent)
             aborted, reason = True, str(absent)
         result = result_object(node.state, record)
+        if aborted:  # issue 12: say that it was stopped and how far it went (keys added to SPEC's)
+            result = {**result, "stopped": True, "cycles": node.state.step}
         finish(node, result, aborted)
         robots = node.robots if settings.hardware is not None else None
         counts = dict(node.rejections.counts)

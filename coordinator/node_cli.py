@@ -17,6 +17,7 @@ import queue
 import sys
 from contextlib import ExitStack
 from dataclasses import replace
+from pathlib import Path
 
 from chaincatch.checks import key_names, seconds
 from chaincatch.coordinator.engine import Placement, random_start, start_game
@@ -30,9 +31,9 @@ from chaincatch.coordinator.game_cli import (
 from chaincatch.coordinator.hardware import HardwareSettings
 from chaincatch.coordinator.journal import JournalFile
 from chaincatch.coordinator.node import CoordinatorSettings, Resumed, run_coordinator
-from chaincatch.coordinator.options import add_game_options, game_from_args
+from chaincatch.coordinator.options import add_game_options, add_memory_option, game_from_args
 from chaincatch.coordinator.resume import continue_trace, resume
-from chaincatch.coordinator.simulate_cli import add_output_options
+from chaincatch.coordinator.simulate_cli import add_output_options, check_outputs
 from chaincatch.defaults import DEFAULT_ENDPOINT
 from chaincatch.errors import ConfigError
 from chaincatch.node_options import add_node_options, setup_logging
@@ -56,6 +57,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "elsewhere (chaincatch agent --robot NAME).",
     )
     add_game_options(parser)
+    add_memory_option(parser)
     parser.add_argument(
         "--robots",
         type=key_names(),
@@ -112,9 +114,10 @@ def with_names(params: Params, placement: Placement | None, robots: str | None) 
 
 def run(args: argparse.Namespace) -> int:
     setup_logging(args.verbose)
+    check_outputs(args, continued=resuming(args))
     if args.robots and args.agents is None and not args.scenario:
         args.agents = len(args.robots.split(","))
-    params, placement = game_from_args(args)
+    params, placement = game_from_args(args, "coordinator")
     start = start_game(params, with_names(params, placement, args.robots))
     hardware = (
         HardwareSettings(args.hardware_timeout, robots=frozenset(start.names))
@@ -163,6 +166,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"chaincatch coordinator: {outcome.reason}", file=sys.stderr, flush=True)
         return 1
     return 0
+
+
+def resuming(args: argparse.Namespace) -> bool:
+    """A --journal that exists: the game goes on from it, its --trace continued."""
+    return bool(args.journal) and Path(args.journal).is_file()
 
 
 def absent_limit(seconds: float) -> float:

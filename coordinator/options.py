@@ -10,10 +10,11 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from chaincatch.checks import INT64_MAX, integer, number
+from chaincatch.checks import INT64_MAX, byte_size, integer, number, shown_size
 from chaincatch.coordinator.engine import Placement
 from chaincatch.coordinator.scenario import load_scenario
 from chaincatch.errors import ConfigError
+from chaincatch.protocol.memory import DEFAULT_LIMIT, check_memory
 from chaincatch.protocol.params import (
     CATCH_BY,
     CHAIN_STRATEGIES,
@@ -118,6 +119,17 @@ def add_game_options(parser: argparse.ArgumentParser, strategies: bool = True) -
         r.add_argument(flag, type=kind, help=text)
 
 
+def add_memory_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--max-memory",
+        type=byte_size,
+        default=DEFAULT_LIMIT,
+        metavar="SIZE",
+        help="refuse an arena whose arrays would need more than SIZE of memory, e.g. 512MiB "
+        f"or 16GiB (default {shown_size(DEFAULT_LIMIT)}; protocol/memory.py counts them)",
+    )
+
+
 def given_options(args: argparse.Namespace) -> dict[str, Any]:
     names = [
         "agents",
@@ -136,8 +148,12 @@ def given_options(args: argparse.Namespace) -> dict[str, Any]:
     return {n: getattr(args, n, None) for n in names if getattr(args, n, None) is not None}
 
 
-def game_from_args(args: argparse.Namespace, **override: Any) -> tuple[Params, Placement | None]:
-    """Resolved parameters and the scenario's placement (None: random starts)."""
+def game_from_args(
+    args: argparse.Namespace, command: str = "simulate", **override: Any
+) -> tuple[Params, Placement | None]:
+    """Resolved parameters and the scenario's placement (None: random starts); an arena
+    whose arrays `command` (simulate, coordinator, play) could not hold in `--max-memory`
+    is refused (protocol/memory.py)."""
     given: dict[str, Any] = {}
     placement = None
     if getattr(args, "scenario", None):
@@ -148,4 +164,6 @@ def game_from_args(args: argparse.Namespace, **override: Any) -> tuple[Params, P
             )
     given.update(given_options(args))
     given.update(override)
-    return make_params(literal=bool(getattr(args, "literal", False)), **given), placement
+    params = make_params(literal=bool(getattr(args, "literal", False)), **given)
+    check_memory(params, getattr(args, "max_memory", DEFAULT_LIMIT), command)
+    return params, placement

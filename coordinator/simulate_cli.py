@@ -8,8 +8,9 @@ import sys
 from contextlib import ExitStack
 from typing import Any
 
+from chaincatch.checks import new_file
 from chaincatch.coordinator.engine import play_game
-from chaincatch.coordinator.options import add_game_options, game_from_args
+from chaincatch.coordinator.options import add_game_options, add_memory_option, game_from_args
 from chaincatch.coordinator.rules import Cycle
 from chaincatch.coordinator.trace import TraceWriter, header_line, step_line
 from chaincatch.errors import ConfigError
@@ -24,6 +25,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         description="Play one game of Chain Catch in this process and print its result.",
     )
     add_game_options(parser)
+    add_memory_option(parser)
     add_output_options(parser)
     parser.set_defaults(func=run)
 
@@ -48,10 +50,17 @@ def add_output_options(parser: argparse.ArgumentParser) -> None:
         help="record the game for Foxglove in the MCAP file FILE (docs/monitor.md; "
         "needs the foxglove extra)",
     )
+    out.add_argument(
+        "--force",
+        action="store_true",
+        help="replace an existing --trace or --mcap file (without it, an existing file is "
+        "refused before the game starts)",
+    )
     out.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def run(args: argparse.Namespace) -> int:
+    check_outputs(args)
     params, placement = game_from_args(args)
     with ExitStack() as stack:
         trace = open_trace(stack, args)
@@ -83,6 +92,17 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     return 0
+
+
+def check_outputs(args: argparse.Namespace, continued: bool = False) -> None:
+    """ConfigError before anything starts when --trace or --mcap would replace a file that
+    exists (unless --force), or names no file; `continued`: a journal's resume continues the
+    trace it finds (coordinator/resume.py), which is not a replacement."""
+    force = getattr(args, "force", False)
+    if not continued:
+        new_file(args.trace, "--trace", force)
+    if getattr(args, "mcap", None):
+        new_file(args.mcap, "--mcap", force)
 
 
 def open_trace(
@@ -131,4 +151,6 @@ def summary(result: dict[str, Any]) -> str:
     if result["missed_moves"]:
         lines.append(f"missed moves: {result['missed_moves']}")
     lines.append(f"chain: {result['chain_order']}")
+    if result.get("stopped"):
+        lines.append(f"stopped after {result['cycles']} cycles (not played to the end)")
     return "\n".join(lines)

@@ -91,6 +91,7 @@ class TraceWriter:
     def write(self, obj: dict[str, Any]) -> None:
         assert self._file is not None, "use TraceWriter as a context manager"
         self._file.write(dumps(obj) + "\n")
+        self._file.flush()  # every cycle on disk as it ends: a SIGKILL loses at most one
 
     def header(self, state: GameState) -> None:
         self._before = state

@@ -22,8 +22,8 @@ from chaincatch.coordinator.game_cli import (
     recording,
     report,
 )
-from chaincatch.coordinator.options import add_game_options, game_from_args
-from chaincatch.coordinator.simulate_cli import add_output_options
+from chaincatch.coordinator.options import add_game_options, add_memory_option, game_from_args
+from chaincatch.coordinator.simulate_cli import add_output_options, check_outputs
 from chaincatch.deploy.play import NetworkFactory, PlayOptions, play
 from chaincatch.errors import ConfigError
 from chaincatch.protocol.transport import Inbox, Stop, next_event, stop_on_signals
@@ -38,6 +38,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "on 127.0.0.1 (nothing to set up), and print its result.",
     )
     add_game_options(parser)
+    add_memory_option(parser)
     add_output_options(parser)
     add_timing_options(parser)
     parser.add_argument(
@@ -129,7 +130,8 @@ def pace(args: argparse.Namespace) -> float:
 
 
 def run(args: argparse.Namespace) -> int:
-    params, placement = game_from_args(args)
+    check_outputs(args)
+    params, placement = game_from_args(args, "play")
     plugins.require(params.escapee, params.chain)  # every agent of play runs here: fail now
     options = PlayOptions(
         join_timeout=args.join_timeout,

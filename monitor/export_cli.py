@@ -11,6 +11,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from chaincatch.checks import new_file
 from chaincatch.errors import ConfigError
 from chaincatch.monitor.replay import ReplaySource, read_trace
 from chaincatch.protocol.foxglove_frames import FixedTimeline, McapRecording
@@ -28,12 +29,15 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "--mcap",
         metavar="FILE",
         required=True,
-        help="the MCAP file to write (replaced if it exists; needs the foxglove extra)",
+        help="the MCAP file to write (needs the foxglove extra)",
     )
+    parser.add_argument("--force", action="store_true", help="replace the MCAP file if it exists")
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    if Path(args.trace).resolve() != Path(args.mcap).resolve():
+        new_file(args.mcap, "--mcap", args.force)
     cycles = export_mcap(args.trace, args.mcap)
     print(f"chaincatch export: {cycles} cycles written to {args.mcap}", file=sys.stderr)
     return 0

@@ -92,7 +92,7 @@ def test_an_existing_output_is_kept_without_force(tmp_path: Path) -> None:
     checks.new_file(old, "--trace", force=True)
     with pytest.raises(ConfigError, match="is a directory"):
         checks.new_file(tmp_path, "--json", force=True)
-    with pytest.raises(ConfigError, match="no directory"):
+    with pytest.raises(ConfigError, match="no folder"):
         checks.new_file(tmp_path / "no" / "t.jsonl", "--trace")
     with pytest.raises(ConfigError, match="is a file, not a directory"):
         checks.out_dir(old)
