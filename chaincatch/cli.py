@@ -8,6 +8,10 @@ A command module provides::
     # adds its parser, sets func=run
     def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     def run(args: argparse.Namespace) -> int  # returns the exit code
+
+A command module that cannot be imported because an optional extra is missing still
+shows in --help, saying which extra to install, and running it says so (exit 2); any other
+missing module, ours above all, is an error, never a command silently left out.
 """
 
 from __future__ import annotations
@@ -20,7 +24,8 @@ import sys
 from collections.abc import Sequence
 from typing import NoReturn
 
-from chaincatch.errors import ChainCatchError
+from chaincatch.errors import ChainCatchError, ConfigError
+from chaincatch.extras import extra_of, install_hint
 
 # command name -> module that registers it (order = order in --help)
 COMMANDS: dict[str, str] = {
@@ -61,11 +66,28 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
         try:
             module = importlib.import_module(module_name)
         except ModuleNotFoundError as exc:
-            if exc.name is not None and exc.name.startswith("chaincatch"):
-                continue  # a part not built yet: leave it out of --help
-            raise
+            extra = extra_of(exc.name)
+            if extra is None:
+                raise  # ours, or a dependency every install has: a bug, not an option
+            register_missing(sub, name, extra)
+            continue
         module.register(sub)
     return parser
+
+
+def register_missing(
+    sub: argparse._SubParsersAction[argparse.ArgumentParser], name: str, extra: str
+) -> None:
+    """Command `name`, whose module needs extra `extra`: in --help, and it says what to do."""
+    need = f"needs the {extra!r} extra: {install_hint(extra)}"
+    # every argument, --help too, is taken as given: running it says what to install
+    parser = sub.add_parser(name, help=f"({need})", add_help=False, prefix_chars="\0")
+    parser.add_argument("given", nargs="*")
+
+    def run(args: argparse.Namespace) -> int:
+        raise ConfigError(f"this command {need}")
+
+    parser.set_defaults(func=run)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
