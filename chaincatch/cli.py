@@ -75,9 +75,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
-def register_missing(
-    sub: argparse._SubParsersAction[argparse.ArgumentParser], name: str, extra: str
-) -> None:
+def register_missing(sub: argparse._SubParsersAction[Parser], name: str, extra: str) -> None:
     """Command `name`, whose module needs extra `extra`: in --help, and it says what to do."""
     need = f"needs the {extra!r} extra: {install_hint(extra)}"
     # every argument, --help too, is taken as given: running it says what to install
