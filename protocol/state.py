@@ -28,7 +28,6 @@ MOVES = np.array(
     [(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1), (0, 0)],
     dtype=np.int64,
 )
-STAY = 8
 
 
 T = TypeVar("T")
@@ -126,17 +125,6 @@ class GameState:
         grid[self.positions[:, 0], self.positions[:, 1]] = True
         grid.setflags(write=False)
         return grid
-
-    def same_as(self, other: GameState) -> bool:
-        return (
-            self.step == other.step
-            and np.array_equal(self.positions, other.positions)
-            and np.array_equal(self.roles, other.roles)
-            and self.chain == other.chain
-            and self.leader == other.leader
-            and self.target == other.target
-            and self.grace == other.grace
-        )
 
     @classmethod
     def from_wire(
