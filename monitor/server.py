@@ -14,12 +14,23 @@ A small threaded `http.server` on 127.0.0.1 (port 0: any free port) that serves
 A pump thread reads the frame source into the hub; a frame the hub rejects is counted
 and logged, never fatal. `MonitorServer` is a context manager; leaving it stops the pump,
 wakes every viewer and closes every connection.
+
+Bounded (issue 12: 1200 idle connections once made 1211 threads): at most `max_viewers`
+event streams (one more is answered 503), at most `SPARE_CONNECTIONS` other connections
+beside them (beyond, a connection is turned away at once, with a best-effort 503, and no
+thread is made for it), a connection that sends no whole request within `idle_timeout`
+is closed, a viewer that takes nothing for `STREAM_SEND_S` is dropped, and the listen
+backlog fits the connections. Against DNS rebinding (a page of another site reading
+/api/games through a name that resolves to 127.0.0.1) the `Host` header must be a
+loopback name, an IP address or a name given with `allowed_hosts` (`--allow-host`):
+anything else is answered 403.
 """
 
 from __future__ import annotations
 
 import contextlib
 import gzip
+import ipaddress
 import json
 import logging
 import signal
@@ -55,6 +66,16 @@ MAX_SEND_RATE = 60.0
 # A small kernel buffer for event streams: what a slow viewer cannot take stays in its
 # mailbox, where newer cycles replace it, instead of ageing in a socket buffer.
 EVENT_SEND_BUFFER = 32 * 1024
+MAX_VIEWERS = 64  # event streams at once: a classroom, not a broadcast
+SPARE_CONNECTIONS = 32  # beside the streams: the page, its files, the API, the just-connected
+IDLE_S = 10.0  # a connection that sends no whole request in this time is closed
+STREAM_SEND_S = 30.0  # a viewer that takes no byte in this time is dropped
+LOOPBACK_NAMES = frozenset({"localhost", "127.0.0.1", "::1"})
+BUSY = (
+    b"HTTP/1.0 503 Service Unavailable\r\nContent-Type: text/plain; charset=utf-8\r\n"
+    b"Retry-After: 10\r\nConnection: close\r\n\r\n"
+    b"the monitor has all the connections it serves at once; try again later\n"
+)
 
 
 def sse_message(message: Outgoing) -> bytes:
@@ -62,19 +83,57 @@ def sse_message(message: Outgoing) -> bytes:
 
 
 class _HTTPServer(ThreadingHTTPServer):
+    """A thread per admitted connection, at most `monitor.max_connections` at once."""
+
     daemon_threads = True
     monitor: MonitorServer
+
+    def __init__(self, address: tuple[str, int], monitor: MonitorServer) -> None:
+        self.monitor = monitor
+        self.request_queue_size = max(128, 2 * monitor.max_connections)  # the listen backlog
+        super().__init__(address, _Handler)
+
+    def process_request(self, request: Any, client_address: Any) -> None:
+        if not self.monitor.admit():
+            _turn_away(request)
+            self.shutdown_request(request)
+            return
+        try:
+            super().process_request(request, client_address)
+        except BaseException:  # no thread could be made: the slot is free again
+            self.monitor.release()
+            self.shutdown_request(request)
+            raise
+
+    def process_request_thread(self, request: Any, client_address: Any) -> None:
+        try:
+            super().process_request_thread(request, client_address)
+        finally:
+            self.monitor.release()
+
+
+def _turn_away(request: socket.socket) -> None:
+    """A 503 if the socket takes it at once (never blocks the thread that accepts)."""
+    with contextlib.suppress(OSError):
+        request.setblocking(False)
+        request.send(BUSY)
 
 
 class _Handler(BaseHTTPRequestHandler):
     server: _HTTPServer
     server_version = "chaincatch-monitor"
 
+    def setup(self) -> None:
+        super().setup()
+        self.connection.settimeout(self.server.monitor.idle_timeout)  # to send a request
+
     def do_GET(self) -> None:
         url = urlsplit(self.path)
         monitor = self.server.monitor
         try:
-            if url.path in STATIC_FILES:
+            if not monitor.host_allowed(self.headers.get("Host")):
+                self._refuse(HTTPStatus.FORBIDDEN, monitor.host_refusal(self.headers.get("Host")))
+            elif url.path in STATIC_FILES:
                 self._static(*STATIC_FILES[url.path])
             elif url.path == "/events":
                 game = parse_qs(url.query).get("game", [None])[0]
@@ -87,11 +146,21 @@ class _Handler(BaseHTTPRequestHandler):
                 self._send(monitor.replay_body, "application/json", gzipped=monitor.replay_gzip)
             else:
                 self.send_error(HTTPStatus.NOT_FOUND, f"no such page: {url.path}")
-        except (BrokenPipeError, ConnectionResetError):
-            pass  # the viewer went away
+        except (BrokenPipeError, ConnectionResetError, TimeoutError):
+            pass  # the viewer went away, or took nothing for too long
 
     def _static(self, name: str, content_type: str) -> None:
         self._send((STATIC / name).read_bytes(), content_type)
+
+    def _refuse(self, status: HTTPStatus, text: str) -> None:
+        body = (text + "\n").encode()
+        self.send_response(status)
+        self.send_header("Content-Type", "text/plain; charset=utf-8")
+        self.send_header("Content-Length", str(len(body)))
+        if status == HTTPStatus.SERVICE_UNAVAILABLE:
+            self.send_header("Retry-After", "10")
+        self.end_headers()
+        self.wfile.write(body)
 
     def _json(self, value: Any) -> None:
         self._send(json.dumps(value).encode(), "application/json")
@@ -110,13 +179,26 @@ class _Handler(BaseHTTPRequestHandler):
         self.wfile.write(body)
 
     def _events(self, hub: Hub, game: str | None) -> None:
+        monitor = self.server.monitor
+        with monitor.tracking(self.connection) as admitted:
+            if not admitted:
+                self._refuse(
+                    HTTPStatus.SERVICE_UNAVAILABLE,
+                    f"the monitor has {monitor.max_viewers} viewers, as many as it serves at "
+                    "once (--max-viewers); try again later",
+                )
+                return
+            self._stream(hub, game)
+
+    def _stream(self, hub: Hub, game: str | None) -> None:
         self.connection.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, EVENT_SEND_BUFFER)
+        self.connection.settimeout(STREAM_SEND_S)
         self.send_response(HTTPStatus.OK)
         self.send_header("Content-Type", "text/event-stream")
         self.send_header("Cache-Control", "no-store")
         self.end_headers()
         monitor = self.server.monitor
-        with hub.subscribe(game) as subscription, monitor.tracking(self.connection):
+        with hub.subscribe(game) as subscription:
             self.wfile.write(b"retry: 1000\n\n")
             due = time.monotonic()
             while True:
@@ -134,14 +216,18 @@ class _Handler(BaseHTTPRequestHandler):
 
 
 class _Tracking:
-    """Registers an open event stream so that a stop can close it."""
+    """Registers an open event stream so that a stop can close it; True if it may open
+    (fewer than `max_viewers` streams are open)."""
 
     def __init__(self, monitor: MonitorServer, connection: socket.socket) -> None:
         self.monitor, self.connection = monitor, connection
 
-    def __enter__(self) -> None:
+    def __enter__(self) -> bool:
         with self.monitor.lock:
+            if len(self.monitor.streams) >= self.monitor.max_viewers:
+                return False
             self.monitor.streams.add(self.connection)
+            return True
 
     def __exit__(self, *exc: object) -> None:
         with self.monitor.lock:
@@ -159,8 +245,16 @@ class MonitorServer:
         host: str = "127.0.0.1",
         hub: Hub | None = None,
         max_rate: float = MAX_SEND_RATE,
+        max_viewers: int = MAX_VIEWERS,
+        allowed_hosts: tuple[str, ...] = (),
+        idle_timeout: float = IDLE_S,
     ) -> None:
         self.source = source
+        self.max_viewers = max_viewers
+        self.max_connections = max_viewers + SPARE_CONNECTIONS
+        self.idle_timeout = idle_timeout
+        self.allowed_hosts = LOOPBACK_NAMES | {host_name(h) for h in (host, *allowed_hosts)}
+        self.connections = 0
         self.send_interval = 1.0 / max_rate if max_rate > 0 else 0.0
         self.hub = hub or Hub()
         self.host, self.port = host, port
@@ -187,15 +281,41 @@ class MonitorServer:
     def tracking(self, connection: socket.socket) -> _Tracking:
         return _Tracking(self, connection)
 
+    def admit(self) -> bool:
+        """Take a connection slot (False: all `max_connections` are taken)."""
+        with self.lock:
+            if self.connections >= self.max_connections:
+                return False
+            self.connections += 1
+            return True
+
+    def release(self) -> None:
+        with self.lock:
+            self.connections -= 1
+
+    def host_allowed(self, header: str | None) -> bool:
+        """Whether a request's `Host` names this monitor: a loopback name, an IP address
+        (DNS rebinding needs a name), the bound host or one of `allowed_hosts`."""
+        if not header:
+            return False
+        name = host_name(header)
+        return name in self.allowed_hosts or name.endswith(".localhost") or _is_address(name)
+
+    def host_refusal(self, header: str | None) -> str:
+        allowed = ", ".join(sorted(self.allowed_hosts))
+        return (
+            f"Host {header!r} is not this monitor's (allowed: {allowed}, an IP address); "
+            "start it with --allow-host NAME to reach it by that name"
+        )
+
     def start(self) -> MonitorServer:
         try:
-            self._httpd = _HTTPServer((self.host, self.port), _Handler)
+            self._httpd = _HTTPServer((self.host, self.port), self)
         except OSError as exc:
             raise TransportError(
                 f"cannot listen on {self.host}:{self.port} ({exc.strerror or exc}); "
                 "choose another --port, or 0 for any free port"
             ) from exc
-        self._httpd.monitor = self
         self.port = self._httpd.server_address[1]
         self._spawn("monitor-http", lambda: self._httpd.serve_forever(poll_interval=0.05))
         if self.source is not None:
@@ -239,6 +359,24 @@ class MonitorServer:
 
     def __exit__(self, *exc: object) -> None:
         self.stop()
+
+
+def host_name(header: str) -> str:
+    """The host of a `Host` header (or an address), without its port, in lower case."""
+    text = header.strip().lower()
+    if text.startswith("["):  # [::1]:8080
+        return text[1 : text.find("]")] if "]" in text else text
+    if text.count(":") == 1:
+        text = text.partition(":")[0]
+    return text.rstrip(".")
+
+
+def _is_address(name: str) -> bool:
+    try:
+        ipaddress.ip_address(name)
+    except ValueError:
+        return False
+    return True
 
 
 def _shut(connection: socket.socket) -> None:
