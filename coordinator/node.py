@@ -396,7 +396,8 @@ def wait_for_gateway(node: Coordinator) -> None:
 def send_goal(node: Coordinator, cycle: Cycle) -> Callable[[], None]:
     """Publish where every robot must stand after `cycle`; the same again, as a function."""
     positions = tuple(map(tuple, cycle.state.positions.tolist()))
-    goal = encode(CycleGoal(node.game, cycle.state.step, positions))
+    roles = tuple(ROLE_NAMES[r] for r in cycle.state.roles.tolist())
+    goal = encode(CycleGoal(node.game, cycle.state.step, positions, roles))
     key = keys.gateway_goal(node.game)
 
     def again() -> None:

@@ -10,7 +10,8 @@ token `gateway/alive`. Each round it handles what arrived (`Follower` turns it i
 starts and moves for `gw`), polls the radio once, and publishes:
 
 - `gateway/done`: one `MovesReport` per cycle once every robot has its result (again when
-  the coordinator repeats the same goal);
+  the coordinator repeats the same goal); the starts are reported as the cycle they were
+  given at (0, or the cycle of a game under way);
 - `gateway/health`: every robot's link counters, after each report and every second while
   they change.
 
@@ -25,12 +26,12 @@ import logging
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from chaincatch.errors import GameError
 from chaincatch.gateway.follow import CycleBook, Follower, Moves, Start
 from chaincatch.gateway.gateway import Gateway, GatewayEvent, PortChanged
-from chaincatch.gateway.link import LinkHealth, MoveDone, MoveFailed, RadioReset
+from chaincatch.gateway.link import START_CYCLE, LinkHealth, MoveDone, MoveFailed, RadioReset
 from chaincatch.protocol import keys
 from chaincatch.protocol.messages import (
     CycleGoal,
@@ -81,6 +82,7 @@ class Bridge:
     reports_sent: int = 0
     radio_resets: int = 0
     port_losses: int = 0
+    start_step: int = 0  # the cycle the robots were started at (0, or mid-game)
 
     def __post_init__(self) -> None:
         self.follower = Follower(frozenset(self.gw.link.robots))
@@ -113,19 +115,22 @@ def on_goal(bridge: Bridge, goal: CycleGoal) -> None:
     if goal.step <= bridge.follower.step and goal.step in bridge.book.reports:
         publish_report(bridge, goal.step)  # the coordinator asks again: say it again
     if bridge.follower.started:
-        apply(bridge, bridge.follower.on_positions(goal.step, goal.positions))
+        apply(bridge, bridge.follower.on_positions(goal.step, goal.positions, goal.roles))
 
 
 def apply(bridge: Bridge, work: Start | list[Moves]) -> None:
     """Hand starts and moves to the radio, and note which results each cycle waits for."""
     if isinstance(work, Start):
-        log.info("sending the start to %d robot(s)", len(work.robots))
-        bridge.book.expect(0, [s[0] for s in work.robots])
+        log.info(
+            "sending the start to %d robot(s) at cycle %d", len(work.robots), bridge.follower.step
+        )
+        bridge.start_step = bridge.follower.step
+        bridge.book.expect(bridge.start_step, [s[0] for s in work.robots])
         bridge.gw.start_game(work.robots)
         return
     for moves in work:
         bridge.book.expect(moves.cycle, moves.moves)
-        bridge.gw.send_moves(moves.cycle, moves.moves)
+        bridge.gw.send_moves(moves.cycle, moves.moves, moves.roles)
 
 
 def ask_start(bridge: Bridge) -> None:
@@ -141,6 +146,8 @@ def ask_start(bridge: Bridge) -> None:
 
 
 def on_radio(bridge: Bridge, event: GatewayEvent) -> None:
+    if isinstance(event, MoveDone | MoveFailed) and event.cycle == START_CYCLE:
+        event = replace(event, cycle=bridge.start_step)  # a start mid-game: that cycle's
     if isinstance(event, MoveDone | MoveFailed):
         if isinstance(event, MoveFailed):
             log.warning(

@@ -647,6 +647,23 @@ def place_robots(network: RadioNetwork, starts: list[tuple[str, int, int]]) -> N
             robot.place(x, y)
 
 
+def robot_lines(network: RadioNetwork) -> list[str]:
+    """Where each virtual robot stands (and, for a grid robot, the role it was started
+    with and the moves it executed): what `emulate-radio` prints when it stops."""
+    lines = []
+    for name, robot in network.robots.items():
+        x, y = robot.cell()
+        if isinstance(robot, VirtualGrid):
+            model = robot.model
+            lines.append(
+                f"robot {name}: at ({x}, {y}), role {model.role}, "
+                f"{model.moves_executed} move(s) executed"
+            )
+        else:
+            lines.append(f"robot {name}: at ({x}, {y})")
+    return lines
+
+
 __all__ = [
     "Emulator",
     "Faults",
@@ -656,4 +673,6 @@ __all__ = [
     "TcpEndpoint",
     "VirtualFirebird",
     "VirtualGrid",
+    "place_robots",
+    "robot_lines",
 ]

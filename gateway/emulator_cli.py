@@ -1,7 +1,8 @@
 """`chaincatch emulate-radio`: the emulated base-station XBee with virtual robots behind it.
 
 It prints the URL the gateway should open (a pty path or ``socket://127.0.0.1:PORT``) on the
-first line of stdout, then serves until SIGINT/SIGTERM or ``--duration``.
+first line of stdout, then serves until SIGINT/SIGTERM or ``--duration``; then it says on
+stderr where each robot stands (a grid robot: its role and the moves it executed).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from chaincatch.gateway.emulator import (
     RadioNetwork,
     Schedule,
     TcpEndpoint,
+    robot_lines,
 )
 
 
@@ -183,6 +185,8 @@ def main(
         print(emulator.url, flush=True)
         emulator.serve(duration_s)
     print(f"emulated radio stopped: {network.stats}", file=sys.stderr)
+    for line in robot_lines(network):
+        print(line, file=sys.stderr)
     return 0
 
 

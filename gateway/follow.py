@@ -6,7 +6,8 @@ robot's name, its cell and role now, and the cycle: the paper's "initial informa
 message packet") becomes a `Start`; each cycle's `CycleGoal` (the positions after the
 cycle) becomes that cycle's `Moves`, dx and dy being the difference of two consecutive
 positions. A gateway that missed cycles catches up one cell per missed cycle, which is all
-the rules allow a robot anyway.
+the rules allow a robot anyway. The goal's roles ride on the cycle's last `Moves`: a grid
+robot that reboots is started again with the role it has now, not the one it started with.
 
 `CycleBook` collects each robot's `MoveDone`/`MoveFailed` per cycle and hands out a
 `MovesReport` once every robot that was sent the cycle has its result.
@@ -35,10 +36,12 @@ class Start:
 
 @dataclass(frozen=True)
 class Moves:
-    """Send cycle `cycle`'s moves: {robot name: (dx, dy)}, stays included."""
+    """Send cycle `cycle`'s moves: {robot name: (dx, dy)}, stays included; `roles`: each
+    robot's role after the cycle, when the goal said (what a robot that reboots gets)."""
 
     cycle: int
     moves: dict[str, tuple[int, int]]
+    roles: dict[str, str] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -116,8 +119,11 @@ class Follower:
         self.cells = {s[0]: (s[2], s[3]) for s in mine}
         return Start(mine)
 
-    def on_positions(self, step: int, cells: tuple[Cell, ...]) -> list[Moves]:
-        """The moves that take my robots to `cells`, the positions after `step`."""
+    def on_positions(
+        self, step: int, cells: tuple[Cell, ...], roles: tuple[str, ...] = ()
+    ) -> list[Moves]:
+        """The moves that take my robots to `cells`, the positions after `step`; `roles`
+        (by id, may be empty) go with the last of them."""
         if self.arena is None or step <= self.step:
             return []  # before the start (asked again), or a repeat
         check_positions(cells, self.arena)
@@ -125,6 +131,9 @@ class Follower:
         moves = catch_up(self.cells, after, self.step + 1, step)
         self.off_cell += sum(1 for n in after if self._end(moves, n) != after[n])
         self.step, self.cells = step, after
+        if roles and moves:
+            mine = {name: roles[i] for name, i in self.ids.items()}
+            moves[-1] = Moves(moves[-1].cycle, moves[-1].moves, mine)
         return moves
 
     def _end(self, moves: list[Moves], name: str) -> Cell:

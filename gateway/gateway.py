@@ -92,9 +92,14 @@ class Gateway(Closing):
         self.link.start_game(list(robots), self._clock())
         self._flush()
 
-    def send_moves(self, cycle: int, moves: dict[str, tuple[int, int]]) -> None:
-        """Send one cycle's moves, {robot name: (dx, dy)}."""
-        self.link.send_moves(cycle, moves, self._clock())
+    def send_moves(
+        self,
+        cycle: int,
+        moves: dict[str, tuple[int, int]],
+        roles: dict[str, str] | None = None,
+    ) -> None:
+        """Send one cycle's moves, {robot name: (dx, dy)}; `roles`: their roles after it."""
+        self.link.send_moves(cycle, moves, self._clock(), roles)
         self._flush()
 
     # the loop -----------------------------------------------------------------------------

@@ -38,6 +38,7 @@ from chaincatch.gateway.drivers import (
     encode_grid,
     firebird_move,
 )
+from chaincatch.protocol.state import ROLE_NAMES
 from chaincatch.protocol.xbee import (
     TX_SUCCESS,
     UNKNOWN_16,
@@ -223,6 +224,7 @@ class RobotLink:
     queue: deque[Job] = field(default_factory=deque)
     in_flight: InFlight | None = None
     start: GridStart | None = None
+    role: str = ""  # the robot's role in the game now (its start's, until a goal says)
     confirmed_cell: tuple[int, int] = (0, 0)  # where the robot said it stands, last time
     health: LinkHealth = field(default_factory=lambda: LinkHealth(""))
     replies: GridStreamDecoder = field(default_factory=GridStreamDecoder)
@@ -236,7 +238,7 @@ class RobotLink:
 
     def start_job(self, robot_id: int, x: int, y: int, role: str) -> Job:
         self.robot_id, self.cell, self.heading = robot_id, (x, y), self.config.heading
-        self.seq, self.confirmed_cell = 0, (x, y)
+        self.seq, self.confirmed_cell, self.role = 0, (x, y), role
         if self.config.driver == "grid":
             self.start = GridStart(robot_id, x, y, role, self.config.heading)
             reply = (GridStarted.TYPE, robot_id, 0)
@@ -245,11 +247,12 @@ class RobotLink:
         return Job(START_CYCLE, (Transmission(STOP),), (x, y))
 
     def restart_job(self) -> Job | None:
-        """The start again, at the last cell the robot confirmed (after a HELLO)."""
+        """The start again, at the last cell the robot confirmed, with the role it has in
+        the game now (after a HELLO)."""
         if self.start is None:
             return None
         x, y = self.confirmed_cell
-        self.start = replace(self.start, x=x, y=y)
+        self.start = replace(self.start, x=x, y=y, role=self.role or self.start.role)
         reply = (GridStarted.TYPE, self.robot_id, 0)
         return Job(
             START_CYCLE, (Transmission(encode_grid(self.start)),), (x, y), reply, silent=True
@@ -313,9 +316,18 @@ class RadioLink:
             self._enqueue(link, link.start_job(robot_id, x, y, role), now)
         self.tick(now)
 
-    def send_moves(self, cycle: int, moves: dict[str, tuple[int, int]], now: float) -> None:
-        """Queue one cycle's moves, {robot name: (dx, dy)}."""
+    def send_moves(
+        self,
+        cycle: int,
+        moves: dict[str, tuple[int, int]],
+        now: float,
+        roles: dict[str, str] | None = None,
+    ) -> None:
+        """Queue one cycle's moves, {robot name: (dx, dy)}; `roles`: their roles after it."""
         self._now = now
+        for name, role in (roles or {}).items():
+            if name in self.robots and role in ROLE_NAMES:
+                self.robots[name].role = role
         for name, (dx, dy) in moves.items():
             link = self.robots.get(name)
             if link is None:

@@ -238,13 +238,15 @@ class CycleGoal:
 
     In hardware mode the coordinator publishes it after the cycle's moves are applied,
     before the next state goes out, and again every resend until the gateway reports the
-    cycle.
+    cycle. `roles` (by id, after the cycle) is what a robot that reboots is started with
+    again; empty from a coordinator that did not send them.
     """
 
     KIND = "goal"
     game: str
     step: int
     positions: tuple[tuple[int, int], ...]
+    roles: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -587,7 +589,10 @@ def _start(data: dict[str, Any], bounds: Bounds | None) -> GameStart:
 def _goal(data: dict[str, Any], bounds: Bounds | None) -> CycleGoal:
     values = _list(data["positions"], "positions", bounds.agents if bounds else MAX_AGENTS)
     positions = _cells(values, bounds.agents if bounds else len(values), bounds)
-    return CycleGoal(data["game"], _step(data["step"]), positions)
+    roles = tuple(_str(r, "role") for r in _list(data.get("roles", []), "roles", MAX_AGENTS))
+    if roles and (len(roles) != len(positions) or not set(roles) <= set(ROLE_NAMES)):
+        raise MessageRejected("out-of-range", f"roles must be one of {ROLE_NAMES} per robot")
+    return CycleGoal(data["game"], _step(data["step"]), positions, roles)
 
 
 def _report(data: dict[str, Any], bounds: Bounds | None) -> MovesReport:

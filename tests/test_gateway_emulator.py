@@ -236,6 +236,32 @@ def test_a_robot_that_acks_but_never_says_done_is_reported_unreachable(kind: str
     assert isinstance(game.results()[("g2", 1)], MoveDone)
 
 
+@pytest.mark.parametrize("kind", ["pty", "tcp"])
+def test_a_grid_robot_that_reboots_gets_its_cell_and_its_role_now_not_its_start(
+    kind: str,
+) -> None:
+    """g1 starts an escapee, becomes chain at cycle 1 (the goal's roles), reboots (HELLO):
+    the START it gets again puts it on its cell with the role chain."""
+    schedule = Schedule(reboot_at_s=((1.0, "g1"),))
+    with radio(kind, config(), schedule=schedule) as (emulator, gateway):
+        game = Game(gateway)
+        gateway.start_game(STARTS)
+        game.wait(0)
+        roles = {"fb": "catcher", "g1": "chain", "g2": "escapee"}
+        gateway.send_moves(1, {n: (1, 0) for n, *_ in STARTS}, roles)
+        game.wait(1)
+        assert gateway.run_until(
+            lambda gw: gw.health()["g1"].restarts == 1 and gw.link.idle(), 10, game.events.append
+        ), "g1 did not reboot"
+        gateway.send_moves(2, {n: (0, 1) for n, *_ in STARTS})
+        game.wait(2)
+    robot = emulator.network.robots["g1"]
+    assert isinstance(robot, VirtualGrid)
+    assert robot.model.started and robot.model.role == "chain"
+    assert robot.cell() == (21, 21)
+    assert isinstance(game.results()[("g1", 2)], MoveDone)
+
+
 def test_a_port_that_cannot_be_opened_is_a_transport_error(tmp_path: object) -> None:
     with pytest.raises(TransportError, match="cannot open serial port"):
         Gateway.open("/nonexistent/xbee", config())

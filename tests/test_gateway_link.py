@@ -313,10 +313,12 @@ def test_a_firebird_move_with_a_late_stop_is_reported_failed() -> None:
 
 
 def test_a_rebooted_grid_robot_gets_its_start_again_and_the_game_goes_on() -> None:
+    """... at its last confirmed cell and with the role the game gave it since, not its
+    start role (g1 started an escapee and was caught into the chain at cycle 3)."""
     sim = SimRadio(config(), Faults(grid_move_s=0.05))
     sim.start()
     sim.play(2)
-    sim.link.send_moves(3, {"g1": (1, 0)}, sim.now)
+    sim.link.send_moves(3, {"g1": (1, 0)}, sim.now, {"g1": "chain"})
     sim.step()
     sim.step()
     sim.net.reboot("g1", sim.now)  # while move 3 is under way
@@ -330,6 +332,7 @@ def test_a_rebooted_grid_robot_gets_its_start_again_and_the_game_goes_on() -> No
     assert isinstance(done, MoveDone)
     model = grid_model(sim, "g1").model
     assert model.started and done.cell == (model.x, model.y)
+    assert model.role == "chain"
     assert sim.link.health()["g1"].restarts == 1
     assert [
         e.cycle for e in sim.events if isinstance(e, MoveDone | MoveFailed) and e.robot == "g1"

@@ -61,6 +61,7 @@ MESSAGES = [
     (GameStart(GAME, 12, 9, 8, ("a",), ((8, 7),), ("chain",)), GameStart),
     (CycleGoal(GAME, 3, ((1, 2), (3, 4))), CycleGoal),
     (CycleGoal(GAME, 0, ()), CycleGoal),
+    (CycleGoal(GAME, 4, ((1, 2), (3, 4)), ("catcher", "chain")), CycleGoal),
     (MovesReport(GAME, 7, (("a", 1, 2),), (("b", "no-ack"),)), MovesReport),
     (MovesReport(GAME, 0), MovesReport),
     (
@@ -97,6 +98,18 @@ BAD = [
         "malformed",
     ),
     (msgpack.packb({"v": 1, "t": "goal", "game": GAME, "positions": []}), "malformed"),
+    (
+        msgpack.packb(
+            {"v": 1, "t": "goal", "game": GAME, "step": 1, "positions": [[1, 1]], "roles": ["x"]}
+        ),
+        "out-of-range",
+    ),
+    (
+        msgpack.packb(
+            {"v": 1, "t": "goal", "game": GAME, "step": 1, "positions": [], "roles": ["chain"]}
+        ),
+        "out-of-range",
+    ),
 ]
 START = {"v": 1, "t": "start", "game": GAME, "step": 0, "width": 9, "height": 8}
 BAD_STARTS = [
@@ -175,6 +188,13 @@ def test_positions_become_one_cell_moves_and_repeats_nothing() -> None:
     assert follower.on_positions(1, ((2, 1), (4, 6))) == [Moves(1, {"r0": (1, 0), "r1": (-1, 1)})]
     assert follower.on_positions(1, ((2, 1), (4, 6))) == []  # the same cycle again
     assert follower.on_positions(2, ((2, 1), (4, 6))) == [Moves(2, {"r0": (0, 0), "r1": (0, 0)})]
+
+
+def test_the_goals_roles_ride_on_the_last_move_of_my_robots() -> None:
+    follower = Follower(frozenset({"r1"}))
+    follower.on_start(game_start([(1, 1), (5, 5)]))
+    moves = follower.on_positions(2, ((2, 1), (4, 6)), ("catcher", "chain"))
+    assert moves == [Moves(1, {"r1": (-1, 1)}), Moves(2, {"r1": (0, 0)}, {"r1": "chain"})]
 
 
 def test_missed_cycles_are_caught_up_one_cell_per_cycle() -> None:
