@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from chaincatch.checks import json_value
 from chaincatch.errors import ProtocolError
 from chaincatch.monitor.frames import (
     ROLES,
@@ -79,7 +80,7 @@ def parse_trace(lines: Iterable[str], name: str = "trace") -> Trace:
 
 def _decode(line: str, where: str) -> Frame:
     try:
-        frame = json.loads(line)
+        frame = json_value(line)
     except json.JSONDecodeError as exc:
         raise TraceError(f"{where}: not JSON ({exc.msg} at column {exc.colno})") from exc
     if not isinstance(frame, dict):
@@ -192,19 +193,3 @@ def compact_trace(trace: Trace, game: str = "replay") -> dict[str, Any]:
         "chain_table": chains.values,
         "rest": rest,
     }
-
-
-def expand_compact(compact: dict[str, Any]) -> list[Frame]:
-    """The step frames back from `compact_trace` (what app.js does, for the tests)."""
-    frames = []
-    positions = start_positions(compact["header"])
-    for index, step in enumerate(compact["steps"]):
-        move = compact["moves"][index]
-        positions = apply_codes(positions, move) if isinstance(move, str) else move
-        frame: Frame = {"type": "step", "step": step, "positions": positions}
-        frame["roles"] = [ROLES[int(c)] for c in compact["role_table"][compact["roles"][index]]]
-        frame["chain"] = compact["chain_table"][compact["chain"][index]]
-        frame.update({key: [] for key in ("catches", "rejected", "missed")})
-        frame.update(compact["rest"][index])
-        frames.append(frame)
-    return frames
