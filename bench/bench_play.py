@@ -18,7 +18,13 @@ certificates, the router's access rules; deploy/secure_play.py) in the order pla
 secure, secure, plain; the cycle median and p99 of each kind, and the ratio secure /
 plain (issue 11's cost of TLS and access control).
 
-    /work/venv/bin/python bench/bench_play.py [--agents 10 50 100] [--cycles 150] [--secure]
+With `--journal`: the same ABBA order of games without and with the coordinator's journal
+(`--journal`, fsynced every cycle; PlayOptions.journal): the cycle median of each kind and
+their difference and ratio (issue 10's journal cost per cycle), and beside it the write +
+fsync of one cycle's records alone, timed on the very cycles of those games.
+
+    /work/venv/bin/python bench/bench_play.py [--agents 10 50 100] [--cycles 150]
+        [--secure | --journal]
 """
 
 from __future__ import annotations
@@ -28,6 +34,7 @@ import os
 import queue
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -38,6 +45,8 @@ import numpy as np
 import zenoh
 
 from chaincatch.coordinator.engine import start_game
+from chaincatch.coordinator.journal import JournalFile
+from chaincatch.coordinator.rules import Cycle
 from chaincatch.deploy.play import AgentProcesses, PlayOptions, coordinator_session, play
 from chaincatch.protocol import keys
 from chaincatch.protocol.messages import StateMsg, encode
@@ -180,6 +189,66 @@ def main_secure(agent_counts: list[int], cycles: int) -> int:
     return 0
 
 
+def journal_cycles(n: int, cycles: int, journal: bool) -> tuple[np.ndarray, list[Cycle]]:
+    """Seconds between the cycles of one game of `play`, with or without a journal; its
+    cycles."""
+    params = make_params(agents=n, seed=1, max_steps=cycles + SKIP)
+    marks: list[float] = []
+    played: list[Cycle] = []
+
+    def on_cycle(cycle: Cycle) -> None:
+        marks.append(time.perf_counter())
+        played.append(cycle)
+
+    with tempfile.TemporaryDirectory(prefix="bench-journal-") as tmp:
+        path = os.path.join(tmp, "game.journal") if journal else None
+        options = PlayOptions(join_timeout=60 + n, journal=path)
+        play(params, on_cycle=on_cycle, options=options)
+    return np.diff(np.asarray(marks[SKIP:])), played
+
+
+def journal_writes(n: int, played: list[Cycle]) -> np.ndarray:
+    """Seconds to journal each of `played` (a cycle record, written and fsynced)."""
+    start = start_game(make_params(agents=n, seed=1))
+    times = []
+    with (
+        tempfile.TemporaryDirectory(prefix="bench-journal-") as tmp,
+        JournalFile.open(os.path.join(tmp, "j"), "bench", start) as journal,
+    ):
+        for cycle in played:
+            started = time.perf_counter()
+            journal.cycle(cycle)
+            times.append(time.perf_counter() - started)
+    return np.asarray(times)
+
+
+def main_journal(agent_counts: list[int], cycles: int) -> int:
+    print(
+        f"{'N':>4} {'plain med':>9} {'journal med':>11} {'diff':>6} {'ratio':>6} "
+        f"{'write+fsync med':>15} {'p99':>6}"
+    )
+    for n in agent_counts:
+        games: dict[bool, list[np.ndarray]] = {False: [], True: []}
+        played: list[Cycle] = []
+        for journal in (False, True, True, False):  # ABBA: a drifting machine favours neither
+            times, cycles_played = journal_cycles(n, cycles, journal)
+            games[journal].append(times)
+            played += cycles_played
+        plain, journaled = np.concatenate(games[False]), np.concatenate(games[True])
+        writes = journal_writes(n, played)
+        print(
+            f"{n:>4} {ms(plain, 50):9.2f} {ms(journaled, 50):11.2f} "
+            f"{ms(journaled, 50) - ms(plain, 50):6.2f} {ms(journaled, 50) / ms(plain, 50):6.2f} "
+            f"{ms(writes, 50):15.2f} {ms(writes, 99):6.2f}",
+            flush=True,
+        )
+    print(
+        f"cycle times in ms, 2 games x {cycles} cycles each; ratio: journal / plain medians; "
+        "write+fsync: one cycle record journaled alone, on the same cycles"
+    )
+    return 0
+
+
 def state_payload(n: int) -> bytes:
     return encode(StateMsg.of("bench", start_game(make_params(agents=n, seed=1))))
 
@@ -220,11 +289,15 @@ if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--agents", type=int, nargs="+", default=[10, 50, 100])
     parser.add_argument("--cycles", type=int, default=150)
-    parser.add_argument("--secure", action="store_true", help="play beside play --secure")
+    kind = parser.add_mutually_exclusive_group()
+    kind.add_argument("--secure", action="store_true", help="play beside play --secure")
+    kind.add_argument("--journal", action="store_true", help="play with and without a journal")
     parser.add_argument("--echo", nargs=2, metavar=("ENDPOINT", "INDEX"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.echo:
         sys.exit(echo(args.echo[0], int(args.echo[1])))
     if args.secure:
         sys.exit(main_secure(args.agents, args.cycles))
+    if args.journal:
+        sys.exit(main_journal(args.agents, args.cycles))
     sys.exit(main(args.agents, args.cycles))

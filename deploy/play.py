@@ -20,13 +20,14 @@ import queue
 import sys
 import uuid
 from collections.abc import Callable, Iterator, Sequence
-from contextlib import AbstractContextManager, contextmanager
-from dataclasses import dataclass, field
+from contextlib import AbstractContextManager, ExitStack, contextmanager
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from chaincatch.coordinator.engine import Placement, start_game
 from chaincatch.coordinator.game_cli import join_timeout_for
 from chaincatch.coordinator.hardware import HardwareSettings
+from chaincatch.coordinator.journal import JournalFile
 from chaincatch.coordinator.node import CoordinatorSettings, FrameSink, Outcome, run_coordinator
 from chaincatch.coordinator.rules import Cycle
 from chaincatch.deploy.processes import (
@@ -75,6 +76,8 @@ class PlayOptions:
     network: NetworkFactory | None = None  # None: loopback_network (--secure: TLS and ACL)
     on_frame: FrameSink | None = None  # the coordinator's monitor frames (an MCAP recording)
     rate: float = 0.0  # at most this many cycles a second (0: as fast as possible)
+    journal: str | None = None  # the coordinator journals each cycle here (a new file: play
+    # never resumes; bench_play --journal measures its cost)
 
     def timeout_for(self, agents: int) -> float:
         return join_timeout_for(agents, self.join_timeout)
@@ -232,7 +235,10 @@ def play(
         rate=options.rate,
     )
     network = options.network or loopback_network
-    with network(start.names, game) as net:
+    with ExitStack() as stack, network(start.names, game) as net:
+        if options.journal is not None:
+            journal = stack.enter_context(JournalFile.open(options.journal, game, start))
+            settings = replace(settings, journal=journal)
         endpoint = net.endpoint
         print(f"chaincatch play: game {game} on {endpoint}", file=sys.stderr)
         with agent_processes(start.names, game, endpoint, options, net.agent_options) as agents:

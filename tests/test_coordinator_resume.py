@@ -23,8 +23,11 @@ from pathlib import Path
 import pytest
 from process_cases import trace_steps
 
+from chaincatch.coordinator.engine import simulate
 from chaincatch.coordinator.journal import read_journal
+from chaincatch.deploy.play import PlayOptions, play
 from chaincatch.deploy.processes import free_port
+from chaincatch.protocol.params import make_params
 
 pytestmark = pytest.mark.integration
 
@@ -99,3 +102,15 @@ def test_a_killed_coordinator_resumes_the_game_from_its_journal(tmp_path: Path, 
     assert codes == [0, 0, 0, 0]
     assert trace.read_text() == expected.read_text()
     assert "resumed from its journal at cycle" in log.read_text()
+
+
+def test_play_with_a_journal_journals_every_cycle_it_plays(tmp_path: Path) -> None:
+    """`PlayOptions.journal` (bench_play --journal measures its cost): one record a cycle."""
+    params = make_params(agents=3, seed=4, width=20, height=20, max_steps=25, chain="random")
+    path = tmp_path / "play.journal"
+    outcome, codes = play(params, options=PlayOptions(journal=str(path)))
+    journal = read_journal(path.read_bytes())
+    assert codes == {f"robot-{i}": 0 for i in range(3)}
+    assert outcome.result == simulate(params)
+    assert [c["step"] for c in journal.cycles] == list(range(1, outcome.played + 1))
+    assert sorted(journal.tokens) == [0, 1, 2]
