@@ -19,8 +19,8 @@ from typing import TextIO
 from chaincatch.checks import PORT
 from chaincatch.errors import ConfigError
 from chaincatch.monitor.foxglove_live import DEFAULT_PORT, FoxgloveFeed, FoxgloveServer
-from chaincatch.monitor.replay_cli import add_page_options
-from chaincatch.monitor.server import MonitorServer, serve_until_stopped
+from chaincatch.monitor.replay_cli import add_page_options, viewers_from_args
+from chaincatch.monitor.server import MonitorServer, Viewers, serve_until_stopped
 from chaincatch.monitor.sources import FrameSource
 from chaincatch.monitor.terminal import follow
 from chaincatch.protocol.zconfig import add_zenoh_options, options_from_args
@@ -111,6 +111,7 @@ def run(args: argparse.Namespace) -> int:
             game=args.game,
             open_browser=args.open_browser,
             page=not args.no_page,
+            viewers=viewers_from_args(args),
         )
     finally:
         if foxglove is not None:
@@ -129,6 +130,7 @@ def monitor(
     out: TextIO = sys.stdout,
     stop: threading.Event | None = None,
     page: bool = True,
+    viewers: Viewers | None = None,
 ) -> int:
     """Serve (or draw in the terminal) the games of `source` until stopped.
 
@@ -138,7 +140,7 @@ def monitor(
         return _terminal(source, game, out)
     if not page:
         return _read_only(source, out, stop)
-    server = MonitorServer(source=source, port=port)
+    server = MonitorServer(source=source, port=port, viewers=viewers)
     return serve_until_stopped(
         server, lambda url: f"chaincatch monitor: {url}  (Ctrl-C to stop)", out, open_browser, stop
     )

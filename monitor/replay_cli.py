@@ -14,11 +14,19 @@ import threading
 from pathlib import Path
 from typing import TextIO
 
-from chaincatch.checks import PORT, number
+from chaincatch.checks import PORT, integer, number, seconds
 from chaincatch.monitor.replay import ReplaySource, compact_trace, read_trace
-from chaincatch.monitor.server import MonitorServer, serve_until_stopped
+from chaincatch.monitor.server import (
+    IDLE_S,
+    MAX_VIEWERS,
+    MonitorServer,
+    Viewers,
+    serve_until_stopped,
+)
 from chaincatch.monitor.sources import paced
 from chaincatch.monitor.terminal import follow
+
+MAX_VIEWERS_LIMIT = 10_000  # a thread each
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -62,6 +70,32 @@ def add_page_options(parser: argparse.ArgumentParser) -> None:
         help="only print the page's URL (the default)",
     )
     parser.set_defaults(open_browser=False)
+    parser.add_argument(
+        "--max-viewers",
+        type=integer(1, MAX_VIEWERS_LIMIT),
+        default=MAX_VIEWERS,
+        metavar="N",
+        help=f"viewers served at once; one more is answered 503 (default {MAX_VIEWERS})",
+    )
+    parser.add_argument(
+        "--allow-host",
+        metavar="NAME",
+        action="append",
+        default=[],
+        help="a host name the page may be reached by, besides localhost and IP addresses "
+        "(repeatable; any other Host header is refused, against DNS rebinding)",
+    )
+    parser.add_argument(
+        "--idle-timeout",
+        type=seconds,
+        default=IDLE_S,
+        metavar="S",
+        help=f"close a connection that sends no whole request in S seconds (default {IDLE_S:g})",
+    )
+
+
+def viewers_from_args(args: argparse.Namespace) -> Viewers:
+    return Viewers(args.max_viewers, tuple(args.allow_host), args.idle_timeout)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -71,6 +105,7 @@ def run(args: argparse.Namespace) -> int:
         open_browser=args.open_browser,
         terminal=args.terminal,
         speed=args.speed,
+        viewers=viewers_from_args(args),
     )
 
 
@@ -82,6 +117,7 @@ def replay(
     speed: float = 25.0,
     out: TextIO = sys.stdout,
     stop: threading.Event | None = None,
+    viewers: Viewers | None = None,
 ) -> int:
     """Show one trace until stopped; a broken trace raises TraceError (exit code 2)."""
     trace = read_trace(trace_path)
@@ -90,7 +126,7 @@ def replay(
         with contextlib.suppress(KeyboardInterrupt):  # Ctrl-C ends a replay: not an error
             follow(paced(ReplaySource(trace, game).frames(), speed), out, ansi=out.isatty())
         return 0
-    server = MonitorServer(replay=compact_trace(trace, game), port=port)
+    server = MonitorServer(replay=compact_trace(trace, game), port=port, viewers=viewers)
     return serve_until_stopped(
         server,
         lambda url: (

@@ -39,6 +39,7 @@ import threading
 import time
 import webbrowser
 from collections.abc import Callable
+from dataclasses import dataclass
 from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
@@ -234,6 +235,16 @@ class _Tracking:
             self.monitor.streams.discard(self.connection)
 
 
+@dataclass(frozen=True)
+class Viewers:
+    """Who may watch: how many at once (`--max-viewers`) and by which extra host names
+    besides loopback and IP addresses (`--allow-host`)."""
+
+    max_viewers: int = MAX_VIEWERS
+    allowed_hosts: tuple[str, ...] = ()
+    idle_timeout: float = IDLE_S  # `--idle-timeout`: to send a whole request
+
+
 class MonitorServer:
     """The monitor on http://127.0.0.1:port/: live from `source`, or a `replay` (compact)."""
 
@@ -245,15 +256,14 @@ class MonitorServer:
         host: str = "127.0.0.1",
         hub: Hub | None = None,
         max_rate: float = MAX_SEND_RATE,
-        max_viewers: int = MAX_VIEWERS,
-        allowed_hosts: tuple[str, ...] = (),
-        idle_timeout: float = IDLE_S,
+        viewers: Viewers | None = None,
     ) -> None:
+        viewers = viewers or Viewers()
         self.source = source
-        self.max_viewers = max_viewers
-        self.max_connections = max_viewers + SPARE_CONNECTIONS
-        self.idle_timeout = idle_timeout
-        self.allowed_hosts = LOOPBACK_NAMES | {host_name(h) for h in (host, *allowed_hosts)}
+        self.max_viewers = viewers.max_viewers
+        self.max_connections = viewers.max_viewers + SPARE_CONNECTIONS
+        self.idle_timeout = viewers.idle_timeout
+        self.allowed_hosts = LOOPBACK_NAMES | {host_name(h) for h in (host, *viewers.allowed_hosts)}
         self.connections = 0
         self.send_interval = 1.0 / max_rate if max_rate > 0 else 0.0
         self.hub = hub or Hub()
