@@ -127,12 +127,13 @@ def play_with_emulated_radio(
     inbox: Inbox | None = None,
     robots_file: str | None = None,
     hardware: HardwareOptions | None = None,
-    on_ready: Callable[[str, str], None] | None = None,
+    on_ready: Callable[[str, str, AgentProcesses], None] | None = None,
 ) -> tuple[Outcome, dict[str, int]]:
     """`play` with every move sent through `chaincatch gateway` and the emulated radio.
 
     The exit codes are the agents' and those of "gateway" and "emulate-radio";
-    `on_ready(game, endpoint)` is called once the gateway is started (tests listen there);
+    `on_ready(game, endpoint, agents)` is called once the gateway is started (tests listen
+    there; `--monitor` serves its page);
     the outcome's `robots` counts what the gateway's reports said.
     """
     options, hardware = options or PlayOptions(), hardware or HardwareOptions()
@@ -150,6 +151,7 @@ def play_with_emulated_radio(
         waiting = HardwareSettings(hardware.barrier_timeout, robots=frozenset(robots))
 
         def gateway_up(game: str, endpoint: str, agents: AgentProcesses) -> None:
+            network = agents.network.options_of(GATEWAY) if agents.network else None
             argv = chaincatch_argv(
                 GATEWAY,
                 "--port",
@@ -158,14 +160,13 @@ def play_with_emulated_radio(
                 robots_file,
                 "--game",
                 game,
-                "--connect",
-                endpoint,
+                *(network.argv() if network else ("--connect", endpoint)),
                 *hardware.gateway_argv,
                 python=options.python,
             )
             stack.enter_context(gateway_process(argv, logs, codes))
             if on_ready is not None:
-                on_ready(game, endpoint)
+                on_ready(game, endpoint, agents)
 
         outcome, agent_codes = play(
             params,

@@ -8,8 +8,9 @@ the others). Agents start in parallel; the join timeout grows with their number,
 
 Hooks: `PlayOptions.hardware` makes the coordinator wait each cycle for the XBee gateway's
 "every move done" (`--hardware emulated`); `on_ready(game, endpoint, agents)`
-runs once the agents are started (`--monitor` serves the monitor page from there), and the
-coordinator's endpoint is printed so that `chaincatch monitor --connect` can follow too.
+runs once the agents are started (`--monitor` serves the monitor page from there; the
+gateway and a monitor join with `agents.network.options_of(part)`: their own credential
+under `--secure`), and the coordinator's endpoint is printed so that `chaincatch monitor --connect` can follow too.
 """
 
 from __future__ import annotations
@@ -57,6 +58,14 @@ class PlayNetwork:
     transport: ZenohTransport
     endpoint: str  # printed, and given to on_ready
     agent_options: Callable[[str], ZenohOptions]  # robot name -> its Zenoh options
+    # "gateway" or "monitor" -> its Zenoh options (None: a plain client of `endpoint`)
+    part_options: Callable[[str], ZenohOptions] | None = None
+
+    def options_of(self, part: str) -> ZenohOptions:
+        """How the gateway or a monitor of this game joins it (its own credential, if any)."""
+        if self.part_options is not None:
+            return self.part_options(part)
+        return ZenohOptions(connect=(self.endpoint,))
 
 
 # (robot names, game id) -> the network, open while the context lasts
@@ -120,6 +129,7 @@ class AgentProcesses:
     logs: dict[str, Path] = field(default_factory=dict)
     codes: dict[str, int] = field(default_factory=dict)
     template: Template | None = None
+    network: PlayNetwork | None = None  # where they play: on_ready's gateway and monitor too
 
     def start(self, name: str, argv: Sequence[str], log_path: Path) -> None:
         self.logs[name] = log_path
@@ -242,6 +252,7 @@ def play(
         endpoint = net.endpoint
         print(f"chaincatch play: game {game} on {endpoint}", file=sys.stderr)
         with agent_processes(start.names, game, endpoint, options, net.agent_options) as agents:
+            agents.network = net
             if on_ready is not None:
                 on_ready(game, endpoint, agents)
             outcome = run_coordinator(net.transport, inbox, start, settings, on_cycle=on_cycle)

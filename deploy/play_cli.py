@@ -24,8 +24,7 @@ from chaincatch.coordinator.game_cli import (
 )
 from chaincatch.coordinator.options import add_game_options, add_memory_option, game_from_args
 from chaincatch.coordinator.simulate_cli import add_output_options, check_outputs
-from chaincatch.deploy.play import NetworkFactory, PlayOptions, play
-from chaincatch.errors import ConfigError
+from chaincatch.deploy.play import AgentProcesses, NetworkFactory, PlayOptions, play
 from chaincatch.protocol.transport import Inbox, Stop, next_event, stop_on_signals
 from chaincatch.protocol.zconfig import ZenohOptions
 
@@ -90,8 +89,10 @@ def live_monitor(wanted: bool, port: int) -> Iterator[Callable[..., None] | None
 
     servers: list[MonitorServer] = []
 
-    def attach(game: str, endpoint: str, *_: object) -> None:
-        source = open_live_source(ZenohOptions(connect=(endpoint,)), game)
+    def attach(game: str, endpoint: str, agents: AgentProcesses) -> None:
+        network = agents.network  # under --secure: the read-only monitor's credential
+        options = network.options_of("monitor") if network else ZenohOptions(connect=(endpoint,))
+        source = open_live_source(options, game)
         servers.append(MonitorServer(source=source, port=port).start())
         print(f"chaincatch play: monitor on {servers[-1].url}", file=sys.stderr, flush=True)
 
@@ -112,12 +113,9 @@ def keep_monitor_open(inbox: Inbox) -> None:
         continue
 
 
-def secure_network(args: argparse.Namespace) -> NetworkFactory:
-    """`--secure`: the network of deploy/secure_play.py (checked before anything starts)."""
-    if args.hardware or args.monitor:
-        raise ConfigError(
-            "--secure does not combine with --hardware or --monitor yet; drop one of them"
-        )
+def secure_network() -> NetworkFactory:
+    """`--secure`: the network of deploy/secure_play.py (the gateway and the monitor page
+    join it with their own credentials)."""
     from chaincatch.deploy.secure_play import secure_network  # needs the 'secure' extra
 
     return secure_network
@@ -140,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
         rate=pace(args),
     )
     if args.secure:
-        options = replace(options, network=secure_network(args))
+        options = replace(options, network=secure_network())
     inbox: Inbox = queue.SimpleQueue()
     stop_on_signals(inbox)
     with (

@@ -11,7 +11,8 @@ and one self-contained Zenoh config per part:
                             a client of the router over TLS with its own certificate
     DIR/ca.pem              the authority's certificate (public; for inspection)
 
-Each config carries its certificates inline (base64), so a host needs only its own file:
+Each config carries its certificates inline (base64) and names its game (Zenoh's
+`metadata`: a monitor follows that game by default), so a host needs only its own file:
 `chaincatch agent --robot fb1 --config robot-fb1.json5`. Every config holds a private key:
 they are written with mode 0600 in a directory of mode 0700. An existing DIR is never
 written into without `--force`. The authority's private key is not kept: running again
@@ -33,7 +34,7 @@ from typing import Any
 
 from chaincatch.deploy.deployment import NO_ZENOH, Deployment, Process, load_deployment
 from chaincatch.errors import ConfigError
-from chaincatch.protocol.access import Part, config_file, parts_of, zenoh_acl
+from chaincatch.protocol.access import CREDENTIAL_METADATA, Part, config_file, parts_of, zenoh_acl
 
 LOOPBACK_NAMES = ("localhost", "127.0.0.1", "::1")
 ANY_ADDRESS = {"0.0.0.0", "::", "[::]"}
@@ -140,7 +141,9 @@ def router_config(listen: Sequence[str], ca: bytes, cert: bytes, key: bytes, acl
     return _json5("chaincatch router --config router.json5 (written by chaincatch secure)", config)
 
 
-def client_config(part: Part, connect: Sequence[str], ca: bytes, cert: bytes, key: bytes) -> bytes:
+def client_config(
+    part: Part, connect: Sequence[str], ca: bytes, cert: bytes, key: bytes, game: str
+) -> bytes:
     tls = {
         "root_ca_certificate_base64": _b64(ca),
         "connect_certificate_base64": _b64(cert),
@@ -152,6 +155,8 @@ def client_config(part: Part, connect: Sequence[str], ca: bytes, cert: bytes, ke
         "connect": {"endpoints": list(connect)},
         "scouting": NO_SCOUTING,
         "transport": {"link": {"tls": tls}},
+        # the game this credential belongs to: `chaincatch monitor` follows it by default
+        "metadata": {CREDENTIAL_METADATA: {"game": game, "part": part.common_name}},
     }
     return _json5(f"the credential of {part.common_name} (written by chaincatch secure)", config)
 
@@ -189,7 +194,9 @@ def secure_files(deployment: Deployment) -> list[SecureFile]:
     for part in parts_of(deployment.robots):
         mine = issue(ca, part.common_name)
         connect = part_connect(deployment, part)
-        config = client_config(part, connect, ca_pem, mine.certificate, mine.private_key)
+        config = client_config(
+            part, connect, ca_pem, mine.certificate, mine.private_key, deployment.game
+        )
         files.append(SecureFile(config_file(part), config))
     return files
 

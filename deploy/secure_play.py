@@ -3,8 +3,10 @@
 Throwaway credentials for this game's robots (secure.py, in a temporary directory removed
 afterwards), a router in this process running the generated `router.json5` (TLS only,
 client certificates, deny by default), the coordinator a client of it with its own
-credential, and each agent process a client with its robot's. So every message of the
-game crosses the router's rules, as in a secured lab, and CI exercises all of it.
+credential, and each agent process a client with its robot's; the gateway of `--hardware`
+and the page of `--monitor` join with the gateway's and the read-only monitor's. So every
+message of the game crosses the router's rules, as in a secured lab, and CI exercises all
+of it.
 """
 
 from __future__ import annotations
@@ -59,6 +61,7 @@ def secure_network(names: Sequence[str], game: str, tries: int = 5) -> Iterator[
                     transport,
                     endpoint.replace("tcp/", "tls/", 1),
                     lambda name: ZenohOptions(config=str(creds / config_file(Part(ROBOT, name)))),
+                    lambda part: ZenohOptions(config=str(creds / config_file(Part(part)))),
                 )
             return
 

@@ -23,7 +23,7 @@ from chaincatch.monitor.replay_cli import add_page_options
 from chaincatch.monitor.server import MonitorServer, serve_until_stopped
 from chaincatch.monitor.sources import FrameSource
 from chaincatch.monitor.terminal import follow
-from chaincatch.protocol.zconfig import add_zenoh_options, options_from_args
+from chaincatch.protocol.zconfig import ZenohOptions, add_zenoh_options, options_from_args
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -93,7 +93,9 @@ def run(args: argparse.Namespace) -> int:
     from chaincatch.monitor.zenoh_live import open_live_source  # Zenoh only when it runs
 
     check_foxglove_options(args)
-    source: FrameSource = open_live_source(options_from_args(args), args.game)
+    network = options_from_args(args)
+    args.game = watched_game(network, args.game)
+    source: FrameSource = open_live_source(network, args.game)
     foxglove = None
     try:
         if args.foxglove:
@@ -118,6 +120,26 @@ def run(args: argparse.Namespace) -> int:
         close = getattr(source, "close", None)
         if callable(close):
             close()
+
+
+def watched_game(network: ZenohOptions, game: str | None) -> str | None:
+    """`--game`, else the game a secured lab's credential names (`--config` of `chaincatch
+    secure`); ConfigError for a credential that names none: its router denies every game's
+    feed (`chaincatch/*/monitor`) to a monitor, which would then wait in silence."""
+    if game is not None or network.config is None:
+        return game
+    from chaincatch.protocol.zconfig import build_config, credential_of, has_client_certificate
+
+    config = build_config(network)
+    named = (credential_of(config) or {}).get("game")
+    if named:
+        return named
+    if has_client_certificate(config):
+        raise ConfigError(
+            f"--config {network.config} is a secured lab's credential: its router lets a "
+            "monitor watch its own game only, not every game's feed; give --game ID"
+        )
+    return None
 
 
 def monitor(

@@ -30,6 +30,7 @@ from chaincatch.protocol import keys
 PUT, SUBSCRIBE, QUERY, SERVE, TOKEN, WATCH = "put", "subscribe", "query", "serve", "token", "watch"
 ACTIONS = (PUT, SUBSCRIBE, QUERY, SERVE, TOKEN, WATCH)
 COORDINATOR, ROBOT, GATEWAY, MONITOR = "coordinator", "robot", "gateway", "monitor"
+CREDENTIAL_METADATA = "chaincatch"  # a credential's Zenoh `metadata` entry: {game, part}
 
 
 @dataclass(frozen=True)
@@ -49,7 +50,7 @@ GRANTS: tuple[Grant, ...] = (
     # the coordinator: the only one to seat robots and to say what the game is
     *_grants(COORDINATOR, SERVE, "join/*", "monitor/header", "start"),
     *_grants(COORDINATOR, PUT, "state", "events", "monitor", "start", "gateway/goal"),
-    *_grants(COORDINATOR, SUBSCRIBE, "move/*", "gateway/done"),
+    *_grants(COORDINATOR, SUBSCRIBE, "move/*", "gateway/done", "gateway/health"),
     *_grants(COORDINATOR, TOKEN, "coordinator"),
     *_grants(COORDINATOR, WATCH, "alive/*", "gateway/alive"),
     # a robot's agent: its own seat, its own moves, its own presence; it reads the game

@@ -30,6 +30,7 @@ from pathlib import Path
 import zenoh
 
 from chaincatch.errors import ConfigError
+from chaincatch.protocol.access import CREDENTIAL_METADATA
 
 MODES = ("peer", "client", "router")
 LEASE_MS = 1500  # Zenoh's default is 10 000: a hung agent would cost a 10 s cycle
@@ -135,6 +136,30 @@ def build_config(options: ZenohOptions) -> zenoh.Config:
             raise ConfigError(f"--cfg {item!r}: write KEY:VALUE, e.g. 'mode:\"client\"'")
         _insert(config, key, value)
     return config
+
+
+def credential_of(config: zenoh.Config) -> dict[str, str] | None:
+    """What a client credential of `chaincatch secure` says of itself (its game and part),
+    or None for a config that is no such credential."""
+    try:
+        metadata = json.loads(config.get_json("metadata"))
+    except (zenoh.ZError, ValueError):
+        return None
+    found = metadata.get(CREDENTIAL_METADATA) if isinstance(metadata, dict) else None
+    if not isinstance(found, dict):
+        return None
+    return {str(k): str(v) for k, v in found.items()}
+
+
+def has_client_certificate(config: zenoh.Config) -> bool:
+    """Whether `config` dials with a TLS client certificate (a secured lab's part)."""
+    for key in ("connect_certificate_base64", "connect_certificate"):
+        try:
+            if json.loads(config.get_json(f"transport/link/tls/{key}")):
+                return True
+        except (zenoh.ZError, ValueError):
+            continue
+    return False
 
 
 def mode_of(config: zenoh.Config) -> str:

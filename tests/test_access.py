@@ -49,7 +49,7 @@ TABLE: dict[str, dict[str, set[Part]]] = {
     keys.coordinator(GAME): {TOKEN: {C}, WATCH: {FB1, FB2, G, M}},
     keys.gateway_goal(GAME): {PUT: {C}, SUBSCRIBE: {G}},
     keys.gateway_done(GAME): {PUT: {G}, SUBSCRIBE: {C, M}},
-    keys.gateway_health(GAME): {PUT: {G}, SUBSCRIBE: {M}},
+    keys.gateway_health(GAME): {PUT: {G}, SUBSCRIBE: {C, M}},
     keys.gateway_alive(GAME): {TOKEN: {G}, WATCH: {C, M}},
 }
 

@@ -249,7 +249,7 @@ def test_faults_mid_game_are_survived_and_an_unreachable_robot_does_not_stop_the
     def on_cycle(cycle: Cycle) -> None:
         steps[cycle.state.step] = cycle.state.positions.tolist()
 
-    def on_ready(game: str, endpoint: str) -> None:
+    def on_ready(game: str, endpoint: str, *_: object) -> None:
         opened.append((game, *listen(endpoint, game)))
 
     hardware = HardwareOptions(

@@ -15,6 +15,7 @@ import subprocess
 import sys
 import threading
 import time
+import urllib.request
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -311,14 +312,48 @@ def test_play_secure_is_the_simulated_game_over_tls_and_the_access_rules(tmp_pat
     assert " on tls/127.0.0.1:" in played.stderr
 
 
-def test_play_secure_refuses_what_it_cannot_secure_yet() -> None:
-    done = subprocess.run(
-        chaincatch("play", "--secure", "--monitor", "--agents", "3"),
+def test_play_secure_with_robots_and_the_monitor_is_the_simulated_game(tmp_path: Path) -> None:
+    """`play --secure --hardware emulated --monitor`: the gateway joins with the gateway's
+    credential, the page with the read-only monitor's, every link TLS through the rules."""
+    game = ["--agents", "4", "--seed", "5", "--width", "20", "--height", "20", "--max-steps", "40"]
+    simulate = subprocess.run(
+        chaincatch("simulate", *game, "--json", "--trace", str(tmp_path / "sim.jsonl")),
         capture_output=True,
         text=True,
-        timeout=60,
+        check=True,
     )
-    assert done.returncode == 2 and "--secure does not combine" in done.stderr
+    argv = ["play", "--secure", "--hardware", "emulated", "--monitor", *game, "--json"]
+    proc = subprocess.Popen(
+        chaincatch(*argv, "--trace", str(tmp_path / "play.jsonl")),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    lines: list[str] = []
+    try:
+        assert proc.stderr is not None
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline and not (lines and "stays open" in lines[-1]):
+            lines.append(proc.stderr.readline())
+            assert lines[-1], "".join(lines)[-3000:]
+        url = next(ln.split("monitor on ", 1)[1].strip() for ln in lines if "monitor on " in ln)
+        with urllib.request.urlopen(url + "api/games", timeout=10) as response:
+            games = json.loads(response.read())["games"]
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    log = "".join(lines) + err
+    assert proc.returncode == 0, log[-3000:]
+    assert out == simulate.stdout
+    assert (tmp_path / "play.jsonl").read_bytes() == (tmp_path / "sim.jsonl").read_bytes()
+    steps = json.loads(out)["steps"]
+    assert f"hardware: {steps} cycle(s), {steps} reported, 0 without a report" in log
+    assert " on tls/127.0.0.1:" in log
+    # the page saw the whole game through the monitor's credential
+    assert len(games) == 1 and games[0]["over"] and games[0]["step"] == steps
 
 
 def trace_steps(path: Path) -> list[dict[str, Any]]:
@@ -414,3 +449,65 @@ def test_a_secured_deployment_with_a_gateway_plays_simulates_game(tmp_path: Path
     assert json.loads(launched.stdout) == json.loads(simulated.stdout)
     steps = json.loads(launched.stdout)["steps"]
     assert f"hardware: {steps} cycle(s), {steps} reported, 0 without a report" in launched.stderr
+
+
+def monitor_process(lab: Lab, *argv: str) -> tuple[subprocess.Popen[str], str]:
+    """`chaincatch monitor` with the read-only monitor credential; it and its page's URL."""
+    proc = subprocess.Popen(
+        chaincatch("monitor", "--config", lab.config("monitor"), "--port", "0", *argv),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    assert proc.stdout is not None
+    line = proc.stdout.readline()
+    assert "chaincatch monitor: http://" in line, proc.communicate(timeout=30)
+    return proc, line.split("chaincatch monitor: ", 1)[1].split()[0]
+
+
+def test_a_real_monitor_process_watches_the_secured_game(lab: Lab, tmp_path: Path) -> None:
+    expected = simulated(tmp_path)
+    watchers = [monitor_process(lab, "--game", GAME), monitor_process(lab)]
+    coordinator = coordinator_process(lab, *GAME_ARGS, "--json")
+    agents = [
+        subprocess.Popen(
+            chaincatch(
+                "agent", "--robot", name, "--game", GAME, "--config", lab.config(f"robot-{name}")
+            ),
+            stderr=subprocess.DEVNULL,
+        )
+        for name in ROBOTS
+    ]
+    try:
+        out, _ = coordinator.communicate(timeout=240)
+        time.sleep(1.0)
+        seen = []
+        for _, url in watchers:
+            with urllib.request.urlopen(url + "api/games", timeout=10) as response:
+                seen.append(json.loads(response.read())["games"])
+    finally:
+        procs: list[subprocess.Popen[Any]] = [coordinator, *agents, *(w for w, _ in watchers)]
+        for proc in procs:
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+                proc.communicate(timeout=30)
+    assert [w.returncode for w, _ in watchers] == [0, 0]
+    assert json.loads(out) == expected
+    for games in seen:  # with --game, and with the game its credential names
+        assert len(games) == 1 and games[0]["over"] and games[0]["step"] == expected["steps"]
+
+
+def test_a_monitor_credential_that_names_no_game_needs_game(lab: Lab, tmp_path: Path) -> None:
+    text = Path(lab.config("monitor")).read_text()
+    config = json.loads(text.split("\n", 1)[1])
+    del config["metadata"]  # a credential made by hand, or by an older chaincatch secure
+    bare = tmp_path / "monitor.json5"
+    bare.write_text(json.dumps(config))
+    done = subprocess.run(
+        chaincatch("monitor", "--config", str(bare), "--port", "0"),
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == 2
+    assert "watch its own game only" in done.stderr and "give --game ID" in done.stderr
