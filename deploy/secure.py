@@ -31,6 +31,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from chaincatch.checks import out_dir
 from chaincatch.deploy.deployment import NO_ZENOH, Deployment, Process, load_deployment
 from chaincatch.errors import ConfigError
 from chaincatch.protocol.access import Part, config_file, parts_of, zenoh_acl
@@ -196,10 +197,10 @@ def secure_files(deployment: Deployment) -> list[SecureFile]:
 
 def write_files(files: Iterable[SecureFile], out: Path, force: bool) -> list[Path]:
     """Write `files` into `out` (made with mode 0700); ConfigError if it exists unforced."""
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out} is a file, not a directory; choose another --out")
     if out.exists() and not force:
         raise ConfigError(f"{out} exists; give --force to replace its credentials")
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"{out} is not a directory; choose another --out")
     out.mkdir(mode=0o700, parents=True, exist_ok=True)
     written = []
     for item in files:
@@ -238,6 +239,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.out:
+        out_dir(args.out)  # a file there: refused before any key is made
     deployment = load_deployment(args.file)
     out = Path(args.out) if args.out else deployment.security
     if out is None:

@@ -15,7 +15,7 @@ import signal
 import sys
 from pathlib import Path
 
-from chaincatch.checks import INT64_MAX, integer
+from chaincatch.checks import INT64_MAX, integer, out_dir
 from chaincatch.coordinator.options import add_game_options, given_options
 from chaincatch.errors import ConfigError
 from chaincatch.experiment.outputs import write_outputs
@@ -158,7 +158,7 @@ def run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, raise_interrupt)
     plan = plan_from_args(args)
     jobs = jobs_from_args(args)
-    out = Path(args.out)
+    out = out_dir(args.out)  # a file there would be a traceback in mkdir (issue 12)
     return main(
         plan,
         out,
