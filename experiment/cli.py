@@ -158,7 +158,7 @@ def run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, raise_interrupt)
     plan = plan_from_args(args)
     jobs = jobs_from_args(args)
-    out = out_dir(args.out)  # a file there would be a traceback in mkdir (issue 12)
+    out = out_dir(args.out)
     return main(
         plan,
         out,
