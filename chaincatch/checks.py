@@ -175,10 +175,14 @@ def integer(low: int | None = None, high: int | None = None) -> Callable[[str], 
 
 
 def number(
-    low: float | None = None, high: float | None = None, above: float | None = None
+    low: float | None = None,
+    high: float | None = None,
+    above: float | None = None,
+    rule: str | None = None,
 ) -> Callable[[str], float]:
-    """An argparse type: a finite number in range (NaN and inf refused)."""
-    rule = number_rule(low, high, above)
+    """An argparse type: a finite number in range (NaN and inf refused); `rule` says what
+    is allowed in the option's own words (default: the range)."""
+    rule = rule or number_rule(low, high, above)
 
     def parse(text: str) -> float:
         try:

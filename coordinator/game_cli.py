@@ -47,7 +47,7 @@ def add_timing_options(parser: argparse.ArgumentParser) -> None:
     )
     t.add_argument(
         "--rate",
-        type=number(low=0),
+        type=number(low=0, rule="a rate: cycles per second >= 0 (0: as fast as possible)"),
         default=None,
         metavar="HZ",
         help="at most HZ cycles a second: a cycle takes at least 1/HZ s (0: as fast as "

@@ -198,6 +198,7 @@ class Coordinator:
     robots: BarrierStats = field(default_factory=BarrierStats)
     opened_at: float = 0.0  # when the open cycle's state first went out (the pace)
     answered_at: float = 0.0  # when a cycle last had a robot's move
+    stop: Stopped | None = None  # a stop that came after a cycle was played, before the next
 
     def __post_init__(self) -> None:
         self.roster = Roster(self.state.names)
@@ -426,12 +427,19 @@ def open_cycle(node: Coordinator) -> None:
 
 
 def keep_pace(node: Coordinator) -> None:
-    """With a rate: handle events until 1/rate has passed since the open cycle began."""
+    """With a rate: handle events until 1/rate has passed since the open cycle began.
+
+    The cycle is played already: a stop meanwhile is kept in `node.stop`, for the game's
+    loop to honour once that cycle is recorded (its trace line, its catches in the result).
+    """
     if node.settings.rate <= 0:
         return
     left = node.opened_at + 1.0 / node.settings.rate - node.clock()
     if left > 0:
-        wait_until(node, lambda: False, left)
+        try:
+            wait_until(node, lambda: False, left)
+        except Stopped as stop:
+            node.stop = stop
 
 
 def send_state(node: Coordinator) -> None:
@@ -464,7 +472,7 @@ def play_cycle(node: Coordinator) -> Cycle:
         node.settings.journal.seats(node.roster.tokens)
         node.settings.journal.cycle(cycle)
     keep_pace(node)
-    if not node.state.over:
+    if not node.state.over and node.stop is None:
         open_cycle(node)
     node.transport.publish(keys.events(node.game), encode(events_of(node.game, cycle)))
     return cycle
@@ -588,6 +596,8 @@ def run_coordinator(
                 publish_frame(node, monitor_step(node, cycle))
                 if on_cycle is not None:
                     on_cycle(cycle)
+                if node.stop is not None:
+                    raise node.stop
                 check_absent(node)
         except Stopped as stop:
             log.warning("coordinator stopped (%s) at cycle %d", stop, node.state.step)
