@@ -64,6 +64,15 @@ def wait_for_steps(trace: Path, steps: int, proc: subprocess.Popen[bytes]) -> No
     assert trace_steps(trace) >= steps, "the game did not get going"
 
 
+def wait_for_journal(journal: Path, step: int, proc: subprocess.Popen[bytes]) -> None:
+    deadline = time.monotonic() + 90
+    while time.monotonic() < deadline and proc.poll() is None:
+        if read_journal(journal.read_bytes()).last_step >= step:
+            return
+        time.sleep(0.01)
+    raise AssertionError(f"the resumed game never journaled cycle {step}")
+
+
 @pytest.mark.parametrize("rate", ["25", "0"], ids=["between-cycles", "mid-cycle"])
 def test_a_killed_coordinator_resumes_the_game_from_its_journal(tmp_path: Path, rate: str) -> None:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
@@ -88,7 +97,7 @@ def test_a_killed_coordinator_resumes_the_game_from_its_journal(tmp_path: Path, 
         killed_at = read_journal(journal.read_bytes()).last_step
         restarted = time.monotonic()
         second = start(coordinator, log)
-        wait_for_steps(trace, killed_at + 1, second)
+        wait_for_journal(journal, killed_at + 1, second)  # fsynced each cycle: no buffer lag
         print(f"\nkilled after cycle {killed_at}; the next cycle {time.monotonic() - restarted:.2f} s "
               "after the restart (process start included)")  # fmt: skip
         assert second.wait(120) == 0, log.read_text()

@@ -80,6 +80,18 @@ def game(tmp_path: Path, endpoint: str, *extra: str) -> list[subprocess.Popen[by
     return procs
 
 
+def all_back(log: Path, since: float, timeout: float = 60) -> float:
+    """Seconds from `since` until the coordinator logged every robot back (a figure of
+    issue 10's closing note; printed, never asserted)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        text = log.read_text()
+        if all(f"robot robot-{i} (id {i}) is back" in text for i in range(4)):
+            return time.monotonic() - since
+        time.sleep(0.01)
+    return float("nan")
+
+
 def kill_all(procs: list[subprocess.Popen[bytes]]) -> None:
     for proc in procs:
         if proc.poll() is None:
@@ -100,8 +112,10 @@ def test_a_router_restarted_mid_game_heals_and_the_trace_shows_the_missed_cycles
         time.sleep(3.0)
         restarted = time.monotonic()
         procs.append(router(endpoint, tmp_path / "router-2.log"))
+        back = all_back(tmp_path / "coordinator.log", restarted)
         codes = [proc.wait(120) for proc in procs[1:-1]]  # coordinator, agents
-        print(f"\nrouter restarted {time.monotonic() - restarted:.1f} s before the game ended")
+        print(f"\nrouter restarted: every agent seen back after {back:.2f} s (router start "
+              f"included); the game ended {time.monotonic() - restarted:.1f} s after")  # fmt: skip
     finally:
         kill_all(procs)
     log = (tmp_path / "coordinator.log").read_text()
