@@ -14,7 +14,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from pathlib import Path
 
 PLAY = ["play", "--agents", "4", "--max-steps", "100000", "--rate", "10", "--quiet"]
@@ -39,10 +39,8 @@ def game(trace: Path, *extra: str) -> Iterator[subprocess.Popen[str]]:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
         proc.communicate(timeout=LIMIT)
-        try:  # the agents too (same group): none may outlive the test
+        with suppress(ProcessLookupError):  # the agents too (same group): none outlives the test
             os.killpg(proc.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
 
 
 def steps_in(trace: Path) -> int:
