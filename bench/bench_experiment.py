@@ -12,8 +12,8 @@ same-run baseline is printed too: the time of one fixed reference game in this p
 and the CPU time of the games (the workers' user + system time), which other load does
 not inflate: CPU time / jobs is what the run would take on free cores.
 
-    /work/venv/bin/python bench/bench_experiment.py            # 1/20: 125 games
-    /work/venv/bin/python bench/bench_experiment.py --scale 50 --jobs 1
+    .venv/bin/python bench/bench_experiment.py            # 1/20: 125 games
+    .venv/bin/python bench/bench_experiment.py --scale 50 --jobs 1
 """
 
 from __future__ import annotations

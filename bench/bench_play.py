@@ -18,7 +18,7 @@ certificates, the router's access rules; deploy/secure_play.py) in the order pla
 secure, secure, plain; the cycle median and p99 of each kind, and the ratio secure /
 plain (issue 11's cost of TLS and access control).
 
-    /work/venv/bin/python bench/bench_play.py [--agents 10 50 100] [--cycles 150] [--secure]
+    .venv/bin/python bench/bench_play.py [--agents 10 50 100] [--cycles 150] [--secure]
 """
 
 from __future__ import annotations

@@ -13,9 +13,9 @@
    as processes, over Zenoh on 127.0.0.1) at 9600 and 115200 baud: the coordinator's mean
    wait per cycle for the moves-done report, beside the gateway-only cycle of part 2.
 
-    /work/venv/bin/python bench/bench_xbee.py
-    /work/venv/bin/python bench/bench_xbee.py --cycles 20
-    /work/venv/bin/python bench/bench_xbee.py --game
+    .venv/bin/python bench/bench_xbee.py
+    .venv/bin/python bench/bench_xbee.py --cycles 20
+    .venv/bin/python bench/bench_xbee.py --game
 """
 
 from __future__ import annotations
