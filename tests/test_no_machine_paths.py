@@ -6,8 +6,7 @@ import re
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-FOLDERS = ("chaincatch", "protocol", "agent", "coordinator", "gateway", "monitor")
-FOLDERS += ("experiment", "deploy", "bench", "scripts")
+FOLDERS = "chaincatch protocol agent coordinator gateway monitor experiment deploy bench scripts"
 MACHINE_PATH = re.compile(r"(?<![\w.~-])/(?:work|home|root|Users|tmp)/")
 
 
@@ -19,7 +18,7 @@ def machine_paths(text: str) -> list[int]:
 def test_no_source_names_a_machine_path() -> None:
     found = [
         f"{path.relative_to(ROOT)}:{line}"
-        for folder in FOLDERS
+        for folder in FOLDERS.split()
         for path in sorted((ROOT / folder).rglob("*"))
         if path.is_file() and path.suffix in (".py", ".js", ".html", ".toml", "")
         for line in machine_paths(path.read_text(errors="replace"))
