@@ -1,11 +1,45 @@
-"""Helpers for tests that run the command line as real processes."""
+"""Helpers for tests that run the command line as real processes.
+
+They start and stop processes through `chaincatch.deploy.processes` (the one place that
+does: `chaincatch_argv`, `stop`'s SIGINT then SIGKILL after a grace), adding only what a
+test needs on top, such as the output in pipes.
+"""
 
 from __future__ import annotations
 
 import signal
 import subprocess
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager, suppress
 from pathlib import Path
+
+from chaincatch.deploy.processes import GRACE, chaincatch_argv, stop
+
+
+@contextmanager
+def started(*args: str, grace: float = GRACE) -> Iterator[subprocess.Popen[str]]:
+    """`chaincatch ARGS...`, its stdout and stderr in text pipes; stopped (`stop`: SIGINT,
+    SIGKILL after `grace`) if it still runs when the block ends, then its pipes closed."""
+    proc = subprocess.Popen(
+        chaincatch_argv(*args),
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        yield proc
+    finally:
+        stop(proc, grace)
+        with suppress(ValueError):  # already communicated: its pipes are closed
+            proc.communicate()
+
+
+def finish(proc: subprocess.Popen[str], timeout: float = 120) -> tuple[int, str, str]:
+    """Wait for `proc` to end by itself: (exit code, stdout, stderr)."""
+    out, err = proc.communicate(timeout=timeout)
+    return proc.returncode, out, err
 
 
 def trace_steps(trace: Path) -> int:
@@ -29,7 +63,5 @@ def interrupt_after_steps(
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=60)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        stop(proc)
     return proc.returncode, out, err

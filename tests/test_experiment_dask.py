@@ -8,7 +8,6 @@ are played again by the other.
 from __future__ import annotations
 
 import json
-import signal
 import subprocess
 import sys
 import time
@@ -19,6 +18,7 @@ from pathlib import Path
 import distributed
 import pytest
 
+from chaincatch.deploy.processes import stop_all
 from chaincatch.experiment.plan import Plan
 from chaincatch.experiment.results import Row, load_results, row_key
 from chaincatch.experiment.runner import execute
@@ -47,18 +47,6 @@ def scheduler_address(file: Path, scheduler: subprocess.Popen[bytes]) -> str:
     pytest.fail(f"the Dask scheduler wrote no {file} (exit {scheduler.poll()})")
 
 
-def stop(procs: list[subprocess.Popen[bytes]]) -> None:
-    for proc in procs:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGTERM)
-    for proc in procs:
-        try:
-            proc.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-
-
 @contextmanager
 def dask_cluster(tmp: Path, workers: int) -> Iterator[tuple[str, list[subprocess.Popen[bytes]]]]:
     """A scheduler and `workers` single-threaded workers (no nanny: a kill is a death)."""
@@ -76,7 +64,7 @@ def dask_cluster(tmp: Path, workers: int) -> Iterator[tuple[str, list[subprocess
             client.wait_for_workers(workers, timeout=START_S)
         yield address, started[1:]
     finally:
-        stop(started)
+        stop_all(started, 15.0)  # SIGINT, SIGKILL after 15 s
 
 
 def outcome(rows: list[Row]) -> dict[tuple[int, str, str], tuple[object, ...]]:

@@ -13,8 +13,6 @@ from __future__ import annotations
 
 import json
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -22,11 +20,10 @@ from typing import Any
 import pytest
 from process_cases import trace_steps
 
-from chaincatch.deploy.processes import free_port
+from chaincatch.deploy.processes import Process, chaincatch_argv, free_port, spawn, stop_all
 
 pytestmark = pytest.mark.integration
 
-CLI = [sys.executable, "-m", "chaincatch"]
 GAME = [
     "--agents",
     "4",
@@ -42,17 +39,13 @@ GAME = [
     "random",
 ]
 KILL_AFTER = 30
+# Restarted sooner (about 2 s, as soon as the trace shows a cycle every robot missed), no
+# process reconnected in 60 s here: see the report of issue 9.
+OUTAGE_S = 3.0
 
 
-def start(argv: list[str], log: Path) -> subprocess.Popen[bytes]:
-    with log.open("ab") as err:
-        return subprocess.Popen(
-            argv, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=err
-        )
-
-
-def router(endpoint: str, log: Path) -> subprocess.Popen[bytes]:
-    proc = start([*CLI, "router", "--listen", endpoint], log)
+def router(endpoint: str, log: Path) -> Process:
+    proc = spawn(chaincatch_argv("router", "--listen", endpoint), log)
     deadline = time.monotonic() + 30
     while "listening" not in log.read_text() and time.monotonic() < deadline:
         time.sleep(0.02)
@@ -64,15 +57,16 @@ def steps_of(trace: Path) -> list[dict[str, Any]]:
     return [line for line in lines if line["type"] == "step"]
 
 
-def game(tmp_path: Path, endpoint: str, *extra: str) -> list[subprocess.Popen[bytes]]:
+def game(tmp_path: Path, endpoint: str, *extra: str) -> list[Process]:
     """The coordinator, then four agents, all clients of the router at `endpoint`."""
     trace = tmp_path / "game.jsonl"
-    coordinator = [*CLI, "coordinator", "--game", "heal", *GAME, "--connect", endpoint,
-                   "--trace", str(trace), "--rate", "20", *extra]  # fmt: skip
-    procs = [start(coordinator, tmp_path / "coordinator.log")]
+    coordinator = chaincatch_argv("coordinator", "--game", "heal", *GAME, "--connect", endpoint,
+                                  "--trace", str(trace), "--rate", "20", *extra)  # fmt: skip
+    procs = [spawn(coordinator, tmp_path / "coordinator.log")]
     for i in range(4):
-        argv = [*CLI, "agent", "--robot", f"robot-{i}", "--game", "heal", "--connect", endpoint]
-        procs.append(start(argv, tmp_path / f"robot-{i}.log"))
+        argv = chaincatch_argv("agent", "--robot", f"robot-{i}", "--game", "heal", "--connect",
+                               endpoint)  # fmt: skip
+        procs.append(spawn(argv, tmp_path / f"robot-{i}.log"))
     deadline = time.monotonic() + 90
     while trace_steps(trace) < KILL_AFTER and time.monotonic() < deadline:
         assert procs[0].poll() is None, (tmp_path / "coordinator.log").read_text()
@@ -80,30 +74,23 @@ def game(tmp_path: Path, endpoint: str, *extra: str) -> list[subprocess.Popen[by
     return procs
 
 
-def kill_all(procs: list[subprocess.Popen[bytes]]) -> None:
-    for proc in procs:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-
-
 def test_a_router_restarted_mid_game_heals_and_the_trace_shows_the_missed_cycles(
     tmp_path: Path,
 ) -> None:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     first = router(endpoint, tmp_path / "router-1.log")
-    procs: list[subprocess.Popen[bytes]] = [first]
+    procs: list[Process] = [first]
     try:
         procs += game(tmp_path, endpoint, "--deadline", "2")
         first.send_signal(signal.SIGKILL)
         first.wait(10)
-        time.sleep(3.0)
+        time.sleep(OUTAGE_S)  # how long the router is away, not a wait for a result
         restarted = time.monotonic()
         procs.append(router(endpoint, tmp_path / "router-2.log"))
         codes = [proc.wait(120) for proc in procs[1:-1]]  # coordinator, agents
         print(f"\nrouter restarted {time.monotonic() - restarted:.1f} s before the game ended")
     finally:
-        kill_all(procs)
+        stop_all(procs)
     log = (tmp_path / "coordinator.log").read_text()
     assert codes == [0] * 5, log
     steps = steps_of(tmp_path / "game.jsonl")
@@ -119,14 +106,14 @@ def test_a_router_restarted_mid_game_heals_and_the_trace_shows_the_missed_cycles
 def test_a_router_that_stays_gone_stops_the_game_after_the_absent_limit(tmp_path: Path) -> None:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     first = router(endpoint, tmp_path / "router.log")
-    procs: list[subprocess.Popen[bytes]] = [first]
+    procs: list[Process] = [first]
     try:
         procs += game(tmp_path, endpoint, "--deadline", "1", "--absent-limit", "3")
         first.send_signal(signal.SIGKILL)
         first.wait(10)
         code = procs[1].wait(60)
     finally:
-        kill_all(procs)
+        stop_all(procs)
     log = (tmp_path / "coordinator.log").read_text()
     assert code == 1, log
     assert "no robot answered for 3 s (--absent-limit)" in log

@@ -7,6 +7,7 @@ feed carries frames the monitor accepts; a robot nobody expects is refused.
 
 from __future__ import annotations
 
+import queue
 import signal
 import subprocess
 import sys
@@ -20,35 +21,18 @@ import msgpack
 import pytest
 import zenoh
 from mcap_cases import check_against_trace, read_mcap, trace_lines
+from process_cases import finish, started
 
 from chaincatch.deploy.processes import free_port
 from chaincatch.monitor.frames import check_header, check_result, check_step
 from chaincatch.protocol import keys
+from chaincatch.protocol.transport import Asked, Inbox, next_event
 from chaincatch.protocol.zconfig import ZenohOptions, build_config
+from chaincatch.protocol.zenoh_transport import ZenohTransport
 
 pytestmark = pytest.mark.integration
 
 CLI = [sys.executable, "-m", "chaincatch"]
-
-
-@contextmanager
-def started(*args: str) -> Iterator[subprocess.Popen[str]]:
-    """A chaincatch command; SIGINT (then SIGKILL) if it is still running at the end."""
-    proc = subprocess.Popen(
-        [*CLI, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
-    )
-    try:
-        yield proc
-    finally:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-        try:
-            proc.communicate(timeout=15)  # also closes the pipes
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.communicate()
-        except ValueError:
-            pass  # already communicated: its pipes are closed
 
 
 @contextmanager
@@ -60,11 +44,6 @@ def router() -> Iterator[str]:
         yield endpoint
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=15) == 0
-
-
-def finish(proc: subprocess.Popen[str], timeout: float = 120) -> tuple[int, str, str]:
-    out, err = proc.communicate(timeout=timeout)
-    return proc.returncode, out, err
 
 
 def test_two_games_share_one_router(tmp_path: Path) -> None:
@@ -220,6 +199,17 @@ def test_the_coordinator_names_the_robots_that_did_not_come() -> None:
     assert "did not join within 3 s: robot-2;" in err
 
 
+def wait_for_join(endpoint: str, game: str, robot: str, timeout: float = 60) -> None:
+    """Until `robot` asks for a seat in `game` (seen by a client of `endpoint`, which never
+    answers): it is up and waiting for its coordinator."""
+    asks: Inbox = queue.SimpleQueue()
+    config = build_config(ZenohOptions(mode="client", connect=(endpoint,)))
+    with ZenohTransport.open(config, retry_for=10) as transport:
+        transport.serve(keys.join(game, robot), asks)
+        asked = next_event(asks, timeout)
+    assert isinstance(asked, Asked), f"{robot} asked for no seat in {game} in {timeout:g} s"
+
+
 def test_an_unknown_robot_is_refused_and_a_waiting_agent_stops_on_sigterm() -> None:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     with started(
@@ -250,7 +240,7 @@ def test_an_unknown_robot_is_refused_and_a_waiting_agent_stops_on_sigterm() -> N
             "--join-timeout",
             "60",
         ) as waiting:
-            time.sleep(2.0)
+            wait_for_join(endpoint, "other", "robot-0")
             assert waiting.poll() is None, "it waits for its coordinator"
             waiting.send_signal(signal.SIGTERM)
             assert finish(waiting, 20)[0] == 0
