@@ -634,6 +634,23 @@ class Emulator:
         return thread
 
 
+def robot_lines(network: RadioNetwork) -> list[str]:
+    """Where each virtual robot stands (and, for a grid robot, the role it was started
+    with and the moves it executed): what `emulate-radio` prints when it stops."""
+    lines = []
+    for name, robot in network.robots.items():
+        x, y = robot.cell()
+        if isinstance(robot, VirtualGrid):
+            model = robot.model
+            lines.append(
+                f"robot {name}: at ({x}, {y}), role {model.role}, "
+                f"{model.moves_executed} move(s) executed"
+            )
+        else:
+            lines.append(f"robot {name}: at ({x}, {y})")
+    return lines
+
+
 __all__ = [
     "Emulator",
     "Faults",
@@ -643,4 +660,5 @@ __all__ = [
     "TcpEndpoint",
     "VirtualFirebird",
     "VirtualGrid",
+    "robot_lines",
 ]
