@@ -23,7 +23,7 @@ With `--journal`: the same ABBA order of games without and with the coordinator'
 their difference and ratio (issue 10's journal cost per cycle), and beside it the write +
 fsync of one cycle's records alone, timed on the very cycles of those games.
 
-    /work/venv/bin/python bench/bench_play.py [--agents 10 50 100] [--cycles 150]
+    .venv/bin/python bench/bench_play.py [--agents 10 50 100] [--cycles 150]
         [--secure | --journal]
 """
 

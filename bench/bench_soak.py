@@ -11,7 +11,7 @@ What it measures (issue 10's soak, a benchmark: it is not run in CI):
 The game is a chain 'random' game on a 60 x 60 arena, which `simulate` plays to its cap of
 3000 cycles (a few catches, the game never finished), so every cycle is played.
 
-    /work/venv/bin/python bench/bench_soak.py [--agents 100] [--cycles 3000] [--mark 500]
+    .venv/bin/python bench/bench_soak.py [--agents 100] [--cycles 3000] [--mark 500]
 """
 
 from __future__ import annotations
