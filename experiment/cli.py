@@ -86,7 +86,7 @@ def add_experiment_options(parser: argparse.ArgumentParser) -> None:
     )
     e.add_argument(
         "--jobs",
-        type=int,
+        type=integer(),
         metavar="N",
         help="worker processes (default: every core); at most one per game left to play "
         f"and {JOBS_PER_CORE} per core",

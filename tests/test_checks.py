@@ -153,3 +153,23 @@ def test_any_text_is_read_or_refused_in_one_line(text: str) -> None:
     from chaincatch.tomlfile import key_lines
 
     key_lines(text)  # never raises: the line finder reads anything
+
+
+def every_option() -> list[tuple[str, argparse.Action]]:
+    from chaincatch.cli import build_parser
+
+    parser = build_parser()
+    commands = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return [
+        (f"{name} {'/'.join(action.option_strings) or action.dest}", action)
+        for name, sub in commands.choices.items()
+        for action in sub._actions
+    ]
+
+
+def test_every_number_option_of_every_command_is_checked() -> None:
+    """No bare int or float: each number goes through chaincatch/checks.py (exact, finite,
+    in range), so that NaN, inf, 5.9 or 1e3 is one line and exit 2 everywhere."""
+    bare = [name for name, action in every_option() if action.type in (int, float)]
+    assert bare == []
+    assert len(every_option()) > 150  # every command's parser was read
