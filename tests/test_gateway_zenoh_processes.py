@@ -120,7 +120,8 @@ def trace_positions(path: Path) -> dict[int, list[list[int]]]:
 
 
 def test_the_gateway_follows_a_coordinators_game_and_delivers_every_move(tmp_path: Path) -> None:
-    """No barrier: the gateway follows the monitor feed; every robot ends every cycle on its cell.
+    """No barrier: the gateway follows the coordinator's start and goals; every robot ends every
+    cycle on its cell.
 
     Every process is a client of a `chaincatch router` (the layout of several machines), so
     the gateway's reports still travel after the coordinator has left.
