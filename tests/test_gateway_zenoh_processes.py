@@ -120,7 +120,8 @@ def trace_positions(path: Path) -> dict[int, list[list[int]]]:
 
 
 def test_the_gateway_follows_a_coordinators_game_and_delivers_every_move(tmp_path: Path) -> None:
-    """No barrier: the gateway follows the monitor feed; every robot ends every cycle on its cell.
+    """No barrier: the gateway follows the coordinator's start and goals; every robot ends every
+    cycle on its cell.
 
     Every process is a client of a `chaincatch router` (the layout of several machines), so
     the gateway's reports still travel after the coordinator has left.
@@ -249,7 +250,7 @@ def test_faults_mid_game_are_survived_and_an_unreachable_robot_does_not_stop_the
     def on_cycle(cycle: Cycle) -> None:
         steps[cycle.state.step] = cycle.state.positions.tolist()
 
-    def on_ready(game: str, endpoint: str) -> None:
+    def on_ready(game: str, endpoint: str, *_: object) -> None:
         opened.append((game, *listen(endpoint, game)))
 
     hardware = HardwareOptions(
