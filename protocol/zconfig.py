@@ -17,6 +17,18 @@ process gets `LEASE_MS` (1.5 s: a hung robot is reported within 2 s) with a keep
 every 250 ms, and a client that lost its router tries again every 0.2-0.5 s, so that a
 restarted router has every process back within about a second. A config file or a
 `--cfg` that sets these keys wins.
+
+Payload limit (issue 12): Zenoh reassembles a message of up to 1 GiB by default before
+anything of ours can look at it. Every process's config sets
+`transport/link/rx/max_message_size` to `MAX_PAYLOAD`, so a larger payload is dropped
+by the link as it arrives, before it is reassembled or decoded. `MAX_PAYLOAD` is more
+than twice the largest frame we send at the agent and arena limits of the wire format
+(`messages.MAX_AGENTS` agents with 64-character names, coordinates of up to
+`MAX_COORD`): a monitor step frame, about 1.6 MiB (tests/test_zenoh_payload.py builds
+it). Every other message is refused above `messages.MAX_MESSAGE` (1 MiB) on decode
+anyway. Shared memory is off: with it, a sender on the same machine hands over a payload
+of any size by reference, past the link's limit (measured: 5 MiB got through). Our
+messages are small (a state of 1000 agents is about 12 kB), so copying them costs little.
 """
 
 from __future__ import annotations
@@ -36,10 +48,13 @@ MODES = ("peer", "client", "router")
 LEASE_MS = 1500  # Zenoh's default is 10 000: a hung agent would cost a 10 s cycle
 KEEP_ALIVE = 6  # keep-alives per lease: one every 250 ms
 CONNECT_RETRY = "{period_init_ms: 200, period_max_ms: 500, period_increase_factor: 1.5}"
-LIVELINESS_DEFAULTS = (
+MAX_PAYLOAD = 4 << 20  # bytes: see the module's docstring
+SESSION_DEFAULTS = (
     ("lease", "transport/link/tx/lease", str(LEASE_MS)),
     ("keep_alive", "transport/link/tx/keep_alive", str(KEEP_ALIVE)),
     ("retry", "connect/retry", CONNECT_RETRY),
+    ("max_message_size", "transport/link/rx/max_message_size", str(MAX_PAYLOAD)),
+    ("shared_memory", "transport/shared_memory/enabled", "false"),
 )
 
 
@@ -119,7 +134,7 @@ def build_config(options: ZenohOptions) -> zenoh.Config:
     config, file_text = _base(options.config)
     if "multicast" not in file_text:
         _insert(config, "scouting/multicast/enabled", "false")
-    for word, key, value in LIVELINESS_DEFAULTS:
+    for word, key, value in SESSION_DEFAULTS:
         if word not in file_text:
             _insert(config, key, value)
     mode = options.mode or _file_mode(config, file_text)

@@ -105,13 +105,15 @@ def test_two_games_share_one_router(tmp_path: Path) -> None:
                 "60",
                 *options,
                 "--trace",
-                str(tmp_path / "sim.jsonl"),
+                str(tmp_path / f"sim-{game}.jsonl"),
             ],
             capture_output=True,
             check=True,
         )
         assert sim.returncode == 0
-        assert (tmp_path / f"{game}.jsonl").read_bytes() == (tmp_path / "sim.jsonl").read_bytes()
+        assert (tmp_path / f"{game}.jsonl").read_bytes() == (
+            tmp_path / f"sim-{game}.jsonl"
+        ).read_bytes()
         trace = tmp_path / f"{game}.jsonl"
         check_against_trace(read_mcap(tmp_path / f"{game}.mcap"), trace_lines(trace))
 
