@@ -8,12 +8,15 @@ replay a game against the rules. Keys are SPEC's, to the letter; step lines also
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from types import TracebackType
 from typing import IO, Any
 
 from chaincatch.agent.explain import explain
 from chaincatch.coordinator.rules import Cycle
+from chaincatch.errors import ConfigError
 from chaincatch.protocol.state import ROLE_NAMES, GameState
 
 TRACE_VERSION = 1
@@ -76,8 +79,20 @@ class TraceWriter:
         self._before: GameState | None = None  # the state the next cycle decides from
 
     def __enter__(self) -> TraceWriter:
-        self._file = self.path.open("a" if self.append else "w", encoding="utf-8")
+        with self._io():
+            self._file = self.path.open("a" if self.append else "w", encoding="utf-8")
         return self
+
+    @contextmanager
+    def _io(self) -> Iterator[None]:
+        """An OSError (no such folder, no room left on the disk) as one line, exit code 2."""
+        try:
+            yield
+        except OSError as exc:
+            raise ConfigError(
+                f"cannot write the trace {self.path}: {exc.strerror or exc}; give a path in "
+                "a folder that exists, is writable and has room"
+            ) from None
 
     def __exit__(
         self,
@@ -86,12 +101,14 @@ class TraceWriter:
         tb: TracebackType | None,
     ) -> None:
         if self._file:
-            self._file.close()
+            with self._io():
+                self._file.close()
 
     def write(self, obj: dict[str, Any]) -> None:
         assert self._file is not None, "use TraceWriter as a context manager"
-        self._file.write(dumps(obj) + "\n")
-        self._file.flush()  # every cycle on disk as it ends: a SIGKILL loses at most one
+        with self._io():
+            self._file.write(dumps(obj) + "\n")
+            self._file.flush()  # every cycle on disk as it ends: a SIGKILL loses at most one
 
     def header(self, state: GameState) -> None:
         self._before = state

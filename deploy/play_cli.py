@@ -15,7 +15,7 @@ from contextlib import contextmanager
 from dataclasses import replace
 
 from chaincatch.agent import plugins
-from chaincatch.checks import PORT
+from chaincatch.checks import PORT, out_dir
 from chaincatch.coordinator.game_cli import (
     add_timing_options,
     rate_from_args,
@@ -129,6 +129,8 @@ def pace(args: argparse.Namespace) -> float:
 
 def run(args: argparse.Namespace) -> int:
     check_outputs(args)
+    if args.agent_logs:
+        out_dir(args.agent_logs, "--agent-logs")
     params, placement = game_from_args(args, "play")
     plugins.require(params.escapee, params.chain)  # every agent of play runs here: fail now
     options = PlayOptions(

@@ -82,9 +82,11 @@ def arena_lines(record: GameRecord, scale: Scale) -> list[str]:
     width, height = header["width"], header["height"]
     cols, rows = math.ceil(width / scale.block), math.ceil(height / scale.block)
     grid = [[FLOOR] * cols for _ in range(rows)]
-    for y in range(height):
-        for x in (0, width - 1) if 0 < y < height - 1 else range(width):
-            _put(grid, x, y, WALL, scale, height)
+    # the outer ring of cells falls on the outer ring of characters: drawn there, so that a
+    # trace's arena of 10^9 cells a side costs what the terminal's size costs (issue 12)
+    for row in range(rows):
+        grid[row][0] = grid[row][cols - 1] = WALL
+    grid[0], grid[rows - 1] = [WALL] * cols, [WALL] * cols
     frame = record.latest or _start_frame(header)
     for agent, char in agent_chars(record).items():
         x, y = frame["positions"][agent]

@@ -8,6 +8,7 @@ case that would have started a game (and waited for robots) fails loudly instead
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -292,6 +293,16 @@ CASES: list[tuple[str, list[str], str]] = [
     ),
     # more, found by trying
     (
+        "simulate --trace /dev/full",
+        ["simulate", "--trace", "/dev/full", "--force"],
+        "cannot write the trace /dev/full: No space left on device",
+    ),
+    (
+        "play --agent-logs FILE",
+        ["play", "--agent-logs", "{d}/a-file"],
+        "--agent-logs {d}/a-file: is a file, not a directory",
+    ),
+    (
         "scenario syntax error",
         ["simulate", "--scenario", "{d}/syntax.toml"],
         "syntax.toml:6: the scenario file is not valid TOML",
@@ -484,3 +495,19 @@ def test_the_guard_catches_a_session(folder: Path) -> None:
     """The guard works: a case that opens a Zenoh session exits with 99, not 2."""
     run = run_case(["router", "--listen", "tcp/127.0.0.1:0"], folder)
     assert run.returncode == 99 and "a Zenoh session was opened" in run.stderr
+
+
+def test_a_trace_of_a_huge_arena_replays_in_the_terminal(folder: Path, tmp_path: Path) -> None:
+    """A trace whose header says 10^9 x 10^9 cells: the terminal view draws it at the
+    terminal's size (its walls were drawn cell by cell: it never ended)."""
+    trace = tmp_path / "t.jsonl"
+    made = run_case(
+        ["simulate", "--agents", "3", "--max-steps", "3", "--trace", str(trace)], folder
+    )
+    assert made.returncode == 0, made.stderr
+    lines = [json.loads(line) for line in trace.read_text().splitlines()]
+    lines[0].update(width=10**9, height=10**9)
+    trace.write_text("".join(json.dumps(line) + "\n" for line in lines))
+    run = run_case(["replay", str(trace), "--terminal", "--speed", "0"], folder)
+    assert run.returncode == 0, run.stderr
+    assert "#" in run.stdout
