@@ -9,10 +9,10 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from types import TracebackType
 from typing import IO, Any
 
 from chaincatch.agent.explain import explain
+from chaincatch.closing import Closing
 from chaincatch.coordinator.rules import Cycle
 from chaincatch.protocol.state import ROLE_NAMES, GameState
 
@@ -61,7 +61,7 @@ def dumps(obj: dict[str, Any]) -> str:
     return json.dumps(obj, separators=(",", ":"))
 
 
-class TraceWriter:
+class TraceWriter(Closing):
     """Writes a trace line by line; a context manager (the file is closed on any exit).
 
     With `explain`, every step line also carries `explain` (agent/explain.py): each
@@ -79,12 +79,7 @@ class TraceWriter:
         self._file = self.path.open("a" if self.append else "w", encoding="utf-8")
         return self
 
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
+    def close(self) -> None:
         if self._file:
             self._file.close()
 

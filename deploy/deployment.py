@@ -59,6 +59,7 @@ from chaincatch.checks import (
     exact_table,
     only_keys,
 )
+from chaincatch.defaults import DEFAULT_GAME
 from chaincatch.errors import ConfigError
 from chaincatch.protocol.access import ROBOT, Part, config_file
 from chaincatch.protocol.params import (
@@ -133,7 +134,7 @@ def parse_deployment(
             exact_table(data[key], at(key))
     security = _security(data.get("security"), base, at)
     game_table = dict(data.get("game", {}))
-    game = exact_name(game_table.pop("id", "default"), at("game", "id"))
+    game = exact_name(game_table.pop("id", DEFAULT_GAME), at("game", "id"))
     robots = exact_list(data.get("robots", []), at("robots"))
     if not robots:
         raise ConfigError(f"{at()}: no [[robots]]; add one table per robot")

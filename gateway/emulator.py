@@ -27,9 +27,9 @@ import tty
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import TracebackType
 from typing import Protocol
 
+from chaincatch.closing import Closing
 from chaincatch.gateway.config import RadioConfig, RobotConfig
 from chaincatch.gateway.drivers import (
     BACK,
@@ -527,7 +527,7 @@ class Schedule:
     reboot_at_s: tuple[tuple[float, str], ...] = ()  # (seconds, grid robot name)
 
 
-class Emulator:
+class Emulator(Closing):
     """A `RadioNetwork` on an `Endpoint`; a context manager. `serve` runs its loop."""
 
     def __init__(
@@ -547,15 +547,8 @@ class Emulator:
     def url(self) -> str:
         return self.endpoint.url
 
-    def __enter__(self) -> Emulator:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
+    def close(self) -> None:
+        """Stop the loop's thread (if any) and close the endpoint."""
         self.stop.set()
         if self._thread is not None:
             self._thread.join(timeout=5)

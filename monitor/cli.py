@@ -17,6 +17,7 @@ import threading
 from typing import TextIO
 
 from chaincatch.checks import PORT
+from chaincatch.defaults import DEFAULT_ENDPOINT
 from chaincatch.errors import ConfigError
 from chaincatch.monitor.foxglove_live import DEFAULT_PORT, FoxgloveFeed, FoxgloveServer
 from chaincatch.monitor.replay_cli import add_page_options
@@ -32,7 +33,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="watch live games in a web page on 127.0.0.1 (or in the terminal)",
         description="Follow the games on a Zenoh network: the arena, the chain, the timeline "
         "of catches, each robot's presence and timings, in a page served on 127.0.0.1. "
-        "Default: a client of tcp/127.0.0.1:7447 (where `chaincatch coordinator` listens); "
+        f"Default: a client of {DEFAULT_ENDPOINT} (where `chaincatch coordinator` listens); "
         "for `chaincatch play`, --connect the endpoint it prints.",
     )
     parser.add_argument(
