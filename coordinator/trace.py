@@ -11,10 +11,10 @@ import json
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from types import TracebackType
 from typing import IO, Any
 
 from chaincatch.agent.explain import explain
+from chaincatch.closing import Closing
 from chaincatch.coordinator.rules import Cycle
 from chaincatch.errors import ConfigError
 from chaincatch.protocol.state import ROLE_NAMES, GameState
@@ -64,7 +64,7 @@ def dumps(obj: dict[str, Any]) -> str:
     return json.dumps(obj, separators=(",", ":"))
 
 
-class TraceWriter:
+class TraceWriter(Closing):
     """Writes a trace line by line; a context manager (the file is closed on any exit).
 
     With `explain`, every step line also carries `explain` (agent/explain.py): each
@@ -94,12 +94,7 @@ class TraceWriter:
                 "a folder that exists, is writable and has room"
             ) from None
 
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
+    def close(self) -> None:
         if self._file:
             with self._io():
                 self._file.close()
