@@ -16,7 +16,9 @@ For an XBee gateway, the coordinator publishes a `GameStart` before the first cy
 answers it on `start` with the game as it is then), and after each cycle's moves are
 applied, before the next state, the cycle's `CycleGoal`. In hardware mode
 (`settings.hardware`) it first waits for the gateway's liveliness token, and each cycle for
-the gateway's `MovesReport` of that cycle, repeating the goal (coordinator/hardware.py).
+the gateway's `MovesReport` of that cycle, repeating the goal (coordinator/hardware.py). A
+report that does not come in time is counted and the game goes on; but while the gateway
+itself is gone (its token), the game waits for it to come back, up to the absent limit.
 These waits are conditions of the same loop: joins, presence changes and Ctrl-C are
 handled while it waits.
 
@@ -411,8 +413,30 @@ def await_robots(node: Coordinator, cycle: Cycle, goal_again: Callable[[], None]
     started, step = node.clock(), cycle.state.step
     node.awaiting, node.report = step, None
     wait_until(node, lambda: node.report is not None, hardware.timeout, goal_again, hardware.resend)
+    if node.report is None and not node.gateway_up:
+        await_gateway(node, step, goal_again)
     node.awaiting = None
     node.robots.record(step, node.report, hardware, node.clock() - started)
+
+
+def await_gateway(node: Coordinator, step: int, goal_again: Callable[[], None]) -> None:
+    """The gateway is gone while its robots had cycle `step` to do: the game waits for it
+    (up to the absent limit; Absent then), so that the robots and the game never part. Back,
+    it asks for the game as it is (`start`) and answers the repeated goal."""
+    hardware, limit = node.settings.hardware, node.settings.absent_limit
+    assert hardware is not None
+    log.warning(
+        "cycle %d: the gateway is gone; the game waits for it (at most %g s, --absent-limit)",
+        step,
+        limit,
+    )
+    if not wait_until(node, lambda: node.gateway_up, limit, goal_again, hardware.resend):
+        raise Absent(
+            f"the gateway of game {node.game} has been gone for {limit:g} s (--absent-limit): "
+            f"game stopped at cycle {node.state.step}; start the gateway, then the "
+            "coordinator again with its --journal to go on"
+        )
+    wait_until(node, lambda: node.report is not None, hardware.timeout, goal_again, hardware.resend)
 
 
 # --- one cycle ------------------------------------------------------------------------------

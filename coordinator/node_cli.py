@@ -92,7 +92,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         type=seconds,
         default=30.0,
         metavar="S",
-        help="stop the game (exit 1) when no robot has answered for S seconds (default 30)",
+        help="stop the game (exit 1) when no robot has answered for S seconds, or with "
+        "--hardware the gateway has been gone that long (default 30)",
     )
     add_zenoh_options(parser)
     parser.set_defaults(func=run)

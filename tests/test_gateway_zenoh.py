@@ -8,6 +8,7 @@ import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager, suppress
+from dataclasses import replace
 from typing import Any
 
 import msgpack
@@ -19,6 +20,7 @@ from hypothesis import strategies as st
 from chaincatch.coordinator.engine import start_game
 from chaincatch.coordinator.hardware import HardwareSettings, judge
 from chaincatch.coordinator.node import (
+    Absent,
     Coordinator,
     CoordinatorSettings,
     await_robots,
@@ -432,15 +434,46 @@ def test_the_wait_for_a_cycles_report_counts_who_missed_it() -> None:
     assert node.rejections.counts == {"malformed": 1}
 
 
-def test_without_a_gateway_the_wait_gives_up_in_time_and_the_game_goes_on() -> None:
+def test_a_silent_gateway_is_waited_for_in_time_and_the_game_goes_on() -> None:
     bus = MemoryBus()
     hardware = HardwareSettings(0.3, 0.1, frozenset({"robot-0"}))
     with bus.transport() as coordinator, waiting_coordinator(coordinator, hardware) as node:
+        node.gateway_up = True  # there, but its report never comes
         started = time.monotonic()
         cycle = cycle_at(1)
         await_robots(node, cycle, send_goal(node, cycle))
         assert time.monotonic() - started < 2.0
     assert node.robots.no_report == 1 and node.robots.missing == {"robot-0": 1}
+
+
+def test_a_gone_gateway_holds_the_game_until_it_is_back_or_the_absent_limit() -> None:
+    bus = MemoryBus()
+    hardware = HardwareSettings(0.2, 0.05, frozenset({"robot-0"}))
+    with bus.transport() as first, bus.transport() as second, bus.transport() as gateway:
+        with waiting_coordinator(first, hardware) as node:  # no gateway token at all
+            node.settings = replace(node.settings, absent_limit=0.5)
+            cycle = cycle_at(1)
+            with pytest.raises(Absent, match=r"gateway of game \S+ has been gone for 0\.5 s"):
+                await_robots(node, cycle, send_goal(node, cycle))
+        with waiting_coordinator(second, hardware) as node:
+            goals: Inbox = queue.SimpleQueue()
+            gateway.subscribe(goal_key(GAME), goals)
+
+            def come_back() -> None:  # after the report's timeout: it was waited for
+                time.sleep(0.6)
+                gateway.announce(keys.gateway_alive(GAME))
+                while not isinstance(event := goals.get(timeout=5), Received):
+                    continue
+                goal = decode(CycleGoal, event.payload, GAME)
+                report = MovesReport(GAME, goal.step, (("robot-0", 1, 1),))
+                gateway.publish(done_key(GAME), encode(report))
+
+            helper = threading.Thread(target=come_back)
+            helper.start()
+            cycle = cycle_at(2)
+            await_robots(node, cycle, send_goal(node, cycle))
+            helper.join(5)
+    assert (node.robots.reported, node.robots.no_report) == (1, 0)
 
 
 def test_the_health_map_is_what_the_monitor_reads_as_link_health() -> None:

@@ -9,9 +9,11 @@ subscribes to the gateway's moves-done reports beside them.
   robots are moving), and started again with the same command line: it resumes from its
   journal, plays that cycle again (the gateway answers the repeated goal with the report it
   already has: no robot moves twice), and the game is `simulate`'s, byte for byte.
-- The gateway is SIGKILLed mid-game and started again: it asks the coordinator for the game
-  as it is now and starts its robots on their cells with their roles now, never their start;
-  every report after it names the game's cells, and the game is `simulate`'s.
+- The gateway is SIGKILLed mid-game and started again 5 s later (longer than
+  `--hardware-timeout`: the game waits for a gateway that is gone, so robots and game never
+  part): it asks the coordinator for the game as it is now and starts its robots on their
+  cells with their roles now, never their start; every cycle is reported with the game's
+  cells, and the game is `simulate`'s.
 """
 
 from __future__ import annotations
@@ -45,6 +47,8 @@ GAME = ["--agents", "4", "--seed", "9", "--width", "20", "--height", "20",
         "--max-steps", "60", "--chain", "random"]  # fmt: skip
 MOVE_S = "0.3"  # a grid robot's move: the coordinator spends most of a cycle waiting for it
 KILL_AFTER = 12  # cycles reported
+HARDWARE_TIMEOUT_S = 3  # a report later than this is missed, but a gone gateway is waited for
+GATEWAY_GONE_S = 5.0
 
 
 class Lab:
@@ -97,8 +101,9 @@ class Lab:
     def coordinator(self) -> Process:
         return self.start(
             "coordinator", "coordinator", *GAME, "--game", self.game, "--connect",
-            self.endpoint, "--hardware", "--trace", str(self.trace), "--journal",
-            str(self.journal), "--json", stdout=subprocess.PIPE,
+            self.endpoint, "--hardware", "--hardware-timeout", str(HARDWARE_TIMEOUT_S),
+            "--trace", str(self.trace), "--journal", str(self.journal), "--json",
+            stdout=subprocess.PIPE,
         )  # fmt: skip
 
     def agents(self) -> list[Process]:
@@ -255,7 +260,7 @@ def test_a_gateway_restarted_mid_game_starts_its_robots_where_the_game_is_now(
     try:
         link, inbox, radio, coordinator, gateway, seen = lab.begin()
         lab.kill(gateway)
-        time.sleep(1.0)
+        time.sleep(GATEWAY_GONE_S)  # longer than --hardware-timeout: the game waits for it
         lab.gateway()
         seen += finish(lab, coordinator, radio, link, inbox)
     finally:
@@ -274,4 +279,6 @@ def test_a_gateway_restarted_mid_game_starts_its_robots_where_the_game_is_now(
     assert {n: (cell, role) for n, (cell, role) in robots.items()} == {
         n: (final[i], steps[again]["roles"][i]) for i, n in enumerate(NAMES)
     }
-    assert "the gateway left at cycle" in lab.log("coordinator").read_text()
+    log = lab.log("coordinator").read_text()
+    assert "the gateway left at cycle" in log and "the game waits for it" in log
+    assert "without a report" in log and " 0 without a report" in log
