@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from process_cases import started
 
 from chaincatch.errors import ConfigError
 from chaincatch.gateway.config import load_radio_config, radio_config_from_dict
@@ -81,32 +82,18 @@ def test_an_unknown_robot_name_is_refused() -> None:
 def test_emulate_radio_prints_its_url_serves_and_stops_on_a_signal(
     where: list[str], stop: signal.Signals
 ) -> None:
-    cmd = [
-        sys.executable,
-        "-m",
-        "chaincatch",
-        "emulate-radio",
-        "--robots",
-        str(EXAMPLE),
-        "--baud",
-        "115200",
-        *where,
-    ]
-    with subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) as proc:
-        try:
-            assert proc.stdout is not None
-            url = proc.stdout.readline().strip()
-            assert url.startswith("socket://127.0.0.1:") if "--tcp" in where else url
-            cfg = load_radio_config(EXAMPLE)
-            with Gateway.open(url, cfg, baud=115200) as gateway:
-                gateway.start_game([("robot-4", 4, 5, 5, "escapee")])
-                gateway.wait_cycle(0, timeout_s=10, robots=["robot-4"])
-                assert ("robot-4", 0) in gateway.moves
-            proc.send_signal(stop)
-            _, err = proc.communicate(timeout=10)
-        finally:
-            if proc.poll() is None:
-                proc.kill()
+    argv = ["emulate-radio", "--robots", str(EXAMPLE), "--baud", "115200", *where]
+    with started(*argv) as proc:
+        assert proc.stdout is not None
+        url = proc.stdout.readline().strip()
+        assert url.startswith("socket://127.0.0.1:") if "--tcp" in where else url
+        cfg = load_radio_config(EXAMPLE)
+        with Gateway.open(url, cfg, baud=115200) as gateway:
+            gateway.start_game([("robot-4", 4, 5, 5, "escapee")])
+            gateway.wait_cycle(0, timeout_s=10, robots=["robot-4"])
+            assert ("robot-4", 0) in gateway.moves
+        proc.send_signal(stop)
+        _, err = proc.communicate(timeout=10)
     assert proc.returncode == 0, err
     assert "emulated radio stopped" in err
 

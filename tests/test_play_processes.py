@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 import pytest
-from process_cases import interrupt_after_steps
+from process_cases import interrupt_after_steps, started
 
 pytestmark = pytest.mark.integration
 
@@ -112,13 +112,8 @@ def test_play_runs_100_agents_on_this_machine(tmp_path: Path) -> None:
 def test_play_with_monitor_serves_the_game_until_sigint() -> None:
     import urllib.request
 
-    proc = subprocess.Popen(
-        [*CLI, "play", "--agents", "4", "--seed", "2", "--max-steps", "60", "--monitor", "--json"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    try:
+    argv = ["play", "--agents", "4", "--seed", "2", "--max-steps", "60", "--monitor", "--json"]
+    with started(*argv) as proc:
         assert proc.stderr is not None
         url = ""
         deadline = time.monotonic() + 60
@@ -134,9 +129,5 @@ def test_play_with_monitor_serves_the_game_until_sigint() -> None:
         assert len(games) == 1 and games[0]["over"] and games[0]["step"] == 60
         proc.send_signal(signal.SIGINT)
         out, _ = proc.communicate(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
     assert proc.returncode == 0
     assert json.loads(out)["agents"] == 4
