@@ -17,10 +17,11 @@ import threading
 from typing import TextIO
 
 from chaincatch.checks import PORT
+from chaincatch.defaults import DEFAULT_ENDPOINT
 from chaincatch.errors import ConfigError
 from chaincatch.monitor.foxglove_live import DEFAULT_PORT, FoxgloveFeed, FoxgloveServer
-from chaincatch.monitor.replay_cli import add_page_options
-from chaincatch.monitor.server import MonitorServer, serve_until_stopped
+from chaincatch.monitor.replay_cli import add_page_options, viewers_from_args
+from chaincatch.monitor.server import MonitorServer, Viewers, serve_until_stopped
 from chaincatch.monitor.sources import FrameSource
 from chaincatch.monitor.terminal import follow
 from chaincatch.protocol.zconfig import ZenohOptions, add_zenoh_options, options_from_args
@@ -32,7 +33,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="watch live games in a web page on 127.0.0.1 (or in the terminal)",
         description="Follow the games on a Zenoh network: the arena, the chain, the timeline "
         "of catches, each robot's presence and timings, in a page served on 127.0.0.1. "
-        "Default: a client of tcp/127.0.0.1:7447 (where `chaincatch coordinator` listens); "
+        f"Default: a client of {DEFAULT_ENDPOINT} (where `chaincatch coordinator` listens); "
         "for `chaincatch play`, --connect the endpoint it prints.",
     )
     parser.add_argument(
@@ -113,6 +114,7 @@ def run(args: argparse.Namespace) -> int:
             game=args.game,
             open_browser=args.open_browser,
             page=not args.no_page,
+            viewers=viewers_from_args(args),
         )
     finally:
         if foxglove is not None:
@@ -151,6 +153,7 @@ def monitor(
     out: TextIO = sys.stdout,
     stop: threading.Event | None = None,
     page: bool = True,
+    viewers: Viewers | None = None,
 ) -> int:
     """Serve (or draw in the terminal) the games of `source` until stopped.
 
@@ -160,7 +163,7 @@ def monitor(
         return _terminal(source, game, out)
     if not page:
         return _read_only(source, out, stop)
-    server = MonitorServer(source=source, port=port)
+    server = MonitorServer(source=source, port=port, viewers=viewers)
     return serve_until_stopped(
         server, lambda url: f"chaincatch monitor: {url}  (Ctrl-C to stop)", out, open_browser, stop
     )
