@@ -206,9 +206,12 @@ def _reboots(values: list[str]) -> tuple[tuple[float, str], ...]:
     for value in values:
         name, _, at = value.rpartition("@")
         try:
-            reboots.append((float(at), name))
-        except ValueError:
-            raise ConfigError(f"--reboot {value!r}: write NAME@SECONDS, e.g. robot-4@2.5") from None
+            reboots.append((number(low=0)(at), name))
+        except argparse.ArgumentTypeError:
+            raise ConfigError(
+                f"--reboot {value!r}: write NAME@SECONDS, seconds a finite number >= 0, "
+                "e.g. robot-4@2.5"
+            ) from None
     return tuple(reboots)
 
 

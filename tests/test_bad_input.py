@@ -82,6 +82,7 @@ FILES: dict[str, str | bytes] = {
     "agents-param.toml": scenario(prefix="[params]\nagents = 3\n"),
     "huge-arena.toml": scenario(("width = 12\nheight = 12", "width = 100000\nheight = 100000")),
     "syntax.toml": scenario(("x = 3", "x = = 3")),
+    "robots-ok.toml": ROBOTS,
     "robots-list.toml": "robots = [1, 2]\n",
     "robots-not-utf8.toml": ROBOTS.encode() + b"# \xff\n",
     "robots-ffff.toml": ROBOTS.replace('"0001"', '"FFFF"'),
@@ -383,6 +384,11 @@ CASES: list[tuple[str, list[str], str]] = [
         "gateway --drain nan",
         ["gateway", "--robots", "x", "--port", "y", "--drain", "nan"],
         "argument --drain:",
+    ),
+    (
+        "emulate-radio --reboot a@nan",
+        ["emulate-radio", "--robots", "{d}/robots-ok.toml", "--reboot", "a@nan"],
+        "--reboot 'a@nan': write NAME@SECONDS, seconds a finite number",
     ),
     (
         "emulate-radio --loss nan",
