@@ -16,12 +16,13 @@ import sys
 from pathlib import Path
 
 from chaincatch.checks import INT64_MAX, integer, out_dir
-from chaincatch.coordinator.options import add_game_options, given_options
+from chaincatch.coordinator.options import add_game_options, add_memory_option, given_options
 from chaincatch.errors import ConfigError
 from chaincatch.experiment.outputs import write_outputs
 from chaincatch.experiment.plan import (
     CHAIN_METHODS,
     DEFAULT_EXPERIMENTS,
+    MAX_EXPERIMENTS,
     Plan,
     check_experiments,
     is_chain_plugin,
@@ -31,6 +32,7 @@ from chaincatch.experiment.plan import (
 )
 from chaincatch.experiment.pool import JOBS_PER_CORE
 from chaincatch.experiment.runner import execute, raise_interrupt
+from chaincatch.protocol.memory import DEFAULT_LIMIT
 from chaincatch.protocol.params import ESCAPEE_STRATEGIES, make_params
 from chaincatch.stopping import Stopped
 
@@ -49,6 +51,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         conflict_handler="resolve",  # --agents and --seed mean something else here
     )
     add_game_options(parser, strategies=False)
+    add_memory_option(parser)
     add_experiment_options(parser)
     parser.set_defaults(func=run)
 
@@ -63,7 +66,7 @@ def add_experiment_options(parser: argparse.ArgumentParser) -> None:
     )
     e.add_argument(
         "--experiments",
-        type=integer(1),
+        type=integer(1, MAX_EXPERIMENTS),
         default=DEFAULT_EXPERIMENTS,
         metavar="K",
         help=f"number of experiments, each its own start (default {DEFAULT_EXPERIMENTS})",
@@ -167,6 +170,7 @@ def run(args: argparse.Namespace) -> int:
         play_games=not args.report_only,
         dask=args.dask,
         force_jobs=args.force_jobs,
+        max_memory=args.max_memory,
     )
 
 
@@ -178,10 +182,11 @@ def main(
     play_games: bool = True,
     dask: str | None = None,
     force_jobs: bool = False,
+    max_memory: int = DEFAULT_LIMIT,
 ) -> int:
     """Play the run into `out` and write its outputs; the exit code."""
     try:
-        summary = execute(plan, out, jobs, progress, play_games, dask, force_jobs)
+        summary = execute(plan, out, jobs, progress, play_games, dask, force_jobs, max_memory)
     except Stopped as stop:
         say(
             f"interrupted: {stop.done} of {stop.total} games are in {out / 'results.csv'}; "

@@ -44,6 +44,7 @@ PAPER_CHAIN_ORDER = ("random", "variance-ends", "variance-any", "tagging-ends", 
 # The paper's run: about 100 experiments, 3 to 100 agents, 25 combinations = 2500 games.
 DEFAULT_AGENTS = (3, 100)
 DEFAULT_EXPERIMENTS = 100
+MAX_EXPERIMENTS = 10_000  # 100 times the paper's run: 250 000 games, planned in memory
 
 
 @dataclass(frozen=True)
@@ -149,8 +150,8 @@ def parse_names(
 
 
 def check_experiments(k: int) -> int:
-    if k < 1:
-        raise ConfigError(f"--experiments must be at least 1 (got {k})")
+    if not 1 <= k <= MAX_EXPERIMENTS:
+        raise ConfigError(f"--experiments must be from 1 to {MAX_EXPERIMENTS} (got {k})")
     return k
 
 

@@ -30,12 +30,18 @@ PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 PARENT_POLL_S = 0.5
 
 
-def pool_size(asked: int | None, games: int, cores: int, force: bool = False) -> tuple[int, str]:
+def pool_size(
+    asked: int | None, games: int, cores: int, force: bool = False, fit: int | None = None
+) -> tuple[int, str]:
     """The number of workers for `games` games and the line that says why it is not `asked`
-    ("" when it is, or when nothing was asked)."""
+    ("" when it is, or when nothing was asked and only the games cut it). `fit`: how many
+    games fit in memory at once (--max-memory), a cap that --force-jobs does not lift."""
     limit = JOBS_PER_CORE * max(1, cores)
     wanted = max(1, cores) if asked is None else asked
-    size = max(1, min(wanted if force else min(wanted, limit), games))
+    size = max(1, min(wanted if force else min(wanted, limit), games, fit or wanted))
+    who = "every core" if asked is None else f"--jobs {asked}"
+    if fit is not None and size == max(1, fit) < min(wanted, games):
+        return size, f"{who} capped at {size} workers: {fit} games at once fit in --max-memory"
     if asked is None or size == asked:
         return size, ""
     if size < min(asked, games):

@@ -44,6 +44,7 @@ from chaincatch.experiment.resume import (
     differences,
     replay_problem,
 )
+from chaincatch.protocol.memory import DEFAULT_LIMIT, check_memory
 from chaincatch.protocol.params import Params, make_params
 from chaincatch.stopping import Stopped
 
@@ -74,11 +75,13 @@ def play(game: Game, plan: Plan) -> Row:
     return row_from_result(game, result, time.perf_counter() - start)
 
 
-def check_plan(plan: Plan) -> None:
-    """Raise ConfigError before anything is played if a game of the plan cannot be made."""
+def check_plan(plan: Plan, max_memory: int = DEFAULT_LIMIT) -> int:
+    """The memory one game of `plan` needs at most; ConfigError before anything is played
+    if a game of the plan cannot be made, or would need more than `max_memory`."""
     games = plan.games()
     for game in (min(games, key=lambda g: g.agents), max(games, key=lambda g: g.agents)):
-        game_params(game, plan)
+        needed = check_memory(game_params(game, plan), max_memory, "simulate")
+    return needed
 
 
 def claim_directory(out: Path, plan: Plan) -> None:
@@ -121,14 +124,16 @@ def execute(
     play_games: bool = True,
     dask: str | None = None,
     force_jobs: bool = False,
+    max_memory: int = DEFAULT_LIMIT,
 ) -> Summary:
     """Play every game of `plan` not yet in DIR/results.csv; raise Stopped on Ctrl-C.
 
     With `play_games` false, play none: just the rows already there. With `dask`, the
     games go to the Dask scheduler at that address instead of a local pool. `jobs` is
-    what was asked (None: every core); the pool is bounded by pool.py.
+    what was asked (None: every core); the pool is bounded by pool.py, and by the games
+    whose arenas fit in `max_memory` at once.
     """
-    check_plan(plan)
+    per_game = check_plan(plan, max_memory)
     make_directory(out)
     with exclusive(out):
         claim_directory(out, plan)
@@ -136,7 +141,8 @@ def execute(
         rows = done_rows(out / RESULTS_FILE, plan, games)
         todo = pending(games, rows) if play_games else []
         skipped = len(rows)
-        size = workers(jobs, len(todo), force_jobs, dask) if todo else 1
+        fit = max(1, max_memory // max(1, per_game))
+        size = workers(jobs, len(todo), force_jobs, dask, fit) if todo else 1
         bar = progress_bar(len(games), skipped, progress and bool(todo))
         try:
             with stop_on_sigterm(), ResultsWriter(out / RESULTS_FILE) as writer:
@@ -243,11 +249,12 @@ def progress_bar(total: int, done: int, enabled: bool) -> Any:
     )
 
 
-def workers(asked: int | None, games: int, force: bool, dask: str | None) -> int:
-    """The pool size for `games` games (pool.py), saying so when it is not what was asked."""
+def workers(asked: int | None, games: int, force: bool, dask: str | None, fit: int) -> int:
+    """The pool size for `games` games (pool.py), saying so when it is not what was asked;
+    `fit`: the games that fit in --max-memory at once."""
     if dask is not None:
         return 1  # the cluster's business
-    size, note = pool_size(asked, games, cores(), force)
+    size, note = pool_size(asked, games, cores(), force, fit)
     if note:
         print(f"chaincatch experiment: {note}", file=sys.stderr)
     return size

@@ -53,22 +53,41 @@ def test_pool_size_is_capped_with_a_line_that_says_why(
     assert (note in line) if note else line == ""
 
 
+@pytest.mark.parametrize(
+    "asked, games, force, fit, size, note",
+    [
+        (None, 100, False, 1, 1, "every core capped at 1 workers: 1 games at once fit in --max"),
+        (8, 100, True, 3, 3, "--jobs 8 capped at 3 workers: 3 games at once fit"),
+        (8, 2, False, 3, 2, "--jobs 8: 2 workers, one per game left to play"),
+        (2, 100, False, 3, 2, ""),
+    ],
+)
+def test_the_pool_holds_no_more_games_than_fit_in_max_memory(
+    asked: int | None, games: int, force: bool, fit: int, size: int, note: str
+) -> None:
+    got, line = pool_size(asked, games, 2, force, fit)
+    assert got == size
+    assert (note in line) if note else line == ""
+
+
 @given(
     asked=st.none() | st.integers(1, 10**20),
     games=st.integers(0, 10**6),
     cores=st.integers(1, 512),
     force=st.booleans(),
+    fit=st.none() | st.integers(1, 10**6),
 )
-def test_pool_size_never_exceeds_the_games_or_unforced_the_cores(
-    asked: int | None, games: int, cores: int, force: bool
+def test_pool_size_never_exceeds_the_games_the_memory_or_unforced_the_cores(
+    asked: int | None, games: int, cores: int, force: bool, fit: int | None
 ) -> None:
-    size, line = pool_size(asked, games, cores, force)
+    size, line = pool_size(asked, games, cores, force, fit)
     assert 1 <= size <= max(1, games)
+    assert fit is None or size <= fit
     if not force:
         assert size <= JOBS_PER_CORE * cores
     if asked is not None and size != asked:
         assert line.startswith(f"--jobs {asked}")
-    else:
+    elif asked is not None or "fit in --max-memory" not in line:
         assert line == ""
 
 
@@ -155,6 +174,30 @@ def test_jobs_beyond_the_games_left_are_one_per_game(tmp_path: Path) -> None:
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 0, err
     assert "--jobs 4: 3 workers, one per game left to play" in err
+
+
+def test_the_pool_holds_what_fits_in_max_memory(tmp_path: Path) -> None:
+    proc = start(tmp_path / "run", *GAMES_3, "--jobs", "2", "--max-memory", "200000")
+    _, err = proc.communicate(timeout=120)  # one game of 75 x 75 needs 157 500 bytes
+    assert proc.returncode == 0, err
+    assert "--jobs 2 capped at 1 workers: 1 games at once fit in --max-memory" in err
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--width", "100000", "--height", "100000"], "a 100000 x 100000 arena needs"),
+        (["--max-memory", "100000"], "more than --max-memory 97.7 KiB"),
+        (["--experiments", "100000000"], "give an integer from 1 to 10000"),
+    ],
+)
+def test_a_run_too_big_to_hold_is_one_line_before_anything_starts(
+    tmp_path: Path, args: list[str], message: str
+) -> None:
+    proc = start(tmp_path / "run", *args)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 2 and err.count("\n") == 1 and message in err, err
+    assert not (tmp_path / "run").exists()
 
 
 def test_no_worker_outlives_a_sigkilled_parent(tmp_path: Path) -> None:
