@@ -114,9 +114,9 @@ def exact_table(value: Any, where: str) -> dict[str, Any]:
     return value
 
 
-def exact_list(value: Any, where: str) -> list[Any]:
+def exact_list(value: Any, where: str, rule: str = "a list") -> list[Any]:
     if not isinstance(value, list):
-        raise ConfigError(f"{where} = {shown(value)}: give a list")
+        raise ConfigError(f"{where} = {shown(value)}: give {rule}")
     return value
 
 

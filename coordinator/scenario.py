@@ -55,7 +55,7 @@ def parse_scenario(
     at = plain(at) if isinstance(at, str) else at
     only_keys(data, SECTIONS, at)
     params = scenario_params(data, at)
-    agents = exact_list(data.get("agents", []), at("agents"))
+    agents = exact_list(data.get("agents", []), at("agents"), "one [[agents]] table per agent")
     if not agents:
         raise ScenarioError(f"{at()}: no [[agents]]; give each agent x, y and role")
     placed = [agent_of(i, table, at) for i, table in enumerate(agents)]

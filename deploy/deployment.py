@@ -135,7 +135,7 @@ def parse_deployment(
     security = _security(data.get("security"), base, at)
     game_table = dict(data.get("game", {}))
     game = exact_name(game_table.pop("id", DEFAULT_GAME), at("game", "id"))
-    robots = exact_list(data.get("robots", []), at("robots"))
+    robots = exact_list(data.get("robots", []), at("robots"), "one [[robots]] table per robot")
     if not robots:
         raise ConfigError(f"{at()}: no [[robots]]; add one table per robot")
     robots = [exact_table(r, at("robots", i)) for i, r in enumerate(robots)]
