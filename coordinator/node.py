@@ -1,6 +1,6 @@
 """The coordinator's loop over a `Transport`: seats, presence, cycles, events, the monitor feed.
 
-`run_coordinator(link, start, settings)` plays the game that `start_game` set up with the
+`run_coordinator(transport, start, settings)` plays the game that `start_game` set up with the
 moves of the agent processes: it answers join queries (robot name -> id, cell, role,
 params and a fresh secret token; the same name always gets the same id), waits until every
 robot is seated and alive (liveliness tokens), then for each cycle publishes the state,
@@ -16,7 +16,9 @@ For an XBee gateway, the coordinator publishes a `GameStart` before the first cy
 answers it on `start` with the game as it is then), and after each cycle's moves are
 applied, before the next state, the cycle's `CycleGoal`. In hardware mode
 (`settings.hardware`) it first waits for the gateway's liveliness token, and each cycle for
-the gateway's `MovesReport` of that cycle, repeating the goal (coordinator/hardware.py).
+the gateway's `MovesReport` of that cycle, repeating the goal (coordinator/hardware.py). A
+report that does not come in time is counted and the game goes on; but while the gateway
+itself is gone (its token), the game waits for it to come back, up to the absent limit.
 These waits are conditions of the same loop: joins, presence changes and Ctrl-C are
 handled while it waits.
 
@@ -76,6 +78,7 @@ from chaincatch.protocol.messages import (
 from chaincatch.protocol.state import ROLE_NAMES, GameState
 from chaincatch.protocol.transport import Asked, Event, Inbox, Presence, Received, Stop, Transport
 from chaincatch.protocol.transport import next_event as _next
+from chaincatch.stopping import Stopped
 
 log = logging.getLogger("chaincatch.coordinator")
 
@@ -174,15 +177,11 @@ class MoveBox:
         return targets, missed
 
 
-class Stopped(Exception):
-    """A Stop event arrived: end the game early."""
-
-
 @dataclass
 class Coordinator:
     """The coordinator's view of the game; changed only by `handle` and the cycle loop."""
 
-    link: Transport
+    transport: Transport
     inbox: Inbox
     settings: CoordinatorSettings
     state: GameState
@@ -201,6 +200,7 @@ class Coordinator:
     robots: BarrierStats = field(default_factory=BarrierStats)
     opened_at: float = 0.0  # when the open cycle's state first went out (the pace)
     answered_at: float = 0.0  # when a cycle last had a robot's move
+    stop: Stopped | None = None  # a stop that came after a cycle was played, before the next
 
     def __post_init__(self) -> None:
         self.roster = Roster(self.state.names)
@@ -213,7 +213,6 @@ class Coordinator:
             "rate": self.settings.rate,
             "hardware": self.settings.hardware is not None,
         }
-        self.keys_moves = keys.moves(self.settings.game)
         self.done_key = keys.gateway_done(self.settings.game)
         self.health_key = keys.gateway_health(self.settings.game)
         self.gateway_key = keys.gateway_alive(self.settings.game)
@@ -396,11 +395,12 @@ def wait_for_gateway(node: Coordinator) -> None:
 def send_goal(node: Coordinator, cycle: Cycle) -> Callable[[], None]:
     """Publish where every robot must stand after `cycle`; the same again, as a function."""
     positions = tuple(map(tuple, cycle.state.positions.tolist()))
-    goal = encode(CycleGoal(node.game, cycle.state.step, positions))
+    roles = tuple(ROLE_NAMES[r] for r in cycle.state.roles.tolist())
+    goal = encode(CycleGoal(node.game, cycle.state.step, positions, roles))
     key = keys.gateway_goal(node.game)
 
     def again() -> None:
-        node.link.publish(key, goal)
+        node.transport.publish(key, goal)
 
     again()
     return again
@@ -413,8 +413,30 @@ def await_robots(node: Coordinator, cycle: Cycle, goal_again: Callable[[], None]
     started, step = node.clock(), cycle.state.step
     node.awaiting, node.report = step, None
     wait_until(node, lambda: node.report is not None, hardware.timeout, goal_again, hardware.resend)
+    if node.report is None and not node.gateway_up:
+        await_gateway(node, step, goal_again)
     node.awaiting = None
     node.robots.record(step, node.report, hardware, node.clock() - started)
+
+
+def await_gateway(node: Coordinator, step: int, goal_again: Callable[[], None]) -> None:
+    """The gateway is gone while its robots had cycle `step` to do: the game waits for it
+    (up to the absent limit; Absent then), so that the robots and the game never part. Back,
+    it asks for the game as it is (`start`) and answers the repeated goal."""
+    hardware, limit = node.settings.hardware, node.settings.absent_limit
+    assert hardware is not None
+    log.warning(
+        "cycle %d: the gateway is gone; the game waits for it (at most %g s, --absent-limit)",
+        step,
+        limit,
+    )
+    if not wait_until(node, lambda: node.gateway_up, limit, goal_again, hardware.resend):
+        raise Absent(
+            f"the gateway of game {node.game} has been gone for {limit:g} s (--absent-limit): "
+            f"game stopped at cycle {node.state.step}; start the gateway, then the "
+            "coordinator again with its --journal to go on"
+        )
+    wait_until(node, lambda: node.report is not None, hardware.timeout, goal_again, hardware.resend)
 
 
 # --- one cycle ------------------------------------------------------------------------------
@@ -429,16 +451,23 @@ def open_cycle(node: Coordinator) -> None:
 
 
 def keep_pace(node: Coordinator) -> None:
-    """With a rate: handle events until 1/rate has passed since the open cycle began."""
+    """With a rate: handle events until 1/rate has passed since the open cycle began.
+
+    The cycle is played already: a stop meanwhile is kept in `node.stop`, for the game's
+    loop to honour once that cycle is recorded (its trace line, its catches in the result).
+    """
     if node.settings.rate <= 0:
         return
     left = node.opened_at + 1.0 / node.settings.rate - node.clock()
     if left > 0:
-        wait_until(node, lambda: False, left)
+        try:
+            wait_until(node, lambda: False, left)
+        except Stopped as stop:
+            node.stop = stop
 
 
 def send_state(node: Coordinator) -> None:
-    node.link.publish(keys.state(node.game), node.state_bytes)
+    node.transport.publish(keys.state(node.game), node.state_bytes)
 
 
 def play_cycle(node: Coordinator) -> Cycle:
@@ -467,9 +496,9 @@ def play_cycle(node: Coordinator) -> Cycle:
         node.settings.journal.seats(node.roster.tokens)
         node.settings.journal.cycle(cycle)
     keep_pace(node)
-    if not node.state.over:
+    if not node.state.over and node.stop is None:
         open_cycle(node)
-    node.link.publish(keys.events(node.game), encode(events_of(node.game, cycle)))
+    node.transport.publish(keys.events(node.game), encode(events_of(node.game, cycle)))
     return cycle
 
 
@@ -500,7 +529,7 @@ def monitor_step(node: Coordinator, cycle: Cycle) -> dict[str, Any]:
 
 
 def publish_frame(node: Coordinator, frame: dict[str, Any]) -> None:
-    node.link.publish(keys.monitor(node.game), msgpack.packb(frame, use_bin_type=True))
+    node.transport.publish(keys.monitor(node.game), msgpack.packb(frame, use_bin_type=True))
     if node.settings.on_frame is not None:
         node.settings.on_frame(frame)
 
@@ -536,30 +565,30 @@ class Absent(Exception):
 
 @contextmanager
 def coordinator_node(
-    link: Transport,
+    transport: Transport,
     inbox: Inbox,
     start: GameState,
     settings: CoordinatorSettings,
     clock: Clock = time.monotonic,
 ) -> Iterator[Coordinator]:
-    """The coordinator's subscriptions, queryables and token, on `link`, for one game."""
-    node = Coordinator(link, inbox, settings, start, clock)
+    """The coordinator's subscriptions, queryables and token, on `transport`, for one game."""
+    node = Coordinator(transport, inbox, settings, start, clock)
     game = settings.game
-    link.subscribe(keys.moves(game), inbox)
-    link.serve(keys.joins(game), inbox)
-    link.serve(keys.monitor_header(game), inbox)
-    link.serve(keys.start(game), inbox)
-    link.watch(keys.all_alive(game), inbox)
+    transport.subscribe(keys.moves(game), inbox)
+    transport.serve(keys.joins(game), inbox)
+    transport.serve(keys.monitor_header(game), inbox)
+    transport.serve(keys.start(game), inbox)
+    transport.watch(keys.all_alive(game), inbox)
     if settings.hardware is not None:
-        link.subscribe(keys.gateway_done(game), inbox)
-        link.subscribe(keys.gateway_health(game), inbox)
-        link.watch(keys.gateway_alive(game), inbox)
-    link.announce(keys.coordinator(game))
+        transport.subscribe(keys.gateway_done(game), inbox)
+        transport.subscribe(keys.gateway_health(game), inbox)
+        transport.watch(keys.gateway_alive(game), inbox)
+    transport.announce(keys.coordinator(game))
     yield node
 
 
 def run_coordinator(
-    link: Transport,
+    transport: Transport,
     inbox: Inbox,
     start: GameState,
     settings: CoordinatorSettings,
@@ -568,7 +597,7 @@ def run_coordinator(
     resumed: Resumed | None = None,
 ) -> Outcome:
     """Seat every robot, play every cycle, announce the end; the game's outcome."""
-    with coordinator_node(link, inbox, start, settings, clock) as node:
+    with coordinator_node(transport, inbox, start, settings, clock) as node:
         publish_frame(node, node.header)
         record = take_up(node, resumed) if resumed is not None else Record()
         aborted, reason = False, ""
@@ -581,7 +610,7 @@ def run_coordinator(
                 wait_until(node, lambda: not node.roster.missing(), settings.deadline)
             if settings.journal is not None:
                 settings.journal.seats(node.roster.tokens)
-            link.publish(node.start_key, encode(GameStart.of(node.game, node.state)))
+            transport.publish(node.start_key, encode(GameStart.of(node.game, node.state)))
             node.answered_at = node.clock()
             if not node.state.over:
                 open_cycle(node)
@@ -591,6 +620,8 @@ def run_coordinator(
                 publish_frame(node, monitor_step(node, cycle))
                 if on_cycle is not None:
                     on_cycle(cycle)
+                if node.stop is not None:
+                    raise node.stop
                 check_absent(node)
         except Stopped as stop:
             log.warning("coordinator stopped (%s) at cycle %d", stop, node.state.step)
@@ -599,6 +630,8 @@ def run_coordinator(
             log.error("%s", absent)
             aborted, reason = True, str(absent)
         result = result_object(node.state, record)
+        if aborted:  # issue 12: say that it was stopped and how far it went (keys added to SPEC's)
+            result = {**result, "stopped": True, "cycles": node.state.step}
         finish(node, result, aborted)
         robots = node.robots if settings.hardware is not None else None
         counts = dict(node.rejections.counts)
@@ -630,8 +663,8 @@ def finish(node: Coordinator, result: dict[str, Any], aborted: bool) -> None:
     over = encode(GameOverMsg(node.game, node.state.step, result, aborted))
 
     def send_over() -> None:  # on the agents' feed and on the observers' events
-        node.link.publish(keys.state(node.game), over)
-        node.link.publish(keys.events(node.game), over)
+        node.transport.publish(keys.state(node.game), over)
+        node.transport.publish(keys.events(node.game), over)
 
     send_over()
     publish_frame(node, {"type": "result", **result, "game": node.game, "v": VERSION})

@@ -17,7 +17,9 @@ import queue
 import sys
 from contextlib import ExitStack
 from dataclasses import replace
+from pathlib import Path
 
+from chaincatch.checks import key_names, seconds
 from chaincatch.coordinator.engine import Placement, random_start, start_game
 from chaincatch.coordinator.game_cli import (
     add_timing_options,
@@ -29,9 +31,9 @@ from chaincatch.coordinator.game_cli import (
 from chaincatch.coordinator.hardware import HardwareSettings
 from chaincatch.coordinator.journal import JournalFile
 from chaincatch.coordinator.node import CoordinatorSettings, Resumed, run_coordinator
-from chaincatch.coordinator.options import add_game_options, game_from_args
+from chaincatch.coordinator.options import add_game_options, add_memory_option, game_from_args
 from chaincatch.coordinator.resume import continue_trace, resume
-from chaincatch.coordinator.simulate_cli import add_output_options
+from chaincatch.coordinator.simulate_cli import add_output_options, check_outputs
 from chaincatch.defaults import DEFAULT_ENDPOINT
 from chaincatch.errors import ConfigError
 from chaincatch.node_options import add_node_options, setup_logging
@@ -55,8 +57,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "elsewhere (chaincatch agent --robot NAME).",
     )
     add_game_options(parser)
+    add_memory_option(parser)
     parser.add_argument(
         "--robots",
+        type=key_names(),
         metavar="NAMES",
         help="comma-separated robot names in id order (default robot-0, ...)",
     )
@@ -70,7 +74,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     hw.add_argument(
         "--hardware-timeout",
-        type=float,
+        type=seconds,
         default=10.0,
         metavar="S",
         help="seconds a cycle waits for the gateway's moves-done report (default 10)",
@@ -85,10 +89,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     crash.add_argument(
         "--absent-limit",
-        type=float,
+        type=seconds,
         default=30.0,
         metavar="S",
-        help="stop the game (exit 1) when no robot has answered for S seconds (default 30)",
+        help="stop the game (exit 1) when no robot has answered for S seconds, or with "
+        "--hardware the gateway has been gone that long (default 30)",
     )
     add_zenoh_options(parser)
     parser.set_defaults(func=run)
@@ -110,9 +115,10 @@ def with_names(params: Params, placement: Placement | None, robots: str | None) 
 
 def run(args: argparse.Namespace) -> int:
     setup_logging(args.verbose)
+    check_outputs(args, continued=resuming(args))
     if args.robots and args.agents is None and not args.scenario:
         args.agents = len(args.robots.split(","))
-    params, placement = game_from_args(args)
+    params, placement = game_from_args(args, "coordinator")
     start = start_game(params, with_names(params, placement, args.robots))
     hardware = (
         HardwareSettings(args.hardware_timeout, robots=frozenset(start.names))
@@ -143,13 +149,15 @@ def run(args: argparse.Namespace) -> int:
         resumed, done = resume(journal, start) if journal is not None else (None, [])
         if resumed is not None and args.trace:
             continue_trace(args.trace, start, done)
-        link = stack.enter_context(ZenohTransport.open(config, retry_for=settings.join_timeout))
+        transport = stack.enter_context(
+            ZenohTransport.open(config, retry_for=settings.join_timeout)
+        )
         recorded = stack.enter_context(recording(args, params.max_steps, resumed is not None))
         print(waiting_line(args.game, params.agents, resumed), file=sys.stderr, flush=True)
         recorded.on_start(start)
         settings = replace(settings, on_frame=recorded.on_frame, journal=journal)
         outcome = run_coordinator(
-            link, inbox, start, settings, on_cycle=recorded.on_cycle, resumed=resumed
+            transport, inbox, start, settings, on_cycle=recorded.on_cycle, resumed=resumed
         )
         ignore_signals()
         report(outcome, recorded, args.json)
@@ -159,6 +167,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"chaincatch coordinator: {outcome.reason}", file=sys.stderr, flush=True)
         return 1
     return 0
+
+
+def resuming(args: argparse.Namespace) -> bool:
+    """A --journal that exists: the game goes on from it, its --trace continued."""
+    return bool(args.journal) and Path(args.journal).is_file()
 
 
 def absent_limit(seconds: float) -> float:

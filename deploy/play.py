@@ -8,8 +8,9 @@ the others). Agents start in parallel; the join timeout grows with their number,
 
 Hooks: `PlayOptions.hardware` makes the coordinator wait each cycle for the XBee gateway's
 "every move done" (`--hardware emulated`); `on_ready(game, endpoint, agents)`
-runs once the agents are started (`--monitor` serves the monitor page from there), and the
-coordinator's endpoint is printed so that `chaincatch monitor --connect` can follow too.
+runs once the agents are started (`--monitor` serves the monitor page from there; the
+gateway and a monitor join with `agents.network.options_of(part)`: their own credential
+under `--secure`), and the coordinator's endpoint is printed so that `chaincatch monitor --connect` can follow too.
 """
 
 from __future__ import annotations
@@ -20,13 +21,14 @@ import queue
 import sys
 import uuid
 from collections.abc import Callable, Iterator, Sequence
-from contextlib import AbstractContextManager, contextmanager
-from dataclasses import dataclass, field
+from contextlib import AbstractContextManager, ExitStack, contextmanager
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from chaincatch.coordinator.engine import Placement, start_game
 from chaincatch.coordinator.game_cli import join_timeout_for
 from chaincatch.coordinator.hardware import HardwareSettings
+from chaincatch.coordinator.journal import JournalFile
 from chaincatch.coordinator.node import CoordinatorSettings, FrameSink, Outcome, run_coordinator
 from chaincatch.coordinator.rules import Cycle
 from chaincatch.deploy.processes import (
@@ -51,11 +53,19 @@ log = logging.getLogger("chaincatch.play")
 
 @dataclass(frozen=True)
 class PlayNetwork:
-    """Where a game's processes meet: the coordinator's link, and each agent's options."""
+    """Where a game's processes meet: the coordinator's transport, and each agent's options."""
 
-    link: ZenohTransport
+    transport: ZenohTransport
     endpoint: str  # printed, and given to on_ready
     agent_options: Callable[[str], ZenohOptions]  # robot name -> its Zenoh options
+    # "gateway" or "monitor" -> its Zenoh options (None: a plain client of `endpoint`)
+    part_options: Callable[[str], ZenohOptions] | None = None
+
+    def options_of(self, part: str) -> ZenohOptions:
+        """How the gateway or a monitor of this game joins it (its own credential, if any)."""
+        if self.part_options is not None:
+            return self.part_options(part)
+        return ZenohOptions(connect=(self.endpoint,))
 
 
 # (robot names, game id) -> the network, open while the context lasts
@@ -75,6 +85,8 @@ class PlayOptions:
     network: NetworkFactory | None = None  # None: loopback_network (--secure: TLS and ACL)
     on_frame: FrameSink | None = None  # the coordinator's monitor frames (an MCAP recording)
     rate: float = 0.0  # at most this many cycles a second (0: as fast as possible)
+    journal: str | None = None  # the coordinator journals each cycle here (a new file: play
+    # never resumes; bench_play --journal measures its cost)
 
     def timeout_for(self, agents: int) -> float:
         return join_timeout_for(agents, self.join_timeout)
@@ -86,21 +98,23 @@ def coordinator_session(tries: int = 5) -> Iterator[tuple[ZenohTransport, str]]:
     for attempt in range(tries):
         endpoint = f"tcp/127.0.0.1:{free_port()}"
         try:
-            link = ZenohTransport.open(build_config(ZenohOptions(mode="peer", listen=(endpoint,))))
+            transport = ZenohTransport.open(
+                build_config(ZenohOptions(mode="peer", listen=(endpoint,)))
+            )
         except TransportError:
             if attempt == tries - 1:
                 raise
             continue  # another process took the port between our probe and the bind
-        with link:
-            yield link, endpoint
+        with transport:
+            yield transport, endpoint
         return
 
 
 @contextmanager
 def loopback_network(names: Sequence[str], game: str) -> Iterator[PlayNetwork]:
     """The coordinator's peer session on a free 127.0.0.1 port; agents are its clients."""
-    with coordinator_session() as (link, endpoint):
-        yield PlayNetwork(link, endpoint, lambda name: ZenohOptions(connect=(endpoint,)))
+    with coordinator_session() as (transport, endpoint):
+        yield PlayNetwork(transport, endpoint, lambda name: ZenohOptions(connect=(endpoint,)))
 
 
 @dataclass
@@ -115,6 +129,7 @@ class AgentProcesses:
     logs: dict[str, Path] = field(default_factory=dict)
     codes: dict[str, int] = field(default_factory=dict)
     template: Template | None = None
+    network: PlayNetwork | None = None  # where they play: on_ready's gateway and monitor too
 
     def start(self, name: str, argv: Sequence[str], log_path: Path) -> None:
         self.logs[name] = log_path
@@ -230,11 +245,15 @@ def play(
         rate=options.rate,
     )
     network = options.network or loopback_network
-    with network(start.names, game) as net:
+    with ExitStack() as stack, network(start.names, game) as net:
+        if options.journal is not None:
+            journal = stack.enter_context(JournalFile.open(options.journal, game, start))
+            settings = replace(settings, journal=journal)
         endpoint = net.endpoint
         print(f"chaincatch play: game {game} on {endpoint}", file=sys.stderr)
         with agent_processes(start.names, game, endpoint, options, net.agent_options) as agents:
+            agents.network = net
             if on_ready is not None:
                 on_ready(game, endpoint, agents)
-            outcome = run_coordinator(net.link, inbox, start, settings, on_cycle=on_cycle)
+            outcome = run_coordinator(net.transport, inbox, start, settings, on_cycle=on_cycle)
     return outcome, agents.codes

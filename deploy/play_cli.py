@@ -15,16 +15,16 @@ from contextlib import contextmanager
 from dataclasses import replace
 
 from chaincatch.agent import plugins
+from chaincatch.checks import PORT, out_dir
 from chaincatch.coordinator.game_cli import (
     add_timing_options,
     rate_from_args,
     recording,
     report,
 )
-from chaincatch.coordinator.options import add_game_options, game_from_args
-from chaincatch.coordinator.simulate_cli import add_output_options
-from chaincatch.deploy.play import NetworkFactory, PlayOptions, play
-from chaincatch.errors import ConfigError
+from chaincatch.coordinator.options import add_game_options, add_memory_option, game_from_args
+from chaincatch.coordinator.simulate_cli import add_output_options, check_outputs
+from chaincatch.deploy.play import AgentProcesses, NetworkFactory, PlayOptions, play
 from chaincatch.protocol.transport import Inbox, Stop, next_event, stop_on_signals
 from chaincatch.protocol.zconfig import ZenohOptions
 
@@ -37,6 +37,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "on 127.0.0.1 (nothing to set up), and print its result.",
     )
     add_game_options(parser)
+    add_memory_option(parser)
     add_output_options(parser)
     add_timing_options(parser)
     parser.add_argument(
@@ -52,7 +53,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     parser.add_argument(
         "--monitor-port",
-        type=int,
+        type=PORT,
         default=0,
         metavar="PORT",
         help="port of the monitor page (default 0: any free port)",
@@ -88,8 +89,10 @@ def live_monitor(wanted: bool, port: int) -> Iterator[Callable[..., None] | None
 
     servers: list[MonitorServer] = []
 
-    def attach(game: str, endpoint: str, *_: object) -> None:
-        source = open_live_source(ZenohOptions(connect=(endpoint,)), game)
+    def attach(game: str, endpoint: str, agents: AgentProcesses) -> None:
+        network = agents.network  # under --secure: the read-only monitor's credential
+        options = network.options_of("monitor") if network else ZenohOptions(connect=(endpoint,))
+        source = open_live_source(options, game)
         servers.append(MonitorServer(source=source, port=port).start())
         print(f"chaincatch play: monitor on {servers[-1].url}", file=sys.stderr, flush=True)
 
@@ -110,12 +113,9 @@ def keep_monitor_open(inbox: Inbox) -> None:
         continue
 
 
-def secure_network(args: argparse.Namespace) -> NetworkFactory:
-    """`--secure`: the network of deploy/secure_play.py (checked before anything starts)."""
-    if args.hardware or args.monitor:
-        raise ConfigError(
-            "--secure does not combine with --hardware or --monitor yet; drop one of them"
-        )
+def secure_network() -> NetworkFactory:
+    """`--secure`: the network of deploy/secure_play.py (the gateway and the monitor page
+    join it with their own credentials)."""
     from chaincatch.deploy.secure_play import secure_network  # needs the 'secure' extra
 
     return secure_network
@@ -128,7 +128,10 @@ def pace(args: argparse.Namespace) -> float:
 
 
 def run(args: argparse.Namespace) -> int:
-    params, placement = game_from_args(args)
+    check_outputs(args)
+    if args.agent_logs:
+        out_dir(args.agent_logs, "--agent-logs")
+    params, placement = game_from_args(args, "play")
     plugins.require(params.escapee, params.chain)  # every agent of play runs here: fail now
     options = PlayOptions(
         join_timeout=args.join_timeout,
@@ -137,7 +140,7 @@ def run(args: argparse.Namespace) -> int:
         rate=pace(args),
     )
     if args.secure:
-        options = replace(options, network=secure_network(args))
+        options = replace(options, network=secure_network())
     inbox: Inbox = queue.SimpleQueue()
     stop_on_signals(inbox)
     with (

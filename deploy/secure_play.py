@@ -3,8 +3,10 @@
 Throwaway credentials for this game's robots (secure.py, in a temporary directory removed
 afterwards), a router in this process running the generated `router.json5` (TLS only,
 client certificates, deny by default), the coordinator a client of it with its own
-credential, and each agent process a client with its robot's. So every message of the
-game crosses the router's rules, as in a secured lab, and CI exercises all of it.
+credential, and each agent process a client with its robot's; the gateway of `--hardware`
+and the page of `--monitor` join with the gateway's and the read-only monitor's. So every
+message of the game crosses the router's rules, as in a secured lab, and CI exercises all
+of it.
 """
 
 from __future__ import annotations
@@ -41,7 +43,7 @@ def loopback_deployment(game: str, names: Sequence[str], endpoint: str) -> Deplo
 
 @contextmanager
 def secure_network(names: Sequence[str], game: str, tries: int = 5) -> Iterator[PlayNetwork]:
-    """A secured router on a free 127.0.0.1 port, and the coordinator's link through it."""
+    """A secured router on a free 127.0.0.1 port, and the coordinator's transport through it."""
     with tempfile.TemporaryDirectory(prefix="chaincatch-secure-") as tmp:
         creds = Path(tmp) / "creds"
         for attempt in range(tries):
@@ -54,11 +56,12 @@ def secure_network(names: Sequence[str], game: str, tries: int = 5) -> Iterator[
                     raise
                 continue  # another process took the port between our probe and the bind
             coordinator = _config(creds / config_file(Part(COORDINATOR)))
-            with router, ZenohTransport.open(coordinator, retry_for=5.0) as link:
+            with router, ZenohTransport.open(coordinator, retry_for=5.0) as transport:
                 yield PlayNetwork(
-                    link,
+                    transport,
                     endpoint.replace("tcp/", "tls/", 1),
                     lambda name: ZenohOptions(config=str(creds / config_file(Part(ROBOT, name)))),
+                    lambda part: ZenohOptions(config=str(creds / config_file(Part(part)))),
                 )
             return
 

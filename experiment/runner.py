@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import fcntl
 import json
-import multiprocessing
 import os
 import random
 import signal
@@ -28,20 +27,30 @@ from typing import Any
 from chaincatch.coordinator.engine import simulate
 from chaincatch.errors import ConfigError
 from chaincatch.experiment.plan import Game, Plan
+from chaincatch.experiment.pool import cores, pool_size, rows_in_pool
 from chaincatch.experiment.results import (
     ResultsWriter,
     Row,
     load_results,
+    render_results,
     row_from_result,
     row_key,
     write_atomic,
 )
+from chaincatch.experiment.resume import (
+    RUN_FORMAT,
+    check_run_file,
+    checked_rows,
+    differences,
+    replay_problem,
+)
+from chaincatch.protocol.memory import DEFAULT_LIMIT, check_memory
 from chaincatch.protocol.params import Params, make_params
+from chaincatch.stopping import Stopped
 
 RUN_FILE = "run.json"
 RESULTS_FILE = "results.csv"
 LOCK_FILE = ".lock"
-RUN_FORMAT = 1
 
 
 @dataclass(frozen=True)
@@ -52,15 +61,6 @@ class Summary:
     skipped: int  # already in results.csv
     played: int
     rows: list[Row]  # every row of the run, old and new
-
-
-class Interrupted(Exception):
-    """The run was stopped (Ctrl-C, SIGTERM) after `done` of `total` games."""
-
-    def __init__(self, done: int, total: int) -> None:
-        super().__init__(f"{done} of {total} games done")
-        self.done = done
-        self.total = total
 
 
 def game_params(game: Game, plan: Plan) -> Params:
@@ -75,11 +75,13 @@ def play(game: Game, plan: Plan) -> Row:
     return row_from_result(game, result, time.perf_counter() - start)
 
 
-def check_plan(plan: Plan) -> None:
-    """Raise ConfigError before anything is played if a game of the plan cannot be made."""
+def check_plan(plan: Plan, max_memory: int = DEFAULT_LIMIT) -> int:
+    """The memory one game of `plan` needs at most; ConfigError before anything is played
+    if a game of the plan cannot be made, or would need more than `max_memory`."""
     games = plan.games()
     for game in (min(games, key=lambda g: g.agents), max(games, key=lambda g: g.agents)):
-        game_params(game, plan)
+        needed = check_memory(game_params(game, plan), max_memory, "simulate")
+    return needed
 
 
 def claim_directory(out: Path, plan: Plan) -> None:
@@ -96,11 +98,10 @@ def claim_directory(out: Path, plan: Plan) -> None:
         return
     try:
         found = json.loads(run_file.read_text(encoding="utf-8"))
-    except json.JSONDecodeError:
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError):
         raise ConfigError(f"{run_file} is not JSON; use another --out") from None
-    differ = [k for k in sorted(set(wanted) | set(found)) if wanted.get(k) != found.get(k)]
-    if differ:
-        shown = "; ".join(f"{k}: {found.get(k)!r} there, {wanted.get(k)!r} now" for k in differ)
+    shown = differences(check_run_file(found, str(run_file)), wanted)
+    if shown:
         raise ConfigError(
             f"{out} holds a run with other options ({shown}); "
             "rerun with the same options to resume, or use another --out"
@@ -118,46 +119,74 @@ def pending(games: list[Game], rows: list[Row]) -> list[Game]:
 def execute(
     plan: Plan,
     out: Path,
-    jobs: int,
+    jobs: int | None,
     progress: bool = True,
     play_games: bool = True,
     dask: str | None = None,
+    force_jobs: bool = False,
+    max_memory: int = DEFAULT_LIMIT,
 ) -> Summary:
-    """Play every game of `plan` not yet in DIR/results.csv; raise Interrupted on Ctrl-C.
+    """Play every game of `plan` not yet in DIR/results.csv; raise Stopped on Ctrl-C.
 
     With `play_games` false, play none: just the rows already there. With `dask`, the
-    games go to the Dask scheduler at that address instead of a local pool.
+    games go to the Dask scheduler at that address instead of a local pool. `jobs` is
+    what was asked (None: every core); the pool is bounded by pool.py, and by the games
+    whose arenas fit in `max_memory` at once.
     """
-    check_plan(plan)
-    out.mkdir(parents=True, exist_ok=True)
+    per_game = check_plan(plan, max_memory)
+    make_directory(out)
     with exclusive(out):
         claim_directory(out, plan)
         games = plan.games()
-        rows = done_rows(load_results(out / RESULTS_FILE), games)
+        rows = done_rows(out / RESULTS_FILE, plan, games)
         todo = pending(games, rows) if play_games else []
         skipped = len(rows)
+        fit = max(1, max_memory // max(1, per_game))
+        size = workers(jobs, len(todo), force_jobs, dask, fit) if todo else 1
         bar = progress_bar(len(games), skipped, progress and bool(todo))
         try:
             with stop_on_sigterm(), ResultsWriter(out / RESULTS_FILE) as writer:
-                for row in play_all(todo, plan, jobs, dask):
+                for row in play_all(todo, plan, size, dask):
                     writer.append(row)
                     rows.append(row)
                     bar.update(1)
         except KeyboardInterrupt:
-            raise Interrupted(len(rows), len(games)) from None
+            done, total = len(rows), len(games)
+            raise Stopped(f"{done} of {total} games done", done, total) from None
         finally:
             bar.close()
     return Summary(len(games), skipped, len(todo), rows)
 
 
-def done_rows(rows: list[Row], games: list[Game]) -> list[Row]:
-    """The rows that stand for games of the run, the first of each game only."""
-    wanted = {g.key for g in games}
-    first: dict[tuple[int, str, str], Row] = {}
-    for row in rows:
-        if row_key(row) in wanted:
-            first.setdefault(row_key(row), row)
-    return list(first.values())
+def done_rows(path: Path, plan: Plan, games: list[Game]) -> list[Row]:
+    """The rows of results.csv that are games of the run, checked against the plan
+    (resume.py); a repeated game's later rows are reported and dropped from the file."""
+    found = load_results(path)
+    max_steps = game_params(games[0], plan).max_steps
+    rows, notes = checked_rows(found, games, max_steps, path)
+    for note in notes:
+        print(f"chaincatch experiment: {note}", file=sys.stderr)
+    if notes:
+        write_atomic(path, render_results(rows))
+    if rows:
+        replay_shortest(rows, plan, games, path)
+    return rows
+
+
+def replay_shortest(rows: list[Row], plan: Plan, games: list[Game], path: Path) -> None:
+    """Play the shortest row's game again: ConfigError if it comes out otherwise."""
+    planned = {g.key: g for g in games}
+    i, row = min(enumerate(rows), key=lambda item: item[1]["tc"])
+    problem = replay_problem(row, play(planned[row_key(row)], plan), f"{path}:{i + 2}")
+    if problem:
+        raise ConfigError(problem)
+
+
+def make_directory(out: Path) -> None:
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:  # a file in the way, no permission
+        raise ConfigError(f"--out {out}: cannot make this directory ({exc.strerror})") from None
 
 
 @contextmanager
@@ -187,36 +216,20 @@ def play_all(todo: list[Game], plan: Plan, jobs: int, dask: str | None = None) -
     if jobs == 1 or len(todo) <= 1:
         yield from map(work, todo)
         return
-    chunk = max(1, min(4, len(todo) // (jobs * 8)))
-    pool = multiprocessing.Pool(jobs, initializer=_worker_signals)
-    try:
-        yield from pool.imap_unordered(work, todo, chunksize=chunk)
-    except BaseException:
-        pool.terminate()
-        raise
-    finally:
-        pool.close()
-        pool.join()
-
-
-def _worker_signals() -> None:
-    # Ctrl-C reaches the whole process group: only the parent handles it, then stops the
-    # pool with SIGTERM, which must simply end a worker (the parent's handler is inherited).
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    yield from rows_in_pool(work, todo, jobs)
 
 
 class stop_on_sigterm:
     """Within the block, SIGTERM stops the run as Ctrl-C does."""
 
     def __enter__(self) -> None:
-        self.previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+        self.previous = signal.signal(signal.SIGTERM, raise_interrupt)
 
     def __exit__(self, *exc: object) -> None:
         signal.signal(signal.SIGTERM, self.previous)
 
 
-def _raise_interrupt(signum: int, frame: FrameType | None) -> None:
+def raise_interrupt(signum: int, frame: FrameType | None) -> None:
     raise KeyboardInterrupt
 
 
@@ -236,5 +249,12 @@ def progress_bar(total: int, done: int, enabled: bool) -> Any:
     )
 
 
-def default_jobs() -> int:
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+def workers(asked: int | None, games: int, force: bool, dask: str | None, fit: int) -> int:
+    """The pool size for `games` games (pool.py), saying so when it is not what was asked;
+    `fit`: the games that fit in --max-memory at once."""
+    if dask is not None:
+        return 1  # the cluster's business
+    size, note = pool_size(asked, games, cores(), force, fit)
+    if note:
+        print(f"chaincatch experiment: {note}", file=sys.stderr)
+    return size

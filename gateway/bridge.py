@@ -1,6 +1,6 @@
 """The gateway's loop: the game on Zenoh in, the radio's `Gateway` out, reports back on Zenoh.
 
-`run_bridge(link, inbox, gw, settings)` is the one loop of `chaincatch gateway`. It acts on
+`run_bridge(transport, inbox, gw, settings)` is the one loop of `chaincatch gateway`. It acts on
 the coordinator's messages for a gateway alone (protocol/messages.py): the `GameStart`
 (asked on `start` until one comes, and published there before the first cycle: every
 robot's cell and role as they are now, so a gateway that arrives or restarts mid-game
@@ -10,7 +10,8 @@ token `gateway/alive`. Each round it handles what arrived (`Follower` turns it i
 starts and moves for `gw`), polls the radio once, and publishes:
 
 - `gateway/done`: one `MovesReport` per cycle once every robot has its result (again when
-  the coordinator repeats the same goal);
+  the coordinator repeats the same goal); the starts are reported as the cycle they were
+  given at (0, or the cycle of a game under way);
 - `gateway/health`: every robot's link counters, after each report and every second while
   they change.
 
@@ -25,12 +26,12 @@ import logging
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from chaincatch.errors import GameError
 from chaincatch.gateway.follow import CycleBook, Follower, Moves, Start
 from chaincatch.gateway.gateway import Gateway, GatewayEvent, PortChanged
-from chaincatch.gateway.link import LinkHealth, MoveDone, MoveFailed, RadioReset
+from chaincatch.gateway.link import START_CYCLE, LinkHealth, MoveDone, MoveFailed, RadioReset
 from chaincatch.protocol import keys
 from chaincatch.protocol.messages import (
     CycleGoal,
@@ -68,7 +69,7 @@ class BridgeSettings:
 class Bridge:
     """The loop's view: the game followed, the cycles in flight, what was published."""
 
-    link: Transport
+    transport: Transport
     gw: Gateway
     settings: BridgeSettings
     clock: Clock
@@ -81,6 +82,7 @@ class Bridge:
     reports_sent: int = 0
     radio_resets: int = 0
     port_losses: int = 0
+    start_step: int = 0  # the cycle the robots were started at (0, or mid-game)
 
     def __post_init__(self) -> None:
         self.follower = Follower(frozenset(self.gw.link.robots))
@@ -113,24 +115,27 @@ def on_goal(bridge: Bridge, goal: CycleGoal) -> None:
     if goal.step <= bridge.follower.step and goal.step in bridge.book.reports:
         publish_report(bridge, goal.step)  # the coordinator asks again: say it again
     if bridge.follower.started:
-        apply(bridge, bridge.follower.on_positions(goal.step, goal.positions))
+        apply(bridge, bridge.follower.on_positions(goal.step, goal.positions, goal.roles))
 
 
 def apply(bridge: Bridge, work: Start | list[Moves]) -> None:
     """Hand starts and moves to the radio, and note which results each cycle waits for."""
     if isinstance(work, Start):
-        log.info("sending the start to %d robot(s)", len(work.robots))
-        bridge.book.expect(0, [s[0] for s in work.robots])
+        log.info(
+            "sending the start to %d robot(s) at cycle %d", len(work.robots), bridge.follower.step
+        )
+        bridge.start_step = bridge.follower.step
+        bridge.book.expect(bridge.start_step, [s[0] for s in work.robots])
         bridge.gw.start_game(work.robots)
         return
     for moves in work:
         bridge.book.expect(moves.cycle, moves.moves)
-        bridge.gw.send_moves(moves.cycle, moves.moves)
+        bridge.gw.send_moves(moves.cycle, moves.moves, moves.roles)
 
 
 def ask_start(bridge: Bridge) -> None:
     key = keys.start(bridge.game)
-    for raw in bridge.link.ask(key, b"", ASK_TIMEOUT_S):
+    for raw in bridge.transport.ask(key, b"", ASK_TIMEOUT_S):
         try:
             on_received(bridge, Received(key, raw))
         except MessageRejected as exc:
@@ -141,6 +146,8 @@ def ask_start(bridge: Bridge) -> None:
 
 
 def on_radio(bridge: Bridge, event: GatewayEvent) -> None:
+    if isinstance(event, MoveDone | MoveFailed) and event.cycle == START_CYCLE:
+        event = replace(event, cycle=bridge.start_step)  # a start mid-game: that cycle's
     if isinstance(event, MoveDone | MoveFailed):
         if isinstance(event, MoveFailed):
             log.warning(
@@ -167,7 +174,7 @@ def on_radio(bridge: Bridge, event: GatewayEvent) -> None:
 
 def publish_report(bridge: Bridge, cycle: int) -> None:
     report = bridge.book.reports[cycle]
-    bridge.link.publish(keys.gateway_done(bridge.game), encode(report))
+    bridge.transport.publish(keys.gateway_done(bridge.game), encode(report))
     bridge.reports_sent += 1
     publish_health(bridge)
 
@@ -189,7 +196,7 @@ def health_report(bridge: Bridge) -> HealthReport:
 
 
 def publish_health(bridge: Bridge) -> None:
-    bridge.link.publish(keys.gateway_health(bridge.game), encode(health_report(bridge)))
+    bridge.transport.publish(keys.gateway_health(bridge.game), encode(health_report(bridge)))
     bridge.health_changed, bridge.health_at = False, bridge.clock()
 
 
@@ -221,7 +228,7 @@ def finished(bridge: Bridge) -> bool:
 
 
 def run_bridge(
-    link: Transport,
+    transport: Transport,
     inbox: Inbox,
     gw: Gateway,
     settings: BridgeSettings,
@@ -229,11 +236,11 @@ def run_bridge(
 ) -> int:
     """Follow game `settings.game` with the robots behind `gw` until it ends or a Stop."""
     game = settings.game
-    bridge = Bridge(link, gw, settings, clock)
-    link.subscribe(keys.start(game), inbox)
-    link.subscribe(keys.gateway_goal(game), inbox)
-    link.subscribe(keys.events(game), inbox)
-    link.announce(keys.gateway_alive(game))
+    bridge = Bridge(transport, gw, settings, clock)
+    transport.subscribe(keys.start(game), inbox)
+    transport.subscribe(keys.gateway_goal(game), inbox)
+    transport.subscribe(keys.events(game), inbox)
+    transport.announce(keys.gateway_alive(game))
     deadline, next_ask = clock() + settings.join_timeout, clock()
     while handle_inbox(bridge, inbox) and not finished(bridge):
         if not bridge.follower.started and clock() >= next_ask:

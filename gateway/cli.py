@@ -15,6 +15,7 @@ import argparse
 import queue
 import sys
 
+from chaincatch.checks import integer, number
 from chaincatch.defaults import DEFAULT_ENDPOINT
 from chaincatch.errors import ConfigError
 from chaincatch.gateway.bridge import BridgeSettings, run_bridge
@@ -45,10 +46,15 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="the base station's serial port: /dev/ttyUSB0, a pty, socket://HOST:PORT",
     )
     p.add_argument("--robots", required=True, metavar="FILE", help="robot config file (TOML)")
-    p.add_argument("--baud", type=int, default=None, help="serial speed (default: the file's)")
+    p.add_argument(
+        "--baud",
+        type=integer(1, 10_000_000),
+        default=None,
+        help="serial speed (default: the file's)",
+    )
     p.add_argument(
         "--api-mode",
-        type=int,
+        type=integer(),
         choices=(1, 2),
         default=2,
         help="the base station's ATAP (default 2, escaped)",
@@ -60,7 +66,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.add_argument(
         "--drain",
-        type=float,
+        type=number(low=0),
         default=10.0,
         metavar="S",
         help="after game over: seconds the robots may take to finish (default 10)",
@@ -101,7 +107,7 @@ def main(
     zconfig = build_config(network.with_defaults(connect=[DEFAULT_ENDPOINT]))
     with (
         Gateway.open(port, config, baud=baud, escaped=api_mode == 2) as gw,
-        ZenohTransport.open(zconfig, retry_for=settings.join_timeout) as link,
+        ZenohTransport.open(zconfig, retry_for=settings.join_timeout) as transport,
     ):
         if check_ap:
             check_api_mode(gw, api_mode)
@@ -111,7 +117,7 @@ def main(
             flush=True,
         )
         try:
-            return run_bridge(link, inbox, gw, settings)
+            return run_bridge(transport, inbox, gw, settings)
         finally:
             ignore_signals()  # leaving now: closing the session must not be interrupted
 

@@ -27,9 +27,9 @@ import tty
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import TracebackType
 from typing import Protocol
 
+from chaincatch.closing import Closing
 from chaincatch.gateway.config import RadioConfig, RobotConfig
 from chaincatch.gateway.drivers import (
     BACK,
@@ -91,14 +91,6 @@ class Faults:
 # --- virtual robots ----------------------------------------------------------------------
 
 
-class VirtualRobot(Protocol):
-    config: RobotConfig
-
-    def receive(self, data: bytes, at: float) -> list[tuple[float, bytes]]:
-        """Bytes from the radio at time `at`: the replies, each with the time it is sent."""
-        ...
-
-
 @dataclass
 class VirtualFirebird:
     """The stock Fire Bird V firmware: echoes each byte and keeps moving until the next."""
@@ -118,6 +110,7 @@ class VirtualFirebird:
         self.x, self.y = float(x), float(y)
 
     def receive(self, data: bytes, at: float) -> list[tuple[float, bytes]]:
+        """Bytes from the radio at time `at`: the replies, each with the time it is sent."""
         for byte in data:
             self.advance(at)
             command = bytes((byte,))
@@ -323,7 +316,9 @@ class RadioNetwork:
             )
             self._send_to_host(ack, ack_at)
 
-    def _answers(self, robot: VirtualRobot, data: bytes, at: float) -> list[tuple[float, bytes]]:
+    def _answers(
+        self, robot: VirtualFirebird | VirtualGrid, data: bytes, at: float
+    ) -> list[tuple[float, bytes]]:
         """What the robot replies; a hung (mute) robot's radio acks, but the robot is deaf."""
         if robot.config.name in self.faults.mute:
             return []
@@ -532,7 +527,7 @@ class Schedule:
     reboot_at_s: tuple[tuple[float, str], ...] = ()  # (seconds, grid robot name)
 
 
-class Emulator:
+class Emulator(Closing):
     """A `RadioNetwork` on an `Endpoint`; a context manager. `serve` runs its loop."""
 
     def __init__(
@@ -552,15 +547,8 @@ class Emulator:
     def url(self) -> str:
         return self.endpoint.url
 
-    def __enter__(self) -> Emulator:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
+    def close(self) -> None:
+        """Stop the loop's thread (if any) and close the endpoint."""
         self.stop.set()
         if self._thread is not None:
             self._thread.join(timeout=5)
@@ -639,12 +627,21 @@ class Emulator:
         return thread
 
 
-def place_robots(network: RadioNetwork, starts: list[tuple[str, int, int]]) -> None:
-    """Put the firebird robots on their start cells (they have no start packet)."""
-    for name, x, y in starts:
-        robot = network.robots.get(name)
-        if isinstance(robot, VirtualFirebird):
-            robot.place(x, y)
+def robot_lines(network: RadioNetwork) -> list[str]:
+    """Where each virtual robot stands (and, for a grid robot, the role it was started
+    with and the moves it executed): what `emulate-radio` prints when it stops."""
+    lines = []
+    for name, robot in network.robots.items():
+        x, y = robot.cell()
+        if isinstance(robot, VirtualGrid):
+            model = robot.model
+            lines.append(
+                f"robot {name}: at ({x}, {y}), role {model.role}, "
+                f"{model.moves_executed} move(s) executed"
+            )
+        else:
+            lines.append(f"robot {name}: at ({x}, {y})")
+    return lines
 
 
 __all__ = [
@@ -656,4 +653,5 @@ __all__ = [
     "TcpEndpoint",
     "VirtualFirebird",
     "VirtualGrid",
+    "robot_lines",
 ]

@@ -16,13 +16,15 @@ import sys
 import threading
 from typing import TextIO
 
+from chaincatch.checks import PORT
+from chaincatch.defaults import DEFAULT_ENDPOINT
 from chaincatch.errors import ConfigError
 from chaincatch.monitor.foxglove_live import DEFAULT_PORT, FoxgloveFeed, FoxgloveServer
-from chaincatch.monitor.replay_cli import add_page_options
-from chaincatch.monitor.server import MonitorServer, serve_until_stopped
+from chaincatch.monitor.replay_cli import add_page_options, viewers_from_args
+from chaincatch.monitor.server import MonitorServer, Viewers, serve_until_stopped
 from chaincatch.monitor.sources import FrameSource
 from chaincatch.monitor.terminal import follow
-from chaincatch.protocol.zconfig import add_zenoh_options, options_from_args
+from chaincatch.protocol.zconfig import ZenohOptions, add_zenoh_options, options_from_args
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -31,7 +33,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="watch live games in a web page on 127.0.0.1 (or in the terminal)",
         description="Follow the games on a Zenoh network: the arena, the chain, the timeline "
         "of catches, each robot's presence and timings, in a page served on 127.0.0.1. "
-        "Default: a client of tcp/127.0.0.1:7447 (where `chaincatch coordinator` listens); "
+        f"Default: a client of {DEFAULT_ENDPOINT} (where `chaincatch coordinator` listens); "
         "for `chaincatch play`, --connect the endpoint it prints.",
     )
     parser.add_argument(
@@ -61,7 +63,7 @@ def add_foxglove_options(parser: argparse.ArgumentParser) -> None:
     )
     fox.add_argument(
         "--foxglove-port",
-        type=int,
+        type=PORT,
         default=DEFAULT_PORT,
         metavar="PORT",
         help=f"port of the Foxglove WebSocket server (default {DEFAULT_PORT}; 0: any free port)",
@@ -92,7 +94,9 @@ def run(args: argparse.Namespace) -> int:
     from chaincatch.monitor.zenoh_live import open_live_source  # Zenoh only when it runs
 
     check_foxglove_options(args)
-    source: FrameSource = open_live_source(options_from_args(args), args.game)
+    network = options_from_args(args)
+    args.game = watched_game(network, args.game)
+    source: FrameSource = open_live_source(network, args.game)
     foxglove = None
     try:
         if args.foxglove:
@@ -110,6 +114,7 @@ def run(args: argparse.Namespace) -> int:
             game=args.game,
             open_browser=args.open_browser,
             page=not args.no_page,
+            viewers=viewers_from_args(args),
         )
     finally:
         if foxglove is not None:
@@ -117,6 +122,26 @@ def run(args: argparse.Namespace) -> int:
         close = getattr(source, "close", None)
         if callable(close):
             close()
+
+
+def watched_game(network: ZenohOptions, game: str | None) -> str | None:
+    """`--game`, else the game a secured lab's credential names (`--config` of `chaincatch
+    secure`); ConfigError for a credential that names none: its router denies every game's
+    feed (`chaincatch/*/monitor`) to a monitor, which would then wait in silence."""
+    if game is not None or network.config is None:
+        return game
+    from chaincatch.protocol.zconfig import build_config, credential_of, has_client_certificate
+
+    config = build_config(network)
+    named = (credential_of(config) or {}).get("game")
+    if named:
+        return named
+    if has_client_certificate(config):
+        raise ConfigError(
+            f"--config {network.config} is a secured lab's credential: its router lets a "
+            "monitor watch its own game only, not every game's feed; give --game ID"
+        )
+    return None
 
 
 def monitor(
@@ -128,6 +153,7 @@ def monitor(
     out: TextIO = sys.stdout,
     stop: threading.Event | None = None,
     page: bool = True,
+    viewers: Viewers | None = None,
 ) -> int:
     """Serve (or draw in the terminal) the games of `source` until stopped.
 
@@ -137,7 +163,7 @@ def monitor(
         return _terminal(source, game, out)
     if not page:
         return _read_only(source, out, stop)
-    server = MonitorServer(source=source, port=port)
+    server = MonitorServer(source=source, port=port, viewers=viewers)
     return serve_until_stopped(
         server, lambda url: f"chaincatch monitor: {url}  (Ctrl-C to stop)", out, open_browser, stop
     )

@@ -238,13 +238,15 @@ class CycleGoal:
 
     In hardware mode the coordinator publishes it after the cycle's moves are applied,
     before the next state goes out, and again every resend until the gateway reports the
-    cycle.
+    cycle. `roles` (by id, after the cycle) is what a robot that reboots is started with
+    again; empty from a coordinator that did not send them.
     """
 
     KIND = "goal"
     game: str
     step: int
     positions: tuple[tuple[int, int], ...]
+    roles: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -335,7 +337,7 @@ def decode(kind: type[M], raw: bytes, game: str, bounds: Bounds | None = None) -
     """A validated message of `kind` for `game`, or MessageRejected with the reason."""
     data = unpack(raw)
     check_envelope(data, kind.KIND, game)
-    return peek(kind, data, bounds)
+    return build_message(kind, data, bounds)
 
 
 def check_envelope(data: dict[str, Any], kind: str, game: str) -> None:
@@ -349,7 +351,7 @@ def check_envelope(data: dict[str, Any], kind: str, game: str) -> None:
         raise MessageRejected("other-game", f"message of game {data.get('game')!r}, not {game!r}")
 
 
-def peek(kind: type[M], data: dict[str, Any], bounds: Bounds | None) -> M:
+def build_message(kind: type[M], data: dict[str, Any], bounds: Bounds | None) -> M:
     """Build `kind` from an unpacked map whose envelope was checked."""
     builder = _BUILDERS[kind.KIND]
     try:
@@ -587,7 +589,10 @@ def _start(data: dict[str, Any], bounds: Bounds | None) -> GameStart:
 def _goal(data: dict[str, Any], bounds: Bounds | None) -> CycleGoal:
     values = _list(data["positions"], "positions", bounds.agents if bounds else MAX_AGENTS)
     positions = _cells(values, bounds.agents if bounds else len(values), bounds)
-    return CycleGoal(data["game"], _step(data["step"]), positions)
+    roles = tuple(_str(r, "role") for r in _list(data.get("roles", []), "roles", MAX_AGENTS))
+    if roles and (len(roles) != len(positions) or not set(roles) <= set(ROLE_NAMES)):
+        raise MessageRejected("out-of-range", f"roles must be one of {ROLE_NAMES} per robot")
+    return CycleGoal(data["game"], _step(data["step"]), positions, roles)
 
 
 def _report(data: dict[str, Any], bounds: Bounds | None) -> MovesReport:

@@ -18,6 +18,18 @@ every 250 ms, and a client that lost its router tries again every 0.2-0.5 s, so 
 restarted router has every process back within about a second. A config file or a
 `--cfg` that sets these keys wins.
 
+Payload limit (issue 12): Zenoh reassembles a message of up to 1 GiB by default before
+anything of ours can look at it. Every process's config sets
+`transport/link/rx/max_message_size` to `MAX_PAYLOAD`, so a larger payload is dropped
+by the link as it arrives, before it is reassembled or decoded. `MAX_PAYLOAD` is more
+than twice the largest frame we send at the agent and arena limits of the wire format
+(`messages.MAX_AGENTS` agents with 64-character names, coordinates of up to
+`MAX_COORD`): a monitor step frame, about 1.6 MiB (tests/test_zenoh_payload.py builds
+it). Every other message is refused above `messages.MAX_MESSAGE` (1 MiB) on decode
+anyway. Shared memory is off: with it, a sender on the same machine hands over a payload
+of any size by reference, past the link's limit (measured: 5 MiB got through). Our
+messages are small (a state of 1000 agents is about 12 kB), so copying them costs little.
+
 Threads (issue 13): Zenoh runs five runtimes (app, acc, rx, tx, net), each on threads of
 its own. An agent has one link and two subscriptions, and `play` runs up to 100 agents on
 a few cores, where every extra thread woken per message is a context switch that evicts
@@ -39,6 +51,7 @@ from pathlib import Path
 import zenoh
 
 from chaincatch.errors import ConfigError
+from chaincatch.protocol.access import CREDENTIAL_METADATA
 
 MODES = ("peer", "client", "router")
 LEASE_MS = 1500  # Zenoh's default is 10 000: a hung agent would cost a 10 s cycle
@@ -49,10 +62,13 @@ ONE_THREAD = (  # every runtime handed over to `app`, which has one worker threa
     "(app: (worker_threads: 1), acc: (handover: app), rx: (handover: app), "
     "tx: (handover: app), net: (handover: app))"
 )
-LIVELINESS_DEFAULTS = (
+MAX_PAYLOAD = 4 << 20  # bytes: see the module's docstring
+SESSION_DEFAULTS = (
     ("lease", "transport/link/tx/lease", str(LEASE_MS)),
     ("keep_alive", "transport/link/tx/keep_alive", str(KEEP_ALIVE)),
     ("retry", "connect/retry", CONNECT_RETRY),
+    ("max_message_size", "transport/link/rx/max_message_size", str(MAX_PAYLOAD)),
+    ("shared_memory", "transport/shared_memory/enabled", "false"),
 )
 
 
@@ -138,7 +154,7 @@ def build_config(options: ZenohOptions) -> zenoh.Config:
     config, file_text = _base(options.config)
     if "multicast" not in file_text:
         _insert(config, "scouting/multicast/enabled", "false")
-    for word, key, value in LIVELINESS_DEFAULTS:
+    for word, key, value in SESSION_DEFAULTS:
         if word not in file_text:
             _insert(config, key, value)
     mode = options.mode or _file_mode(config, file_text)
@@ -155,6 +171,30 @@ def build_config(options: ZenohOptions) -> zenoh.Config:
             raise ConfigError(f"--cfg {item!r}: write KEY:VALUE, e.g. 'mode:\"client\"'")
         _insert(config, key, value)
     return config
+
+
+def credential_of(config: zenoh.Config) -> dict[str, str] | None:
+    """What a client credential of `chaincatch secure` says of itself (its game and part),
+    or None for a config that is no such credential."""
+    try:
+        metadata = json.loads(config.get_json("metadata"))
+    except (zenoh.ZError, ValueError):
+        return None
+    found = metadata.get(CREDENTIAL_METADATA) if isinstance(metadata, dict) else None
+    if not isinstance(found, dict):
+        return None
+    return {str(k): str(v) for k, v in found.items()}
+
+
+def has_client_certificate(config: zenoh.Config) -> bool:
+    """Whether `config` dials with a TLS client certificate (a secured lab's part)."""
+    for key in ("connect_certificate_base64", "connect_certificate"):
+        try:
+            if json.loads(config.get_json(f"transport/link/tls/{key}")):
+                return True
+        except (zenoh.ZError, ValueError):
+            continue
+    return False
 
 
 def mode_of(config: zenoh.Config) -> str:

@@ -23,8 +23,11 @@ from pathlib import Path
 import pytest
 from process_cases import trace_steps
 
+from chaincatch.coordinator.engine import simulate
 from chaincatch.coordinator.journal import read_journal
+from chaincatch.deploy.play import PlayOptions, play
 from chaincatch.deploy.processes import free_port
+from chaincatch.protocol.params import make_params
 
 pytestmark = pytest.mark.integration
 
@@ -61,6 +64,15 @@ def wait_for_steps(trace: Path, steps: int, proc: subprocess.Popen[bytes]) -> No
     assert trace_steps(trace) >= steps, "the game did not get going"
 
 
+def wait_for_journal(journal: Path, step: int, proc: subprocess.Popen[bytes]) -> None:
+    deadline = time.monotonic() + 90
+    while time.monotonic() < deadline and proc.poll() is None:
+        if read_journal(journal.read_bytes()).last_step >= step:
+            return
+        time.sleep(0.01)
+    raise AssertionError(f"the resumed game never journaled cycle {step}")
+
+
 @pytest.mark.parametrize("rate", ["25", "0"], ids=["between-cycles", "mid-cycle"])
 def test_a_killed_coordinator_resumes_the_game_from_its_journal(tmp_path: Path, rate: str) -> None:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
@@ -85,7 +97,7 @@ def test_a_killed_coordinator_resumes_the_game_from_its_journal(tmp_path: Path, 
         killed_at = read_journal(journal.read_bytes()).last_step
         restarted = time.monotonic()
         second = start(coordinator, log)
-        wait_for_steps(trace, killed_at + 1, second)
+        wait_for_journal(journal, killed_at + 1, second)  # fsynced each cycle: no buffer lag
         print(f"\nkilled after cycle {killed_at}; the next cycle {time.monotonic() - restarted:.2f} s "
               "after the restart (process start included)")  # fmt: skip
         assert second.wait(120) == 0, log.read_text()
@@ -99,3 +111,15 @@ def test_a_killed_coordinator_resumes_the_game_from_its_journal(tmp_path: Path, 
     assert codes == [0, 0, 0, 0]
     assert trace.read_text() == expected.read_text()
     assert "resumed from its journal at cycle" in log.read_text()
+
+
+def test_play_with_a_journal_journals_every_cycle_it_plays(tmp_path: Path) -> None:
+    """`PlayOptions.journal` (bench_play --journal measures its cost): one record a cycle."""
+    params = make_params(agents=3, seed=4, width=20, height=20, max_steps=25, chain="random")
+    path = tmp_path / "play.journal"
+    outcome, codes = play(params, options=PlayOptions(journal=str(path)))
+    journal = read_journal(path.read_bytes())
+    assert codes == {f"robot-{i}": 0 for i in range(3)}
+    assert outcome.result == simulate(params)
+    assert [c["step"] for c in journal.cycles] == list(range(1, outcome.played + 1))
+    assert sorted(journal.tokens) == [0, 1, 2]

@@ -8,6 +8,7 @@ import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager, suppress
+from dataclasses import replace
 from typing import Any
 
 import msgpack
@@ -19,6 +20,7 @@ from hypothesis import strategies as st
 from chaincatch.coordinator.engine import start_game
 from chaincatch.coordinator.hardware import HardwareSettings, judge
 from chaincatch.coordinator.node import (
+    Absent,
     Coordinator,
     CoordinatorSettings,
     await_robots,
@@ -61,6 +63,7 @@ MESSAGES = [
     (GameStart(GAME, 12, 9, 8, ("a",), ((8, 7),), ("chain",)), GameStart),
     (CycleGoal(GAME, 3, ((1, 2), (3, 4))), CycleGoal),
     (CycleGoal(GAME, 0, ()), CycleGoal),
+    (CycleGoal(GAME, 4, ((1, 2), (3, 4)), ("catcher", "chain")), CycleGoal),
     (MovesReport(GAME, 7, (("a", 1, 2),), (("b", "no-ack"),)), MovesReport),
     (MovesReport(GAME, 0), MovesReport),
     (
@@ -97,6 +100,18 @@ BAD = [
         "malformed",
     ),
     (msgpack.packb({"v": 1, "t": "goal", "game": GAME, "positions": []}), "malformed"),
+    (
+        msgpack.packb(
+            {"v": 1, "t": "goal", "game": GAME, "step": 1, "positions": [[1, 1]], "roles": ["x"]}
+        ),
+        "out-of-range",
+    ),
+    (
+        msgpack.packb(
+            {"v": 1, "t": "goal", "game": GAME, "step": 1, "positions": [], "roles": ["chain"]}
+        ),
+        "out-of-range",
+    ),
 ]
 START = {"v": 1, "t": "start", "game": GAME, "step": 0, "width": 9, "height": 8}
 BAD_STARTS = [
@@ -175,6 +190,13 @@ def test_positions_become_one_cell_moves_and_repeats_nothing() -> None:
     assert follower.on_positions(1, ((2, 1), (4, 6))) == [Moves(1, {"r0": (1, 0), "r1": (-1, 1)})]
     assert follower.on_positions(1, ((2, 1), (4, 6))) == []  # the same cycle again
     assert follower.on_positions(2, ((2, 1), (4, 6))) == [Moves(2, {"r0": (0, 0), "r1": (0, 0)})]
+
+
+def test_the_goals_roles_ride_on_the_last_move_of_my_robots() -> None:
+    follower = Follower(frozenset({"r1"}))
+    follower.on_start(game_start([(1, 1), (5, 5)]))
+    moves = follower.on_positions(2, ((2, 1), (4, 6)), ("catcher", "chain"))
+    assert moves == [Moves(1, {"r1": (-1, 1)}), Moves(2, {"r1": (0, 0)}, {"r1": "chain"})]
 
 
 def test_missed_cycles_are_caught_up_one_cell_per_cycle() -> None:
@@ -264,12 +286,12 @@ def bridge_thread(faults: Faults | None = None) -> Iterator[tuple[MemoryTranspor
     with (
         emulated(faults) as url,
         Gateway.open(url, ROBOTS) as gw,
-        bus.transport() as link,
+        bus.transport() as transport,
         bus.transport() as coordinator,
     ):
         thread = threading.Thread(
             target=lambda: code.append(
-                run_bridge(link, inbox, gw, BridgeSettings(GAME, join_timeout=20, drain_s=5))
+                run_bridge(transport, inbox, gw, BridgeSettings(GAME, join_timeout=20, drain_s=5))
             )
         )
         thread.start()
@@ -368,10 +390,12 @@ def cycle_at(step: int) -> Cycle:
 
 
 @contextmanager
-def waiting_coordinator(link: MemoryTransport, hardware: HardwareSettings) -> Iterator[Coordinator]:
-    """A coordinator node in hardware mode on `link`, for the game of `cycle_at`."""
+def waiting_coordinator(
+    transport: MemoryTransport, hardware: HardwareSettings
+) -> Iterator[Coordinator]:
+    """A coordinator node in hardware mode on `transport`, for the game of `cycle_at`."""
     settings = CoordinatorSettings(GAME, hardware=hardware)
-    with coordinator_node(link, queue.SimpleQueue(), cycle_at(0).state, settings) as node:
+    with coordinator_node(transport, queue.SimpleQueue(), cycle_at(0).state, settings) as node:
         yield node
 
 
@@ -410,15 +434,46 @@ def test_the_wait_for_a_cycles_report_counts_who_missed_it() -> None:
     assert node.rejections.counts == {"malformed": 1}
 
 
-def test_without_a_gateway_the_wait_gives_up_in_time_and_the_game_goes_on() -> None:
+def test_a_silent_gateway_is_waited_for_in_time_and_the_game_goes_on() -> None:
     bus = MemoryBus()
     hardware = HardwareSettings(0.3, 0.1, frozenset({"robot-0"}))
     with bus.transport() as coordinator, waiting_coordinator(coordinator, hardware) as node:
+        node.gateway_up = True  # there, but its report never comes
         started = time.monotonic()
         cycle = cycle_at(1)
         await_robots(node, cycle, send_goal(node, cycle))
         assert time.monotonic() - started < 2.0
     assert node.robots.no_report == 1 and node.robots.missing == {"robot-0": 1}
+
+
+def test_a_gone_gateway_holds_the_game_until_it_is_back_or_the_absent_limit() -> None:
+    bus = MemoryBus()
+    hardware = HardwareSettings(0.2, 0.05, frozenset({"robot-0"}))
+    with bus.transport() as first, bus.transport() as second, bus.transport() as gateway:
+        with waiting_coordinator(first, hardware) as node:  # no gateway token at all
+            node.settings = replace(node.settings, absent_limit=0.5)
+            cycle = cycle_at(1)
+            with pytest.raises(Absent, match=r"gateway of game \S+ has been gone for 0\.5 s"):
+                await_robots(node, cycle, send_goal(node, cycle))
+        with waiting_coordinator(second, hardware) as node:
+            goals: Inbox = queue.SimpleQueue()
+            gateway.subscribe(goal_key(GAME), goals)
+
+            def come_back() -> None:  # after the report's timeout: it was waited for
+                time.sleep(0.6)
+                gateway.announce(keys.gateway_alive(GAME))
+                while not isinstance(event := goals.get(timeout=5), Received):
+                    continue
+                goal = decode(CycleGoal, event.payload, GAME)
+                report = MovesReport(GAME, goal.step, (("robot-0", 1, 1),))
+                gateway.publish(done_key(GAME), encode(report))
+
+            helper = threading.Thread(target=come_back)
+            helper.start()
+            cycle = cycle_at(2)
+            await_robots(node, cycle, send_goal(node, cycle))
+            helper.join(5)
+    assert (node.robots.reported, node.robots.no_report) == (1, 0)
 
 
 def test_the_health_map_is_what_the_monitor_reads_as_link_health() -> None:
