@@ -600,6 +600,7 @@ def run_coordinator(
     with coordinator_node(transport, inbox, start, settings, clock) as node:
         publish_frame(node, node.header)
         record = take_up(node, resumed) if resumed is not None else Record()
+        warm_up(node.state)
         aborted, reason = False, ""
         try:
             if settings.hardware is not None:
@@ -636,6 +637,13 @@ def run_coordinator(
         robots = node.robots if settings.hardware is not None else None
         counts = dict(node.rejections.counts)
         return Outcome(result, aborted, counts, node.state.step, robots, reason)
+
+
+def warm_up(state: GameState) -> None:
+    """Apply a cycle in which nobody moves to `state`, and drop it: the rules' compiled
+    kernel (the `fast` extra) is loaded now, while the robots join, not in the first cycle
+    (measured: 0.37 s, a first cycle 1000 times as long as the next)."""
+    apply_cycle(state, state.positions.copy())
 
 
 def take_up(node: Coordinator, resumed: Resumed) -> Record:

@@ -145,3 +145,29 @@ def test_an_agent_process_never_imports_numba() -> None:
         "assert 'numba' not in sys.modules, 'numba was imported'\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+
+
+def test_the_coordinator_loads_the_rules_kernel_while_the_robots_join() -> None:
+    """Not in the first cycle (coordinator/node.py `warm_up`): a coordinator that no robot
+    ever joined has loaded it, and its game is untouched."""
+    code = (
+        "import queue, sys\n"
+        "from chaincatch.coordinator.engine import start_game\n"
+        "from chaincatch.coordinator.node import CoordinatorSettings, run_coordinator\n"
+        "from chaincatch.errors import GameError\n"
+        "from chaincatch.protocol.params import make_params\n"
+        "from chaincatch.protocol.transport import MemoryBus\n"
+        "start = start_game(make_params(agents=4, seed=1))\n"
+        "assert 'chaincatch.coordinator.kernels' not in sys.modules\n"
+        "try:\n"
+        "    run_coordinator(MemoryBus().transport(), queue.SimpleQueue(), start,\n"
+        "                    CoordinatorSettings('w', join_timeout=0.2, linger=0))\n"
+        "except GameError:\n"
+        "    pass\n"
+        "else:\n"
+        "    raise AssertionError('the robots were never there')\n"
+        "assert 'chaincatch.coordinator.kernels' in sys.modules, 'not loaded'\n"
+        "again = start_game(make_params(agents=4, seed=1))\n"
+        "assert start.step == 0 and (start.positions == again.positions).all()\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
