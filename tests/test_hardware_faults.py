@@ -113,12 +113,12 @@ class Lab:
         the next cycle's robots move: the reports' session and inbox, radio, coordinator,
         gateway, and the reports so far."""
         self.router()
-        link, inbox = reports(self.endpoint, self.game)
+        transport, inbox = reports(self.endpoint, self.game)
         radio, coordinator, gateway = self.radio(), self.coordinator(), self.gateway()
         self.agents()
         seen = drained(inbox, self.game, until=KILL_AFTER, wait=60)
         time.sleep(0.1)  # the next cycle's moves came in ms: its goal is out, robots move
-        return link, inbox, radio, coordinator, gateway, seen
+        return transport, inbox, radio, coordinator, gateway, seen
 
     def kill(self, proc: Process) -> None:
         proc.send_signal(signal.SIGKILL)
@@ -137,12 +137,12 @@ class Lab:
 
 
 def reports(endpoint: str, game: str) -> tuple[ZenohTransport, Inbox]:
-    link = ZenohTransport.open(
+    transport = ZenohTransport.open(
         build_config(ZenohOptions(mode="client", connect=(endpoint,))), retry_for=10
     )
     inbox: Inbox = queue.SimpleQueue()
-    link.subscribe(gateway_done(game), inbox)
-    return link, inbox
+    transport.subscribe(gateway_done(game), inbox)
+    return transport, inbox
 
 
 def drained(
@@ -198,7 +198,7 @@ def robot_lines(radio_log: str) -> dict[str, tuple[list[int], str]]:
 
 
 def finish(
-    lab: Lab, coordinator: Process, radio: Process, link: ZenohTransport, inbox: Inbox
+    lab: Lab, coordinator: Process, radio: Process, transport: ZenohTransport, inbox: Inbox
 ) -> list[MovesReport]:
     """Wait for the game's end: every process exits 0, the game is `simulate`'s; the last
     reports."""
@@ -212,7 +212,7 @@ def finish(
     radio.send_signal(signal.SIGINT)
     assert radio.wait(10) == 0
     seen = drained(inbox, lab.game)
-    link.close()
+    transport.close()
     assert json.loads(out) == expected_result
     assert lab.trace.read_text() == expected_trace
     return seen
@@ -223,7 +223,7 @@ def test_a_coordinator_killed_while_it_waits_for_the_robots_resumes_and_no_robot
 ) -> None:
     lab = Lab(tmp_path, "hw-resume")
     try:
-        link, inbox, radio, first, _, seen = lab.begin()
+        transport, inbox, radio, first, _, seen = lab.begin()
         lab.kill(first)
         killed_at = read_journal(lab.journal.read_bytes()).last_step
         seen += drained(inbox, lab.game, wait=1.0)  # the robots finished that cycle
@@ -232,7 +232,7 @@ def test_a_coordinator_killed_while_it_waits_for_the_robots_resumes_and_no_robot
         seen += drained(inbox, lab.game, until=killed_at + 1, wait=60)
         print(f"\nkilled after cycle {killed_at} while its robots moved; that cycle played "
               f"again {time.monotonic() - restarted:.2f} s after the restart")  # fmt: skip
-        seen += finish(lab, second, radio, link, inbox)
+        seen += finish(lab, second, radio, transport, inbox)
     finally:
         lab.close()
     assert "resumed from its journal at cycle" in lab.log("coordinator").read_text()
@@ -253,11 +253,11 @@ def test_a_gateway_restarted_mid_game_starts_its_robots_where_the_game_is_now(
 ) -> None:
     lab = Lab(tmp_path, "hw-gateway")
     try:
-        link, inbox, radio, coordinator, gateway, seen = lab.begin()
+        transport, inbox, radio, coordinator, gateway, seen = lab.begin()
         lab.kill(gateway)
         time.sleep(1.0)
         lab.gateway()
-        seen += finish(lab, coordinator, radio, link, inbox)
+        seen += finish(lab, coordinator, radio, transport, inbox)
     finally:
         lab.close()
     steps = trace_lines(lab.trace)
