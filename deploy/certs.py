@@ -14,6 +14,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 
 from chaincatch.errors import ConfigError
+from chaincatch.extras import install_hint
 
 try:
     from cryptography import x509
@@ -22,7 +23,7 @@ try:
     from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 except ModuleNotFoundError:  # pragma: no cover - the message is the behaviour
     raise ConfigError(
-        "chaincatch secure needs the 'secure' extra: pip install 'chaincatch[secure]'"
+        f"chaincatch secure needs the 'secure' extra: {install_hint('secure')}"
     ) from None
 
 VALID_DAYS = 825  # the longest lifetime common TLS clients still accept for a server

@@ -17,9 +17,10 @@ from collections.abc import Callable, Iterator
 from typing import Any
 
 from chaincatch.errors import ConfigError
+from chaincatch.extras import install_hint
 
 CONNECT_TIMEOUT_S = 10.0
-INSTALL_HINT = "pip install 'chaincatch[dask]'"
+INSTALL_HINT = install_hint("dask")
 
 
 def rows_on_dask(work: Callable[[Any], Any], todo: list[Any], address: str) -> Iterator[Any]:

@@ -36,6 +36,7 @@ from typing import TYPE_CHECKING, Any
 from chaincatch.closing import Closing
 from chaincatch.defaults import DEFAULT_GAME
 from chaincatch.errors import ConfigError
+from chaincatch.extras import install_hint
 
 if TYPE_CHECKING:
     import foxglove
@@ -114,7 +115,7 @@ def require_foxglove() -> None:
         import foxglove  # noqa: F401
     except ImportError as exc:
         raise ConfigError(
-            "MCAP and Foxglove need foxglove-sdk: pip install 'chaincatch[foxglove]'"
+            f"MCAP and Foxglove need foxglove-sdk: {install_hint('foxglove')}"
         ) from exc
 
 
