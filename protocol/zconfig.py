@@ -17,12 +17,33 @@ process gets `LEASE_MS` (1.5 s: a hung robot is reported within 2 s) with a keep
 every 250 ms, and a client that lost its router tries again every 0.2-0.5 s, so that a
 restarted router has every process back within about a second. A config file or a
 `--cfg` that sets these keys wins.
+
+Payload limit (issue 12): Zenoh reassembles a message of up to 1 GiB by default before
+anything of ours can look at it. Every process's config sets
+`transport/link/rx/max_message_size` to `MAX_PAYLOAD`, so a larger payload is dropped
+by the link as it arrives, before it is reassembled or decoded. `MAX_PAYLOAD` is more
+than twice the largest frame we send at the agent and arena limits of the wire format
+(`messages.MAX_AGENTS` agents with 64-character names, coordinates of up to
+`MAX_COORD`): a monitor step frame, about 1.6 MiB (tests/test_zenoh_payload.py builds
+it). Every other message is refused above `messages.MAX_MESSAGE` (1 MiB) on decode
+anyway. Shared memory is off: with it, a sender on the same machine hands over a payload
+of any size by reference, past the link's limit (measured: 5 MiB got through). Our
+messages are small (a state of 1000 agents is about 12 kB), so copying them costs little.
+
+Threads (issue 13): Zenoh runs five runtimes (app, acc, rx, tx, net), each on threads of
+its own. An agent has one link and two subscriptions, and `play` runs up to 100 agents on
+a few cores, where every extra thread woken per message is a context switch that evicts
+the agent's caches. `use_one_thread()`, called by the agent process before its session
+opens, hands every runtime over to one worker thread (Zenoh's `ZENOH_RUNTIME`; one set by
+the user wins). Measured with 100 agents on 2 cores: about 12% less CPU per cycle and a
+cycle 10-20% shorter (docs/protocol.md, Speed). The coordinator keeps Zenoh's default.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,10 +57,18 @@ MODES = ("peer", "client", "router")
 LEASE_MS = 1500  # Zenoh's default is 10 000: a hung agent would cost a 10 s cycle
 KEEP_ALIVE = 6  # keep-alives per lease: one every 250 ms
 CONNECT_RETRY = "{period_init_ms: 200, period_max_ms: 500, period_increase_factor: 1.5}"
-LIVELINESS_DEFAULTS = (
+RUNTIME_ENV = "ZENOH_RUNTIME"  # read by Zenoh once, when the process first needs a runtime
+ONE_THREAD = (  # every runtime handed over to `app`, which has one worker thread
+    "(app: (worker_threads: 1), acc: (handover: app), rx: (handover: app), "
+    "tx: (handover: app), net: (handover: app))"
+)
+MAX_PAYLOAD = 4 << 20  # bytes: see the module's docstring
+SESSION_DEFAULTS = (
     ("lease", "transport/link/tx/lease", str(LEASE_MS)),
     ("keep_alive", "transport/link/tx/keep_alive", str(KEEP_ALIVE)),
     ("retry", "connect/retry", CONNECT_RETRY),
+    ("max_message_size", "transport/link/rx/max_message_size", str(MAX_PAYLOAD)),
+    ("shared_memory", "transport/shared_memory/enabled", "false"),
 )
 
 
@@ -114,12 +143,18 @@ def options_from_args(args: argparse.Namespace) -> ZenohOptions:
     )
 
 
+def use_one_thread() -> None:
+    """All of this process's Zenoh runtimes on one thread (module doc), unless the user set
+    ZENOH_RUNTIME. Effective only before the process's first Zenoh session."""
+    os.environ.setdefault(RUNTIME_ENV, ONE_THREAD)
+
+
 def build_config(options: ZenohOptions) -> zenoh.Config:
     """The session config: file, then mode and endpoints, then the `--cfg` overrides."""
     config, file_text = _base(options.config)
     if "multicast" not in file_text:
         _insert(config, "scouting/multicast/enabled", "false")
-    for word, key, value in LIVELINESS_DEFAULTS:
+    for word, key, value in SESSION_DEFAULTS:
         if word not in file_text:
             _insert(config, key, value)
     mode = options.mode or _file_mode(config, file_text)
