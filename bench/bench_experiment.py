@@ -31,7 +31,8 @@ from pathlib import Path
 from chaincatch.compiled import CORE_ENV
 from chaincatch.coordinator.engine import simulate
 from chaincatch.experiment.plan import DEFAULT_EXPERIMENTS, Plan
-from chaincatch.experiment.runner import default_jobs, execute
+from chaincatch.experiment.pool import cores
+from chaincatch.experiment.runner import execute
 from chaincatch.protocol.params import make_params
 
 FULL_GAMES = 2500
@@ -129,7 +130,7 @@ def main(scale: int, jobs: int, literal: bool, baseline: bool) -> dict[str, floa
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--scale", type=int, default=20, help="1/SCALE of the run (default 20)")
-    parser.add_argument("--jobs", type=int, default=default_jobs(), help="default: every core")
+    parser.add_argument("--jobs", type=int, default=cores(), help="default: every core")
     parser.add_argument("--literal", action="store_true", help="the paper's rules as printed")
     parser.add_argument("--no-baseline", action="store_true", help="skip the reference core")
     parser.add_argument("--sample-only", action="store_true", help=argparse.SUPPRESS)
