@@ -145,7 +145,7 @@ def test_a_taken_port_is_a_clear_error(server: FoxgloveServer) -> None:
     ("args", "message"),
     [
         (["--no-page"], "--no-page needs --foxglove"),
-        (["--foxglove", "--foxglove-port", "70000"], "is not a port"),
+        (["--foxglove", "--foxglove-port", "70000"], "--foxglove-port: 70000 is out of range"),
         (["--foxglove", "--no-page", "--terminal"], "exclude each other"),
     ],
 )
