@@ -5,14 +5,15 @@ For each agent count N (default 10, 50, 100):
 - raw round: a peer session publishes a payload as large as play's state message and
   waits for one reply from each of N client processes (this very file, run with
   `--echo`; Zenoh on one thread, as in an agent), pub/sub with a loop; median and p99
-  over the rounds;
+  over the rounds; the same round again with the echoes on Zenoh's default threads
+  ("raw default": the floor as measured before the agents ran Zenoh on one thread);
 - play: `chaincatch play` as a function (one process per agent), the time between
   consecutive cycles (the first cycles skipped); each agent's decision time comes from
   the coordinator's monitor frames (`decision_ms`, taken in-process through `on_frame`);
 - the ratio play / raw, and the target of issue 3: cycle <= 2 x raw + decision, where
   "decision" is the wall time the agents' decisions need on this machine's cores
   (sum over agents / cores, median over cycles);
-- issue 13's figure: play / (raw + decision), target <= 1.3.
+- issue 13's figure: play / (raw + decision), target <= 1.3, against either round.
 
 With `--secure`: for each N, two games of `play` and two of `play --secure` (TLS, client
 certificates, the router's access rules; deploy/secure_play.py) in the order plain,
@@ -50,7 +51,7 @@ from chaincatch.coordinator.rules import Cycle
 from chaincatch.deploy.play import PlayOptions, coordinator_session, play
 from chaincatch.protocol.messages import StateMsg, encode
 from chaincatch.protocol.params import make_params
-from chaincatch.protocol.zconfig import ZenohOptions, build_config, use_one_thread
+from chaincatch.protocol.zconfig import RUNTIME_ENV, ZenohOptions, build_config, use_one_thread
 
 SKIP = 5  # first cycles / rounds left out (joins settling, caches warming)
 
@@ -81,9 +82,14 @@ def echo(endpoint: str, index: int) -> int:
 
 
 @contextmanager
-def echoes(endpoint: str, n: int) -> Iterator[list[subprocess.Popen[bytes]]]:
+def echoes(
+    endpoint: str, n: int, zenoh_default: bool = False
+) -> Iterator[list[subprocess.Popen[bytes]]]:
+    """n echo clients; with `zenoh_default`, on Zenoh's own threads instead of an agent's."""
+    env = {**os.environ, RUNTIME_ENV: "()"} if zenoh_default else None  # "()": the defaults
     procs = [
-        subprocess.Popen([sys.executable, __file__, "--echo", endpoint, str(i)]) for i in range(n)
+        subprocess.Popen([sys.executable, __file__, "--echo", endpoint, str(i)], env=env)
+        for i in range(n)
     ]
     try:
         yield procs
@@ -96,7 +102,7 @@ def echoes(endpoint: str, n: int) -> Iterator[list[subprocess.Popen[bytes]]]:
                 proc.wait()
 
 
-def raw_round(n: int, rounds: int, payload: bytes) -> np.ndarray:
+def raw_round(n: int, rounds: int, payload: bytes, zenoh_default: bool = False) -> np.ndarray:
     """Seconds per round: publish `payload`, wait for the n replies of that round."""
     replies: queue.SimpleQueue[bytes] = queue.SimpleQueue()
     alive: queue.SimpleQueue[str] = queue.SimpleQueue()
@@ -111,7 +117,7 @@ def raw_round(n: int, rounds: int, payload: bytes) -> np.ndarray:
         pub = session.declare_publisher(
             "bench/state", express=True, congestion_control=zenoh.CongestionControl.BLOCK
         )
-        with echoes(endpoint, n):
+        with echoes(endpoint, n, zenoh_default):
             ready: set[str] = set()
             while len(ready) < n:  # a token may come twice (history and live)
                 ready.add(alive.get(timeout=120))
@@ -258,10 +264,11 @@ def main(agent_counts: list[int], cycles: int) -> int:
     print(
         f"{'N':>4} {'raw med':>8} {'raw p99':>8} {'play med':>9} {'play p99':>9} "
         f"{'dec/agent':>9} {'dec wall':>9} {'ratio':>6} {'target':>7}  ok "
-        f"{'x (raw + dec)':>13}"
+        f"{'x (raw + dec)':>13} {'raw default':>11} {'x (default)':>11}"
     )
     for n in agent_counts:
         raw = raw_round(n, cycles, state_payload(n))
+        default = raw_round(n, cycles, state_payload(n), zenoh_default=True)
         cycle, decisions, sums = play_cycles(n, cycles)
         decision_wall = float(np.median(sums)) / cores if sums.size else 0.0
         target = 2 * ms(raw, 50) + decision_wall
@@ -270,13 +277,17 @@ def main(agent_counts: list[int], cycles: int) -> int:
             f"{ms(cycle, 99):9.2f} {float(np.median(decisions)):9.2f} {decision_wall:9.2f} "
             f"{ms(cycle, 50) / ms(raw, 50):6.2f} {target:7.2f}  "
             f"{'yes' if ms(cycle, 50) <= target else 'no':<3} "
-            f"{ms(cycle, 50) / (ms(raw, 50) + decision_wall):13.2f}",
+            f"{ms(cycle, 50) / (ms(raw, 50) + decision_wall):13.2f} {ms(default, 50):11.2f} "
+            f"{ms(cycle, 50) / (ms(default, 50) + decision_wall):11.2f}",
             flush=True,
         )
     print(
         "times in ms; dec/agent: median decision of one agent (decode + decide); dec wall: "
         f"the agents' decisions of one cycle on {cores} cores; target = 2 x raw med + dec wall "
-        "(issue 3); x (raw + dec): play med / (raw med + dec wall), issue 13's target <= 1.3"
+        "(issue 3); x (raw + dec): play med / (raw med + dec wall), issue 13's target <= 1.3; "
+        "raw med: echo clients on one Zenoh thread, as play's agents; raw default: the same "
+        "round with Zenoh's default threads (the floor before issue 13), and x (default) "
+        "beside it"
     )
     return 0
 

@@ -35,8 +35,8 @@ its own. An agent has one link and two subscriptions, and `play` runs up to 100 
 a few cores, where every extra thread woken per message is a context switch that evicts
 the agent's caches. `use_one_thread()`, called by the agent process before its session
 opens, hands every runtime over to one worker thread (Zenoh's `ZENOH_RUNTIME`; one set by
-the user wins). Measured with 100 agents on 2 cores: about 12% less CPU per cycle and a
-cycle 10-20% shorter (docs/protocol.md, Speed). The coordinator keeps Zenoh's default.
+the user wins). Measured with 100 agents on 2 cores: about 10% less CPU per cycle and a
+cycle about 10% shorter (docs/protocol.md, Speed). The coordinator keeps Zenoh's default.
 """
 
 from __future__ import annotations
