@@ -300,7 +300,17 @@ def out_dir(path: str | Path, option: str = "--out") -> Path:
     return path
 
 
-PORT = integer(0, 65535)  # a TCP port (0: any free one)
+def port(text: str) -> int:
+    """An argparse type: a TCP port, 0 to 65535 (0: any free one)."""
+    try:
+        return integer(0, 65535)(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(
+            f"{text} is not a port: give an integer from 0 to 65535 (0: any free port)"
+        ) from None
+
+
+PORT = port
 
 
 def probability(text: str) -> float:

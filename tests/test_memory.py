@@ -1,7 +1,7 @@
 """Issue 12: the memory an arena needs is counted from the arrays the engine allocates
 (protocol/memory.py), not guessed: a real `simulate` process on a large arena takes no more
 than the count says, and (with the compiled kernels, which allocate every array the count
-lists) not much less. Peak RSS (ru_maxrss) of a 2500 x 2500 game minus a 20 x 20 one."""
+lists) not much less. The peak RSS (VmHWM) of a 2500 x 2500 game above the RSS before it."""
 
 from __future__ import annotations
 
@@ -16,21 +16,36 @@ from chaincatch.errors import ConfigError
 from chaincatch.protocol.memory import simulate_bytes
 from chaincatch.protocol.params import make_params
 
-PEAK = (
-    "import resource, sys\n"
-    "from chaincatch.cli import main\n"
-    "code = main(sys.argv[1:])\n"
-    "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)\n"
-    "sys.exit(code)\n"
-)
+# In one process: a small game first (the imports, the compiled kernels' compilation), then
+# the peak RSS reset (clear_refs 5, Linux) and the large game: its peak above the RSS before.
+PEAK = """
+import sys
+from chaincatch.cli import main
+
+def status(key):
+    for line in open("/proc/self/status"):
+        if line.startswith(key + ":"):
+            return int(line.split()[1]) * 1024
+
+def game(side):
+    side = str(side)
+    main(["simulate", "--width", side, "--height", side, "--max-steps", "3", "--quiet"])
+
+game(int(sys.argv[2]))
+before = status("VmRSS")
+with open("/proc/self/clear_refs", "w") as f:
+    f.write("5")
+game(int(sys.argv[1]))
+print(status("VmHWM") - before)
+"""
 BIG, SMALL = 2500, 20
 
 
-def peak_bytes(side: int, core: str) -> int:
-    argv = ["simulate", "--width", str(side), "--height", str(side), "--max-steps", "3"]
+def game_bytes(core: str) -> int:
+    """The peak memory a BIG x BIG game takes above a process that played a small one."""
     env = {**os.environ, "CHAINCATCH_CORE": core}
     run = subprocess.run(
-        [sys.executable, "-c", PEAK, *argv, "--quiet"],
+        [sys.executable, "-c", PEAK, str(BIG), str(SMALL)],
         capture_output=True,
         text=True,
         timeout=300,
@@ -46,7 +61,7 @@ def counted(side: int) -> int:
 
 @pytest.mark.parametrize("core", ["numpy", "auto"])
 def test_a_game_takes_no_more_memory_than_its_arena_is_counted(core: str) -> None:
-    measured = peak_bytes(BIG, core) - peak_bytes(SMALL, core)
+    measured = game_bytes(core)
     count = counted(BIG) - counted(SMALL)
     print(f"{core}: measured {measured / 2**20:.0f} MiB, counted {count / 2**20:.0f} MiB")
     assert measured <= count
