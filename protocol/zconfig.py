@@ -29,12 +29,21 @@ it). Every other message is refused above `messages.MAX_MESSAGE` (1 MiB) on deco
 anyway. Shared memory is off: with it, a sender on the same machine hands over a payload
 of any size by reference, past the link's limit (measured: 5 MiB got through). Our
 messages are small (a state of 1000 agents is about 12 kB), so copying them costs little.
+
+Threads (issue 13): Zenoh runs five runtimes (app, acc, rx, tx, net), each on threads of
+its own. An agent has one link and two subscriptions, and `play` runs up to 100 agents on
+a few cores, where every extra thread woken per message is a context switch that evicts
+the agent's caches. `use_one_thread()`, called by the agent process before its session
+opens, hands every runtime over to one worker thread (Zenoh's `ZENOH_RUNTIME`; one set by
+the user wins). Measured with 100 agents on 2 cores: about 12% less CPU per cycle and a
+cycle 10-20% shorter (docs/protocol.md, Speed). The coordinator keeps Zenoh's default.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -48,6 +57,11 @@ MODES = ("peer", "client", "router")
 LEASE_MS = 1500  # Zenoh's default is 10 000: a hung agent would cost a 10 s cycle
 KEEP_ALIVE = 6  # keep-alives per lease: one every 250 ms
 CONNECT_RETRY = "{period_init_ms: 200, period_max_ms: 500, period_increase_factor: 1.5}"
+RUNTIME_ENV = "ZENOH_RUNTIME"  # read by Zenoh once, when the process first needs a runtime
+ONE_THREAD = (  # every runtime handed over to `app`, which has one worker thread
+    "(app: (worker_threads: 1), acc: (handover: app), rx: (handover: app), "
+    "tx: (handover: app), net: (handover: app))"
+)
 MAX_PAYLOAD = 4 << 20  # bytes: see the module's docstring
 SESSION_DEFAULTS = (
     ("lease", "transport/link/tx/lease", str(LEASE_MS)),
@@ -127,6 +141,12 @@ def options_from_args(args: argparse.Namespace) -> ZenohOptions:
     return ZenohOptions(
         args.config, args.mode, tuple(args.connect), tuple(args.listen), tuple(args.cfg)
     )
+
+
+def use_one_thread() -> None:
+    """All of this process's Zenoh runtimes on one thread (module doc), unless the user set
+    ZENOH_RUNTIME. Effective only before the process's first Zenoh session."""
+    os.environ.setdefault(RUNTIME_ENV, ONE_THREAD)
 
 
 def build_config(options: ZenohOptions) -> zenoh.Config:
