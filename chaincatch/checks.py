@@ -23,10 +23,11 @@ import math
 import re
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from chaincatch.errors import ConfigError
 
+T = TypeVar("T")
 INT64_MAX = 2**63 - 1  # the largest integer every reader of our files and messages keeps
 # Names are single key chunks: no "/", no wildcards ("*", "**", "$*"), none of Zenoh's
 # reserved characters ("#", "?", "@", "$"), no spaces.
@@ -158,9 +159,12 @@ def where_key(where: str) -> str:
 # --- values from the command line (argparse type= functions) -------------------------------
 
 
-def integer(low: int | None = None, high: int | None = None) -> Callable[[str], int]:
-    """An argparse type: a decimal integer in [low, high] ("5.9", "1e3", "" refused)."""
-    rule = int_rule(low, high)
+def integer(
+    low: int | None = None, high: int | None = None, rule: str | None = None
+) -> Callable[[str], int]:
+    """An argparse type: a decimal integer in [low, high] ("5.9", "1e3", "" refused); `rule`
+    says what is allowed in the option's own words (default: the range)."""
+    rule = rule or int_rule(low, high)
 
     def parse(text: str) -> int:
         if not re.fullmatch(r"[+-]?[0-9]{1,30}", text.strip()):
@@ -300,27 +304,18 @@ def out_dir(path: str | Path, option: str = "--out") -> Path:
     return path
 
 
-def port(text: str) -> int:
-    """An argparse type: a TCP port, 0 to 65535 (0: any free one)."""
-    try:
-        return integer(0, 65535)(text)
-    except argparse.ArgumentTypeError:
-        raise argparse.ArgumentTypeError(
-            f"{text} is not a port: give an integer from 0 to 65535 (0: any free port)"
-        ) from None
+def worded(parse: Callable[[str], T], name: str, rule: str) -> Callable[[str], T]:
+    """`parse`, refusing in the option's own words: "TEXT is not NAME: give RULE"."""
+
+    def checked(text: str) -> T:
+        try:
+            return parse(text)
+        except argparse.ArgumentTypeError:
+            raise argparse.ArgumentTypeError(f"{text} is not {name}: give {rule}") from None
+
+    checked.__name__ = name
+    return checked
 
 
-PORT = port
-
-
-def probability(text: str) -> float:
-    """An argparse type: a probability, a finite number from 0 to 1."""
-    try:
-        return number(0, 1)(text)
-    except argparse.ArgumentTypeError:
-        raise argparse.ArgumentTypeError(
-            f"{text} is not a probability: give a number from 0 to 1"
-        ) from None
-
-
-PROBABILITY = probability
+PORT = integer(0, 65535, "a port, an integer from 0 to 65535 (0: any free port)")
+PROBABILITY = worded(number(0, 1), "a probability", "a number from 0 to 1")

@@ -332,7 +332,7 @@ CASES: list[tuple[str, list[str], str]] = [
     (
         "replay --port 70000",
         ["replay", "{d}/deep.jsonl", "--port", "70000"],
-        "argument --port: 70000 is not a port",
+        "argument --port: 70000 is out of range: give a port",
     ),
     (
         "simulate --agents 5.9",
