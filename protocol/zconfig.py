@@ -145,8 +145,10 @@ def options_from_args(args: argparse.Namespace) -> ZenohOptions:
 
 def use_one_thread() -> None:
     """All of this process's Zenoh runtimes on one thread (module doc), unless the user set
-    ZENOH_RUNTIME. Effective only before the process's first Zenoh session."""
-    os.environ.setdefault(RUNTIME_ENV, ONE_THREAD)
+    ZENOH_RUNTIME (an empty one counts as unset: Zenoh would stop on it). Effective only
+    before the process's first Zenoh session."""
+    if not os.environ.get(RUNTIME_ENV, "").strip():
+        os.environ[RUNTIME_ENV] = ONE_THREAD
 
 
 def build_config(options: ZenohOptions) -> zenoh.Config:

@@ -37,6 +37,9 @@ def test_the_agent_asks_for_one_thread_unless_told_otherwise(
     monkeypatch.setenv(RUNTIME_ENV, "(app: (worker_threads: 3))")
     use_one_thread()
     assert os.environ[RUNTIME_ENV] == "(app: (worker_threads: 3))"
+    monkeypatch.setenv(RUNTIME_ENV, " ")  # empty: Zenoh would panic on it
+    use_one_thread()
+    assert os.environ[RUNTIME_ENV] == ONE_THREAD
 
 
 @pytest.mark.integration
