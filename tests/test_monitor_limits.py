@@ -148,7 +148,7 @@ def test_500_idle_connections_neither_slow_the_first_viewers_nor_grow_the_thread
         assert [c for f in got for c in f["catches"]] == [c for s in steps for c in s["catches"]]
     # one thread per admitted connection, and no more connections than the limit
     assert max(peak) - base <= 64 + SPARE_CONNECTIONS - len(seen), max(peak) - base
-    assert turned_away >= IDLE - (64 + SPARE_CONNECTIONS)
+    assert turned_away >= len(idle) - (64 + SPARE_CONNECTIONS)
 
 
 def read_steps(stream: EventStream, got: list[dict[str, Any]]) -> None:
