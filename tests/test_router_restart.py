@@ -67,10 +67,14 @@ def game(tmp_path: Path, endpoint: str, *extra: str) -> list[Process]:
         argv = chaincatch_argv("agent", "--robot", f"robot-{i}", "--game", "heal", "--connect",
                                endpoint)  # fmt: skip
         procs.append(spawn(argv, tmp_path / f"robot-{i}.log"))
-    deadline = time.monotonic() + 90
-    while trace_steps(trace) < KILL_AFTER and time.monotonic() < deadline:
-        assert procs[0].poll() is None, (tmp_path / "coordinator.log").read_text()
-        time.sleep(0.02)
+    try:
+        deadline = time.monotonic() + 90
+        while trace_steps(trace) < KILL_AFTER and time.monotonic() < deadline:
+            assert procs[0].poll() is None, (tmp_path / "coordinator.log").read_text()
+            time.sleep(0.02)
+    except BaseException:
+        stop_all(procs)  # the caller never gets them: none may outlive the test
+        raise
     return procs
 
 
