@@ -86,8 +86,6 @@ def check_foxglove_options(args: argparse.Namespace) -> None:
         raise ConfigError("--no-page needs --foxglove (otherwise nothing would show the games)")
     if args.no_page and args.terminal:
         raise ConfigError("--no-page and --terminal exclude each other; give one of them")
-    if not 0 <= args.foxglove_port <= 65535:
-        raise ConfigError(f"--foxglove-port {args.foxglove_port} is not a port (0..65535)")
 
 
 def run(args: argparse.Namespace) -> int:
