@@ -4,14 +4,16 @@ For each agent count N (default 10, 50, 100):
 
 - raw round: a peer session publishes a payload as large as play's state message and
   waits for one reply from each of N client processes (this very file, run with
-  `--echo`), pub/sub with a loop; median and p99 over the rounds;
+  `--echo`; Zenoh on one thread, as in an agent), pub/sub with a loop; median and p99
+  over the rounds; the same round again with the echoes on Zenoh's default threads
+  ("raw default": the floor as measured before the agents ran Zenoh on one thread);
 - play: `chaincatch play` as a function (one process per agent), the time between
   consecutive cycles (the first cycles skipped); each agent's decision time comes from
-  the monitor feed (`chaincatch/<game>/monitor`, `decision_ms`);
+  the coordinator's monitor frames (`decision_ms`, taken in-process through `on_frame`);
 - the ratio play / raw, and the target of issue 3: cycle <= 2 x raw + decision, where
   "decision" is the wall time the agents' decisions need on this machine's cores
   (sum over agents / cores, median over cycles);
-- issue 13's figure: play / (raw + decision), target <= 1.3.
+- issue 13's figure: play / (raw + decision), target <= 1.3, against either round.
 
 With `--secure`: for each N, two games of `play` and two of `play --secure` (TLS, client
 certificates, the router's access rules; deploy/secure_play.py) in the order plain,
@@ -40,18 +42,16 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
 
-import msgpack
 import numpy as np
 import zenoh
 
 from chaincatch.coordinator.engine import start_game
 from chaincatch.coordinator.journal import JournalFile
 from chaincatch.coordinator.rules import Cycle
-from chaincatch.deploy.play import AgentProcesses, PlayOptions, coordinator_session, play
-from chaincatch.protocol import keys
+from chaincatch.deploy.play import PlayOptions, coordinator_session, play
 from chaincatch.protocol.messages import StateMsg, encode
 from chaincatch.protocol.params import make_params
-from chaincatch.protocol.zconfig import ZenohOptions, build_config
+from chaincatch.protocol.zconfig import RUNTIME_ENV, ZenohOptions, build_config, use_one_thread
 
 SKIP = 5  # first cycles / rounds left out (joins settling, caches warming)
 
@@ -60,7 +60,12 @@ SKIP = 5  # first cycles / rounds left out (joins settling, caches warming)
 
 
 def echo(endpoint: str, index: int) -> int:
-    """A client that answers every `bench/state` with one `bench/reply/<index>`; ends on b"."""
+    """A client that answers every `bench/state` with one `bench/reply/<index>`; ends on b".".
+
+    It runs Zenoh as an agent does (`use_one_thread`: every runtime on one thread), so that
+    the round is the floor of play's transport, not of another configuration.
+    """
+    use_one_thread()
     config = build_config(ZenohOptions(connect=(endpoint,)))
     with zenoh.open(config) as session:
         sub = session.declare_subscriber("bench/state", zenoh.handlers.FifoChannel(1024))
@@ -77,9 +82,14 @@ def echo(endpoint: str, index: int) -> int:
 
 
 @contextmanager
-def echoes(endpoint: str, n: int) -> Iterator[list[subprocess.Popen[bytes]]]:
+def echoes(
+    endpoint: str, n: int, zenoh_default: bool = False
+) -> Iterator[list[subprocess.Popen[bytes]]]:
+    """n echo clients; with `zenoh_default`, on Zenoh's own threads instead of an agent's."""
+    env = {**os.environ, RUNTIME_ENV: "()"} if zenoh_default else None  # "()": the defaults
     procs = [
-        subprocess.Popen([sys.executable, __file__, "--echo", endpoint, str(i)]) for i in range(n)
+        subprocess.Popen([sys.executable, __file__, "--echo", endpoint, str(i)], env=env)
+        for i in range(n)
     ]
     try:
         yield procs
@@ -92,7 +102,7 @@ def echoes(endpoint: str, n: int) -> Iterator[list[subprocess.Popen[bytes]]]:
                 proc.wait()
 
 
-def raw_round(n: int, rounds: int, payload: bytes) -> np.ndarray:
+def raw_round(n: int, rounds: int, payload: bytes, zenoh_default: bool = False) -> np.ndarray:
     """Seconds per round: publish `payload`, wait for the n replies of that round."""
     replies: queue.SimpleQueue[bytes] = queue.SimpleQueue()
     alive: queue.SimpleQueue[str] = queue.SimpleQueue()
@@ -107,7 +117,7 @@ def raw_round(n: int, rounds: int, payload: bytes) -> np.ndarray:
         pub = session.declare_publisher(
             "bench/state", express=True, congestion_control=zenoh.CongestionControl.BLOCK
         )
-        with echoes(endpoint, n):
+        with echoes(endpoint, n, zenoh_default):
             ready: set[str] = set()
             while len(ready) < n:  # a token may come twice (history and live)
                 ready.add(alive.get(timeout=120))
@@ -132,28 +142,20 @@ def raw_round(n: int, rounds: int, payload: bytes) -> np.ndarray:
 
 
 def play_cycles(n: int, cycles: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Seconds between cycles, each agent's decision times (ms), and per-cycle sums (ms)."""
+    """Seconds between cycles, each agent's decision times (ms), and per-cycle sums (ms).
+
+    The decision times are in the coordinator's monitor frames, taken here through
+    `PlayOptions.on_frame` (the very frames it publishes): a monitor session of its own in
+    this process would add its receiving and decoding to the cycle it measures.
+    """
     params = make_params(agents=n, seed=1, max_steps=cycles + SKIP)
     marks: list[float] = []
     frames: list[dict[str, Any]] = []
-    sessions: list[Any] = []
-
-    def on_ready(game: str, endpoint: str, agents: AgentProcesses) -> None:
-        session = zenoh.open(build_config(ZenohOptions(connect=(endpoint,))))
-        sub = session.declare_subscriber(
-            keys.monitor(game), lambda s: frames.append(msgpack.unpackb(s.payload.to_bytes()))
-        )
-        sessions.append((sub, session))
-
     play(
         params,
         on_cycle=lambda c: marks.append(time.perf_counter()),
-        on_ready=on_ready,
-        options=PlayOptions(join_timeout=60 + n),
+        options=PlayOptions(join_timeout=60 + n, on_frame=frames.append),
     )
-    for sub, session in sessions:
-        sub.undeclare()
-        session.close()
     steps = [f for f in frames if f.get("type") == "step" and f["step"] > SKIP]
     decisions = np.asarray([ms for f in steps for ms in f["decision_ms"].values()])
     sums = np.asarray([sum(f["decision_ms"].values()) for f in steps])
@@ -262,10 +264,11 @@ def main(agent_counts: list[int], cycles: int) -> int:
     print(
         f"{'N':>4} {'raw med':>8} {'raw p99':>8} {'play med':>9} {'play p99':>9} "
         f"{'dec/agent':>9} {'dec wall':>9} {'ratio':>6} {'target':>7}  ok "
-        f"{'x (raw + dec)':>13}"
+        f"{'x (raw + dec)':>13} {'raw default':>11} {'x (default)':>11}"
     )
     for n in agent_counts:
         raw = raw_round(n, cycles, state_payload(n))
+        default = raw_round(n, cycles, state_payload(n), zenoh_default=True)
         cycle, decisions, sums = play_cycles(n, cycles)
         decision_wall = float(np.median(sums)) / cores if sums.size else 0.0
         target = 2 * ms(raw, 50) + decision_wall
@@ -274,13 +277,17 @@ def main(agent_counts: list[int], cycles: int) -> int:
             f"{ms(cycle, 99):9.2f} {float(np.median(decisions)):9.2f} {decision_wall:9.2f} "
             f"{ms(cycle, 50) / ms(raw, 50):6.2f} {target:7.2f}  "
             f"{'yes' if ms(cycle, 50) <= target else 'no':<3} "
-            f"{ms(cycle, 50) / (ms(raw, 50) + decision_wall):13.2f}",
+            f"{ms(cycle, 50) / (ms(raw, 50) + decision_wall):13.2f} {ms(default, 50):11.2f} "
+            f"{ms(cycle, 50) / (ms(default, 50) + decision_wall):11.2f}",
             flush=True,
         )
     print(
         "times in ms; dec/agent: median decision of one agent (decode + decide); dec wall: "
         f"the agents' decisions of one cycle on {cores} cores; target = 2 x raw med + dec wall "
-        "(issue 3); x (raw + dec): play med / (raw med + dec wall), issue 13's target <= 1.3"
+        "(issue 3); x (raw + dec): play med / (raw med + dec wall), issue 13's target <= 1.3; "
+        "raw med: echo clients on one Zenoh thread, as play's agents; raw default: the same "
+        "round with Zenoh's default threads (the floor before issue 13), and x (default) "
+        "beside it"
     )
     return 0
 
