@@ -597,10 +597,10 @@ def run_coordinator(
     resumed: Resumed | None = None,
 ) -> Outcome:
     """Seat every robot, play every cycle, announce the end; the game's outcome."""
+    warm_up(resumed.state if resumed is not None else start)  # before robots can see us
     with coordinator_node(transport, inbox, start, settings, clock) as node:
         publish_frame(node, node.header)
         record = take_up(node, resumed) if resumed is not None else Record()
-        warm_up(node.state)
         aborted, reason = False, ""
         try:
             if settings.hardware is not None:
@@ -641,8 +641,9 @@ def run_coordinator(
 
 def warm_up(state: GameState) -> None:
     """Apply a cycle in which nobody moves to `state`, and drop it: the rules' compiled
-    kernel (the `fast` extra) is loaded now, while the robots join, not in the first cycle
-    (measured: 0.37 s, a first cycle 1000 times as long as the next)."""
+    kernel (the `fast` extra) is loaded now, while the agents start, not in the first cycle
+    (measured: 0.37 s, a first cycle 1000 times as long as the next). Done before the
+    coordinator's token and queryables exist, so that no join or reseat waits for it."""
     apply_cycle(state, state.positions.copy())
 
 
