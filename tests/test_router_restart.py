@@ -2,11 +2,13 @@
 
 Every part a separate process on 127.0.0.1: `chaincatch router`, a `chaincatch coordinator`
 and four `chaincatch agent`s, all clients of the router. The router is SIGKILLed once the
-trace has 30 cycles. Started again 3 s later on the same port, every process reconnects
+trace has 30 cycles. Started again on the same port after 1 s, after 3 s, or as soon as the
+trace shows a cycle every robot missed (about 2 s: --deadline 2), every process reconnects
 (zconfig: a retry every 0.2-0.5 s), the agents are seen alive and play on: the cycles in
-between are in the trace with every robot missed, and after them no move is missed. Not
-started again, the coordinator stops after --absent-limit with exit code 1 and the reason,
-instead of running to its cap with every move missed.
+between are in the trace with every robot missed, and after them no move is missed (an
+outage shorter than the deadline may cost no cycle at all). Not started again, the
+coordinator stops after --absent-limit with exit code 1 and the reason, instead of running
+to its cap with every move missed.
 """
 
 from __future__ import annotations
@@ -39,9 +41,11 @@ GAME = [
     "random",
 ]
 KILL_AFTER = 30
-# Restarted sooner (about 2 s, as soon as the trace shows a cycle every robot missed), no
-# process reconnected in 60 s here: see the report of issue 9.
-OUTAGE_S = 3.0
+DEADLINE_S = 2.0
+# How long the router is away: seconds, or None for "until the trace shows a cycle every
+# robot missed" (issue 9 saw no process reconnect that way, at load 45-60; issue 10b could
+# not make it fail: see its report).
+OUTAGES_S = (1.0, 3.0, None)
 
 
 def router(endpoint: str, log: Path) -> Process:
@@ -86,23 +90,39 @@ def all_back(log: Path, since: float, timeout: float = 60) -> float:
     return float("nan")
 
 
+def away(outage_s: float | None, trace: Path) -> None:
+    """Keep the router away for `outage_s` (a duration, not a wait for a result), or until
+    the trace has a cycle every robot missed."""
+    if outage_s is not None:
+        time.sleep(outage_s)
+        return
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        if any(s["missed"] == [0, 1, 2, 3] for s in steps_of(trace)[KILL_AFTER - 5 :]):
+            return
+        time.sleep(0.01)
+
+
+@pytest.mark.parametrize("outage_s", OUTAGES_S, ids=["1s", "3s", "first-missed-cycle"])
 def test_a_router_restarted_mid_game_heals_and_the_trace_shows_the_missed_cycles(
-    tmp_path: Path,
+    tmp_path: Path, outage_s: float | None
 ) -> None:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     first = router(endpoint, tmp_path / "router-1.log")
     procs: list[Process] = [first]
     try:
-        procs += game(tmp_path, endpoint, "--deadline", "2")
+        procs += game(tmp_path, endpoint, "--deadline", str(DEADLINE_S), "--absent-limit", "15")
         first.send_signal(signal.SIGKILL)
+        killed = time.monotonic()
         first.wait(10)
-        time.sleep(OUTAGE_S)  # how long the router is away, not a wait for a result
+        away(outage_s, tmp_path / "game.jsonl")
         restarted = time.monotonic()
         procs.append(router(endpoint, tmp_path / "router-2.log"))
         back = all_back(tmp_path / "coordinator.log", restarted)
         codes = [proc.wait(120) for proc in procs[1:-1]]  # coordinator, agents
-        print(f"\nrouter restarted: every agent seen back after {back:.2f} s (router start "
-              f"included); the game ended {time.monotonic() - restarted:.1f} s after")  # fmt: skip
+        print(f"\nrouter away {restarted - killed:.2f} s; every agent seen back after "
+              f"{back:.2f} s (router start included); the game ended "
+              f"{time.monotonic() - restarted:.1f} s after")  # fmt: skip
     finally:
         stop_all(procs)
     log = (tmp_path / "coordinator.log").read_text()
@@ -110,7 +130,10 @@ def test_a_router_restarted_mid_game_heals_and_the_trace_shows_the_missed_cycles
     steps = steps_of(tmp_path / "game.jsonl")
     assert len(steps) == 160
     missed = [s["step"] for s in steps if s["missed"]]
-    assert missed, "no cycle was missed while the router was gone"
+    if outage_s is None or outage_s > DEADLINE_S:
+        assert missed, "no cycle was missed while the router was gone"
+    if not missed:  # back within the deadline: the open cycle waited for it
+        return
     assert missed == list(range(missed[0], missed[-1] + 1)), missed  # one outage, one run
     assert missed[0] > KILL_AFTER - 5 and missed[-1] < 150
     assert all(s["missed"] == [0, 1, 2, 3] for s in steps if s["step"] in missed[1:-1])
