@@ -142,7 +142,11 @@ def test_an_agent_stopped_for_15_s_is_reported_within_the_lease_and_plays_on(
     assert first == 21 and missed == list(range(first, last + 1))  # one run of missed moves
     assert took[first - 1] < 0.8 * options.deadline, "the stop was seen only at the deadline"
     assert len(slow) == 0, "a cycle waited the deadline for the stopped agent"
-    assert seen["continued"] < last < len(steps) - 100, "it never played again after SIGCONT"
+    # back in the cycle after SIGCONT at the soonest (that cycle's state may reach it before
+    # the coordinator has seen it back); the game may then end by a catch at any time, since
+    # the missed moves changed it: ten cycles played after the last miss are enough
+    assert seen["continued"] <= last, "it was back before it was continued"
+    assert len(steps) - last >= 10, "it never played again after SIGCONT"
     assert all(s["missed"] == [] for s in steps[last:])
     assert outcome.result["missed_moves"] == len(missed)
     assert codes == {f"robot-{i}": 0 for i in range(4)}
