@@ -22,6 +22,9 @@ from chaincatch.protocol.zconfig import ONE_THREAD, RUNTIME_ENV, use_one_thread
 RUNTIMES = ("app", "acc", "rx", "tx", "net")  # Zenoh names its threads <runtime>-<n>
 
 
+SUITE_RUNTIME = os.environ.get(RUNTIME_ENV)  # as the suite was started
+
+
 def runtime_threads(pid: int) -> set[str]:
     """The Zenoh runtimes that have a thread in process `pid`."""
     names = (Path(task, "comm").read_text().strip() for task in Path(f"/proc/{pid}/task").iterdir())
@@ -31,7 +34,11 @@ def runtime_threads(pid: int) -> set[str]:
 def test_the_agent_asks_for_one_thread_unless_told_otherwise(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    monkeypatch.delenv(RUNTIME_ENV, raising=False)
+    # set, then deleted, through monkeypatch: so that what use_one_thread() writes is undone
+    # at teardown (a bare delenv of an unset variable records nothing, and the one-thread
+    # runtime then leaked into every later test's routers and coordinators)
+    monkeypatch.setenv(RUNTIME_ENV, "unset at teardown")
+    monkeypatch.delenv(RUNTIME_ENV)
     use_one_thread()
     assert os.environ[RUNTIME_ENV] == ONE_THREAD
     monkeypatch.setenv(RUNTIME_ENV, "(app: (worker_threads: 3))")
@@ -69,3 +76,8 @@ def test_agents_run_zenoh_on_one_runtime_and_play_simulates_game(
     assert all(seen[pid] == {"app"} for pid in pids), seen
     assert {"rx", "tx"} <= seen[os.getpid()]  # the coordinator: Zenoh's default threads
     assert RUNTIME_ENV not in os.environ  # play's own process is left as it was
+
+
+def test_the_runtime_choice_does_not_leak_into_later_tests() -> None:
+    """Runs after the tests above (file order): the variable is as the suite found it."""
+    assert os.environ.get(RUNTIME_ENV) == SUITE_RUNTIME
