@@ -205,6 +205,12 @@ def test_the_monitor_watches_and_cannot_publish(lab: Lab) -> None:
     assert counts[2] > 0
 
 
+def agent_process(lab: Lab, name: str) -> subprocess.Popen[bytes]:
+    """Robot `name`'s agent, a TLS client with its own credential."""
+    argv = ["agent", "--robot", name, "--game", GAME, "--config", lab.config(f"robot-{name}")]
+    return subprocess.Popen(chaincatch(*argv), stderr=subprocess.DEVNULL)
+
+
 def coordinator_process(lab: Lab, *argv: str) -> subprocess.Popen[str]:
     """The secured game's coordinator, with its own credential."""
     names = ",".join(ROBOTS)
@@ -261,15 +267,7 @@ def test_the_secured_game_equals_simulate_while_robot_b_attacks(lab: Lab, tmp_pa
     sniffer = threading.Thread(target=plain_listener, args=(lab.port, seen, stop))
     sniffer.start()
     coordinator = coordinator_process(lab, *GAME_ARGS, "--json")
-    agents = [
-        subprocess.Popen(
-            chaincatch(
-                "agent", "--robot", name, "--game", GAME, "--config", lab.config(f"robot-{name}")
-            ),
-            stderr=subprocess.DEVNULL,
-        )
-        for name in ROBOTS
-    ]
+    agents = [agent_process(lab, name) for name in ROBOTS]
     try:
         out, err = coordinator.communicate(timeout=240)
         codes = [agent.wait(timeout=60) for agent in agents]
@@ -381,19 +379,14 @@ def test_a_robot_restarting_with_its_own_credential_gets_its_seat_back(
     coordinator = coordinator_process(
         lab, *long_game, "--escapee", "k-circle", "--chain", "random", "--trace", str(trace)
     )
-
-    def agent(name: str) -> subprocess.Popen[bytes]:
-        argv = ["agent", "--robot", name, "--game", GAME, "--config", lab.config(f"robot-{name}")]
-        return subprocess.Popen(chaincatch(*argv), stderr=subprocess.DEVNULL)
-
-    agents = [agent(name) for name in ROBOTS]
+    agents = [agent_process(lab, name) for name in ROBOTS]
     try:
         wait_steps(trace, lambda s: len(s) >= 3, "cycle 3")
         agents[0].kill()  # fb1, id 0
         agents[0].wait(timeout=30)
         gone = wait_steps(trace, lambda s: any(0 in st["missed"] for st in s), "fb1 missed")
         last_missed = max(st["step"] for st in gone if 0 in st["missed"])
-        agents.append(agent("fb1"))  # the same credential, a new process
+        agents.append(agent_process(lab, "fb1"))  # the same credential, a new process
 
         def back(steps: list[dict[str, Any]]) -> bool:
             missed = max(st["step"] for st in steps if 0 in st["missed"])
@@ -469,15 +462,7 @@ def test_a_real_monitor_process_watches_the_secured_game(lab: Lab, tmp_path: Pat
     expected = simulated(tmp_path)
     watchers = [monitor_process(lab, "--game", GAME), monitor_process(lab)]
     coordinator = coordinator_process(lab, *GAME_ARGS, "--json")
-    agents = [
-        subprocess.Popen(
-            chaincatch(
-                "agent", "--robot", name, "--game", GAME, "--config", lab.config(f"robot-{name}")
-            ),
-            stderr=subprocess.DEVNULL,
-        )
-        for name in ROBOTS
-    ]
+    agents = [agent_process(lab, name) for name in ROBOTS]
     try:
         out, _ = coordinator.communicate(timeout=240)
         time.sleep(1.0)
