@@ -139,7 +139,9 @@ def test_an_agent_stopped_for_15_s_is_reported_within_the_lease_and_plays_on(
     first, last = missed[0], missed[-1]
     slow = [k + 1 for k, t in enumerate(took) if t > 0.5 * options.deadline]
     print(f"\nSIGSTOP at cycle 20: cycle {first} took {took[first - 1]:.2f} s; slow cycles {slow}")
-    assert first == 21 and missed == list(range(first, last + 1))  # one run of missed moves
+    # cycle 21's state is out before on_cycle(20) returns: the agent may have sent that move
+    # before SIGSTOP reaches it, so its first miss is cycle 21 or 22 (CI saw 22)
+    assert first in (21, 22) and missed == list(range(first, last + 1)), missed  # one run
     assert took[first - 1] < 0.8 * options.deadline, "the stop was seen only at the deadline"
     assert len(slow) == 0, "a cycle waited the deadline for the stopped agent"
     # back in the cycle after SIGCONT at the soonest (that cycle's state may reach it before
