@@ -26,7 +26,7 @@ import numpy as np
 from chaincatch.protocol.state import CATCHER, ESCAPEE
 
 F = TypeVar("F", bound=Callable[..., Any])
-njit = cast(Callable[[F], F], numba.njit(cache=True, nogil=True))
+njit = cast(Callable[[F], F], numba.njit(cache=True, nogil=True, error_model="numpy"))
 
 # cost codes: which cost a row of the group uses (GIVEN: computed by the reference)
 GIVEN, ZERO, CATCHER_NEAREST, NAIVE, K_CIRCLE, K_CIRCLE_ROTATION, SLIDING_SLOPE = range(-1, 6)
@@ -65,8 +65,9 @@ def nearest_to(positions: np.ndarray, x: int, y: int, refs: np.ndarray) -> tuple
 @njit
 def _fellow_buckets(
     positions: np.ndarray, escapees: np.ndarray, size: int, width: int, height: int
-) -> tuple[np.ndarray, np.ndarray, int]:
-    """The escapees sorted by square bucket of `size` cells: (start of each bucket, ids)."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+    """The escapees sorted by square bucket of `size` cells, columns of buckets one after
+    the other: (start of each bucket, ids, their x, their y, buckets per column)."""
     cols = width // size + 1
     rows = height // size + 1
     counts = np.zeros(cols * rows + 1, dtype=np.int64)
@@ -75,11 +76,13 @@ def _fellow_buckets(
     starts = np.cumsum(counts)
     fill = starts.copy()
     ids = np.empty(escapees.size, dtype=np.int64)
+    xs = np.empty(escapees.size, dtype=np.int64)
+    ys = np.empty(escapees.size, dtype=np.int64)
     for e in escapees:
         b = (positions[e, 0] // size) * rows + positions[e, 1] // size
-        ids[fill[b]] = e
+        ids[fill[b]], xs[fill[b]], ys[fill[b]] = e, positions[e, 0], positions[e, 1]
         fill[b] += 1
-    return starts, ids, rows
+    return starts, ids, xs, ys, rows
 
 
 @njit
@@ -88,35 +91,40 @@ def _nnd2(
     me: int,
     cx: np.ndarray,
     cy: np.ndarray,
-    buckets: tuple[np.ndarray, np.ndarray, int],
+    buckets: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int],
     size: int,
     reach2: float,
     best: np.ndarray,
+    near_x: np.ndarray,
+    near_y: np.ndarray,
 ) -> None:
     """Squared distance from each candidate cell to the nearest fellow escapee within
-    `reach` of the agent's cell (sqrt(reach2) <= bucket size: the 3 x 3 buckets hold them)."""
-    starts, bucket_ids, rows = buckets
+    `reach` of the agent's cell (sqrt(reach2) <= bucket size: the 3 x 3 buckets hold them).
+
+    The fellows in reach are gathered into `near_x`, `near_y` first, without branches (which fellow is
+    in reach is a coin toss the processor mispredicts), then each candidate takes its
+    minimum over them in a loop the compiler vectorises; the minimum is the same."""
+    starts, bucket_ids, xs, ys, rows = buckets
     hx, hy = positions[me, 0], positions[me, 1]
-    best[:] = _FAR
     bx, by = hx // size, hy // size
-    for ux in range(max(bx - 1, 0), bx + 2):
-        for uy in range(max(by - 1, 0), min(by + 2, rows)):
-            b = ux * rows + uy
-            if b + 1 >= starts.size:
-                continue
-            for q in range(starts[b], starts[b + 1]):  # no slices: each would be an allocation
-                f = bucket_ids[q]
-                if f == me:
-                    continue
-                fx, fy = positions[f, 0], positions[f, 1]
-                dx, dy = hx - fx, hy - fy
-                if float(dx * dx + dy * dy) > reach2:
-                    continue
-                for j in range(cx.size):
-                    ex, ey = cx[j] - fx, cy[j] - fy
-                    d2 = ex * ex + ey * ey
-                    if d2 < best[j]:
-                        best[j] = d2
+    m = 0
+    for ux in range(max(bx - 1, 0), bx + 2):  # a column's 3 buckets are one run of fellows
+        first = ux * rows + max(by - 1, 0)
+        last = ux * rows + min(by + 2, rows)
+        if last >= starts.size:
+            continue
+        for q in range(starts[first], starts[last]):
+            fx, fy = xs[q], ys[q]
+            dx, dy = hx - fx, hy - fy
+            near_x[m], near_y[m] = fx, fy
+            m += (float(dx * dx + dy * dy) <= reach2) & (bucket_ids[q] != me)
+    for j in range(cx.size):
+        x, y = cx[j], cy[j]
+        nearest = _FAR
+        for q in range(m):
+            ex, ey = x - near_x[q], y - near_y[q]
+            nearest = min(nearest, ex * ex + ey * ey)
+        best[j] = nearest
 
 
 @njit
@@ -205,6 +213,8 @@ def decide_cells(
     cx = np.empty(n_moves, dtype=np.int64)
     cy = np.empty(n_moves, dtype=np.int64)
     best2 = np.empty(n_moves, dtype=np.int64)
+    near_x = np.empty(escapees.size, dtype=np.int64)
+    near_y = np.empty(escapees.size, dtype=np.int64)
     for row in range(ids.size):
         me = ids[row]
         hx, hy = positions[me, 0], positions[me, 1]
@@ -231,7 +241,7 @@ def decide_cells(
                     ex, ey = cx[j] - rotation[row, 0], cy[j] - rotation[row, 1]
                     cost[j] = math.sqrt(ex * ex + ey * ey)
             else:
-                _nnd2(positions, me, cx, cy, buckets, size, (nsd + 1.5) ** 2, best2)
+                _nnd2(positions, me, cx, cy, buckets, size, (nsd + 1.5) ** 2, best2, near_x, near_y)
                 _k_circle(cx, cy, rx, ry, fparams[0], nsd, best2, cost)
                 if code == SLIDING_SLOPE:
                     _slide(hx, hy, rx, ry, cx, cy, blocked, iparams, cost)

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 from gamecases import same_state
 from hypothesis import given, settings
+from hypothesis import strategies as st
 from test_properties import games
 
 from chaincatch import compiled
@@ -32,7 +33,7 @@ from chaincatch.protocol.params import (
     Params,
     make_params,
 )
-from chaincatch.protocol.state import GameState
+from chaincatch.protocol.state import CATCHER, ESCAPEE, GameState
 
 pytest.importorskip("numba")
 
@@ -171,3 +172,28 @@ def test_the_coordinator_loads_the_rules_kernel_while_the_robots_join() -> None:
         "assert start.step == 0 and (start.positions == again.positions).all()\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    width=st.integers(5, 60),
+    height=st.integers(5, 60),
+    nsd=st.floats(0.1, 40.0),
+    escapee=st.sampled_from(["k-circle", "sliding-slope"]),
+    data=st.data(),
+)
+def test_crowding_of_any_radius_on_any_arena_is_the_reference_crowding(
+    width: int, height: int, nsd: float, escapee: str, data: st.DataObject
+) -> None:
+    """The fellows' buckets (a column's three buckets read as one run, the fellows in reach
+    gathered without branches) find each candidate's nearest fellow as numpy's all-pairs
+    search does: non-square arenas, radii from below one cell to beyond the arena."""
+    free = [(x, y) for x in range(1, width - 1) for y in range(1, height - 1)]
+    agents = data.draw(st.integers(2, min(len(free), 60)))
+    cells = data.draw(st.permutations(free))[:agents]
+    p = make_params(agents=agents, width=width, height=height, nsd=nsd, escapee=escapee, seed=3)
+    roles = np.full(agents, ESCAPEE, dtype=np.int8)
+    roles[data.draw(st.integers(0, agents - 1))] = CATCHER
+    state = GameState(p, 1, np.array(cells, dtype=np.int64), roles)
+    ids = np.arange(agents)
+    assert np.array_equal(S.decide(state, ids), S.decide_reference(state, ids))
