@@ -49,7 +49,13 @@ def _splitmix(x: int) -> int:
 
 def mix_head(seed: int, step: int, salt: int) -> int:
     """The per-call word of `mix`: what the draws of one (seed, cycle, stream) share."""
-    return _splitmix(_splitmix(_splitmix(seed & 0xFFFFFFFFFFFFFFFF) ^ step) ^ salt)
+    return _splitmix(_splitmix(_seed_word(seed) ^ step) ^ salt)
+
+
+@lru_cache(maxsize=256)
+def _seed_word(seed: int) -> int:
+    """A game's first mix, the same every cycle (a simulated cycle asks for it twice)."""
+    return _splitmix(seed & 0xFFFFFFFFFFFFFFFF)
 
 
 def mix(seed: int, step: int, agents: np.ndarray, salt: int, width: int) -> np.ndarray:
