@@ -521,7 +521,8 @@ def _kernel_code(k: ModuleType, cost_fn: CostFn) -> int:
             variance: k.VARIANCE,
             random_chain: k.RANDOM_CHAIN,
         })  # fmt: skip
-    return _CODES.get(cost_fn, k.GIVEN)
+    code: int = _CODES.get(cost_fn, k.GIVEN)
+    return code
 
 
 _CODES: dict[CostFn, int] = {}  # filled on first use: the kernels module is imported lazily
