@@ -31,14 +31,8 @@ def move_agents(
     width, height = blocked.shape
     legal = np.empty(n, dtype=np.bool_)
     final = positions.copy()
-    # per-cell scratch, reset only at the cells movers aim at (filling the whole grid cost
-    # more than the rest of the cycle's rules at 100 agents on 75 x 75)
-    best = np.empty(width * height, dtype=np.uint64)
-    winner = np.empty(width * height, dtype=np.int64)
-    for i in range(n):
-        tx, ty = targets[i, 0], targets[i, 1]
-        if 0 <= tx < width and 0 <= ty < height:
-            best[tx * height + ty], winner[tx * height + ty] = _NO_DRAW, -1
+    best = np.full(width * height, _NO_DRAW, dtype=np.uint64)
+    winner = np.full(width * height, -1, dtype=np.int64)
     for i in range(n):
         x, y = positions[i, 0], positions[i, 1]
         tx, ty = targets[i, 0], targets[i, 1]
