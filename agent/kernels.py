@@ -101,9 +101,9 @@ def _nnd2(
     """Squared distance from each candidate cell to the nearest fellow escapee within
     `reach` of the agent's cell (sqrt(reach2) <= bucket size: the 3 x 3 buckets hold them).
 
-    The fellows in reach are gathered into `near_x`, `near_y` first, without branches (which fellow is
-    in reach is a coin toss the processor mispredicts), then each candidate takes its
-    minimum over them in a loop the compiler vectorises; the minimum is the same."""
+    The fellows in reach are gathered into `near_x`, `near_y` first, without branches
+    (which fellow is in reach is a coin toss the processor mispredicts); then each
+    candidate takes its minimum over them, in a loop the compiler vectorises."""
     starts, bucket_ids, xs, ys, rows = buckets
     hx, hy = positions[me, 0], positions[me, 1]
     bx, by = hx // size, hy // size

@@ -12,7 +12,7 @@ equations (numbers in the docstrings); SPEC section 2 and decisions D7–D11 fil
 from __future__ import annotations
 
 from collections.abc import Callable
-from functools import cached_property
+from functools import cache, cached_property
 from types import ModuleType
 
 import numpy as np
@@ -509,23 +509,24 @@ def _kernels() -> ModuleType | None:
 
 def _kernel_code(k: ModuleType, cost_fn: CostFn) -> int:
     """The kernels' code of a cost function; GIVEN for one they do not have (a plugin)."""
-    if not _CODES:
-        _CODES.update({
-            random_move: k.ZERO,
-            catcher_nearest: k.CATCHER_NEAREST,
-            naive: k.NAIVE,
-            k_circle: k.K_CIRCLE,
-            k_circle_rotation: k.K_CIRCLE_ROTATION,
-            sliding_slope: k.SLIDING_SLOPE,
-            tagging: k.TAGGING,
-            variance: k.VARIANCE,
-            random_chain: k.RANDOM_CHAIN,
-        })  # fmt: skip
-    code: int = _CODES.get(cost_fn, k.GIVEN)
+    code: int = _kernel_codes(k).get(cost_fn, k.GIVEN)
     return code
 
 
-_CODES: dict[CostFn, int] = {}  # filled on first use: the kernels module is imported lazily
+@cache
+def _kernel_codes(k: ModuleType) -> dict[CostFn, int]:
+    """The built-in cost functions' codes, made once (a simulated cycle asks three times)."""
+    return {
+        random_move: k.ZERO,
+        catcher_nearest: k.CATCHER_NEAREST,
+        naive: k.NAIVE,
+        k_circle: k.K_CIRCLE,
+        k_circle_rotation: k.K_CIRCLE_ROTATION,
+        sliding_slope: k.SLIDING_SLOPE,
+        tagging: k.TAGGING,
+        variance: k.VARIANCE,
+        random_chain: k.RANDOM_CHAIN,
+    }
 
 
 _PARAMS_CACHE: dict[int, tuple[Params, tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
@@ -558,12 +559,13 @@ def _decide_compiled(
 ) -> np.ndarray:
     s = state
     fparams, iparams, moves = _kernel_params(s.params)
-    role_costs, by_role = _role_codes(k, s, escapee, chain)
+    role_costs = _role_costs(s, escapee, chain)
+    by_role = tuple(_kernel_code(k, fn) for _, fn in role_costs)
     given, rotation, on_band = _NONE_GIVEN
     if k.GIVEN in by_role or k.K_CIRCLE_ROTATION in by_role:
         given, rotation, on_band = _given_costs(k, s, ids, role_costs, by_role)
     cells: np.ndarray = k.decide_cells(
-        s.positions, s.roles, s.chain_array, ids, _BY_ROLE[by_role], moves, given,
+        s.positions, s.roles, s.chain_array, ids, _by_role_array(by_role), moves, given,
         s.leader, s.target, fparams, iparams, rotation, on_band,
         np.uint64(mix_head(s.params.seed, s.step + 1, TIE_SALT)),
     )  # fmt: skip
@@ -571,16 +573,12 @@ def _decide_compiled(
 
 
 _BY_ROLE: dict[tuple[int, ...], np.ndarray] = {}
-RoleCodes = tuple[list[tuple[int, CostFn]], tuple[int, ...]]
 
 
-def _role_codes(k: ModuleType, s: GameState, escapee: str | None, chain: str | None) -> RoleCodes:
-    """Each role's cost function and its kernel code (GIVEN for a plugin's)."""
-    role_costs = _role_costs(s, escapee, chain)
-    by_role = tuple(_kernel_code(k, fn) for _, fn in role_costs)
+def _by_role_array(by_role: tuple[int, ...]) -> np.ndarray:
     if by_role not in _BY_ROLE:
         _BY_ROLE[by_role] = np.array(by_role, dtype=np.int64)
-    return role_costs, by_role
+    return _BY_ROLE[by_role]
 
 
 def _given_costs(
