@@ -157,6 +157,16 @@ def check_param(name: str, value: Any, where: str) -> Any:
 _KINDS = {f.name: type(getattr(_DEFAULTS, f.name)) for f in fields(Params) if f.name != "literal"}
 # Integer parameters whose range is an exact type's (seed: what numpy, msgpack and JSON keep).
 INT_RANGES: dict[str, tuple[int | None, int | None]] = {"seed": (0, INT64_MAX)}
+# The longest length a parameter may give, in cells: far beyond any arena a game can have
+# (a million cells a side would need terabytes), and small enough that every length, its
+# square and its bucket count stay exact in int64 and float64 (an nsd of 1e19 once
+# overflowed the compiled core's bucket size and corrupted its heap; 1e300 overflowed the
+# reference's squares).
+MAX_LENGTH = 1_000_000
+LENGTHS = (
+    "link_slack", "ends_apart", "leader_distance", "leader_hysteresis", "r_safe", "k", "k2",
+    "nsd",
+)  # fmt: skip
 FLOATS = tuple(name for name, kind in _KINDS.items() if kind is float)
 
 
@@ -171,8 +181,12 @@ def validate(p: Params) -> Params:
             raise ConfigError(problem)
     if p.catch_by not in CATCH_BY:
         raise ConfigError(f"unknown catch-by {p.catch_by!r}; choose 'ends' or 'any'")
-    if p.diameter < 1:
-        raise ConfigError(f"--diameter must be at least 1 cell (got {p.diameter})")
+    for name, low in (("diameter", 1), ("slope_leg", 1)):
+        if not low <= getattr(p, name) <= MAX_LENGTH:
+            raise ConfigError(
+                f"--{name.replace('_', '-')} {getattr(p, name)}: give a whole number of cells "
+                f"from {low} to {MAX_LENGTH}"
+            )
     if p.width < 3 or p.height < 3:
         raise ConfigError(
             f"the arena must be at least 3 x 3 cells (got {p.width} x {p.height}); the outer ring is wall"
@@ -196,22 +210,16 @@ def validate(p: Params) -> Params:
             )
     if p.max_steps < 1:
         raise ConfigError(f"--max-steps must be at least 1 (got {p.max_steps})")
-    for name in (
-        "link_slack",
-        "ends_apart",
-        "leader_distance",
-        "leader_hysteresis",
-        "r_safe",
-        "k",
-        "k2",
-        "nsd",
-    ):
+    for name in LENGTHS:
         if getattr(p, name) < 0:
             raise ConfigError(
                 f"--{name.replace('_', '-')} must not be negative (got {getattr(p, name)})"
             )
-    if p.slope_leg < 1:
-        raise ConfigError(f"--slope-leg must be at least 1 cell (got {p.slope_leg})")
+        if getattr(p, name) > MAX_LENGTH:
+            raise ConfigError(
+                f"--{name.replace('_', '-')} {getattr(p, name):g}: give at most {MAX_LENGTH} "
+                "cells (longer than any arena a game can have)"
+            )
     return p
 
 

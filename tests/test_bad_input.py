@@ -175,6 +175,22 @@ CASES: list[tuple[str, list[str], str]] = [
     ("simulate --k nan", ["simulate", "--k", "nan"], "argument --k: nan is not allowed"),
     ("simulate --nsd inf", ["simulate", "--nsd", "inf"], "argument --nsd: inf is not allowed"),
     ("simulate --r-safe nan", ["simulate", "--r-safe", "nan"], "argument --r-safe:"),
+    # found by the attack of issue 13's core: lengths too large for int64 and float64
+    # (the compiled core aborted with a corrupted heap, the reference raised OverflowError)
+    ("simulate --nsd 1e19", ["simulate", "--nsd", "1e19"], "--nsd 1e+19: give at most 1000000"),
+    ("simulate --nsd 1e300", ["simulate", "--nsd", "1e300"], "--nsd 1e+300: give at most"),
+    ("simulate --ends-apart 1e300", ["simulate", "--ends-apart", "1e300"], "--ends-apart 1e+300"),
+    ("simulate --link-slack 1e300", ["simulate", "--link-slack", "1e300"], "--link-slack 1e+300"),
+    (
+        "simulate --diameter 10^20",
+        ["simulate", "--diameter", "100000000000000000000"],
+        "--diameter 100000000000000000000: give a whole number of cells from 1 to 1000000",
+    ),
+    (
+        "simulate --slope-leg 10^20",
+        ["simulate", "--slope-leg", "100000000000000000000"],
+        "--slope-leg 100000000000000000000: give a whole number of cells",
+    ),
     ("simulate --dtheta=-inf", ["simulate", "--dtheta=-inf"], "argument --dtheta:"),
     ("play --rate inf", ["play", "--rate", "inf"], "argument --rate:"),
     (
