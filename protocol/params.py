@@ -181,11 +181,12 @@ def validate(p: Params) -> Params:
             raise ConfigError(problem)
     if p.catch_by not in CATCH_BY:
         raise ConfigError(f"unknown catch-by {p.catch_by!r}; choose 'ends' or 'any'")
-    for name, low in (("diameter", 1), ("slope_leg", 1)):
-        if not low <= getattr(p, name) <= MAX_LENGTH:
+    # the lengths that default to a multiple of D (nsd: up to 4 D) stay within MAX_LENGTH
+    for name, high in (("diameter", MAX_LENGTH // 4), ("slope_leg", MAX_LENGTH)):
+        if not 1 <= getattr(p, name) <= high:
             raise ConfigError(
                 f"--{name.replace('_', '-')} {getattr(p, name)}: give a whole number of cells "
-                f"from {low} to {MAX_LENGTH}"
+                f"from 1 to {high}"
             )
     if p.width < 3 or p.height < 3:
         raise ConfigError(

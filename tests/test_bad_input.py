@@ -184,12 +184,17 @@ CASES: list[tuple[str, list[str], str]] = [
     (
         "simulate --diameter 10^20",
         ["simulate", "--diameter", "100000000000000000000"],
-        "--diameter 100000000000000000000: give a whole number of cells from 1 to 1000000",
+        "--diameter 100000000000000000000: give a whole number of cells from 1 to 250000",
     ),
     (
         "simulate --slope-leg 10^20",
         ["simulate", "--slope-leg", "100000000000000000000"],
         "--slope-leg 100000000000000000000: give a whole number of cells",
+    ),
+    (
+        "simulate --diameter 250001",
+        ["simulate", "--diameter", "250001"],
+        "--diameter 250001: give a whole number of cells from 1 to 250000",
     ),
     ("simulate --dtheta=-inf", ["simulate", "--dtheta=-inf"], "argument --dtheta:"),
     ("play --rate inf", ["play", "--rate", "inf"], "argument --rate:"),
