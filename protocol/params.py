@@ -183,7 +183,11 @@ def validate(p: Params) -> Params:
         raise ConfigError(f"unknown catch-by {p.catch_by!r}; choose 'ends' or 'any'")
     # the lengths that default to a multiple of D (nsd: up to 4 D) stay within MAX_LENGTH
     for name, high in (("diameter", MAX_LENGTH // 4), ("slope_leg", MAX_LENGTH)):
-        if not 1 <= getattr(p, name) <= high:
+        if getattr(p, name) < 1:
+            raise ConfigError(
+                f"--{name.replace('_', '-')} must be at least 1 cell (got {getattr(p, name)})"
+            )
+        if getattr(p, name) > high:
             raise ConfigError(
                 f"--{name.replace('_', '-')} {getattr(p, name)}: give a whole number of cells "
                 f"from 1 to {high}"
