@@ -13,7 +13,11 @@ For each agent count N (default 10, 50, 100):
 - the ratio play / raw, and the target of issue 3: cycle <= 2 x raw + decision, where
   "decision" is the wall time the agents' decisions need on this machine's cores
   (sum over agents / cores, median over cycles);
-- issue 13's figure: play / (raw + decision), target <= 1.3, against either round.
+- issue 13's figure: play / (raw + decision), target <= 1.3, against either round;
+- the floor of that figure on this machine: the raw round again, each echo first spending
+  one agent's median decision (its thread's CPU time, in a busy loop) before it answers;
+  "floor x" is that round / (raw + decision), what an agent with nothing but its decision
+  and Zenoh could reach here, and "x floor" is play / that round (what play adds to it).
 
 With `--secure`: for each N, two games of `play` and two of `play --secure` (TLS, client
 certificates, the router's access rules; deploy/secure_play.py) in the order plain,
@@ -59,11 +63,12 @@ SKIP = 5  # first cycles / rounds left out (joins settling, caches warming)
 # --- the raw round --------------------------------------------------------------------------
 
 
-def echo(endpoint: str, index: int) -> int:
+def echo(endpoint: str, index: int, spend_us: int = 0) -> int:
     """A client that answers every `bench/state` with one `bench/reply/<index>`; ends on b".".
 
     It runs Zenoh as an agent does (`use_one_thread`: every runtime on one thread), so that
-    the round is the floor of play's transport, not of another configuration.
+    the round is the floor of play's transport, not of another configuration. With
+    `spend_us`, it first spends that much of its thread's CPU time, as a decision would.
     """
     use_one_thread()
     config = build_config(ZenohOptions(connect=(endpoint,)))
@@ -77,20 +82,30 @@ def echo(endpoint: str, index: int) -> int:
             payload = sample.payload.to_bytes()
             if payload == b".":
                 return 0
+            spend(spend_us)
             pub.put(payload[:8])  # the round number
     return 0
 
 
+def spend(us: int) -> None:
+    """Busy for `us` microseconds of this thread's CPU time (not wall time: a process that
+    waits for a core meanwhile spends nothing)."""
+    if us <= 0:
+        return
+    end = time.thread_time_ns() + us * 1000
+    while time.thread_time_ns() < end:
+        pass
+
+
 @contextmanager
 def echoes(
-    endpoint: str, n: int, zenoh_default: bool = False
+    endpoint: str, n: int, zenoh_default: bool = False, spend_us: int = 0
 ) -> Iterator[list[subprocess.Popen[bytes]]]:
-    """n echo clients; with `zenoh_default`, on Zenoh's own threads instead of an agent's."""
+    """n echo clients; with `zenoh_default`, on Zenoh's own threads instead of an agent's;
+    with `spend_us`, each spends that much CPU before it answers."""
     env = {**os.environ, RUNTIME_ENV: "()"} if zenoh_default else None  # "()": the defaults
-    procs = [
-        subprocess.Popen([sys.executable, __file__, "--echo", endpoint, str(i)], env=env)
-        for i in range(n)
-    ]
+    argv = [sys.executable, __file__, "--echo", endpoint]
+    procs = [subprocess.Popen([*argv, str(i), str(spend_us)], env=env) for i in range(n)]
     try:
         yield procs
     finally:
@@ -102,8 +117,11 @@ def echoes(
                 proc.wait()
 
 
-def raw_round(n: int, rounds: int, payload: bytes, zenoh_default: bool = False) -> np.ndarray:
-    """Seconds per round: publish `payload`, wait for the n replies of that round."""
+def raw_round(
+    n: int, rounds: int, payload: bytes, zenoh_default: bool = False, spend_us: int = 0
+) -> np.ndarray:
+    """Seconds per round: publish `payload`, wait for the n replies of that round (each
+    echo spending `spend_us` of CPU first)."""
     replies: queue.SimpleQueue[bytes] = queue.SimpleQueue()
     alive: queue.SimpleQueue[str] = queue.SimpleQueue()
     with coordinator_session() as (transport, endpoint):
@@ -117,7 +135,7 @@ def raw_round(n: int, rounds: int, payload: bytes, zenoh_default: bool = False) 
         pub = session.declare_publisher(
             "bench/state", express=True, congestion_control=zenoh.CongestionControl.BLOCK
         )
-        with echoes(endpoint, n, zenoh_default):
+        with echoes(endpoint, n, zenoh_default, spend_us):
             ready: set[str] = set()
             while len(ready) < n:  # a token may come twice (history and live)
                 ready.add(alive.get(timeout=120))
@@ -264,13 +282,16 @@ def main(agent_counts: list[int], cycles: int) -> int:
     print(
         f"{'N':>4} {'raw med':>8} {'raw p99':>8} {'play med':>9} {'play p99':>9} "
         f"{'dec/agent':>9} {'dec wall':>9} {'ratio':>6} {'target':>7}  ok "
-        f"{'x (raw + dec)':>13} {'raw default':>11} {'x (default)':>11}"
+        f"{'x (raw + dec)':>13} {'raw default':>11} {'x (default)':>11} "
+        f"{'floor':>7} {'floor x':>7} {'x floor':>7}"
     )
     for n in agent_counts:
         raw = raw_round(n, cycles, state_payload(n))
         default = raw_round(n, cycles, state_payload(n), zenoh_default=True)
         cycle, decisions, sums = play_cycles(n, cycles)
         decision_wall = float(np.median(sums)) / cores if sums.size else 0.0
+        one_decision_us = round(float(np.median(decisions)) * 1000) if decisions.size else 0
+        floor = raw_round(n, cycles, state_payload(n), spend_us=one_decision_us)
         target = 2 * ms(raw, 50) + decision_wall
         print(
             f"{n:>4} {ms(raw, 50):8.2f} {ms(raw, 99):8.2f} {ms(cycle, 50):9.2f} "
@@ -278,7 +299,9 @@ def main(agent_counts: list[int], cycles: int) -> int:
             f"{ms(cycle, 50) / ms(raw, 50):6.2f} {target:7.2f}  "
             f"{'yes' if ms(cycle, 50) <= target else 'no':<3} "
             f"{ms(cycle, 50) / (ms(raw, 50) + decision_wall):13.2f} {ms(default, 50):11.2f} "
-            f"{ms(cycle, 50) / (ms(default, 50) + decision_wall):11.2f}",
+            f"{ms(cycle, 50) / (ms(default, 50) + decision_wall):11.2f} "
+            f"{ms(floor, 50):7.2f} {ms(floor, 50) / (ms(raw, 50) + decision_wall):7.2f} "
+            f"{ms(cycle, 50) / ms(floor, 50):7.2f}",
             flush=True,
         )
     print(
@@ -287,7 +310,9 @@ def main(agent_counts: list[int], cycles: int) -> int:
         "(issue 3); x (raw + dec): play med / (raw med + dec wall), issue 13's target <= 1.3; "
         "raw med: echo clients on one Zenoh thread, as play's agents; raw default: the same "
         "round with Zenoh's default threads (the floor before issue 13), and x (default) "
-        "beside it"
+        "beside it; floor: the raw round with each echo first spending dec/agent of CPU, "
+        "floor x: floor / (raw med + dec wall), the best x (raw + dec) an agent that does "
+        "nothing but decide can reach here; x floor: play med / floor"
     )
     return 0
 
@@ -299,10 +324,12 @@ if __name__ == "__main__":
     kind = parser.add_mutually_exclusive_group()
     kind.add_argument("--secure", action="store_true", help="play beside play --secure")
     kind.add_argument("--journal", action="store_true", help="play with and without a journal")
-    parser.add_argument("--echo", nargs=2, metavar=("ENDPOINT", "INDEX"), help=argparse.SUPPRESS)
+    parser.add_argument(
+        "--echo", nargs=3, metavar=("ENDPOINT", "INDEX", "US"), help=argparse.SUPPRESS
+    )
     args = parser.parse_args()
     if args.echo:
-        sys.exit(echo(args.echo[0], int(args.echo[1])))
+        sys.exit(echo(args.echo[0], int(args.echo[1]), int(args.echo[2])))
     if args.secure:
         sys.exit(main_secure(args.agents, args.cycles))
     if args.journal:
