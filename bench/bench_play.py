@@ -15,7 +15,8 @@ For each agent count N (default 10, 50, 100):
   (sum over agents / cores, median over cycles);
 - issue 13's figure: play / (raw + decision), target <= 1.3, against either round;
 - the floor of that figure on this machine: the raw round again, each echo first spending
-  one agent's median decision (its thread's CPU time, in a busy loop) before it answers;
+  an agent's share of a cycle's decisions (their median sum / N, as its thread's CPU time,
+  in a busy loop) before it answers, so that the echoes spend what "decision" counts;
   "floor x" is that round / (raw + decision), what an agent with nothing but its decision
   and Zenoh could reach here, and "x floor" is play / that round (what play adds to it).
 
@@ -290,8 +291,9 @@ def main(agent_counts: list[int], cycles: int) -> int:
         default = raw_round(n, cycles, state_payload(n), zenoh_default=True)
         cycle, decisions, sums = play_cycles(n, cycles)
         decision_wall = float(np.median(sums)) / cores if sums.size else 0.0
-        one_decision_us = round(float(np.median(decisions)) * 1000) if decisions.size else 0
-        floor = raw_round(n, cycles, state_payload(n), spend_us=one_decision_us)
+        floor = raw_round(
+            n, cycles, state_payload(n), spend_us=round(decision_wall * cores / n * 1000)
+        )
         target = 2 * ms(raw, 50) + decision_wall
         print(
             f"{n:>4} {ms(raw, 50):8.2f} {ms(raw, 99):8.2f} {ms(cycle, 50):9.2f} "
@@ -310,9 +312,9 @@ def main(agent_counts: list[int], cycles: int) -> int:
         "(issue 3); x (raw + dec): play med / (raw med + dec wall), issue 13's target <= 1.3; "
         "raw med: echo clients on one Zenoh thread, as play's agents; raw default: the same "
         "round with Zenoh's default threads (the floor before issue 13), and x (default) "
-        "beside it; floor: the raw round with each echo first spending dec/agent of CPU, "
-        "floor x: floor / (raw med + dec wall), the best x (raw + dec) an agent that does "
-        "nothing but decide can reach here; x floor: play med / floor"
+        "beside it; floor: the raw round with each echo first spending dec wall x cores / N "
+        "of CPU; floor x: floor / (raw med + dec wall), the x (raw + dec) of agents that do "
+        "nothing but spend their decisions' CPU; x floor: play med / floor"
     )
     return 0
 
