@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import signal
 import sys
 import threading
 from typing import TextIO
@@ -21,7 +20,7 @@ from chaincatch.defaults import DEFAULT_ENDPOINT
 from chaincatch.errors import ConfigError
 from chaincatch.monitor.foxglove_live import DEFAULT_PORT, FoxgloveFeed, FoxgloveServer
 from chaincatch.monitor.replay_cli import add_page_options, viewers_from_args
-from chaincatch.monitor.server import MonitorServer, Viewers, serve_until_stopped
+from chaincatch.monitor.server import MonitorServer, Viewers, serve_until_stopped, stop_on_signals
 from chaincatch.monitor.sources import FrameSource
 from chaincatch.monitor.terminal import follow
 from chaincatch.protocol.zconfig import ZenohOptions, add_zenoh_options, options_from_args
@@ -181,8 +180,6 @@ def _terminal(source: FrameSource, game: str | None, out: TextIO) -> int:
 def _read_only(source: FrameSource, out: TextIO, stop: threading.Event | None) -> int:
     """Read `source` on a thread until it ends, Ctrl-C or SIGTERM; exit 0."""
     stop = stop or threading.Event()
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, lambda *_: stop.set())
 
     def drain() -> None:
         for _ in source.frames():
@@ -190,9 +187,9 @@ def _read_only(source: FrameSource, out: TextIO, stop: threading.Event | None) -
                 return
 
     reader = threading.Thread(target=drain, name="monitor-feed", daemon=True)
-    reader.start()
-    print("chaincatch monitor: no page; Ctrl-C to stop", file=out, flush=True)
-    with contextlib.suppress(KeyboardInterrupt):
+    with stop_on_signals(stop), contextlib.suppress(KeyboardInterrupt):
+        reader.start()
+        print("chaincatch monitor: no page; Ctrl-C to stop", file=out, flush=True)
         while not stop.wait(0.5):
             pass
     close = getattr(source, "close", None)

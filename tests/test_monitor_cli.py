@@ -20,6 +20,7 @@ from synthetic import synthetic_game, write_trace
 from chaincatch.cli import build_parser, main
 from chaincatch.monitor import cli as monitor_cli
 from chaincatch.monitor.replay_cli import replay
+from chaincatch.monitor.server import stop_on_signals
 from chaincatch.monitor.sources import MemorySource
 
 pytestmark = pytest.mark.timeout(60)
@@ -140,9 +141,15 @@ def test_monitor_in_the_terminal_closes_its_source() -> None:
 
 
 @pytest.mark.integration
-def test_the_replay_command_stops_cleanly_on_ctrl_c(trace: Path) -> None:
+@pytest.mark.parametrize("sigint_ignored", [False, True], ids=["foreground", "background"])
+def test_the_replay_command_stops_cleanly_on_ctrl_c(trace: Path, sigint_ignored: bool) -> None:
+    """Also when started as a script's background job, which inherits SIGINT ignored (so
+    Python never raises KeyboardInterrupt): `kill -INT` still stops it, with exit code 0."""
+    argv = [sys.executable, "-m", "chaincatch", "replay", str(trace), "--port", "0"]
+    if sigint_ignored:
+        argv = ["sh", "-c", 'trap "" INT; exec "$@"', "sh", *argv]
     process = subprocess.Popen(
-        [sys.executable, "-m", "chaincatch", "replay", str(trace), "--port", "0"],
+        argv,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -157,3 +164,12 @@ def test_the_replay_command_stops_cleanly_on_ctrl_c(trace: Path) -> None:
         assert process.wait(timeout=10) == 0
     finally:
         stop_process(process)
+
+
+def test_the_monitor_gives_back_the_signal_handlers_it_took() -> None:
+    before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    stop = threading.Event()
+    with stop_on_signals(stop):
+        signal.raise_signal(signal.SIGINT)
+        assert stop.is_set()
+    assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == before
