@@ -183,14 +183,12 @@ def validate(p: Params) -> Params:
         raise ConfigError(f"unknown catch-by {p.catch_by!r}; choose 'ends' or 'any'")
     # the lengths that default to a multiple of D (nsd: up to 4 D) stay within MAX_LENGTH
     for name, high in (("diameter", MAX_LENGTH // 4), ("slope_leg", MAX_LENGTH)):
-        if getattr(p, name) < 1:
+        cells = getattr(p, name)
+        if cells < 1:
+            raise ConfigError(f"{_flag(name)} must be at least 1 cell (got {cells})")
+        if cells > high:
             raise ConfigError(
-                f"--{name.replace('_', '-')} must be at least 1 cell (got {getattr(p, name)})"
-            )
-        if getattr(p, name) > high:
-            raise ConfigError(
-                f"--{name.replace('_', '-')} {getattr(p, name)}: give a whole number of cells "
-                f"from 1 to {high}"
+                f"{_flag(name)} {cells}: give a whole number of cells from 1 to {high}"
             )
     if p.width < 3 or p.height < 3:
         raise ConfigError(
@@ -210,22 +208,24 @@ def validate(p: Params) -> Params:
         raise ConfigError(f"--seed {p.seed}: give an integer from 0 to {INT64_MAX}")
     for name in FLOATS:
         if not math.isfinite(getattr(p, name)):
-            raise ConfigError(
-                f"--{name.replace('_', '-')} {getattr(p, name)}: give a finite number"
-            )
+            raise ConfigError(f"{_flag(name)} {getattr(p, name)}: give a finite number")
     if p.max_steps < 1:
         raise ConfigError(f"--max-steps must be at least 1 (got {p.max_steps})")
     for name in LENGTHS:
-        if getattr(p, name) < 0:
+        length = getattr(p, name)
+        if length < 0:
+            raise ConfigError(f"{_flag(name)} must not be negative (got {length})")
+        if length > MAX_LENGTH:
             raise ConfigError(
-                f"--{name.replace('_', '-')} must not be negative (got {getattr(p, name)})"
-            )
-        if getattr(p, name) > MAX_LENGTH:
-            raise ConfigError(
-                f"--{name.replace('_', '-')} {getattr(p, name):g}: give at most {MAX_LENGTH} "
-                "cells (longer than any arena a game can have)"
+                f"{_flag(name)} {length:g}: give at most {MAX_LENGTH} cells "
+                "(longer than any arena a game can have)"
             )
     return p
+
+
+def _flag(name: str) -> str:
+    """The command-line option of parameter `name` (slope_leg: --slope-leg)."""
+    return "--" + name.replace("_", "-")
 
 
 def installed_strategies() -> tuple[str, ...]:
