@@ -7,6 +7,11 @@ has, and exits with its usual code. It is not an error: it says why, and how far
 
 from __future__ import annotations
 
+import signal
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+
 
 class Stopped(Exception):
     """Stopped before the end because of `reason`; `done` of `total` pieces of work finished
@@ -17,3 +22,26 @@ class Stopped(Exception):
         self.reason = reason
         self.done = done
         self.total = total
+
+
+@contextmanager
+def set_on_signals(stop: threading.Event) -> Iterator[None]:
+    """While the block runs, SIGINT and SIGTERM set `stop`; the previous handlers after it
+    (a test, or pytest itself, keeps its own Ctrl-C).
+
+    For a process whose loop waits on an event rather than an inbox (the monitor's server,
+    the emulated radio). Only on the main thread: elsewhere signals are not ours to take.
+    SIGINT too, not only Python's KeyboardInterrupt: a process started in the background by
+    a script inherits SIGINT ignored, Python then never raises KeyboardInterrupt, and
+    `kill -INT` would not stop it.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    signals = (signal.SIGINT, signal.SIGTERM)
+    previous = {signum: signal.signal(signum, lambda *_: stop.set()) for signum in signals}
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)

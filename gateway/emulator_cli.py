@@ -8,11 +8,7 @@ stderr where each robot stands (a grid robot: its role and the moves it executed
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
-from collections.abc import Iterator
-from contextlib import contextmanager
-from types import FrameType
 
 from chaincatch.checks import INT64_MAX, PORT, PROBABILITY, integer, number
 from chaincatch.errors import ConfigError
@@ -27,6 +23,7 @@ from chaincatch.gateway.emulator import (
     TcpEndpoint,
     robot_lines,
 )
+from chaincatch.stopping import set_on_signals
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -158,19 +155,6 @@ def faults_from_args(args: argparse.Namespace) -> Faults:
     )
 
 
-@contextmanager
-def _stop_on_signals(emulator: Emulator) -> Iterator[None]:
-    def stop(signum: int, frame: FrameType | None) -> None:
-        emulator.stop.set()
-
-    previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-
-
 def main(
     robots: str,
     *,
@@ -192,7 +176,7 @@ def main(
         raise ConfigError(f"{', '.join(unknown)}: no such robot in {robots}")
     network = RadioNetwork(config, faults, baud or config.baud, escaped)
     endpoint: Endpoint = TcpEndpoint(tcp) if tcp is not None else PtyEndpoint()
-    with Emulator(network, endpoint, schedule) as emulator, _stop_on_signals(emulator):
+    with Emulator(network, endpoint, schedule) as emulator, set_on_signals(emulator.stop):
         print(emulator.url, flush=True)
         emulator.serve(duration_s)
     print(f"emulated radio stopped: {network.stats}", file=sys.stderr)

@@ -20,10 +20,11 @@ from chaincatch.defaults import DEFAULT_ENDPOINT
 from chaincatch.errors import ConfigError
 from chaincatch.monitor.foxglove_live import DEFAULT_PORT, FoxgloveFeed, FoxgloveServer
 from chaincatch.monitor.replay_cli import add_page_options, viewers_from_args
-from chaincatch.monitor.server import MonitorServer, Viewers, serve_until_stopped, stop_on_signals
+from chaincatch.monitor.server import MonitorServer, Viewers, serve_until_stopped
 from chaincatch.monitor.sources import FrameSource
 from chaincatch.monitor.terminal import follow
 from chaincatch.protocol.zconfig import ZenohOptions, add_zenoh_options, options_from_args
+from chaincatch.stopping import set_on_signals
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -187,7 +188,7 @@ def _read_only(source: FrameSource, out: TextIO, stop: threading.Event | None) -
                 return
 
     reader = threading.Thread(target=drain, name="monitor-feed", daemon=True)
-    with stop_on_signals(stop), contextlib.suppress(KeyboardInterrupt):
+    with set_on_signals(stop), contextlib.suppress(KeyboardInterrupt):
         reader.start()
         print("chaincatch monitor: no page; Ctrl-C to stop", file=out, flush=True)
         while not stop.wait(0.5):

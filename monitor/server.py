@@ -33,12 +33,11 @@ import gzip
 import ipaddress
 import json
 import logging
-import signal
 import socket
 import threading
 import time
 import webbrowser
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass
 from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
@@ -49,6 +48,7 @@ from urllib.parse import parse_qs, urlsplit
 from chaincatch.errors import TransportError
 from chaincatch.monitor.hub import Hub, Outgoing
 from chaincatch.monitor.sources import FrameSource
+from chaincatch.stopping import set_on_signals
 
 log = logging.getLogger("chaincatch.monitor")
 
@@ -394,27 +394,6 @@ def _shut(connection: socket.socket) -> None:
         connection.shutdown(socket.SHUT_RDWR)
 
 
-@contextlib.contextmanager
-def stop_on_signals(stop: threading.Event) -> Iterator[None]:
-    """While the block runs, SIGINT and SIGTERM set `stop`; the previous handlers after it.
-
-    Only on the main thread (elsewhere signals are not ours to take). SIGINT too, not only
-    Python's KeyboardInterrupt: a process started in the background by a script inherits
-    SIGINT ignored, Python then never raises KeyboardInterrupt, and `kill -INT` would not
-    stop it (the agents and the coordinator take SIGINT the same way).
-    """
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    signals = (signal.SIGINT, signal.SIGTERM)
-    previous = {signum: signal.signal(signum, lambda *_: stop.set()) for signum in signals}
-    try:
-        yield
-    finally:
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
-
-
 def serve_until_stopped(
     server: MonitorServer,
     banner: Callable[[str], str],
@@ -428,7 +407,7 @@ def serve_until_stopped(
     URL is printed until the server has stopped.
     """
     stop = stop or threading.Event()
-    with stop_on_signals(stop), server, contextlib.suppress(KeyboardInterrupt):
+    with set_on_signals(stop), server, contextlib.suppress(KeyboardInterrupt):
         print(banner(server.url), file=out, flush=True)
         if open_browser:
             webbrowser.open(server.url)

@@ -20,8 +20,8 @@ from synthetic import synthetic_game, write_trace
 from chaincatch.cli import build_parser, main
 from chaincatch.monitor import cli as monitor_cli
 from chaincatch.monitor.replay_cli import replay
-from chaincatch.monitor.server import stop_on_signals
 from chaincatch.monitor.sources import MemorySource
+from chaincatch.stopping import set_on_signals
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -169,7 +169,7 @@ def test_the_replay_command_stops_cleanly_on_ctrl_c(trace: Path, sigint_ignored:
 def test_the_monitor_gives_back_the_signal_handlers_it_took() -> None:
     before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
     stop = threading.Event()
-    with stop_on_signals(stop):
+    with set_on_signals(stop):
         signal.raise_signal(signal.SIGINT)
         assert stop.is_set()
     assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == before
