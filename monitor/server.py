@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import contextlib
 import gzip
+import io
 import ipaddress
 import json
 import logging
@@ -120,17 +121,42 @@ def _turn_away(request: socket.socket) -> None:
         request.send(BUSY)
 
 
+class RequestDue(io.RawIOBase):
+    """A connection's reads while its request is due: each waits at most the time left
+    until `seconds` after the connection came (a timeout per read alone would let a client
+    that sends one byte at a time keep its slot for ever). Past it, TimeoutError, which
+    `http.server` answers by closing the connection."""
+
+    def __init__(self, connection: socket.socket, seconds: float) -> None:
+        self.connection = connection
+        self.due = time.monotonic() + seconds
+
+    def readable(self) -> bool:
+        return True
+
+    def readinto(self, buffer: Any) -> int:
+        left = self.due - time.monotonic()
+        if left <= 0:
+            raise TimeoutError("no whole request in time")
+        self.connection.settimeout(left)
+        return self.connection.recv_into(buffer)
+
+
 class _Handler(BaseHTTPRequestHandler):
     server: _HTTPServer
     server_version = "chaincatch-monitor"
 
     def setup(self) -> None:
         super().setup()
-        self.connection.settimeout(self.server.monitor.idle_timeout)  # to send a request
+        self.rfile.close()  # the whole request within idle_timeout of the connection instead
+        self.rfile = io.BufferedReader(
+            RequestDue(self.connection, self.server.monitor.idle_timeout)
+        )
 
     def do_GET(self) -> None:
         url = urlsplit(self.path)
         monitor = self.server.monitor
+        self.connection.settimeout(monitor.idle_timeout)  # the request came: now per send
         try:
             if not monitor.host_allowed(self.headers.get("Host")):
                 self._refuse(HTTPStatus.FORBIDDEN, monitor.host_refusal(self.headers.get("Host")))

@@ -102,6 +102,32 @@ def test_a_connection_that_sends_nothing_is_closed() -> None:
         wait_for(lambda: server.connections == 0, "the idle connections to be released")
 
 
+def test_a_request_sent_a_byte_at_a_time_must_still_be_whole_within_the_idle_timeout() -> None:
+    """Slowloris: one byte every 0.1 s never waits 0.5 s for a read, but the whole request
+    head is due 0.5 s after the connection came; the monitor closes it then, and frees
+    its slot."""
+    head = b"GET /api/games HTTP/1.1\r\nHost: 127.0.0.1\r\n" + b"X-Slow: " + b"a" * 200
+    with MonitorServer(viewers=Viewers(idle_timeout=0.5)) as server:
+        with socket.create_connection(("127.0.0.1", server.port), timeout=10) as sock:
+            started = time.monotonic()
+            closed_after = None
+            for byte in head:  # 240 bytes: 24 s, if the monitor let it go on
+                try:
+                    sock.sendall(bytes([byte]))
+                except OSError:  # reset: the monitor closed it
+                    closed_after = time.monotonic() - started
+                    break
+                sock.settimeout(0.1)
+                with suppress(TimeoutError):
+                    if sock.recv(100) == b"":
+                        closed_after = time.monotonic() - started
+                        break
+            assert closed_after is not None, "a slow request kept its connection for 24 s"
+            assert closed_after < 3.0, f"closed only after {closed_after:.1f} s"
+        wait_for(lambda: server.connections == 0, "the slow connection's slot to be released")
+        assert " 200 " in request(server.port, "127.0.0.1")  # and the monitor serves on
+
+
 @contextmanager
 def idle_connections(port: int, count: int) -> Iterator[list[socket.socket]]:
     """`count` connections to 127.0.0.1:`port` that send nothing; all closed on exit."""
