@@ -35,8 +35,8 @@ from chaincatch.deploy.processes import (
     spawn,
     stop,
 )
-from chaincatch.errors import GameError
-from chaincatch.gateway.config import load_radio_config
+from chaincatch.errors import ConfigError, GameError
+from chaincatch.gateway.config import MAX_ROBOTS, load_radio_config
 from chaincatch.protocol.params import Params
 from chaincatch.protocol.state import GameState
 from chaincatch.protocol.transport import Inbox
@@ -138,6 +138,11 @@ def play_with_emulated_radio(
     """
     options, hardware = options or PlayOptions(), hardware or HardwareOptions()
     names = start_game(params, placement).names
+    if len(names) > MAX_ROBOTS:
+        raise ConfigError(
+            f"--hardware emulated: {len(names)} robots; a game's one gateway drives at most "
+            f"{MAX_ROBOTS}: play with --agents {MAX_ROBOTS} or fewer"
+        )
     codes: dict[str, int] = {}
     with ExitStack() as stack:
         logs = stack.enter_context(log_dir(hardware.log_dir, "chaincatch-hw-"))

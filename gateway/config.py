@@ -25,8 +25,9 @@ A TOML file (read with chaincatch/tomlfile.py, errors at FILE:LINE; `deploy/robo
     turn_deg_s = 90.0
 
 Unknown keys are errors (a typo must not be ignored), every value is of its exact type, the
-broadcast addresses (16-bit FFFF, 64-bit 000000000000FFFF) are refused; every error says
-what to fix.
+broadcast addresses (16-bit FFFF, 64-bit 000000000000FFFF) are refused, and at most
+`MAX_ROBOTS` robots are taken (their reports must fit a message); every error says what to
+fix.
 """
 
 from __future__ import annotations
@@ -115,6 +116,11 @@ class RadioConfig:
         raise ConfigError(f"robot {name!r} is not in the robot config file: add [robots.{name}]")
 
 
+# One gateway drives at most this many robots. At 9600 baud one move frame each (10 bytes
+# to a 16-bit address, 17 to a 64-bit one) is already 10-18 s a cycle for 1000 robots. Up
+# to this many, the gateway's reports to the coordinator (every robot's result, every
+# robot's link counters) fit the 1 MiB a message may have (tests/test_gateway_limits.py).
+MAX_ROBOTS = 1000
 _RADIO_KEYS = {"frames", "baud"} | {f.name for f in fields(RetryPolicy)}
 _ROBOT_KEYS = {"driver", "address64", "address16", "heading", "calibration"}
 # Addresses a robot cannot have: the broadcast addresses (every robot would obey its moves)
@@ -188,6 +194,11 @@ def radio_config_from_dict(data: dict[str, Any], at: Locate | str = "robot confi
     robots_table = exact_table(data.get("robots", {}), at("robots"))
     if not robots_table:
         raise ConfigError(f"{at()}: no robots; add a [robots.NAME] table per robot")
+    if len(robots_table) > MAX_ROBOTS:
+        raise ConfigError(
+            f"{at('robots')}: {len(robots_table)} robots; a game's one gateway drives at "
+            f"most {MAX_ROBOTS}: list only the robots of the game"
+        )
     robots = tuple(_robot(name, table, at) for name, table in robots_table.items())
     _check_unique_addresses(robots)
     frames = exact_str(radio.get("frames", "series1"), at("radio", "frames"), FRAME_FLAVOURS)

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 from chaincatch.gateway.gateway import StartInfo
 from chaincatch.gateway.link import MoveDone, MoveFailed
-from chaincatch.protocol.messages import GameStart, MessageRejected, MovesReport
+from chaincatch.protocol.messages import MAX_REASON, GameStart, MessageRejected, MovesReport
 
 Cell = tuple[int, int]
 REPORTS_KEPT = 64  # finished cycles whose report can be published again
@@ -173,7 +173,9 @@ class CycleBook:
         results = self.results.pop(cycle)
         del self.waiting[cycle]
         done = tuple((e.robot, *e.cell) for e in results.values() if isinstance(e, MoveDone))
-        failed = tuple((e.robot, e.reason) for e in results.values() if isinstance(e, MoveFailed))
+        failed = tuple(  # the coordinator keeps no more of a reason
+            (e.robot, e.reason[:MAX_REASON]) for e in results.values() if isinstance(e, MoveFailed)
+        )
         report = MovesReport(self.game, cycle, tuple(sorted(done)), tuple(sorted(failed)))
         self.reports[cycle] = report
         while len(self.reports) > REPORTS_KEPT:

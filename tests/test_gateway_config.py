@@ -13,7 +13,7 @@ import pytest
 from process_cases import started
 
 from chaincatch.errors import ConfigError
-from chaincatch.gateway.config import load_radio_config, radio_config_from_dict
+from chaincatch.gateway.config import MAX_ROBOTS, load_radio_config, radio_config_from_dict
 from chaincatch.gateway.gateway import Gateway
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "deploy" / "robots.example.toml"
@@ -31,6 +31,17 @@ def test_the_shipped_example_loads() -> None:
 
 def good() -> dict[str, Any]:
     return {"robots": {"a": {"driver": "grid", "address16": 1}}}
+
+
+def many(n: int) -> dict[str, Any]:
+    """n more robots, each with an address of its own (good()'s is 1)."""
+    return {f"r{i}": {"driver": "grid", "address16": i + 2} for i in range(n)}
+
+
+def test_a_gateway_takes_as_many_robots_as_its_reports_are_built_for() -> None:
+    data = good()
+    data["robots"].update(many(MAX_ROBOTS - 1))
+    assert len(radio_config_from_dict(data).robots) == MAX_ROBOTS
 
 
 @pytest.mark.parametrize(
@@ -51,6 +62,7 @@ def good() -> dict[str, Any]:
         (lambda d: d.update(radio={"frames": "wifi"}), "series1"),
         (lambda d: d.update(radio={"max_attempts": 0}), "max_attempts"),
         (lambda d: d.update(radio={"retries": 3}), "retries"),
+        (lambda d: d["robots"].update(many(1000)), "1001 robots; a game's one gateway drives"),
     ],
 )
 def test_mistakes_say_what_to_fix(change: Any, message: str) -> None:

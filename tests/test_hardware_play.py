@@ -102,3 +102,10 @@ def test_sigint_stops_a_hardware_game_and_every_process_it_started(tmp_path: Pat
     assert code == 0, err
     assert "stopped at cycle" in err
     assert json.loads(out)["finished"] is False
+
+
+def test_more_robots_than_a_gateway_drives_is_a_clear_error_before_any_process() -> None:
+    done = run_cli(["play", "--hardware", "emulated", "--agents", "1001"], timeout=60)
+    assert done.returncode == 2, done.stderr
+    assert "1001 robots; a game's one gateway drives at most 1000" in done.stderr
+    assert "chaincatch play: game" not in done.stderr  # no coordinator, agent or gateway began
