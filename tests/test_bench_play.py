@@ -8,27 +8,18 @@ a thread's CPU time), while the plain round takes a few milliseconds.
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 import time
-from pathlib import Path
 from types import ModuleType
 
 import numpy as np
 import pytest
+from bench_cases import load_bench
 
 pytestmark = pytest.mark.integration
 
-BENCH = Path(__file__).resolve().parent.parent / "bench" / "bench_play.py"
-
 
 def bench_play() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("bench_play", BENCH)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["bench_play"] = module
-    spec.loader.exec_module(module)
-    return module
+    return load_bench("bench_play")
 
 
 def test_spend_uses_that_much_of_the_threads_cpu() -> None:
