@@ -4,8 +4,9 @@
 the coordinator's messages for a gateway alone (protocol/messages.py): the `GameStart`
 (asked on `start` until one comes, and published there before the first cycle: every
 robot's cell and role as they are now, so a gateway that arrives or restarts mid-game
-starts its robots where they stand), each cycle's `CycleGoal` (`gateway/goal`: the
-positions after the cycle) and the `GameOverMsg` on `events`. It holds the liveliness
+starts its robots there; a grid robot that still has its start is resumed instead, and
+stays on the cell it stands on, which the next moves go from), each cycle's `CycleGoal`
+(`gateway/goal`: the positions after the cycle) and the `GameOverMsg` on `events`. It holds the liveliness
 token `gateway/alive`. Each round it handles what arrived (`Follower` turns it into
 starts and moves for `gw`), polls the radio once, and publishes:
 
@@ -114,8 +115,15 @@ def on_received(bridge: Bridge, event: Received) -> None:
 def on_goal(bridge: Bridge, goal: CycleGoal) -> None:
     if goal.step <= bridge.follower.step and goal.step in bridge.book.reports:
         publish_report(bridge, goal.step)  # the coordinator asks again: say it again
-    if bridge.follower.started:
+    if bridge.follower.started and not resuming(bridge):
         apply(bridge, bridge.follower.on_positions(goal.step, goal.positions, goal.roles))
+
+
+def resuming(bridge: Bridge) -> bool:
+    """Robots started in a game under way have not all said where they stand: a goal now
+    would be moved to from the game's cells, not theirs. It waits: the coordinator repeats
+    it (hardware mode), or the next one catches up."""
+    return bridge.start_step > 0 and bool(bridge.book.waiting.get(bridge.start_step))
 
 
 def apply(bridge: Bridge, work: Start | list[Moves]) -> None:
@@ -126,7 +134,7 @@ def apply(bridge: Bridge, work: Start | list[Moves]) -> None:
         )
         bridge.start_step = bridge.follower.step
         bridge.book.expect(bridge.start_step, [s[0] for s in work.robots])
-        bridge.gw.start_game(work.robots)
+        bridge.gw.start_game(work.robots, resume=bridge.start_step > 0)
         return
     for moves in work:
         bridge.book.expect(moves.cycle, moves.moves)
@@ -147,6 +155,8 @@ def ask_start(bridge: Bridge) -> None:
 
 def on_radio(bridge: Bridge, event: GatewayEvent) -> None:
     if isinstance(event, MoveDone | MoveFailed) and event.cycle == START_CYCLE:
+        if isinstance(event, MoveDone) and resuming(bridge):  # no move was made from it yet
+            bridge.follower.stands(event.robot, event.cell)
         event = replace(event, cycle=bridge.start_step)  # a start mid-game: that cycle's
     if isinstance(event, MoveDone | MoveFailed):
         if isinstance(event, MoveFailed):

@@ -27,6 +27,9 @@ type   direction body                                         meaning
                                                               information message packet
 0x02   to robot  id u8, seq u16, dx i8, dy i8                 MOVE one cell (dx, dy in
                                                               -1..1); seq counts moves
+0x03   to robot  id u8, x u16, y u16, role u8, heading u8     RESUME: as START, but a
+                                                              robot that has a start
+                                                              keeps its cell and heading
 0x81   to base   id u8, x u16, y u16                          STARTED: start taken
 0x82   to base   id u8, seq u16, x u16, y u16                 DONE: move seq finished
 0x83   to base   id u8 (FF: none yet)                         HELLO: I have no start
@@ -37,6 +40,9 @@ the last one the robot executed is not executed again: the robot answers DONE on
 a move retried after a lost reply moves the robot once. A robot that boots, or gets a MOVE
 before any START, says HELLO; the gateway then sends its START again, with its last
 confirmed cell, and reports the move in flight failed (it cannot know whether it happened).
+A gateway that starts its robots in a game under way (it was restarted) sends RESUME: a
+robot that still has its start answers STARTED with the cell it stands on, which may be a
+cell further than the game's if it finished a move the old gateway never heard of.
 """
 
 from __future__ import annotations
@@ -262,9 +268,17 @@ class GridHello(_Packed):
     LIMITS: ClassVar[dict[str, int]] = {"robot_id": _U8}
 
 
-GridMessage = GridStart | GridMove | GridStarted | GridDone | GridHello
+@dataclass(frozen=True)
+class GridResume(GridStart):
+    """RESUME: START for a game under way; a robot that has a start keeps its cell and
+    heading (where it stands) and takes the rest."""
+
+    TYPE: ClassVar[int] = 0x03
+
+
+GridMessage = GridStart | GridResume | GridMove | GridStarted | GridDone | GridHello
 GRID_TYPES: dict[int, type[GridMessage]] = {
-    cls.TYPE: cls for cls in (GridStart, GridMove, GridStarted, GridDone, GridHello)
+    cls.TYPE: cls for cls in (GridStart, GridResume, GridMove, GridStarted, GridDone, GridHello)
 }
 
 
@@ -357,9 +371,10 @@ class GridRobot:
 
     def handle(self, message: GridMessage) -> tuple[list[GridMessage], bool]:
         if isinstance(message, GridStart):  # the start gives the robot its id
-            self.robot_id = message.robot_id
-            self.x, self.y, self.role = message.x, message.y, message.role
-            self.heading, self.started, self.last_seq = message.heading, True, None
+            if not (isinstance(message, GridResume) and self.started):  # else: stays put
+                self.x, self.y, self.heading = message.x, message.y, message.heading
+            self.robot_id, self.role = message.robot_id, message.role
+            self.started, self.last_seq = True, None
             return [GridStarted(self.robot_id, self.x, self.y)], False
         if isinstance(message, GridMove) and message.robot_id == self.robot_id and self.started:
             moved = message.seq != self.last_seq

@@ -37,7 +37,9 @@ from chaincatch.gateway.drivers import (
     LEFT,
     RIGHT,
     STOP,
+    GridMove,
     GridRobot,
+    GridStart,
     GridStreamDecoder,
     encode_grid,
 )
@@ -141,18 +143,29 @@ class VirtualFirebird:
 
 @dataclass
 class VirtualGrid:
-    """A robot running our firmware: one move per MOVE, DONE when finished."""
+    """A robot running our firmware: one move per MOVE, DONE when finished.
+
+    `stands` is where the robot really is, which its firmware (`model`) only believes: it
+    is put on the cell of its first start, as a lab places its robots, and then only its
+    moves take it anywhere. A later start tells the firmware a cell; it moves no robot.
+    """
 
     config: RobotConfig
     move_s: float = 0.0
     split: Callable[[bytes], list[bytes]] = field(default=lambda b: [b])
     model: GridRobot = field(default_factory=GridRobot)
     decoder: GridStreamDecoder = field(default_factory=GridStreamDecoder)
+    stands: tuple[int, int] | None = None
 
     def receive(self, data: bytes, at: float) -> list[tuple[float, bytes]]:
         replies: list[tuple[float, bytes]] = []
         for message in self.decoder.feed(data):
             answers, moved = self.model.handle(message)
+            if isinstance(message, GridStart) and self.stands is None:
+                self.stands = (message.x, message.y)
+            if moved and isinstance(message, GridMove) and self.stands is not None:
+                x, y = self.stands
+                self.stands = (_on_grid(x + message.dx), _on_grid(y + message.dy))
             ready = at + (self.move_s if moved else 0.0)
             for answer in answers:
                 replies += [(ready, piece) for piece in self.split(encode_grid(answer))]
@@ -160,6 +173,10 @@ class VirtualGrid:
 
     def cell(self) -> tuple[int, int]:
         return self.model.x, self.model.y
+
+
+def _on_grid(value: int) -> int:
+    return min(max(value, 0), 0xFFFF)  # as far as a grid robot's u16 cells go, as GridRobot
 
 
 def make_robot(
@@ -628,16 +645,18 @@ class Emulator(Closing):
 
 
 def robot_lines(network: RadioNetwork) -> list[str]:
-    """Where each virtual robot stands (and, for a grid robot, the role it was started
-    with and the moves it executed): what `emulate-radio` prints when it stops."""
+    """Where each virtual robot is (for a grid robot: the cell its firmware believes, the
+    role it was started with, the moves it executed and the cell it really stands on):
+    what `emulate-radio` prints when it stops."""
     lines = []
     for name, robot in network.robots.items():
         x, y = robot.cell()
         if isinstance(robot, VirtualGrid):
             model = robot.model
+            sx, sy = robot.stands if robot.stands is not None else (x, y)
             lines.append(
                 f"robot {name}: at ({x}, {y}), role {model.role}, "
-                f"{model.moves_executed} move(s) executed"
+                f"{model.moves_executed} move(s) executed, stands at ({sx}, {sy})"
             )
         else:
             lines.append(f"robot {name}: at ({x}, {y})")

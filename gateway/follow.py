@@ -136,6 +136,13 @@ class Follower:
             moves[-1] = Moves(moves[-1].cycle, moves[-1].moves, mine)
         return moves
 
+    def stands(self, name: str, cell: Cell) -> None:
+        """Robot `name` says it stands on `cell` (its start's result): the next moves go
+        from there. A robot resumed in a game under way may have finished a move of the
+        cycle under way that its old gateway never reported."""
+        if name in self.cells:
+            self.cells[name] = cell
+
     def _end(self, moves: list[Moves], name: str) -> Cell:
         x, y = self.cells[name]
         for m in moves:

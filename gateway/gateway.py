@@ -87,9 +87,10 @@ class Gateway(Closing):
 
     # inputs -------------------------------------------------------------------------------
 
-    def start_game(self, robots: Iterable[StartInfo]) -> None:
-        """Send each robot (name, id, x, y, role) its start packet."""
-        self.link.start_game(list(robots), self._clock())
+    def start_game(self, robots: Iterable[StartInfo], resume: bool = False) -> None:
+        """Send each robot (name, id, x, y, role) its start packet; `resume`: in a game
+        under way (a grid robot that has its start stays where it stands)."""
+        self.link.start_game(list(robots), self._clock(), resume)
         self._flush()
 
     def send_moves(

@@ -32,6 +32,7 @@ from chaincatch.gateway.drivers import (
     GridHello,
     GridMessage,
     GridMove,
+    GridResume,
     GridStart,
     GridStarted,
     GridStreamDecoder,
@@ -236,13 +237,17 @@ class RobotLink:
         }
         self.health = replace(self.health, **values)  # type: ignore[arg-type]
 
-    def start_job(self, robot_id: int, x: int, y: int, role: str) -> Job:
+    def start_job(self, robot_id: int, x: int, y: int, role: str, resume: bool = False) -> Job:
+        """The start on (x, y); `resume` (a game under way): a grid robot that still has
+        its start stays where it stands, and the job ends on the cell it says."""
         self.robot_id, self.cell, self.heading = robot_id, (x, y), self.config.heading
         self.seq, self.confirmed_cell, self.role = 0, (x, y), role
         if self.config.driver == "grid":
+            kind = GridResume if resume else GridStart
             self.start = GridStart(robot_id, x, y, role, self.config.heading)
+            packet = encode_grid(kind(robot_id, x, y, role, self.config.heading))
             reply = (GridStarted.TYPE, robot_id, 0)
-            return Job(START_CYCLE, (Transmission(encode_grid(self.start)),), (x, y), reply)
+            return Job(START_CYCLE, (Transmission(packet),), (x, y), reply)
         # The stock firmware has no start packet: a stop proves the link and halts the robot.
         return Job(START_CYCLE, (Transmission(STOP),), (x, y))
 
@@ -307,13 +312,16 @@ class RadioLink:
 
     # inputs --------------------------------------------------------------------------------
 
-    def start_game(self, robots: Iterable[tuple[str, int, int, int, str]], now: float) -> None:
-        """Queue each robot's start: (name, id, x, y, role)."""
+    def start_game(
+        self, robots: Iterable[tuple[str, int, int, int, str]], now: float, resume: bool = False
+    ) -> None:
+        """Queue each robot's start: (name, id, x, y, role); `resume`: of a game under way
+        (a grid robot that has its start stays where it stands, and its result says where)."""
         self._now = now
         for name, robot_id, x, y, role in robots:
             link = self._robot(name)
             self._abandon(link, "a new game started")
-            self._enqueue(link, link.start_job(robot_id, x, y, role), now)
+            self._enqueue(link, link.start_job(robot_id, x, y, role, resume), now)
         self.tick(now)
 
     def send_moves(
@@ -607,6 +615,8 @@ class RadioLink:
             failure = failure or self._timing_failure(link, flight)
         if failure is None:
             link.confirmed_cell = cell or job.cell
+            if job.cycle == START_CYCLE and not link.queue:  # a resumed robot: where it is
+                link.cell = link.confirmed_cell
         if job.silent:  # a start sent again: the game already had its result
             pass
         elif failure is None:

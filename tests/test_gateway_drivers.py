@@ -22,6 +22,7 @@ from chaincatch.gateway.drivers import (
     GridDone,
     GridHello,
     GridMove,
+    GridResume,
     GridRobot,
     GridStart,
     GridStarted,
@@ -114,6 +115,7 @@ GRID_MESSAGES = [
     GridStart(0, 0, 0, "catcher"),
     GridStart(255, 74, 0xFFFF, "chain", heading=7),
     GridStart(3, 10, 12, "escapee", heading=2),
+    GridResume(3, 10, 12, "chain", heading=5),
     GridMove(3, 1, 1, 0),
     GridMove(3, 0xFFFF, -1, -1),
     GridMove(0, 0, 0, 0),
@@ -135,6 +137,9 @@ def test_grid_round_trip(message: drivers.GridMessage) -> None:
 def test_grid_layout_is_the_documented_one() -> None:
     assert encode_grid(GridStart(3, 10, 300, "escapee", 2)) == bytes.fromhex("c10103000a012c0102c1")
     assert encode_grid(GridMove(3, 258, -1, 1)) == bytes.fromhex("c102030102ff01f7")
+    assert encode_grid(GridResume(3, 10, 300, "escapee", 2)) == bytes.fromhex(
+        "c10303000a012c0102bf"
+    )
     assert encode_grid(GridDone(3, 258, 10, 300)) == bytes.fromhex("c182030102000a012c40")
     assert len(encode_grid(GridStarted(1, 2, 3))) == 8
 
@@ -206,3 +211,14 @@ def test_a_rebooted_grid_robot_says_hello_and_waits_for_its_start() -> None:
     assert robot.handle(GridMove(3, 2, 1, 0)) == ([GridHello(3)], False)
     assert robot.handle(GridStart(3, 11, 12, "escapee")) == ([GridStarted(3, 11, 12)], False)
     assert robot.handle(GridMove(3, 1, 1, 0)) == ([GridDone(3, 1, 12, 12)], True)
+
+
+def test_a_resumed_grid_robot_keeps_its_cell_and_heading_and_takes_the_rest() -> None:
+    robot = GridRobot()
+    assert robot.handle(GridResume(3, 10, 12, "escapee", 1)) == ([GridStarted(3, 10, 12)], False)
+    assert (robot.heading, robot.started) == (1, True)  # no start yet: taken as a START
+    robot.handle(GridMove(3, 1, 1, 0))  # to (11, 12)
+    answer = robot.handle(GridResume(3, 10, 12, "chain", 6))  # the game's cell, a cell behind
+    assert answer == ([GridStarted(3, 11, 12)], False)  # where it stands
+    assert (robot.x, robot.y, robot.heading, robot.role) == (11, 12, 1, "chain")
+    assert robot.handle(GridMove(3, 1, 0, 1)) == ([GridDone(3, 1, 11, 13)], True)  # seq forgotten

@@ -339,6 +339,31 @@ def test_a_rebooted_grid_robot_gets_its_start_again_and_the_game_goes_on() -> No
     ].count(0) == 1  # the start again reports nothing
 
 
+def test_a_gateway_resuming_a_game_starts_a_grid_robot_where_it_stands() -> None:
+    """A new link (a restarted gateway) resumes g1, which had finished a move the old one
+    never heard of: the start reports the cell g1 says, not the game's, and the next move
+    goes from there; START instead would have put it back a cell in its own belief."""
+    sim = SimRadio(config())
+    sim.start()
+    sim.play(1)  # every robot one cell on: g1 at (21, 20)
+    again = SimRadio(config())
+    again.net = sim.net  # the same robots, behind a new gateway
+    again.now = sim.now
+    again.link.start_game([("g1", 1, 20, 20, "chain")], again.now, resume=True)  # the game's
+    again.run_until_idle()
+    started = again.results()[("g1", 0)]
+    assert isinstance(started, MoveDone) and started.cell == (21, 20)
+    again.link.send_moves(2, {"g1": (0, 0)}, again.now)  # a stay: nothing sent, done at once
+    again.link.send_moves(3, {"g1": (0, 1)}, again.now)
+    again.run_until_idle()
+    results = again.results()
+    assert results[("g1", 2)] == MoveDone("g1", 2, (21, 20))
+    assert results[("g1", 3)] == MoveDone("g1", 3, (21, 21))
+    model = grid_model(again, "g1").model
+    assert (model.x, model.y, model.role) == (21, 21, "chain")
+    assert grid_model(again, "g1").stands == (21, 21)  # where it really is, too
+
+
 def test_a_bad_move_is_reported_failed_not_raised() -> None:
     sim = SimRadio(config())
     sim.start()

@@ -185,12 +185,20 @@ def trace_lines(trace: Path) -> dict[int, dict[str, Any]]:
     return steps
 
 
-def check_reports(seen: list[MovesReport], steps: dict[int, dict[str, Any]]) -> Counter[int]:
-    """Every report's done cells are the game's; each cycle reported (how many times)."""
+def check_reports(
+    seen: list[MovesReport], steps: dict[int, dict[str, Any]], resumed_at: int | None = None
+) -> Counter[int]:
+    """Every report's done cells are the game's; each cycle reported (how many times). The
+    start of robots resumed at cycle `resumed_at` reports where they stand: the game's
+    cell, or the next cycle's for a robot that finished the move its old gateway sent."""
     for report in seen:
         assert report.failed == (), report
         for name, x, y in report.done:
-            assert [x, y] == steps[report.cycle]["positions"][NAMES.index(name)], report
+            now = steps[report.cycle]["positions"][NAMES.index(name)]
+            if report.cycle == resumed_at:
+                assert [x, y] in (now, steps[report.cycle + 1]["positions"][NAMES.index(name)])
+            else:
+                assert [x, y] == now, report
     counts = Counter(r.cycle for r in seen)
     assert set(counts) == set(steps), sorted(set(steps) - set(counts))
     return counts
@@ -200,6 +208,12 @@ def robot_lines(radio_log: str) -> dict[str, tuple[list[int], str]]:
     """What the emulator said at its end: each robot's cell and role."""
     found = re.findall(r"robot (\S+): at \((\d+), (\d+)\), role (\w+)", radio_log)
     return {name: ([int(x), int(y)], role) for name, x, y, role in found}
+
+
+def robots_stand(radio_log: str) -> dict[str, list[int]]:
+    """What the emulator said at its end: the cell each robot really stands on."""
+    found = re.findall(r"robot (\S+): at .*stands at \((\d+), (\d+)\)", radio_log)
+    return {name: [int(x), int(y)] for name, x, y in found}
 
 
 def finish(
@@ -266,12 +280,12 @@ def test_a_gateway_restarted_mid_game_starts_its_robots_where_the_game_is_now(
     finally:
         lab.close()
     steps = trace_lines(lab.trace)
-    check_reports(seen, steps)
     # the second gateway started the robots at the cycle the coordinator was at
     starts = re.findall(r"sending the start to 4 robot\(s\) at cycle (\d+)",
                         lab.log("gateway").read_text())  # fmt: skip
     assert len(starts) == 2 and starts[0] == "0", starts
     again = int(starts[1])
+    check_reports(seen, steps, resumed_at=again)
     assert again >= KILL_AFTER
     assert steps[again]["roles"] != steps[0]["roles"], "no role had changed: a weak test"
     robots = robot_lines(lab.log("radio").read_text())
@@ -279,6 +293,9 @@ def test_a_gateway_restarted_mid_game_starts_its_robots_where_the_game_is_now(
     assert {n: (cell, role) for n, (cell, role) in robots.items()} == {
         n: (final[i], steps[again]["roles"][i]) for i, n in enumerate(NAMES)
     }
+    # killed while its robots moved: each robot that finished that move was resumed where
+    # it stood, not put back a cell by its start, so none ends a cell off the game
+    assert robots_stand(lab.log("radio").read_text()) == {n: final[i] for i, n in enumerate(NAMES)}
     log = lab.log("coordinator").read_text()
     assert "the gateway left at cycle" in log and "the game waits for it" in log
     assert "without a report" in log and " 0 without a report" in log
