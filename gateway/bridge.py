@@ -11,7 +11,9 @@ token `gateway/alive`. Each round it handles what arrived (`Follower` turns it i
 starts and moves for `gw`), polls the radio once, and publishes:
 
 - `gateway/done`: one `MovesReport` per cycle once every robot has its result (again when
-  the coordinator repeats the same goal); the starts are reported as the cycle they were
+  the coordinator repeats the same goal; when the cycle last followed comes again with other
+  cells, as a coordinator resumed from its journal may play it, the robots are moved there
+  as that cycle and it is reported anew); the starts are reported as the cycle they were
   given at (0, or the cycle of a game under way);
 - `gateway/health`: every robot's link counters, after each report and every second while
   they change.
@@ -84,6 +86,7 @@ class Bridge:
     radio_resets: int = 0
     port_losses: int = 0
     start_step: int = 0  # the cycle the robots were started at (0, or mid-game)
+    replay: CycleGoal | None = None  # the cycle under way, come again while its robots moved
 
     def __post_init__(self) -> None:
         self.follower = Follower(frozenset(self.gw.link.robots))
@@ -113,10 +116,34 @@ def on_received(bridge: Bridge, event: Received) -> None:
 
 
 def on_goal(bridge: Bridge, goal: CycleGoal) -> None:
+    following = bridge.follower.started and not resuming(bridge)
+    if following and goal.step == bridge.follower.step:
+        if bridge.book.waiting.get(goal.step):
+            bridge.replay = goal  # its robots still move: compared once they are done
+            return
+        if correct(bridge, goal):
+            return
     if goal.step <= bridge.follower.step and goal.step in bridge.book.reports:
         publish_report(bridge, goal.step)  # the coordinator asks again: say it again
-    if bridge.follower.started and not resuming(bridge):
+    if following:
         apply(bridge, bridge.follower.on_positions(goal.step, goal.positions, goal.roles))
+
+
+def correct(bridge: Bridge, goal: CycleGoal) -> bool:
+    """The cycle last followed, come again with other cells (a coordinator resumed from its
+    journal played it again, otherwise): its report is no longer true, and the robots are
+    moved again, as that cycle, to where the game has them now. False: nothing differs."""
+    moves = bridge.follower.replayed(goal.step, goal.positions, goal.roles)
+    if moves is None:
+        return False
+    log.warning(
+        "cycle %d came again with other cells (the coordinator played it again): "
+        "moving the robots there",
+        goal.step,
+    )
+    bridge.book.reports.pop(goal.step, None)
+    apply(bridge, [moves])
+    return True
 
 
 def resuming(bridge: Bridge) -> bool:
@@ -165,6 +192,11 @@ def on_radio(bridge: Bridge, event: GatewayEvent) -> None:
             )
         report = bridge.book.note(event)
         if report is not None:
+            replay = bridge.replay
+            if replay is not None and replay.step == report.cycle:  # came again meanwhile
+                bridge.replay = None
+                if correct(bridge, replay):
+                    return
             publish_report(bridge, report.cycle)
     elif isinstance(event, LinkHealth):
         bridge.health_changed = True

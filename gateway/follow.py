@@ -136,6 +136,25 @@ class Follower:
             moves[-1] = Moves(moves[-1].cycle, moves[-1].moves, mine)
         return moves
 
+    def replayed(
+        self, step: int, cells: tuple[Cell, ...], roles: tuple[str, ...] = ()
+    ) -> Moves | None:
+        """The goal of the cycle last followed, come again with other cells for my robots
+        (a coordinator resumed from its journal played that cycle again, and it went
+        otherwise: an agent missed its move): that cycle's moves again, from where the
+        robots were sent to where they belong now; None when nothing differs."""
+        if self.arena is None or step != self.step:
+            return None
+        check_positions(cells, self.arena)
+        after = {name: cells[i] for name, i in self.ids.items()}
+        if after == self.cells:
+            return None
+        (moves,) = catch_up(self.cells, after, step, step)
+        self.off_cell += sum(1 for n in after if self._end([moves], n) != after[n])
+        self.cells = after
+        mine = {name: roles[i] for name, i in self.ids.items()} if roles else {}
+        return Moves(step, moves.moves, mine)
+
     def stands(self, name: str, cell: Cell) -> None:
         """Robot `name` says it stands on `cell` (its start's result): the next moves go
         from there. A robot resumed in a game under way may have finished a move of the

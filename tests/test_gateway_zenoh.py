@@ -192,6 +192,18 @@ def test_positions_become_one_cell_moves_and_repeats_nothing() -> None:
     assert follower.on_positions(2, ((2, 1), (4, 6))) == [Moves(2, {"r0": (0, 0), "r1": (0, 0)})]
 
 
+def test_a_cycle_that_comes_again_otherwise_is_moved_again_from_where_it_sent_them() -> None:
+    follower = Follower(frozenset({"r0", "r1"}))
+    follower.on_start(game_start([(1, 1), (5, 5)]))
+    follower.on_positions(1, ((2, 1), (4, 6)))
+    assert follower.replayed(1, ((2, 1), (4, 6))) is None  # the same again: nothing
+    assert follower.replayed(0, ((1, 1), (5, 5))) is None  # not the cycle last followed
+    again = follower.replayed(1, ((2, 1), (5, 5)), ("catcher", "chain"))  # r1 stayed this time
+    assert again == Moves(1, {"r0": (0, 0), "r1": (1, -1)}, {"r0": "catcher", "r1": "chain"})
+    assert follower.on_positions(2, ((3, 1), (5, 5))) == [Moves(2, {"r0": (1, 0), "r1": (0, 0)})]
+    assert follower.off_cell == 0
+
+
 def test_the_goals_roles_ride_on_the_last_move_of_my_robots() -> None:
     follower = Follower(frozenset({"r1"}))
     follower.on_start(game_start([(1, 1), (5, 5)]))
@@ -356,6 +368,39 @@ def test_the_bridge_starts_moves_and_reports_each_cycle() -> None:
         while not code and time.monotonic() < deadline:  # the robots are idle: it leaves
             time.sleep(0.05)
         assert code == [0]
+
+
+@pytest.mark.parametrize("moving_s", [0.0, 0.6], ids=["after-its-report", "while-robots-move"])
+def test_a_cycle_played_again_otherwise_moves_the_robots_again_and_is_reported_anew(
+    moving_s: float,
+) -> None:
+    """A coordinator resumed from its journal plays its last cycle again, and it goes
+    otherwise (an agent missed its move): the gateway drives its robots there, as that
+    cycle, and reports that, never the report of the cycle as it went the first time."""
+    with bridge_thread(Faults(grid_move_s=moving_s)) as (coordinator, _):
+        feed: Inbox = queue.SimpleQueue()
+        coordinator.subscribe(done_key(GAME), feed)
+        coordinator.publish(
+            keys.start(GAME), encode(game_start([(2, 2), (5, 5), (8, 8)], 20, 20, prefix="robot-"))
+        )
+        next_report(feed, 0)
+        first = CycleGoal(GAME, 1, ((3, 2), (5, 4), (8, 8)))
+        again = CycleGoal(GAME, 1, ((3, 2), (5, 5), (8, 9)))  # robot-1 missed its move
+        coordinator.publish(goal_key(GAME), encode(first))
+        if moving_s == 0:
+            assert set(next_report(feed, 1).done) == {(f"robot-{i}", *c) for i, c in
+                                                     enumerate(first.positions)}  # fmt: skip
+        coordinator.publish(goal_key(GAME), encode(again))
+        report = next_report(feed, 1)
+        assert set(report.done) == {(f"robot-{i}", *c) for i, c in enumerate(again.positions)}
+        assert report.failed == ()
+        coordinator.publish(goal_key(GAME), encode(again))  # asked again: said again
+        assert next_report(feed, 1) == report
+        later = CycleGoal(GAME, 2, ((4, 2), (6, 6), (8, 9)))  # and on from there
+        coordinator.publish(goal_key(GAME), encode(later))
+        assert set(next_report(feed, 2).done) == {
+            (f"robot-{i}", *c) for i, c in enumerate(later.positions)
+        }
 
 
 def test_the_bridge_asks_for_the_start_and_publishes_health() -> None:
