@@ -133,6 +133,7 @@ class Job:
     cell: tuple[int, int]
     reply: ReplyKey | None = None
     silent: bool = False
+    fallback: bytes | None = None  # sent instead after an unanswered delivery (a RESUME's START)
 
 
 ReplyKey = tuple[int, int, int]  # grid message type, robot id, move seq (0 for STARTED)
@@ -243,11 +244,15 @@ class RobotLink:
         self.robot_id, self.cell, self.heading = robot_id, (x, y), self.config.heading
         self.seq, self.confirmed_cell, self.role = 0, (x, y), role
         if self.config.driver == "grid":
-            kind = GridResume if resume else GridStart
             self.start = GridStart(robot_id, x, y, role, self.config.heading)
-            packet = encode_grid(kind(robot_id, x, y, role, self.config.heading))
+            start = encode_grid(self.start)
             reply = (GridStarted.TYPE, robot_id, 0)
-            return Job(START_CYCLE, (Transmission(packet),), (x, y), reply)
+            if not resume:
+                return Job(START_CYCLE, (Transmission(start),), (x, y), reply)
+            # Firmware older than RESUME ignores it: after a RESUME that was delivered but
+            # not answered, the START goes instead (as before RESUME existed).
+            packet = encode_grid(GridResume(robot_id, x, y, role, self.config.heading))
+            return Job(START_CYCLE, (Transmission(packet),), (x, y), reply, fallback=start)
         # The stock firmware has no start packet: a stop proves the link and halts the robot.
         return Job(START_CYCLE, (Transmission(STOP),), (x, y))
 
@@ -519,6 +524,9 @@ class RadioLink:
             return
         if flight.phase == WAIT_REPLY:
             flight.step -= 1  # a grid move without DONE is sent again, same seq
+            if flight.job.fallback is not None:  # delivered, not understood: the older way
+                fallback = (Transmission(flight.job.fallback),)
+                flight.job = replace(flight.job, transmissions=fallback, fallback=None)
         link.count(retries=1)
         flight.phase, flight.due_at = WAIT_SEND, now + self.policy.backoff(flight.attempts)
 

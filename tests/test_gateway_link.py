@@ -17,7 +17,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from chaincatch.gateway.config import RadioConfig, radio_config_from_dict
-from chaincatch.gateway.drivers import GridDone, GridMove, decode_grid, encode_grid
+from chaincatch.gateway.drivers import (
+    GridDone,
+    GridMessage,
+    GridMove,
+    GridResume,
+    GridRobot,
+    decode_grid,
+    encode_grid,
+)
 from chaincatch.gateway.emulator import Faults, RadioNetwork, VirtualFirebird, VirtualGrid
 from chaincatch.gateway.link import (
     Event,
@@ -362,6 +370,28 @@ def test_a_gateway_resuming_a_game_starts_a_grid_robot_where_it_stands() -> None
     model = grid_model(again, "g1").model
     assert (model.x, model.y, model.role) == (21, 21, "chain")
     assert grid_model(again, "g1").stands == (21, 21)  # where it really is, too
+
+
+class FirmwareBeforeResume(GridRobot):
+    """Our firmware as it was before RESUME: a message it does not know is ignored."""
+
+    def handle(self, message: GridMessage) -> tuple[list[GridMessage], bool]:
+        if isinstance(message, GridResume):
+            return [], False
+        return super().handle(message)
+
+
+def test_firmware_that_ignores_resume_gets_the_start_instead() -> None:
+    sim = SimRadio(config())
+    robot = grid_model(sim, "g1")
+    robot.model = FirmwareBeforeResume()
+    sim.link.start_game([("g1", 1, 20, 20, "chain")], sim.now, resume=True)
+    sim.run_until_idle()
+    started = sim.results()[("g1", 0)]
+    assert isinstance(started, MoveDone) and started.cell == (20, 20)
+    assert robot.model.started and robot.model.role == "chain"
+    sent = [decode_grid(frame.data) for _, frame in sim.sent if hasattr(frame, "data")]
+    assert [type(m).__name__ for m in sent] == ["GridResume", "GridStart"]
 
 
 def test_a_bad_move_is_reported_failed_not_raised() -> None:
