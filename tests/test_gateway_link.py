@@ -23,6 +23,7 @@ from chaincatch.gateway.drivers import (
     GridMove,
     GridResume,
     GridRobot,
+    GridStarted,
     decode_grid,
     encode_grid,
 )
@@ -410,6 +411,7 @@ actions = st.lists(
         st.tuples(st.just("status"), st.integers(0, 255), st.sampled_from([0, 1, 2, 3, 0x21])),
         st.tuples(st.just("rx"), st.sampled_from(["fb", "g1", "g2", "x"]), st.binary(max_size=12)),
         st.tuples(st.just("done"), st.sampled_from(["g1", "g2"]), st.integers(0, 6)),
+        st.tuples(st.just("started"), st.sampled_from(["g1", "g2"]), st.integers(0, 20)),
         st.tuples(st.just("reset"), st.sampled_from([0, 1, 2, 6])),
         st.tuples(st.just("port"), st.booleans()),
         st.tuples(st.just("tick"), st.floats(0, 0.5)),
@@ -427,11 +429,13 @@ def rx_frame(name: str, data: bytes) -> xbee.AnyFrame:
 
 
 @settings(max_examples=150, deadline=None)
-@given(actions)
-def test_whatever_the_radio_says_every_job_ends_exactly_once(script: list[tuple[Any, ...]]) -> None:
+@given(actions, st.booleans())
+def test_whatever_the_radio_says_every_job_ends_exactly_once(
+    script: list[tuple[Any, ...]], resume: bool
+) -> None:
     link = RadioLink(config(job_timeout_s=1.0, max_attempts=3))
     now, cycle, events = 0.0, 0, []
-    link.start_game(STARTS, now)
+    link.start_game(STARTS, now, resume)  # resumed: a RESUME, then maybe its START
     for action in script:
         kind = action[0]
         if kind == "moves":
@@ -444,6 +448,10 @@ def test_whatever_the_radio_says_every_job_ends_exactly_once(script: list[tuple[
         elif kind == "done":
             robot_id = 1 if action[1] == "g1" else 2
             reply = encode_grid(GridDone(robot_id, action[2], 5, 5))
+            link.receive(rx_frame(action[1], reply), now)
+        elif kind == "started":
+            robot_id = 1 if action[1] == "g1" else 2
+            reply = encode_grid(GridStarted(robot_id, action[2], 5))
             link.receive(rx_frame(action[1], reply), now)
         elif kind == "reset":
             link.receive(ModemStatus(action[1]), now)
