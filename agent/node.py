@@ -5,7 +5,9 @@ coordinator for its seat (by robot name: id, token, params), holds a liveliness 
 each new state calls the very `decide(state, [my_id])` that `simulate` calls for every
 agent, and publishes its move with the CPU time the decision took. The strategy follows the
 role in the state (an escapee that is caught decides as a chain member from then on);
-`escapee`/`chain` override the game's strategies for this robot only.
+`escapee`/`chain` override the game's strategies for this robot only. An agent that cannot
+load the strategies it would play turns its seat down (`SeatDeclined` on `declined/<name>`,
+with the reason) and stops with the StrategyError, so the coordinator can say why.
 
 `run_agent` is the loop: it ends with 0 on game over or a Stop event (SIGINT, SIGTERM),
 with 1 when the coordinator stayed away for longer than `coordinator_grace`. A coordinator
@@ -30,6 +32,7 @@ from chaincatch.agent.strategies import decide
 from chaincatch.errors import ConfigError, GameError, StrategyError
 from chaincatch.protocol import keys
 from chaincatch.protocol.messages import (
+    MAX_REASON,
     Bounds,
     GameOverMsg,
     JoinRefused,
@@ -38,6 +41,7 @@ from chaincatch.protocol.messages import (
     MessageRejected,
     MoveMsg,
     Rejections,
+    SeatDeclined,
     StateMsg,
     build_message,
     check_envelope,
@@ -133,10 +137,20 @@ def ask_seat(transport: Transport, settings: AgentSettings) -> Seat | None:
     for raw in transport.ask(
         keys.join(settings.game, settings.name), request, settings.ask_timeout
     ):
-        seat = read_seat(raw, settings)
+        try:
+            seat = read_seat(raw, settings)
+        except StrategyError as exc:  # say so, so that the game does not wait for us
+            decline(transport, settings, str(exc))
+            raise
         if seat is not None:
             return seat
     return None
+
+
+def decline(transport: Transport, settings: AgentSettings, reason: str) -> None:
+    """Turn the seat down on `declined/<name>`, with the reason (cut to what is kept)."""
+    declined = SeatDeclined(settings.game, settings.name, reason[:MAX_REASON])
+    transport.publish(keys.declined(settings.game, settings.name), encode(declined))
 
 
 def join_game(

@@ -3,10 +3,12 @@
 `run_coordinator(transport, start, settings)` plays the game that `start_game` set up with the
 moves of the agent processes: it answers join queries (robot name -> id, cell, role,
 params and a fresh secret token; the same name always gets the same id), waits until every
-robot is seated and alive (liveliness tokens), then for each cycle publishes the state,
-collects the moves until every present robot has moved or the deadline passed (a missing
-move is "stay" and is recorded in the cycle's `missed`), applies the very `apply_cycle`
-that `simulate` uses, and publishes the cycle's events, a monitor frame and the next state.
+robot is seated and alive (liveliness tokens; a robot that turns its seat down is logged
+at once, with its reason, and named so in the error if the wait then times out), then for
+each cycle publishes the state, collects the moves until every present robot has moved or
+the deadline passed (a missing move is "stay" and is recorded in the cycle's `missed`),
+applies the very `apply_cycle` that `simulate` uses, and publishes the cycle's events, a
+monitor frame and the next state.
 
 Everything arrives through one inbox read by one loop (`_wait`); `handle` is the one
 place where an event changes the coordinator's view. A bad message is rejected, counted
@@ -71,6 +73,7 @@ from chaincatch.protocol.messages import (
     MoveMsg,
     MovesReport,
     Rejections,
+    SeatDeclined,
     StateMsg,
     decode,
     encode,
@@ -201,6 +204,7 @@ class Coordinator:
     opened_at: float = 0.0  # when the open cycle's state first went out (the pace)
     answered_at: float = 0.0  # when a cycle last had a robot's move
     stop: Stopped | None = None  # a stop that came after a cycle was played, before the next
+    declined: dict[str, str] = field(default_factory=dict)  # robot name -> why it said no
 
     def __post_init__(self) -> None:
         self.roster = Roster(self.state.names)
@@ -217,6 +221,7 @@ class Coordinator:
         self.health_key = keys.gateway_health(self.settings.game)
         self.gateway_key = keys.gateway_alive(self.settings.game)
         self.start_key = keys.start(self.settings.game)
+        self.declined_keys = keys.all_declined(self.settings.game)
 
     @property
     def game(self) -> str:
@@ -235,6 +240,8 @@ def handle(node: Coordinator, event: Event) -> None:
                 on_report(node, event)
             elif event.key == node.health_key:
                 on_health(node, event)
+            elif keys.matches(node.declined_keys, event.key):
+                on_declined(node, event)
             else:
                 on_move(node, event)
         elif isinstance(event, Asked):
@@ -253,6 +260,19 @@ def on_move(node: Coordinator, event: Received) -> None:
     if keys.last_chunk(event.key) != node.roster.names[move.id]:
         raise MessageRejected("foreign", f"move for robot {move.id} published on {event.key}")
     node.box.offer(move, node.roster.tokens)
+
+
+def on_declined(node: Coordinator, event: Received) -> None:
+    """A robot turned its seat down (it cannot play the game's strategies): said at once,
+    and in the error if the game then cannot start for want of it."""
+    declined = decode(SeatDeclined, event.payload, node.game)
+    if keys.last_chunk(event.key) != declined.name:
+        raise MessageRejected("foreign", f"{declined.name!r} declined on {event.key}")
+    robot = node.roster.ids.get(declined.name)
+    if robot is None or robot in node.roster.present():
+        return  # not of this game, or seated and playing since
+    log.warning("robot %s declined its seat: %s", declined.name, declined.reason)
+    node.declined[declined.name] = declined.reason
 
 
 def on_query(node: Coordinator, event: Asked) -> None:
@@ -373,12 +393,18 @@ def wait_for_robots(node: Coordinator) -> None:
     timeout = node.settings.join_timeout
     if not wait_until(node, lambda: not node.roster.missing(), timeout):
         missing = node.roster.missing()
-        shown = ", ".join(missing[:20]) + (
-            f" and {len(missing) - 20} more" if len(missing) > 20 else ""
+        shown = ", ".join(
+            f"{name} (declined: {node.declined[name]})" if name in node.declined else name
+            for name in missing[:20]
+        ) + (f" and {len(missing) - 20} more" if len(missing) > 20 else "")
+        fix = (
+            "; a robot that declined needs the strategy where its agent runs"
+            if any(name in node.declined for name in missing)
+            else ""
         )
         raise GameError(
             f"{len(missing)} robot(s) did not join within {timeout:g} s: {shown}; start their "
-            "agents (chaincatch agent --robot NAME) or raise --join-timeout"
+            f"agents (chaincatch agent --robot NAME) or raise --join-timeout{fix}"
         )
 
 
@@ -575,6 +601,7 @@ def coordinator_node(
     node = Coordinator(transport, inbox, settings, start, clock)
     game = settings.game
     transport.subscribe(keys.moves(game), inbox)
+    transport.subscribe(keys.all_declined(game), inbox)
     transport.serve(keys.joins(game), inbox)
     transport.serve(keys.monitor_header(game), inbox)
     transport.serve(keys.start(game), inbox)

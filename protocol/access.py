@@ -50,12 +50,12 @@ GRANTS: tuple[Grant, ...] = (
     # the coordinator: the only one to seat robots and to say what the game is
     *_grants(COORDINATOR, SERVE, "join/*", "monitor/header", "start"),
     *_grants(COORDINATOR, PUT, "state", "events", "monitor", "start", "gateway/goal"),
-    *_grants(COORDINATOR, SUBSCRIBE, "move/*", "gateway/done", "gateway/health"),
+    *_grants(COORDINATOR, SUBSCRIBE, "move/*", "declined/*", "gateway/done", "gateway/health"),
     *_grants(COORDINATOR, TOKEN, "coordinator"),
     *_grants(COORDINATOR, WATCH, "alive/*", "gateway/alive"),
     # a robot's agent: its own seat, its own moves, its own presence; it reads the game
     *_grants(ROBOT, QUERY, "join/{name}"),
-    *_grants(ROBOT, PUT, "move/{name}"),
+    *_grants(ROBOT, PUT, "move/{name}", "declined/{name}"),
     *_grants(ROBOT, TOKEN, "alive/{name}"),
     *_grants(ROBOT, SUBSCRIBE, "state", "events"),
     *_grants(ROBOT, WATCH, "coordinator"),

@@ -52,6 +52,16 @@ def joins(game: str) -> str:
     return f"{prefix(game)}/join/*"
 
 
+def declined(game: str, name: str) -> str:
+    """Where robot `name` turns down the seat it was given, saying why."""
+    return f"{prefix(game)}/declined/{check_name(name)}"
+
+
+def all_declined(game: str) -> str:
+    """Every robot's refusal of its seat (the coordinator's subscription)."""
+    return f"{prefix(game)}/declined/*"
+
+
 def state(game: str) -> str:
     return f"{prefix(game)}/state"
 

@@ -110,6 +110,17 @@ class JoinRefused:
 
 
 @dataclass(frozen=True)
+class SeatDeclined:
+    """A robot turns its seat down, and says why: it cannot play the game's strategies
+    (a plugin it does not have). The coordinator stops waiting for it before the game."""
+
+    KIND = "declined"
+    game: str
+    name: str
+    reason: str  # at most MAX_REASON characters
+
+
+@dataclass(frozen=True)
 class StateMsg:
     """The snapshot every agent decides from, published before cycle `step + 1`."""
 
@@ -282,6 +293,7 @@ Message: TypeAlias = (
     JoinRequest
     | JoinReply
     | JoinRefused
+    | SeatDeclined
     | StateMsg
     | MoveMsg
     | EventsMsg
@@ -509,6 +521,12 @@ def _refused(data: dict[str, Any], bounds: Bounds | None) -> JoinRefused:
     )
 
 
+def _declined(data: dict[str, Any], bounds: Bounds | None) -> SeatDeclined:
+    return SeatDeclined(
+        data["game"], _name(data["name"], "name"), _str(data["reason"], "reason", MAX_REASON)
+    )
+
+
 def _state(data: dict[str, Any], bounds: Bounds | None) -> StateMsg:
     n_max = bounds.agents if bounds else MAX_AGENTS
     roles = _ints(_list(data["roles"], "roles", n_max), "roles", 0, len(ROLE_NAMES) - 1)
@@ -634,6 +652,7 @@ _BUILDERS: dict[str, Any] = {
     JoinRequest.KIND: _join,
     JoinReply.KIND: _seat,
     JoinRefused.KIND: _refused,
+    SeatDeclined.KIND: _declined,
     StateMsg.KIND: _state,
     MoveMsg.KIND: _move,
     EventsMsg.KIND: _events,

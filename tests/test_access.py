@@ -40,6 +40,8 @@ TABLE: dict[str, dict[str, set[Part]]] = {
     keys.state(GAME): {PUT: {C}, SUBSCRIBE: {FB1, FB2, M}},
     keys.move(GAME, "fb1"): {PUT: {FB1}, SUBSCRIBE: {C}},
     keys.moves(GAME): {SUBSCRIBE: {C}},
+    keys.declined(GAME, "fb1"): {PUT: {FB1}, SUBSCRIBE: {C}},
+    keys.all_declined(GAME): {SUBSCRIBE: {C}},
     keys.events(GAME): {PUT: {C}, SUBSCRIBE: {FB1, FB2, G, M}},
     keys.monitor(GAME): {PUT: {C}, SUBSCRIBE: {M}},
     keys.monitor_header(GAME): {SERVE: {C}, QUERY: {M}},
@@ -97,7 +99,7 @@ def test_the_router_acl_denies_by_default_and_knows_each_subject() -> None:
 def test_a_robot_receives_the_declaration_of_the_coordinators_move_subscriber() -> None:
     """Measured: without it an agent's first move goes out and then nothing more."""
     fb1 = _rules_of(zenoh_acl(GAME, ROBOTS), "robot-fb1")
-    assert fb1["ingress", "put"] == [keys.move(GAME, "fb1")]
+    assert fb1["ingress", "put"] == [keys.declined(GAME, "fb1"), keys.move(GAME, "fb1")]
     assert keys.moves(GAME) in fb1["egress", "declare_subscriber"]
     assert fb1["ingress", "query"] == [keys.join(GAME, "fb1")]
     assert fb1["egress", "declare_queryable"] == [keys.joins(GAME)]

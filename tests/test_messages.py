@@ -25,6 +25,7 @@ from chaincatch.protocol.messages import (
     MessageRejected,
     MoveMsg,
     Rejections,
+    SeatDeclined,
     StateMsg,
     decode,
     encode,
@@ -41,6 +42,7 @@ TABLE: list[Any] = [
     JoinRequest(GAME, "robot-1"),
     JoinReply(GAME, "robot-1", 1, "ab12", 1, 5, 6, "escapee", PARAMS, START.names),
     JoinRefused(GAME, "nobody", "no robot 'nobody' in this game"),
+    SeatDeclined(GAME, "robot-2", "robot 'robot-2' cannot take its seat: strategy 'x:y'"),
     StateMsg.of(GAME, START),
     StateMsg(GAME, 7, ((1, 1), (2, 2), (3, 3), (18, 18)), (2, 2, 1, 1), (0, 1), 1, 2, ((0, 1),)),
     MoveMsg(GAME, 3, 2, "ab12", 4, 5, 250),
@@ -141,7 +143,26 @@ def test_rejections_count_by_reason() -> None:
     assert counter.total == 3
 
 
-KINDS = [JoinRequest, JoinReply, JoinRefused, StateMsg, MoveMsg, EventsMsg, GameOverMsg]
+KINDS = [
+    JoinRequest,
+    JoinReply,
+    JoinRefused,
+    SeatDeclined,
+    StateMsg,
+    MoveMsg,
+    EventsMsg,
+    GameOverMsg,
+]
+
+
+@pytest.mark.parametrize(
+    "change",
+    [{"reason": "r" * 201}, {"reason": 7}, {"name": "a/b"}, {"name": "*"}],
+)
+def test_a_bad_decline_is_rejected(change: dict[str, Any]) -> None:
+    raw = body(SeatDeclined(GAME, "robot-2", "why"), **change)
+    with pytest.raises(MessageRejected, match="malformed"):
+        decode(SeatDeclined, raw, GAME)
 
 
 @given(st.binary(max_size=300), st.sampled_from(KINDS))

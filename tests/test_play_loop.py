@@ -176,6 +176,58 @@ def test_a_robot_that_never_joins_is_named(network: Factory) -> None:
         assert all(a.stop() == 0 for a in agents)
 
 
+def test_a_robot_that_cannot_play_the_strategy_declines_and_the_coordinator_says_why(
+    network: Factory, caplog: pytest.LogCaptureFixture
+) -> None:
+    from chaincatch.errors import GameError, StrategyError
+
+    start = start_game(make_params(agents=3, width=16, height=16, max_steps=5))
+    inbox: Inbox = queue.SimpleQueue()
+    refused: list[StrategyError] = []
+
+    def lacking() -> None:  # robot-2's agent, without the plugin that the game names
+        settings = AgentSettings("t7", "robot-2", join_timeout=10.0, escapee="no_such_module:f")
+        with network("robot-2") as mine:
+            try:
+                run_agent(mine, queue.SimpleQueue(), settings)
+            except StrategyError as exc:  # what `chaincatch agent` prints, exit 2
+                refused.append(exc)
+
+    with network("coordinator") as transport, caplog.at_level("WARNING"):
+        agents = [AgentThread(network, "t7", name) for name in start.names[:2]]
+        thread = threading.Thread(target=lacking)
+        thread.start()
+        with pytest.raises(GameError) as raised:
+            run_coordinator(transport, inbox, start, CoordinatorSettings("t7", join_timeout=3.0))
+        assert all(a.stop() == 0 for a in agents)
+        thread.join(10)
+    assert refused and "cannot take its seat" in str(refused[0])
+    said = str(raised.value)
+    assert "robot-2 (declined: robot 'robot-2' cannot take its seat: strategy" in said
+    assert "no_such_module" in said and "needs the strategy where its agent runs" in said
+    assert "robot robot-2 declined its seat" in caplog.text  # at once, not only at the end
+
+
+def test_a_decline_on_another_robots_key_or_for_a_seated_robot_changes_nothing() -> None:
+    from chaincatch.protocol.messages import SeatDeclined
+
+    bus = MemoryBus()
+    params = make_params(agents=3, width=16, height=16, max_steps=5, seed=4)
+
+    def on_cycle(cycle: Cycle) -> None:
+        if cycle.state.step == 1:
+            with bus.transport() as rogue:  # a decline for robot-1 on robot-0's key; one for
+                no = encode(SeatDeclined("t8", "robot-1", "not me"))  # robot-2, who plays
+                rogue.publish(keys.declined("t8", "robot-0"), no)
+                rogue.publish(
+                    keys.declined("t8", "robot-2"), encode(SeatDeclined("t8", "robot-2", "x"))
+                )
+
+    outcome, codes = play_threads(lambda who: bus.transport(), params, game="t8", on_cycle=on_cycle)
+    assert outcome.result == simulated_steps(params)[0] and codes == [0, 0, 0]
+    assert outcome.rejected == {"foreign": 1}
+
+
 def test_missed_moves_are_stays_and_recorded(network: Factory) -> None:
     """A robot whose agent is gone: every cycle goes on without it, its moves missed."""
     params = make_params(agents=3, width=16, height=16, max_steps=4, seed=5)

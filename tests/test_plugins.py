@@ -6,6 +6,7 @@ import json
 import logging
 import subprocess
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -181,23 +182,29 @@ def test_a_robot_whose_plugin_is_missing_refuses_its_seat_over_zenoh(tmp_path: P
     elsewhere = tmp_path / "without"
     elsewhere.mkdir()
     game = ["--game", "refuse", "--agents", "2", "--robots", "a,b", "--max-steps", "2"]
-    coordinator = subprocess.Popen(
-        [*CLI, "coordinator", *game, "--escapee", "mine.py:naive_terms", "--listen", endpoint,
-         "--join-timeout", "20", "--quiet"],
-        cwd=plugin_dir, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-    )  # fmt: skip
+    said = tmp_path / "coordinator.err"
+    with said.open("wb") as err:
+        coordinator = subprocess.Popen(
+            [*CLI, "coordinator", *game, "--escapee", "mine.py:naive_terms", "--listen",
+             endpoint, "--join-timeout", "20", "--quiet"],
+            cwd=plugin_dir, stdout=subprocess.DEVNULL, stderr=err,
+        )  # fmt: skip
     try:
         agent = subprocess.run(
             [*CLI, "agent", "--robot", "b", "--game", "refuse", "--connect", endpoint,
              "--join-timeout", "20"],
             cwd=elsewhere, capture_output=True, text=True, timeout=60, check=False,
         )  # fmt: skip
+        deadline = time.monotonic() + 10  # the coordinator hears it, long before its timeout
+        while "declined its seat" not in said.read_text() and time.monotonic() < deadline:
+            time.sleep(0.05)
     finally:
         coordinator.terminate()
         coordinator.wait(timeout=30)
     assert agent.returncode == 2, agent.stderr
     assert "robot 'b' cannot take its seat: strategy 'mine.py:naive_terms'" in agent.stderr
     assert "no file mine.py" in agent.stderr
+    assert "robot b declined its seat: robot 'b' cannot take its seat" in said.read_text()
 
 
 def test_a_scenario_names_a_plugin(tmp_path: Path) -> None:

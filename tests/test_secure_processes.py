@@ -24,7 +24,7 @@ from typing import Any
 import pytest
 
 from chaincatch.protocol import keys
-from chaincatch.protocol.messages import GameOverMsg, MoveMsg, encode
+from chaincatch.protocol.messages import GameOverMsg, MoveMsg, SeatDeclined, encode
 
 pytestmark = pytest.mark.integration
 
@@ -159,10 +159,13 @@ def test_robot_b_cannot_move_join_end_or_be_robot_a(lab: Lab) -> None:
         Probe(lab.config("coordinator"), "watch", keys.alive(GAME, "fb1"), 8),
         Probe(lab.config("robot-fb1"), "sub", keys.state(GAME), 8),
         Probe(lab.config("robot-fb1"), "sub", keys.events(GAME), 8),
+        Probe(lab.config("coordinator"), "sub", keys.declined(GAME, "fb1"), 8),
         # the same credential on its own keys: these get through
         Probe(lab.config("coordinator"), "sub", keys.move(GAME, "fb2"), 8),
         Probe(lab.config("coordinator"), "watch", keys.alive(GAME, "fb2"), 8),
+        Probe(lab.config("coordinator"), "sub", keys.declined(GAME, "fb2"), 8),
     ]
+    no = encode(SeatDeclined(GAME, "fb1", "not fb1's word"))
     counts = run_probes(
         witnesses,
         [
@@ -171,12 +174,14 @@ def test_robot_b_cannot_move_join_end_or_be_robot_a(lab: Lab) -> None:
             (fb2, "token", keys.alive(GAME, "fb1"), b""),
             (fb2, "put", keys.state(GAME), over),
             (fb2, "put", keys.events(GAME), over),
+            (fb2, "put", keys.declined(GAME, "fb1"), no),
             (fb2, "put", keys.move(GAME, "fb2"), forged),
             (fb2, "token", keys.alive(GAME, "fb2"), b""),
+            (fb2, "put", keys.declined(GAME, "fb2"), no),
         ],
     )
-    assert counts[:5] == [0, 0, 0, 0, 0]
-    assert counts[5] > 0 and counts[6] > 0
+    assert counts[:6] == [0, 0, 0, 0, 0, 0]
+    assert counts[6] > 0 and counts[7] > 0 and counts[8] > 0
 
 
 def test_a_rogue_join_queryable_is_never_asked(lab: Lab) -> None:
