@@ -112,7 +112,8 @@ class JoinRefused:
 @dataclass(frozen=True)
 class SeatDeclined:
     """A robot turns its seat down, and says why: it cannot play the game's strategies
-    (a plugin it does not have). The coordinator stops waiting for it before the game."""
+    (a plugin it does not have). The coordinator says so at once, and names the reason if
+    the game cannot start without that robot; it goes on waiting (anyone may send one)."""
 
     KIND = "declined"
     game: str
