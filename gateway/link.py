@@ -249,8 +249,8 @@ class RobotLink:
             reply = (GridStarted.TYPE, robot_id, 0)
             if not resume:
                 return Job(START_CYCLE, (Transmission(start),), (x, y), reply)
-            # Firmware older than RESUME ignores it: after a RESUME that was delivered but
-            # not answered, the START goes instead (as before RESUME existed).
+            # Firmware older than RESUME ignores it: after a RESUME delivered twice and not
+            # answered (once may be a lost reply), the START goes instead, as before RESUME.
             packet = encode_grid(GridResume(robot_id, x, y, role, self.config.heading))
             return Job(START_CYCLE, (Transmission(packet),), (x, y), reply, fallback=start)
         # The stock firmware has no start packet: a stop proves the link and halts the robot.
@@ -524,7 +524,9 @@ class RadioLink:
             return
         if flight.phase == WAIT_REPLY:
             flight.step -= 1  # a grid move without DONE is sent again, same seq
-            if flight.job.fallback is not None:  # delivered, not understood: the older way
+            if flight.job.fallback is not None and (
+                flight.attempts >= 2 or flight.attempts == self.policy.max_attempts - 1
+            ):  # delivered twice (or for the last time) and not understood: the older way
                 fallback = (Transmission(flight.job.fallback),)
                 flight.job = replace(flight.job, transmissions=fallback, fallback=None)
         link.count(retries=1)

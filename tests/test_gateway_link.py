@@ -392,7 +392,24 @@ def test_firmware_that_ignores_resume_gets_the_start_instead() -> None:
     assert isinstance(started, MoveDone) and started.cell == (20, 20)
     assert robot.model.started and robot.model.role == "chain"
     sent = [decode_grid(frame.data) for _, frame in sim.sent if hasattr(frame, "data")]
-    assert [type(m).__name__ for m in sent] == ["GridResume", "GridStart"]
+    assert [type(m).__name__ for m in sent] == ["GridResume", "GridResume", "GridStart"]
+
+
+def test_a_resume_whose_answer_was_lost_is_sent_again_before_any_start() -> None:
+    link = RadioLink(config())
+    link.start_game([("g1", 1, 20, 20, "chain")], 0.0, resume=True)
+    sent = []
+    for now in (0.0, 1.0):  # delivered; the first STARTED is lost on its way back
+        (frame,) = link.take_outgoing()
+        sent.append(type(decode_grid(frame.data)).__name__)  # type: ignore[attr-defined]
+        link.receive(xbee.TXStatus(frame.frame_id, xbee.TX_SUCCESS), now)  # type: ignore[attr-defined]
+        if now == 0.0:
+            link.tick(0.5)  # past reply_timeout_s: no reply
+            link.tick(0.9)  # past the backoff: sent again
+    link.receive(rx_frame("g1", encode_grid(GridStarted(1, 21, 20))), 1.1)
+    assert sent == ["GridResume", "GridResume"]  # no START put the robot back a cell
+    (started,) = [e for e in link.take_events() if isinstance(e, MoveDone | MoveFailed)]
+    assert started == MoveDone("g1", 0, (21, 20))
 
 
 def test_a_bad_move_is_reported_failed_not_raised() -> None:
