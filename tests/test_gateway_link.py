@@ -401,8 +401,9 @@ def test_a_resume_whose_answer_was_lost_is_sent_again_before_any_start() -> None
     sent = []
     for now in (0.0, 1.0):  # delivered; the first STARTED is lost on its way back
         (frame,) = link.take_outgoing()
-        sent.append(type(decode_grid(frame.data)).__name__)  # type: ignore[attr-defined]
-        link.receive(xbee.TXStatus(frame.frame_id, xbee.TX_SUCCESS), now)  # type: ignore[attr-defined]
+        assert isinstance(frame, xbee.TX64Request)  # g1 has a 64-bit address only
+        sent.append(type(decode_grid(frame.data)).__name__)
+        link.receive(xbee.TXStatus(frame.frame_id, xbee.TX_SUCCESS), now)
         if now == 0.0:
             link.tick(0.5)  # past reply_timeout_s: no reply
             link.tick(0.9)  # past the backoff: sent again
