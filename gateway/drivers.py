@@ -347,6 +347,11 @@ class GridStreamDecoder:
         self.dropped_bytes += 1
 
 
+def on_grid(value: int) -> int:
+    """A coordinate after a move, kept within what a grid message carries (u16)."""
+    return min(max(value, 0), _U16)
+
+
 @dataclass
 class GridRobot:
     """The reference model of our firmware: what a grid robot does with each message.
@@ -379,8 +384,7 @@ class GridRobot:
         if isinstance(message, GridMove) and message.robot_id == self.robot_id and self.started:
             moved = message.seq != self.last_seq
             if moved:
-                self.x = min(max(self.x + message.dx, 0), 0xFFFF)
-                self.y = min(max(self.y + message.dy, 0), 0xFFFF)
+                self.x, self.y = on_grid(self.x + message.dx), on_grid(self.y + message.dy)
                 self.last_seq, self.moves_executed = message.seq, self.moves_executed + 1
             return [GridDone(self.robot_id, message.seq, self.x, self.y)], moved
         if isinstance(message, GridMove) and not self.started:

@@ -42,6 +42,7 @@ from chaincatch.gateway.drivers import (
     GridStart,
     GridStreamDecoder,
     encode_grid,
+    on_grid,
 )
 from chaincatch.protocol.xbee import (
     ESCAPE,
@@ -165,7 +166,7 @@ class VirtualGrid:
                 self.stands = (message.x, message.y)
             if moved and isinstance(message, GridMove) and self.stands is not None:
                 x, y = self.stands
-                self.stands = (_on_grid(x + message.dx), _on_grid(y + message.dy))
+                self.stands = (on_grid(x + message.dx), on_grid(y + message.dy))
             ready = at + (self.move_s if moved else 0.0)
             for answer in answers:
                 replies += [(ready, piece) for piece in self.split(encode_grid(answer))]
@@ -173,10 +174,6 @@ class VirtualGrid:
 
     def cell(self) -> tuple[int, int]:
         return self.model.x, self.model.y
-
-
-def _on_grid(value: int) -> int:
-    return min(max(value, 0), 0xFFFF)  # as far as a grid robot's u16 cells go, as GridRobot
 
 
 def make_robot(
