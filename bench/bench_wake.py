@@ -19,6 +19,7 @@ import time
 from collections.abc import Callable
 
 import numpy as np
+from bench_play import spend  # bench/ is on the path: this script's own folder
 
 from chaincatch.agent.strategies import decide
 from chaincatch.coordinator.engine import start_game
@@ -31,9 +32,8 @@ SPIN_US = 50
 
 
 def spin(us: int = SPIN_US) -> None:
-    end = time.thread_time_ns() + us * 1000
-    while time.thread_time_ns() < end:
-        pass
+    """What bench_play's floor spends for a decision: its very busy loop."""
+    spend(us)
 
 
 def cycle_steps(agents: int) -> dict[str, Callable[[], object]]:

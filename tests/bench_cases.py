@@ -11,7 +11,10 @@ BENCH = Path(__file__).resolve().parent.parent / "bench"
 
 
 def load_bench(name: str) -> ModuleType:
-    """bench/`name`.py, imported under `name` (as it runs as a script: its `--echo` too)."""
+    """bench/`name`.py, imported under `name` (as it runs as a script: its `--echo` too),
+    with bench/ on the path, as a script has its own folder (bench_wake imports bench_play)."""
+    if str(BENCH) not in sys.path:
+        sys.path.insert(0, str(BENCH))
     spec = importlib.util.spec_from_file_location(name, BENCH / f"{name}.py")
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
