@@ -6,9 +6,9 @@ the coordinator's messages for a gateway alone (protocol/messages.py): the `Game
 robot's cell and role as they are now, so a gateway that arrives or restarts mid-game
 starts its robots there; a grid robot that still has its start is resumed instead, and
 stays on the cell it stands on, which the next moves go from), each cycle's `CycleGoal`
-(`gateway/goal`: the positions after the cycle) and the `GameOverMsg` on `events`. It holds the liveliness
-token `gateway/alive`. Each round it handles what arrived (`Follower` turns it into
-starts and moves for `gw`), polls the radio once, and publishes:
+(`gateway/goal`: the positions after the cycle) and the `GameOverMsg` on `events`. It
+holds the liveliness token `gateway/alive`. Each round it handles what arrived (`Follower`
+turns it into starts and moves for `gw`), polls the radio once, and publishes:
 
 - `gateway/done`: one `MovesReport` per cycle once every robot has its result (again when
   the coordinator repeats the same goal; when the cycle last followed comes again with other
@@ -30,6 +30,7 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 from chaincatch.errors import GameError
 from chaincatch.gateway.follow import CycleBook, Follower, Moves, Start
@@ -214,6 +215,12 @@ def on_radio(bridge: Bridge, event: GatewayEvent) -> None:
         publish_health(bridge)
 
 
+def link_counters(health: LinkHealth) -> dict[str, Any]:
+    """One robot's link counters as a health report carries them (the monitor's
+    `link_health` of that robot)."""
+    return {k: v for k, v in vars(health).items() if k != "robot"}
+
+
 def publish_report(bridge: Bridge, cycle: int) -> None:
     report = bridge.book.reports[cycle]
     bridge.transport.publish(keys.gateway_done(bridge.game), encode(report))
@@ -222,10 +229,7 @@ def publish_report(bridge: Bridge, cycle: int) -> None:
 
 
 def health_report(bridge: Bridge) -> HealthReport:
-    robots = {
-        name: {k: v for k, v in vars(h).items() if k != "robot"}
-        for name, h in bridge.gw.health().items()
-    }
+    robots = {name: link_counters(h) for name, h in bridge.gw.health().items()}
     return HealthReport(
         bridge.game,
         bridge.follower.step,

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import msgpack
 
+from chaincatch.gateway.bridge import link_counters
 from chaincatch.gateway.config import MAX_ROBOTS
 from chaincatch.gateway.follow import CycleBook
 from chaincatch.gateway.link import LinkHealth, MoveFailed
@@ -38,8 +39,7 @@ def test_a_report_of_every_robot_failing_at_length_fits_and_reads_back() -> None
 
 def link_health() -> dict[str, dict[str, object]]:
     """Every robot's counters as the gateway sends them (gateway/bridge.py health_report)."""
-    health = LinkHealth("x", *(HUGE,) * 8, "s" * 64, True, HUGE)
-    counters = {k: v for k, v in vars(health).items() if k != "robot"}
+    counters = link_counters(LinkHealth("x", *(HUGE,) * 8, "s" * 64, True, HUGE))
     return {name: dict(counters) for name in NAMES}
 
 
