@@ -188,7 +188,7 @@ def _read_only(source: FrameSource, out: TextIO, stop: threading.Event | None) -
                 return
 
     reader = threading.Thread(target=drain, name="monitor-feed", daemon=True)
-    with set_on_signals(stop), contextlib.suppress(KeyboardInterrupt):
+    with set_on_signals(stop):  # SIGINT sets `stop` too: no KeyboardInterrupt comes
         reader.start()
         print("chaincatch monitor: no page; Ctrl-C to stop", file=out, flush=True)
         while not stop.wait(0.5):

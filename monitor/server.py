@@ -429,11 +429,12 @@ def serve_until_stopped(
 ) -> int:
     """Start `server`, print `banner(url)`, serve until `stop`, Ctrl-C or SIGTERM; exit 0.
 
-    Ctrl-C is how a user stops the monitor, not an error: it is taken from the moment the
-    URL is printed until the server has stopped.
+    Ctrl-C is how a user stops the monitor, not an error: from before the URL is printed
+    until the server has stopped, SIGINT sets `stop` (set_on_signals), so no
+    KeyboardInterrupt comes.
     """
     stop = stop or threading.Event()
-    with set_on_signals(stop), server, contextlib.suppress(KeyboardInterrupt):
+    with set_on_signals(stop), server:
         print(banner(server.url), file=out, flush=True)
         if open_browser:
             webbrowser.open(server.url)
