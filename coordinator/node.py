@@ -221,7 +221,9 @@ class Coordinator:
         self.health_key = keys.gateway_health(self.settings.game)
         self.gateway_key = keys.gateway_alive(self.settings.game)
         self.start_key = keys.start(self.settings.game)
-        self.declined_keys = keys.all_declined(self.settings.game)
+        # every key its `declined/*` subscription brings starts so (a prefix test: moves,
+        # the hot path, pass here each time)
+        self.declined_prefix = keys.all_declined(self.settings.game).removesuffix("*")
 
     @property
     def game(self) -> str:
@@ -240,7 +242,7 @@ def handle(node: Coordinator, event: Event) -> None:
                 on_report(node, event)
             elif event.key == node.health_key:
                 on_health(node, event)
-            elif keys.matches(node.declined_keys, event.key):
+            elif event.key.startswith(node.declined_prefix):
                 on_declined(node, event)
             else:
                 on_move(node, event)
