@@ -126,15 +126,7 @@ class Follower:
         (by id, may be empty) go with the last of them."""
         if self.arena is None or step <= self.step:
             return []  # before the start (asked again), or a repeat
-        check_positions(cells, self.arena)
-        after = {name: cells[i] for name, i in self.ids.items()}
-        moves = catch_up(self.cells, after, self.step + 1, step)
-        self.off_cell += sum(1 for n in after if self._end(moves, n) != after[n])
-        self.step, self.cells = step, after
-        if roles and moves:
-            mine = {name: roles[i] for name, i in self.ids.items()}
-            moves[-1] = Moves(moves[-1].cycle, moves[-1].moves, mine)
-        return moves
+        return self._go(self._mine(cells), self.step + 1, step, roles)
 
     def replayed(
         self, step: int, cells: tuple[Cell, ...], roles: tuple[str, ...] = ()
@@ -145,15 +137,29 @@ class Follower:
         robots were sent to where they belong now; None when nothing differs."""
         if self.arena is None or step != self.step:
             return None
-        check_positions(cells, self.arena)
-        after = {name: cells[i] for name, i in self.ids.items()}
+        after = self._mine(cells)
         if after == self.cells:
             return None
-        (moves,) = catch_up(self.cells, after, step, step)
-        self.off_cell += sum(1 for n in after if self._end([moves], n) != after[n])
-        self.cells = after
-        mine = {name: roles[i] for name, i in self.ids.items()} if roles else {}
-        return Moves(step, moves.moves, mine)
+        (moves,) = self._go(after, step, step, roles)
+        return moves
+
+    def _mine(self, cells: tuple[Cell, ...]) -> dict[str, Cell]:
+        """My robots' cells among the game's (MessageRejected if they do not fit it)."""
+        assert self.arena is not None
+        check_positions(cells, self.arena)
+        return {name: cells[i] for name, i in self.ids.items()}
+
+    def _go(
+        self, after: dict[str, Cell], first: int, last: int, roles: tuple[str, ...]
+    ) -> list[Moves]:
+        """Cycles first..last's moves to `after`, which is then where my robots are."""
+        moves = catch_up(self.cells, after, first, last)
+        self.off_cell += sum(1 for n in after if self._end(moves, n) != after[n])
+        self.step, self.cells = last, after
+        if roles and moves:
+            mine = {name: roles[i] for name, i in self.ids.items()}
+            moves[-1] = Moves(moves[-1].cycle, moves[-1].moves, mine)
+        return moves
 
     def stands(self, name: str, cell: Cell) -> None:
         """Robot `name` says it stands on `cell` (its start's result): the next moves go
