@@ -24,11 +24,11 @@ import argparse
 import statistics
 import time
 
+from chaincatch.gateway import xbee
 from chaincatch.gateway.config import RadioConfig, radio_config_from_dict
 from chaincatch.gateway.drivers import GridMove, encode_grid
 from chaincatch.gateway.emulator import BITS_PER_BYTE, Emulator, PtyEndpoint, RadioNetwork
 from chaincatch.gateway.gateway import Gateway
-from chaincatch.protocol import xbee
 
 ROBOTS = 6
 MOVES = [(1, 0), (0, 1), (-1, 0), (0, -1)]

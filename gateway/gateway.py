@@ -36,7 +36,7 @@ from chaincatch.gateway.link import (
     StartInfo,
 )
 from chaincatch.gateway.port import ReopeningPort
-from chaincatch.protocol.xbee import ATCommand, ATResponse, DecoderStats, StreamDecoder, encode
+from chaincatch.gateway.xbee import ATCommand, ATResponse, DecoderStats, StreamDecoder, encode
 
 MAX_READS_PER_POLL = 64  # bounds one poll even when bytes keep coming
 MAX_RESULTS_KEPT = 20_000  # `moves` forgets its oldest results beyond this (3000 cycles x 6)

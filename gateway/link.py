@@ -40,8 +40,7 @@ from chaincatch.gateway.drivers import (
     encode_grid,
     firebird_move,
 )
-from chaincatch.protocol.state import ROLE_NAMES
-from chaincatch.protocol.xbee import (
+from chaincatch.gateway.xbee import (
     TX_SUCCESS,
     UNKNOWN_16,
     UNKNOWN_64,
@@ -57,6 +56,7 @@ from chaincatch.protocol.xbee import (
     TXStatus,
     tx_status_name,
 )
+from chaincatch.protocol.state import ROLE_NAMES
 
 START_CYCLE = 0  # the job that carries the start packet
 StartInfo = tuple[str, int, int, int, str]  # a robot's start: name, id, x, y, role

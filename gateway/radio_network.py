@@ -33,7 +33,7 @@ from chaincatch.gateway.drivers import (
     on_grid,
 )
 from chaincatch.gateway.simavr_robot import FirmwareGrid, firmware_grid
-from chaincatch.protocol.xbee import (
+from chaincatch.gateway.xbee import (
     ESCAPE,
     ESCAPED_BYTES,
     MODEM_HARDWARE_RESET,

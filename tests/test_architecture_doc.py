@@ -66,9 +66,9 @@ def test_the_walk_names_functions_that_exist() -> None:
 
 def test_the_walk_goes_from_the_agent_to_the_radio_and_back() -> None:
     names = named_functions(section("walk"))
-    assert names[0].startswith("agent.") and "protocol.xbee.encode" in names
+    assert names[0].startswith("agent.") and "gateway.xbee.encode" in names
     assert names[-1].startswith("protocol.messages.StateMsg")
-    assert names.index("protocol.xbee.encode") < names.index("protocol.xbee.StreamDecoder.feed")
+    assert names.index("gateway.xbee.encode") < names.index("gateway.xbee.StreamDecoder.feed")
 
 
 def test_the_layers_table_is_the_one_enforced() -> None:

@@ -16,6 +16,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from chaincatch.gateway import xbee
 from chaincatch.gateway.config import RadioConfig, radio_config_from_dict
 from chaincatch.gateway.drivers import (
     GridDone,
@@ -36,8 +37,7 @@ from chaincatch.gateway.link import (
     RadioLink,
     RadioReset,
 )
-from chaincatch.protocol import xbee
-from chaincatch.protocol.xbee import ModemStatus, StreamDecoder, TXStatus, encode
+from chaincatch.gateway.xbee import ModemStatus, StreamDecoder, TXStatus, encode
 
 FAST_FIREBIRD = {
     "cell_cm": 5.0,

@@ -5,10 +5,10 @@ from __future__ import annotations
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from chaincatch.gateway import xbee
 from chaincatch.gateway.config import radio_config_from_dict
 from chaincatch.gateway.drivers import GridMove, GridStart, encode_grid
 from chaincatch.gateway.emulator import BITS_PER_BYTE, RESET_TIME_S, Faults, RadioNetwork
-from chaincatch.protocol import xbee
 
 CONFIG = radio_config_from_dict(
     {

@@ -19,7 +19,7 @@ from digi.xbee.packets import common, raw  # noqa: E402
 from digi.xbee.packets.base import XBeePacket  # noqa: E402
 from digi.xbee.packets.factory import build_frame  # noqa: E402
 
-from chaincatch.protocol import xbee  # noqa: E402
+from chaincatch.gateway import xbee  # noqa: E402
 
 A64 = 0x0013A20040A1B27E
 SPECIAL = bytes((0x7E, 0x7D, 0x11, 0x13))

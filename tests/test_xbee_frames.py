@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 
 from chaincatch.errors import ProtocolError
-from chaincatch.protocol import xbee
-from chaincatch.protocol.xbee import (
+from chaincatch.gateway import xbee
+from chaincatch.gateway.xbee import (
     ATCommand,
     ATResponse,
     ModemStatus,

@@ -8,8 +8,8 @@ import struct
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from chaincatch.protocol import xbee
-from chaincatch.protocol.xbee import StreamDecoder, encode
+from chaincatch.gateway import xbee
+from chaincatch.gateway.xbee import StreamDecoder, encode
 
 frame_ids = st.integers(0, 255)
 addr64 = st.integers(0, 2**64 - 1)
