@@ -32,6 +32,7 @@ and a line every SAY_EVERY s while it waits, whatever the log level.
 from __future__ import annotations
 
 import logging
+import math
 import sys
 import time
 from collections.abc import Callable
@@ -62,6 +63,7 @@ from chaincatch.protocol.messages import (
 from chaincatch.protocol.params import Params
 from chaincatch.protocol.transport import Inbox, Presence, Received, Stop, Transport, next_event
 from chaincatch.stopping import Stopped
+from chaincatch.waiting import Waiting, no_coordinator
 
 log = logging.getLogger("chaincatch.agent")
 
@@ -176,8 +178,8 @@ def join_game(
     """Ask for a seat until one is given, saying every SAY_EVERY s that it waits; GameError
     if refused or nobody answers in time (with `stay`: wait until stopped, a game that is
     over being a game still to come)."""
-    started = clock()
-    said = 0
+    waiting = Waiting(clock(), SAY_EVERY, math.inf if settings.stay else settings.join_timeout)
+    limit = "until Ctrl-C" if settings.stay else f"of {settings.join_timeout:g}"
     while True:
         try:
             seat = ask_seat(transport, settings)
@@ -187,17 +189,12 @@ def join_game(
             seat = None  # the last game's coordinator, still saying goodbye
         if seat is not None:
             return seat
-        waited = clock() - started
-        if not settings.stay and waited >= settings.join_timeout:
-            raise GameError(
-                f"no coordinator of game {settings.game!r} answered within "
-                f"{settings.join_timeout:g} s; start it, check --game and --connect"
-            )
-        if waited >= (said + 1) * SAY_EVERY:
-            said = int(waited // SAY_EVERY)
-            limit = "until Ctrl-C" if settings.stay else f"of {settings.join_timeout:g}"
+        now = clock()
+        if waiting.over(now):
+            raise no_coordinator(settings.game, settings.join_timeout)
+        if (seconds := waiting.due(now)) is not None:
             say(settings, f"waiting for the coordinator of game {settings.game}: "
-                f"{said * SAY_EVERY:.0f} s {limit}")  # fmt: skip
+                f"{seconds:.0f} s {limit}")  # fmt: skip
         event = next_event(inbox, settings.retry)
         if isinstance(event, Stop):
             raise Stopped(event.reason)  # before the agent was seated

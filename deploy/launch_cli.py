@@ -53,6 +53,7 @@ from chaincatch.deploy.deployment import (
 from chaincatch.deploy.robot_host import HostLines, relay
 from chaincatch.errors import ConfigError, TransportError
 from chaincatch.protocol.transport import Inbox, Stop, next_event, stop_on_signals
+from chaincatch.waiting import Waiting
 
 GRACE = 15.0  # seconds between SIGINT and SIGKILL
 
@@ -380,11 +381,10 @@ class RouterService:
         say(f"router started (pid {proc.pid}, log {self.log_file}); it outlives the game")
 
     def wait_listening(self, proc: processes.Process) -> None:
-        started = time.monotonic()
-        said = 0
+        waiting = Waiting(time.monotonic(), SAY_EVERY, ROUTER_UP_TIMEOUT)
         while b"listening on" not in self.log_file.read_bytes():
-            waited = time.monotonic() - started
-            if proc.poll() is not None or waited >= ROUTER_UP_TIMEOUT:
+            now = time.monotonic()
+            if proc.poll() is not None or waiting.over(now):
                 tail = self.log_file.read_text(errors="replace").strip().splitlines()[-1:]
                 processes.stop(proc)
                 self.pid_file.unlink(missing_ok=True)
@@ -392,9 +392,11 @@ class RouterService:
                     f"the router did not start ({' '.join(tail) or 'no output'}); see "
                     f"{self.log_file}"
                 )
-            if waited >= (said + 1) * SAY_EVERY:
-                said = int(waited // SAY_EVERY)
-                say(f"waiting for the router to listen: {waited:.0f} of {ROUTER_UP_TIMEOUT:g} s")
+            if waiting.due(now) is not None:
+                say(
+                    f"waiting for the router to listen: {waiting.waited(now):.0f} of "
+                    f"{ROUTER_UP_TIMEOUT:g} s"
+                )
             time.sleep(0.05)
 
     def stop(self) -> int:

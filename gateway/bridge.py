@@ -39,7 +39,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from chaincatch.errors import GameError
 from chaincatch.gateway.follow import CycleBook, Follower, Moves, Start
 from chaincatch.gateway.gateway import Gateway, GatewayEvent, PortChanged
 from chaincatch.gateway.link import START_CYCLE, LinkHealth, MoveDone, MoveFailed, RadioReset
@@ -65,6 +64,7 @@ from chaincatch.protocol.messages import (
     kind_of,
 )
 from chaincatch.protocol.transport import Inbox, Received, Stop, Transport, next_event
+from chaincatch.waiting import Waiting, no_coordinator
 
 log = logging.getLogger("chaincatch.gateway")
 
@@ -114,7 +114,6 @@ class Bridge:
     failing: dict[tuple[str, int], str] = field(default_factory=dict)  # strays reported
     recheck: bool = False  # game over, strays were sent back: look again when they stop
     final_checks: int = 0
-    said_waiting: int = 0  # "waiting for the coordinator" lines said so far
 
     def __post_init__(self) -> None:
         robots = frozenset(self.gw.link.robots)
@@ -444,17 +443,13 @@ def run_bridge(
     transport.subscribe(keys.events(game), inbox)
     transport.subscribe(keys.camera_poses(game), inbox)
     transport.announce(keys.gateway_alive(game))
-    began = next_ask = clock()
-    deadline = began + settings.join_timeout
+    waiting = Waiting(clock(), SAY_EVERY, settings.join_timeout)
+    next_ask = waiting.began
     while handle_inbox(bridge, inbox) and not finished(bridge):
         if not bridge.follower.started and clock() >= next_ask:
-            if clock() > deadline:
-                raise GameError(
-                    f"no coordinator of game {game!r} answered within "
-                    f"{settings.join_timeout:g} s; start it, check --game and "
-                    "--connect"
-                )
-            say_waiting(bridge, clock() - began)
+            if waiting.over(clock()):
+                raise no_coordinator(game, settings.join_timeout)
+            say_waiting(bridge, waiting.due(clock()))
             ask_start(bridge)
             next_ask = clock() + settings.ask_every
         for event in gw.poll():
@@ -472,15 +467,15 @@ def run_bridge(
     return EXIT_OK
 
 
-def say_waiting(bridge: Bridge, waited: float) -> None:
-    """Every SAY_EVERY s without a game start, one line for the person at the base station
-    (whatever the log level), as the agents say it: the gateway is not stuck, it waits."""
-    if waited < (bridge.said_waiting + 1) * SAY_EVERY:
+def say_waiting(bridge: Bridge, seconds: float | None) -> None:
+    """Every SAY_EVERY s without a game start (`seconds` waited, None between), one line for
+    the person at the base station (whatever the log level), as the agents say it: the
+    gateway is not stuck, it waits."""
+    if seconds is None:
         return
-    bridge.said_waiting = int(waited // SAY_EVERY)
     print(
         f"chaincatch gateway: waiting for the coordinator of game {bridge.game}: "
-        f"{bridge.said_waiting * SAY_EVERY:.0f} s of {bridge.settings.join_timeout:g}",
+        f"{seconds:.0f} s of {bridge.settings.join_timeout:g}",
         file=sys.stderr,
         flush=True,
     )

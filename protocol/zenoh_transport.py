@@ -19,6 +19,7 @@ import zenoh
 from chaincatch.closing import Closing
 from chaincatch.protocol.session_errors import session_error
 from chaincatch.protocol.transport import Asked, Inbox, Presence, Received
+from chaincatch.waiting import Waiting
 
 log = logging.getLogger("chaincatch.zenoh")
 SAY_EVERY = 5.0  # seconds between two "waiting for the router" lines
@@ -49,18 +50,16 @@ class ZenohTransport(Closing):
     def open(cls, config: zenoh.Config, retry_for: float = 0.0) -> ZenohTransport:
         """Open a session; retry for `retry_for` seconds (math.inf: until stopped) while its
         router is not up yet, saying every SAY_EVERY seconds what it waits for."""
-        started = time.monotonic()
-        said = 0
+        waiting = Waiting(time.monotonic(), SAY_EVERY, retry_for)
         while True:
             try:
                 return cls(zenoh.open(config))
             except zenoh.ZError as exc:
-                waited = time.monotonic() - started
-                if waited >= retry_for:
+                now = time.monotonic()
+                if waiting.over(now):
                     raise session_error(config, exc) from None
-                if waited >= (said + 1) * SAY_EVERY:
-                    said = int(waited // SAY_EVERY)
-                    log.warning("%s", waiting_line(config, said * SAY_EVERY, retry_for))
+                if (seconds := waiting.due(now)) is not None:
+                    log.warning("%s", waiting_line(config, seconds, retry_for))
                 time.sleep(0.2)
 
     def close(self) -> None:
