@@ -13,6 +13,7 @@ import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import replace
+from functools import partial
 
 from chaincatch.agent import plugins
 from chaincatch.checks import PORT, number, out_dir
@@ -22,6 +23,7 @@ from chaincatch.coordinator.game_cli import (
     recording,
     report,
 )
+from chaincatch.coordinator.node import Outcome
 from chaincatch.coordinator.options import add_game_options, add_memory_option, game_from_args
 from chaincatch.coordinator.simulate_cli import add_output_options, check_outputs
 from chaincatch.deploy.play import AgentProcesses, NetworkFactory, PlayOptions, play
@@ -165,6 +167,34 @@ def run(args: argparse.Namespace) -> int:
     if args.agent_logs:
         out_dir(args.agent_logs, "--agent-logs")
     params, placement = game_from_args(args, "play")
+    check_hardware_options(args)
+    plugins.require(params.escapee, params.chain)  # every agent of play runs here: fail now
+    options = play_options(args)
+    inbox: Inbox = queue.SimpleQueue()
+    stop_on_signals(inbox)
+    with (
+        recording(args, params.max_steps) as recorded,
+        live_monitor(args.monitor, args.monitor_port) as on_ready,
+    ):
+        observe = recorded.trace.observe if recorded.trace else None
+        options = replace(options, on_frame=recorded.on_frame, on_observed=observe)
+        outcome, codes = game_runner(args, params.seed)(
+            params,
+            placement,
+            options,
+            recorded.on_start,
+            recorded.on_cycle,
+            inbox,
+            on_ready=on_ready,
+        )
+        report(outcome, recorded, args.json)
+        if on_ready is not None and not outcome.aborted:
+            keep_monitor_open(inbox)
+    return exit_code(codes)
+
+
+def check_hardware_options(args: argparse.Namespace) -> None:
+    """The emulated radio's options without it, and a camera on a secured router: refused."""
     for given, name in ((args.firmware, "--firmware"), (args.drift, "--drift"),
                         (args.camera, "--camera")):  # fmt: skip
         if given is not None and args.hardware != "emulated":
@@ -174,7 +204,9 @@ def run(args: argparse.Namespace) -> int:
             "--camera synthetic films the emulated radio's true poses, which a secured "
             "router does not carry: drop --secure or --camera"
         )
-    plugins.require(params.escapee, params.chain)  # every agent of play runs here: fail now
+
+
+def play_options(args: argparse.Namespace) -> PlayOptions:
     options = PlayOptions(
         join_timeout=args.join_timeout,
         deadline=args.deadline,
@@ -186,43 +218,24 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("--listen is for a plain game; --secure plays through its own router")
     if args.secure:
         options = replace(options, network=secure_network())
-    inbox: Inbox = queue.SimpleQueue()
-    stop_on_signals(inbox)
-    with (
-        recording(args, params.max_steps) as recorded,
-        live_monitor(args.monitor, args.monitor_port) as on_ready,
-    ):
-        observe = recorded.trace.observe if recorded.trace else None
-        options = replace(options, on_frame=recorded.on_frame, on_observed=observe)
-        if args.hardware == "emulated":  # deploy/hardware_play.py: gateway and radio too
-            from chaincatch.deploy.hardware_play import hardware_options, play_with_emulated_radio
+    return options
 
-            outcome, codes = play_with_emulated_radio(
-                params,
-                placement,
-                options,
-                recorded.on_start,
-                recorded.on_cycle,
-                inbox,
-                hardware=replace(
-                    hardware_options(args.firmware, args.drift, args.camera, params.seed),
-                    log_dir=args.agent_logs,
-                ),
-                on_ready=on_ready,
-            )
-        else:
-            outcome, codes = play(
-                params,
-                placement,
-                options,
-                recorded.on_start,
-                recorded.on_cycle,
-                inbox,
-                on_ready=on_ready,
-            )
-        report(outcome, recorded, args.json)
-        if on_ready is not None and not outcome.aborted:
-            keep_monitor_open(inbox)
+
+def game_runner(
+    args: argparse.Namespace, seed: int
+) -> Callable[..., tuple[Outcome, dict[str, int]]]:
+    """`play`, or with `--hardware emulated` the same game with a gateway and an emulated
+    radio too (deploy/hardware_play.py, imported only then)."""
+    if args.hardware != "emulated":
+        return play
+    from chaincatch.deploy.hardware_play import hardware_options, play_with_emulated_radio
+
+    hardware = hardware_options(args.firmware, args.drift, args.camera, seed)
+    return partial(play_with_emulated_radio, hardware=replace(hardware, log_dir=args.agent_logs))
+
+
+def exit_code(codes: dict[str, int]) -> int:
+    """1 when any process of the game (agents, gateway, radio emulator) exited with an error."""
     failed = {name: code for name, code in codes.items() if code != 0}
     if failed:
         print(
