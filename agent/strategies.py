@@ -471,12 +471,12 @@ def decide(
     """The cell each of `ids` moves to this cycle, shape (len(ids), 2).
 
     `escapee` and `chain` override the game's strategies (a robot may choose its own).
-    Several agents at once go through the compiled kernels when numba is installed (the
-    `fast` extra); one agent alone, or no numba, through the numpy reference. Both give
-    the same cells.
+    Several agents at once go through the compiled kernels where they pay off
+    (`compiled.kernels`: numba installed, a game large enough or a process playing many);
+    one agent alone, or a small game, through the numpy reference. Both give the same cells.
     """
     ids = np.asarray(ids, dtype=np.int64)
-    fast = compiled.kernels("chaincatch.agent.kernels") if ids.size > 1 else None
+    fast = compiled.kernels("chaincatch.agent.kernels", state.n) if ids.size > 1 else None
     if fast is None:
         return decide_reference(state, ids, escapee, chain)
     from chaincatch.agent import kernel_adapter  # it imports this module: import it late

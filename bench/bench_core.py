@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from chaincatch import compiled
 from chaincatch.agent.strategies import decide, decide_reference
 from chaincatch.coordinator.engine import simulate, start_game
 from chaincatch.coordinator.rules import Cycle, apply_cycle, apply_cycle_reference
@@ -170,6 +171,7 @@ def print_games(games: int, rounds: int, escapee: str, chain: str, magent: bool)
 
 
 def main(cycles: int, games: int, rounds: int, escapee: str, chain: str, magent: bool) -> None:
+    compiled.always()  # "compiled": the kernels at every size
     base = baseline_ms()
     print(
         f"baseline: numpy all-pairs distances, 100 agents x 9 cells: {base:.3f} ms "

@@ -1,9 +1,15 @@
 """The compiled kernels of the core (numba, a dependency wherever it has wheels), loaded on
-first use.
+first use, for the games where they pay off.
 
 The strategies and the rules each keep a numpy reference; their kernels modules
 (agent/kernels.py, coordinator/kernels.py) import numba, so they are imported only when
 they will pay off, and never where numba is missing or CHAINCATCH_CORE=numpy is set.
+Importing numba and loading the cached kernels costs a process about 0.7 s, more than the
+numpy reference takes for a whole game of fewer than PAYS_OFF_AGENTS agents: such a game
+plays on numpy, unless the process pays the start-up for several games or while it waits
+anyway (`always`: an experiment's workers, the PettingZoo environment, a coordinator while
+its robots join), or CHAINCATCH_CORE=numba asks for the kernels. Both cores play the
+very same games (tests/test_fast_core.py).
 
 The compiled functions are cached on disk (numba's cache beside the source, else in the
 user's cache folder), so only a machine's first game pays for compiling them. An install
@@ -21,14 +27,43 @@ import tempfile
 from functools import lru_cache
 from types import ModuleType
 
-CORE_ENV = "CHAINCATCH_CORE"  # "numpy": play every game with the numpy reference
+CORE_ENV = "CHAINCATCH_CORE"  # "numpy": every game on the reference; "numba": on the kernels
+# one game of fewer agents plays faster on numpy than with numba's start-up: `simulate`'s
+# wall time, numpy over numba, was 0.79 at 250 agents, 0.97 at 400 and 1.50 at 700
+PAYS_OFF_AGENTS = 400
+_always = False  # set by `always`: every game of this process on the kernels
+
+
+def always() -> None:
+    """From now on every game of this process plays on the compiled kernels, whatever its
+    size: the process plays game after game (numba's start-up is paid once for them all),
+    or it has the time now (a coordinator waiting for its robots)."""
+    global _always
+    _always = True
+
+
+def compiled_for(agents: int | None) -> bool:
+    """Whether a game of `agents` agents plays on the compiled kernels here (None: of any
+    size, the kernels being asked for by name)."""
+    choice = os.environ.get(CORE_ENV, "")
+    if choice == "numpy" or not _numba_installed():
+        return False
+    return choice == "numba" or _always or agents is None or agents >= PAYS_OFF_AGENTS
+
+
+def kernels(module: str, agents: int | None = None) -> ModuleType | None:
+    """The kernels module `module` for a game of `agents` agents, or None where the numpy
+    reference plays it (`compiled_for`; numba missing)."""
+    return _load(module) if compiled_for(agents) else None
+
+
+@lru_cache(maxsize=1)
+def _numba_installed() -> bool:
+    return importlib.util.find_spec("numba") is not None
 
 
 @lru_cache(maxsize=8)
-def kernels(module: str) -> ModuleType | None:
-    """The kernels module `module`, or None without numba or with CHAINCATCH_CORE=numpy."""
-    if os.environ.get(CORE_ENV, "") == "numpy":
-        return None
+def _load(module: str) -> ModuleType | None:
     try:
         return _import_caching(module)
     except ImportError as e:
@@ -52,8 +87,7 @@ def _import_caching(module: str) -> ModuleType:
     return importlib.import_module(module)
 
 
-def core_name() -> str:
-    """Which core plays: "numba" (the compiled kernels) or "numpy" (the reference)."""
-    if os.environ.get(CORE_ENV, "") == "numpy" or importlib.util.find_spec("numba") is None:
-        return "numpy"
-    return "numba"
+def core_name(agents: int | None = None) -> str:
+    """Which core plays a game of `agents` agents (None: the one installed for the largest):
+    "numba" (the compiled kernels) or "numpy" (the reference)."""
+    return "numba" if compiled_for(agents) else "numpy"

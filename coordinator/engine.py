@@ -125,7 +125,7 @@ def result_object(final: GameState, record: Record) -> dict[str, Any]:
         "chain_order": list(final.chain),
         "missed_moves": record.missed_moves,
         "params": p.to_dict(),
-        "core": core_name(),
+        "core": core_name(final.n),
     }
 
 

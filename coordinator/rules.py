@@ -231,10 +231,12 @@ def keep_leader(
 def apply_cycle(state: GameState, targets: np.ndarray, missed: tuple[int, ...] = ()) -> Cycle:
     """Apply every agent's chosen cell (`targets`, (n, 2)) to `state`: one cycle.
 
-    The array work goes through coordinator/kernels.py when numba is installed (the `fast`
-    extra), through the numpy above otherwise; both make the same cycle.
+    The array work goes through coordinator/kernels.py where the kernels pay off
+    (`compiled.kernels`), through the numpy above otherwise; both make the same cycle.
     """
-    return _apply(state, targets, missed, compiled.kernels("chaincatch.coordinator.kernels"))
+    return _apply(
+        state, targets, missed, compiled.kernels("chaincatch.coordinator.kernels", state.n)
+    )
 
 
 def apply_cycle_reference(

@@ -27,6 +27,7 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
+from chaincatch import compiled
 from chaincatch.agent.guard import DEFAULT_DECISION_TIMEOUT, set_decision_timeout
 from chaincatch.coordinator.engine import simulate
 from chaincatch.errors import ConfigError, GameError, StrategyError, TransportError
@@ -84,6 +85,7 @@ def play(game: Game, plan: Plan, decision_timeout: float | None = None) -> Row:
     of each plugin call (agent/guard.py), None to keep this process's."""
     if decision_timeout is not None:
         set_decision_timeout(decision_timeout)
+    compiled.always()  # numba's start-up, paid once for the worker's games
     params = game_params(game, plan)
     start = time.perf_counter()
     result = simulate(params)

@@ -37,6 +37,13 @@ from chaincatch.protocol.state import CATCHER, ESCAPEE, GameState
 
 pytest.importorskip("numba")
 
+
+@pytest.fixture(autouse=True)
+def kernels_at_every_size(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The games here are small: without this, the numpy reference would play both sides."""
+    monkeypatch.setenv(compiled.CORE_ENV, "numba")
+
+
 Decide = Callable[[GameState, np.ndarray], np.ndarray]
 Apply = Callable[[GameState, np.ndarray], Cycle]
 
@@ -55,6 +62,7 @@ def play(p: Params, decide: Decide, apply: Apply) -> tuple[list[np.ndarray], lis
 
 
 def assert_same_game(p: Params) -> None:
+    assert compiled.compiled_for(p.agents), "the kernels would not play this game"
     ref_moves, ref_lines = play(p, S.decide_reference, apply_cycle_reference)
     moves, lines = play(p, S.decide, apply_cycle)
     assert len(moves) == len(ref_moves)

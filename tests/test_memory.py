@@ -61,13 +61,13 @@ def counted(side: int) -> int:
     return simulate_bytes(make_params(width=side, height=side))
 
 
-@pytest.mark.parametrize("core", ["numpy", "auto"])
+@pytest.mark.parametrize("core", ["numpy", "numba"])
 def test_a_game_takes_no_more_memory_than_its_arena_is_counted(core: str) -> None:
     measured = game_bytes(core)
     count = counted(BIG) - counted(SMALL)
     print(f"{core}: measured {measured / 2**20:.0f} MiB, counted {count / 2**20:.0f} MiB")
     assert measured <= count
-    if core == "auto" and kernels("chaincatch.coordinator.kernels") is not None:
+    if core == "numba" and kernels("chaincatch.coordinator.kernels") is not None:
         assert measured >= count / 3, "the count is far above what a game takes"
 
 

@@ -52,8 +52,9 @@ def test_a_read_only_install_plays_with_the_compiled_core(tmp_path: Path) -> Non
         pytest.skip(f"mount namespaces are not allowed here: {bare.stderr.strip()}")
     assert "cannot cache function" in bare.stderr  # numba alone fails there
     played = read_only(
-        tmp_path, f"{sys.executable} -m chaincatch simulate --agents 30 --seed 3 --json"
+        tmp_path,
+        f"{sys.executable} -m chaincatch simulate --agents 400 --max-steps 5 --seed 3 --json",
     )
     assert played.returncode == 0, played.stderr
     result = json.loads(played.stdout)
-    assert result["core"] == "numba" and result["agents"] == 30
+    assert result["core"] == "numba" and result["agents"] == 400

@@ -123,8 +123,11 @@ def test_the_installed_command_says_its_version_and_core(installed: Path) -> Non
 
 
 def test_the_installed_wheel_simulates_with_the_compiled_core(installed: Path) -> None:
-    result = json.loads(run(installed / "chaincatch", "simulate", "--agents", "6", "--json"))
-    assert result["finished"] in (True, False) and result["agents"] == 6
+    # a game large enough for the kernels to pay off (chaincatch/compiled.py)
+    result = json.loads(
+        run(installed / "chaincatch", "simulate", "--agents", "400", "--max-steps", "5", "--json")
+    )
+    assert result["finished"] in (True, False) and result["agents"] == 400
     assert result["core"] == "numba"
     where = run(installed / "python", "-c", "import chaincatch.agent as a; print(a.__file__)")
     assert where.startswith(str(installed.parent)), where  # not the checkout

@@ -53,6 +53,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 from pettingzoo.utils.env_logger import EnvLogger
 
+from chaincatch import compiled
 from chaincatch.agent.strategies import decide
 from chaincatch.coordinator.engine import Record, result_object, start_game
 from chaincatch.coordinator.rules import Cycle, apply_cycle
@@ -76,6 +77,7 @@ class ChainCatchEnv(ParallelEnv):  # type: ignore[misc]
     metadata: ClassVar[dict[str, Any]] = {"name": "chaincatch_v0", "render_modes": []}
 
     def __init__(self, params: Params, controlled: str | Sequence[str] = "escapees") -> None:
+        compiled.always()  # episode after episode: numba's start-up paid once
         self.params = params
         self.controlled = controlled
         self.render_mode = None
