@@ -529,45 +529,74 @@ def run_coordinator(
         publish_frame(node, node.header)
         record = take_up(node, resumed) if resumed is not None else Record()
         aborted, reason = False, ""
-        told: dict[str, Any] | None = None  # the camera's frame the last cycle recorded
         try:
-            if settings.hardware is not None:
-                wait_for_gateway(node)
-            if resumed is None:
-                wait_for_robots(node)
-            else:
-                wait_until(node, lambda: not node.roster.missing(), settings.deadline)
-            if settings.journal is not None:
-                settings.journal.seats(node.roster.tokens)
-            transport.publish(node.start_key, encode(GameStart.of(node.game, node.state)))
-            node.answered_at = node.clock()
-            if not node.state.over:
-                open_cycle(node)
-            while not node.state.over:
-                cycle = play_cycle(node)
-                record.add(cycle)
-                publish_frame(node, monitor_step(node, cycle))
-                if node.observed not in (None, told) and settings.on_observed is not None:
-                    told = node.observed  # a frame once: a camera that stopped is not frozen
-                    settings.on_observed(node.observed)
-                if on_cycle is not None:
-                    on_cycle(cycle)
-                if node.stop is not None:
-                    raise node.stop
-                check_absent(node)
+            seat_robots(node, resumed is not None)
+            start_game(node)
+            play_game(node, record, on_cycle)
         except Stopped as stop:
             log.warning("coordinator stopped (%s) at cycle %d", stop, node.state.step)
             aborted = True
         except Absent as absent:
             log.error("%s", absent)
             aborted, reason = True, str(absent)
-        result = result_object(node.state, record)
-        if aborted:  # the result says "stopped" and how far it went (our keys: docs/rules.md §4)
-            result = {**result, "stopped": True, "cycles": node.state.step}
-        finish(node, result, aborted)
-        robots = node.robots if settings.hardware is not None else None
-        counts = dict(node.rejections.counts)
-        return Outcome(result, aborted, counts, node.state.step, robots, reason)
+        return end_game(node, record, aborted, reason)
+
+
+def seat_robots(node: Coordinator, resuming: bool) -> None:
+    """Wait for the gateway (hardware mode) and every robot; a resumed game waits for the
+    robots its journal seated. The seats go to the journal."""
+    if node.settings.hardware is not None:
+        wait_for_gateway(node)
+    if not resuming:
+        wait_for_robots(node)
+    else:
+        wait_until(node, lambda: not node.roster.missing(), node.settings.deadline)
+    if node.settings.journal is not None:
+        node.settings.journal.seats(node.roster.tokens)
+
+
+def start_game(node: Coordinator) -> None:
+    """Announce the start and open the first cycle (none for a game already over)."""
+    node.transport.publish(node.start_key, encode(GameStart.of(node.game, node.state)))
+    node.answered_at = node.clock()
+    if not node.state.over:
+        open_cycle(node)
+
+
+def play_game(node: Coordinator, record: Record, on_cycle: Callable[[Cycle], None] | None) -> None:
+    """Play cycles until the game is over; raises Stopped or Absent to end it early."""
+    told: dict[str, Any] | None = None  # the camera's frame the last cycle recorded
+    while not node.state.over:
+        cycle = play_cycle(node)
+        record.add(cycle)
+        publish_frame(node, monitor_step(node, cycle))
+        told = tell_observed(node, told)
+        if on_cycle is not None:
+            on_cycle(cycle)
+        if node.stop is not None:
+            raise node.stop
+        check_absent(node)
+
+
+def tell_observed(node: Coordinator, told: dict[str, Any] | None) -> dict[str, Any] | None:
+    """Hand the camera's frame to `on_observed` once: a camera that stopped is not frozen.
+    The frame now told."""
+    frame = node.observed
+    if frame not in (None, told) and node.settings.on_observed is not None:
+        node.settings.on_observed(frame)
+        return frame
+    return told
+
+
+def end_game(node: Coordinator, record: Record, aborted: bool, reason: str) -> Outcome:
+    """Announce the end with the game's result; the outcome."""
+    result = result_object(node.state, record)
+    if aborted:  # the result says "stopped" and how far it went (our keys: docs/rules.md §4)
+        result = {**result, "stopped": True, "cycles": node.state.step}
+    finish(node, result, aborted)
+    robots = node.robots if node.settings.hardware is not None else None
+    counts = dict(node.rejections.counts)
+    return Outcome(result, aborted, counts, node.state.step, robots, reason)
 
 
 def warm_up(state: GameState) -> None:
