@@ -160,23 +160,25 @@ def execute(
         skipped = len(rows)
         fit = max(1, max_memory // max(1, per_game))
         size = workers(jobs, len(todo), force_jobs, dask, fit) if todo else 1
-        bar = progress_bar(len(games), skipped, progress and bool(todo))
         work = partial(play, plan=plan, decision_timeout=decision_timeout)
-        try:
-            with (
-                ended_early(rows, games, out),
-                stop_on_sigterm(),
-                ResultsWriter(out / RESULTS_FILE) as writer,
-                closing(play_all(work, todo, size, dask)) as played,
-            ):
-                for row in played:
-                    with signals_held():  # a stop waits for the row: it is written whole
-                        writer.append(row)
-                        rows.append(row)
-                    bar.update(1)
-        finally:
-            bar.close()
+        with (
+            closing(progress_bar(len(games), skipped, progress and bool(todo))) as bar,
+            ended_early(rows, games, out),
+            stop_on_sigterm(),
+            ResultsWriter(out / RESULTS_FILE) as writer,
+            closing(play_all(work, todo, size, dask)) as played,
+        ):
+            record_rows(played, writer, rows, bar)
     return Summary(len(games), skipped, len(todo), rows)
+
+
+def record_rows(played: Iterator[Row], writer: ResultsWriter, rows: list[Row], bar: Any) -> None:
+    """Append each game's row to results.csv and to `rows` as it comes back."""
+    for row in played:
+        with signals_held():  # a stop waits for the row: it is written whole
+            writer.append(row)
+            rows.append(row)
+        bar.update(1)
 
 
 def done_rows(path: Path, plan: Plan, games: list[Game]) -> list[Row]:
