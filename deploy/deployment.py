@@ -195,24 +195,11 @@ def parse_deployment(
     """A deployment from the TOML's tables; ConfigError naming the key that is wrong (and,
     through `at`, its file and line)."""
     at = at or plain("the deployment")
-    tables = {"game", "router", "coordinator", "gateway", "hosts", "robots", "security"}
-    only_keys(data, tables, at)
-    for key in tables - {"robots"}:
-        if key in data:
-            exact_table(data[key], at(key))
+    _check_tables(data, at)
     security = _security(data.get("security"), base, at)
     game_table = dict(data.get("game", {}))
     game = exact_name(game_table.pop("id", DEFAULT_GAME), at("game", "id"))
-    robots = exact_list(data.get("robots", []), at("robots"), "one [[robots]] table per robot")
-    if not robots:
-        raise ConfigError(f"{at()}: no [[robots]]; add one table per robot")
-    robots = [exact_table(r, at("robots", i)) for i, r in enumerate(robots)]
-    names = tuple(
-        exact_name(r.get("name", ""), at("robots", i, "name")) for i, r in enumerate(robots)
-    )
-    if len(set(names)) != len(names):
-        twice = next(n for n in names if names.count(n) > 1)
-        raise ConfigError(f"{at('robots')}: two [[robots]] have the same name {twice!r}")
+    robots, names = _robots(data.get("robots", []), at)
     game_args = game_argv(game_table, len(names), at)
     hosts = data.get("hosts", {})
     for host, table in hosts.items():
@@ -234,6 +221,30 @@ def parse_deployment(
         processes = [_secured(p, security) if p.role not in NO_ZENOH else p for p in processes]
     show = exact_bool(data["coordinator"].get("json", False), at("coordinator", "json"))
     return Deployment(game, tuple(processes), names, security, files, show)
+
+
+def _check_tables(data: dict[str, Any], at: Locate) -> None:
+    """Only the deployment's known tables, each a table ([[robots]]: a list of them)."""
+    tables = {"game", "router", "coordinator", "gateway", "hosts", "robots", "security"}
+    only_keys(data, tables, at)
+    for key in tables - {"robots"}:
+        if key in data:
+            exact_table(data[key], at(key))
+
+
+def _robots(value: Any, at: Locate) -> tuple[list[dict[str, Any]], tuple[str, ...]]:
+    """The [[robots]] tables and their names: at least one robot, no name twice."""
+    robots = exact_list(value, at("robots"), "one [[robots]] table per robot")
+    if not robots:
+        raise ConfigError(f"{at()}: no [[robots]]; add one table per robot")
+    tables = [exact_table(r, at("robots", i)) for i, r in enumerate(robots)]
+    names = tuple(
+        exact_name(r.get("name", ""), at("robots", i, "name")) for i, r in enumerate(tables)
+    )
+    if len(set(names)) != len(names):
+        twice = next(n for n in names if names.count(n) > 1)
+        raise ConfigError(f"{at('robots')}: two [[robots]] have the same name {twice!r}")
+    return tables, names
 
 
 def _host_defaults(host: str, table: Any, at: Locate) -> None:
