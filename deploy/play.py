@@ -248,16 +248,7 @@ def play(
         on_start(start)
     inbox = inbox if inbox is not None else queue.SimpleQueue()
     game = new_game_id()
-    settings = CoordinatorSettings(
-        game,
-        join_timeout=options.timeout_for(params.agents),
-        deadline=options.deadline,
-        hardware=options.hardware,
-        on_frame=options.on_frame,
-        rate=options.rate,
-        on_observed=options.on_observed,
-        linger=options.linger,
-    )
+    settings = coordinator_settings(game, params, options)
     network = options.network or partial(loopback_network, listen=options.listen)
     with ExitStack() as stack, network(start.names, game) as net:
         if options.journal is not None:
@@ -271,3 +262,17 @@ def play(
                 on_ready(game, endpoint, agents)
             outcome = run_coordinator(net.transport, inbox, start, settings, on_cycle=on_cycle)
     return outcome, agents.codes
+
+
+def coordinator_settings(game: str, params: Params, options: PlayOptions) -> CoordinatorSettings:
+    """How long the coordinator waits for the agents, and what it tells the caller."""
+    return CoordinatorSettings(
+        game,
+        join_timeout=options.timeout_for(params.agents),
+        deadline=options.deadline,
+        hardware=options.hardware,
+        on_frame=options.on_frame,
+        rate=options.rate,
+        on_observed=options.on_observed,
+        linger=options.linger,
+    )
