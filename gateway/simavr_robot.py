@@ -77,6 +77,21 @@ def simulator_for(firmware: str | Path) -> Path:
     return sim
 
 
+def simulator_argv(
+    sim: Path, firmware: str | Path, body: Body, fast: bool, pose_every_ms: float, control: int
+) -> list[str]:
+    """gridbot-sim's command line: the robot's body, how often it says its pose, the pipe
+    it reads its control commands from."""
+    return [
+        str(sim),
+        *(["--fast"] if fast else []),
+        *("--gain-left", repr(body.gain_left), "--gain-right", repr(body.gain_right)),
+        *("--slip", repr(body.slip), "--seed", str(body.seed)),
+        *("--pose-every", repr(pose_every_ms), "--control", str(control)),
+        str(firmware),
+    ]
+
+
 class SimulatedRobot:
     """One gridbot-sim process: write UART bytes, read what the firmware sends, ask its pose."""
 
@@ -91,14 +106,7 @@ class SimulatedRobot:
     ) -> None:
         sim = simulator or simulator_for(firmware)
         control_read, control_write = os.pipe()
-        argv = [
-            str(sim),
-            *(["--fast"] if fast else []),
-            *("--gain-left", repr(body.gain_left), "--gain-right", repr(body.gain_right)),
-            *("--slip", repr(body.slip), "--seed", str(body.seed)),
-            *("--pose-every", repr(pose_every_ms), "--control", str(control_read)),
-            str(firmware),
-        ]
+        argv = simulator_argv(sim, firmware, body, fast, pose_every_ms, control_read)
         try:
             self.proc = subprocess.Popen(
                 argv,
