@@ -123,6 +123,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    return run_command(args)
+
+
+def run_command(args: argparse.Namespace) -> int:
+    """The command's exit code; an error, a stop or a closed stdout is one line (or none),
+    never a traceback."""
     try:
         return int(args.func(args) or 0)
     except ChainCatchError as exc:
@@ -138,14 +144,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as exc:
         if exc.errno != errno.ENAMETOOLONG:
             raise
-        # a path the checks of a command did not look at (they say which option it is)
-        where = f" {shown_path(exc.filename)}" if exc.filename else ""
-        print(
-            f"chaincatch {args.command}: error: a path is longer than the system allows"
-            f"{where}; give a shorter path",
-            file=sys.stderr,
-        )
-        return 2
+        return path_too_long(args.command, exc)
+
+
+def path_too_long(command: str, exc: OSError) -> int:
+    """A path the checks of a command did not look at (they say which option it is)."""
+    where = f" {shown_path(exc.filename)}" if exc.filename else ""
+    print(
+        f"chaincatch {command}: error: a path is longer than the system allows"
+        f"{where}; give a shorter path",
+        file=sys.stderr,
+    )
+    return 2
 
 
 if __name__ == "__main__":
