@@ -247,37 +247,13 @@ def setup_of(
 
 def run(args: argparse.Namespace) -> int:
     setup_logging(args.verbose)  # warnings always; -v: what happens too
-    if args.source is None:
-        raise ConfigError(
-            "--source is needed: a device index (0), a video file, a stream URL or 'synthetic'"
-        )
-    if args.source == SYNTHETIC and args.json:
-        raise ConfigError(
-            "--source synthetic films the emulated radio's poses over Zenoh: it has no --json"
-        )
+    check_source(args)
     lens = load_lens(args.calibration) if args.calibration else None
     synthetic_source = args.source == SYNTHETIC  # its lens and height come with its renderer
     setup = setup_of(args, lens, 0.0 if synthetic_source else None)
     source: Source
     if synthetic_source:
-        look = replace(
-            LOOKS[args.look],
-            size=args.frame_size,
-            marker_cells=args.marker_cells,
-            robot_cells=max(CLEAN.robot_cells, 1.9 * args.marker_cells),
-            marker_height=args.marker_height,
-        )
-        synthetic = SyntheticSource(
-            args.width, args.height, setup.markers, look, args.seed, args.fps
-        )
-        # without --calibration, the renderer's own lens: what a perfect calibration finds
-        own = lens or synthetic.renderer.lens
-        setup = replace(setup, lens=own, marker_height=args.marker_height)
-        source = synthetic
-        if args.json:
-            raise ConfigError(
-                "--source synthetic films the emulated radio's poses over Zenoh: it has no --json"
-            )
+        source, setup = synthetic_camera(args, setup, lens)
     else:
         source = VideoSource(args.source, pace=not args.json)
     cv2.setNumThreads(1)  # one core a camera (bench/bench_camera.py)
@@ -286,6 +262,35 @@ def run(args: argparse.Namespace) -> int:
         if args.json:
             return print_json(source, tracker)
         return publish(source, tracker, args)
+
+
+def check_source(args: argparse.Namespace) -> None:
+    """A --source is given, and the synthetic one is not asked for --json."""
+    if args.source is None:
+        raise ConfigError(
+            "--source is needed: a device index (0), a video file, a stream URL or 'synthetic'"
+        )
+    if args.source == SYNTHETIC and args.json:
+        raise ConfigError(
+            "--source synthetic films the emulated radio's poses over Zenoh: it has no --json"
+        )
+
+
+def synthetic_camera(
+    args: argparse.Namespace, setup: CameraSetup, lens: Lens | None
+) -> tuple[SyntheticSource, CameraSetup]:
+    """The synthetic source with --look and its sizes, and the setup that films it:
+    without --calibration, the renderer's own lens (what a perfect calibration finds)."""
+    look = replace(
+        LOOKS[args.look],
+        size=args.frame_size,
+        marker_cells=args.marker_cells,
+        robot_cells=max(CLEAN.robot_cells, 1.9 * args.marker_cells),
+        marker_height=args.marker_height,
+    )
+    synthetic = SyntheticSource(args.width, args.height, setup.markers, look, args.seed, args.fps)
+    own = lens or synthetic.renderer.lens
+    return synthetic, replace(setup, lens=own, marker_height=args.marker_height)
 
 
 def print_json(source: Source, tracker: Tracker) -> int:
