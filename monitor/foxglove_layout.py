@@ -10,19 +10,36 @@ The file is generated, so that it names only channels that our recordings carry:
 from __future__ import annotations
 
 import json
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from chaincatch.protocol.foxglove_frames import SCENE_FRAME, require_foxglove
+
+if TYPE_CHECKING:  # foxglove-sdk is an extra: imported when a layout is made
+    import foxglove.layouts as fl
 
 ARENA_CENTRE = (37.0, 37.0, 0.0)  # the default 75 x 75 arena; pan in Foxglove for others
 
 
 def layout() -> dict[str, Any]:
-    """The layout as a JSON object."""
+    """The layout as a JSON object: the arena, and beside it the catches and the plots."""
     require_foxglove()
     import foxglove.layouts as fl
 
-    scene = fl.ThreeDeePanel(
+    content = fl.SplitContainer(
+        direction="row",
+        items=[
+            fl.SplitItem(proportion=2, content=arena_panel()),
+            fl.SplitItem(proportion=1, content=side_column()),
+        ],
+    )
+    return dict(json.loads(fl.Layout(content=content).to_json()))
+
+
+def arena_panel() -> fl.ThreeDeePanel:
+    """The 3D panel of `/scene`, looking straight down on the arena."""
+    import foxglove.layouts as fl
+
+    return fl.ThreeDeePanel(
         title="arena",
         config=fl.ThreeDeeConfig(
             follow_tf=SCENE_FRAME,
@@ -32,27 +49,23 @@ def layout() -> dict[str, Any]:
             ),
         ),
     )
+
+
+def side_column() -> fl.SplitContainer:
+    """The log of catches above the plots of the chain and of the missed moves."""
+    import foxglove.layouts as fl
+
     catches = fl.LogPanel(
         title="catches",
         config=fl.LogConfig(topic_to_render="/catches", show_name=True, show_level=True),
     )
-
-    def plot(title: str, *series: tuple[str, str]) -> Any:
-        return fl.PlotPanel(
-            title=title,
-            config=fl.PlotConfig(
-                paths=[fl.PlotSeries(value=value, label=label) for value, label in series],
-                show_legend=True,
-            ),
-        )
-
     chain = plot("chain", ("/state.chain_length", "chain length"), ("/state.escapees", "escapees"))
     missed = plot(
         "missed moves",
         ("/state.missed_total", "missed so far"),
         ("/state.missed", "missed this cycle"),
     )
-    side = fl.SplitContainer(
+    return fl.SplitContainer(
         direction="column",
         items=[
             fl.SplitItem(content=catches),
@@ -60,11 +73,19 @@ def layout() -> dict[str, Any]:
             fl.SplitItem(content=missed),
         ],
     )
-    content = fl.SplitContainer(
-        direction="row",
-        items=[fl.SplitItem(proportion=2, content=scene), fl.SplitItem(proportion=1, content=side)],
+
+
+def plot(title: str, *series: tuple[str, str]) -> fl.PlotPanel:
+    """A plot of `series`, each a (field path, label) of a recording's channel."""
+    import foxglove.layouts as fl
+
+    return fl.PlotPanel(
+        title=title,
+        config=fl.PlotConfig(
+            paths=[fl.PlotSeries(value=value, label=label) for value, label in series],
+            show_legend=True,
+        ),
     )
-    return dict(json.loads(fl.Layout(content=content).to_json()))
 
 
 def layout_json() -> str:
