@@ -36,12 +36,14 @@ from chaincatch.coordinator.journal import JournalFile
 from chaincatch.coordinator.node import CoordinatorSettings, Outcome, Resumed, run_coordinator
 from chaincatch.coordinator.options import add_game_options, add_memory_option, game_from_args
 from chaincatch.coordinator.resume import continue_trace, mcap_replay, owned_outputs, resume
+from chaincatch.coordinator.rules import Cycle
 from chaincatch.coordinator.simulate_cli import add_output_options, check_outputs
 from chaincatch.defaults import DEFAULT_ENDPOINT
 from chaincatch.errors import ConfigError
 from chaincatch.node_options import add_node_options, setup_logging
 from chaincatch.protocol.keys import check_name
 from chaincatch.protocol.params import Params
+from chaincatch.protocol.state import GameState
 from chaincatch.protocol.transport import Inbox, ignore_signals, stop_on_signals
 from chaincatch.protocol.zconfig import (
     add_zenoh_options,
@@ -131,16 +133,7 @@ def run(args: argparse.Namespace) -> int:
     inbox: Inbox = queue.SimpleQueue()
     stop_on_signals(inbox)
     with ExitStack() as stack:
-        journal = (
-            stack.enter_context(JournalFile.open(args.journal, args.game, start))
-            if args.journal
-            else None
-        )
-        resumed, done = resume(journal, start) if journal is not None else (None, [])
-        if journal is not None and resuming(args):
-            owned_outputs(args, args.game, start)
-        if resumed is not None and args.trace:
-            continue_trace(args.trace, start, done)
+        journal, resumed, done = open_journal(stack, args, start)
         transport = stack.enter_context(
             ZenohTransport.open(config, retry_for=settings.join_timeout)
         )
@@ -160,6 +153,22 @@ def run(args: argparse.Namespace) -> int:
         ignore_signals()
         report(outcome, recorded, args.json)
     return closing_lines(outcome)
+
+
+def open_journal(
+    stack: ExitStack, args: argparse.Namespace, start: GameState
+) -> tuple[JournalFile | None, Resumed | None, list[Cycle]]:
+    """--journal's file, held open by `stack`; the game it takes up (None for a new one) and
+    the cycles that game played, its outputs owned and its trace continued."""
+    if not args.journal:
+        return None, None, []
+    journal = stack.enter_context(JournalFile.open(args.journal, args.game, start))
+    resumed, done = resume(journal, start)
+    if resuming(args):
+        owned_outputs(args, args.game, start)
+    if resumed is not None and args.trace:
+        continue_trace(args.trace, start, done)
+    return journal, resumed, done
 
 
 def settings_from_args(
