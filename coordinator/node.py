@@ -531,8 +531,8 @@ def run_coordinator(
         aborted, reason = False, ""
         try:
             seat_robots(node, resumed is not None)
-            start_game(node)
-            play_game(node, record, on_cycle)
+            announce_start(node)
+            play_cycles(node, record, on_cycle)
         except Stopped as stop:
             log.warning("coordinator stopped (%s) at cycle %d", stop, node.state.step)
             aborted = True
@@ -555,7 +555,7 @@ def seat_robots(node: Coordinator, resuming: bool) -> None:
         node.settings.journal.seats(node.roster.tokens)
 
 
-def start_game(node: Coordinator) -> None:
+def announce_start(node: Coordinator) -> None:
     """Announce the start and open the first cycle (none for a game already over)."""
     node.transport.publish(node.start_key, encode(GameStart.of(node.game, node.state)))
     node.answered_at = node.clock()
@@ -563,7 +563,9 @@ def start_game(node: Coordinator) -> None:
         open_cycle(node)
 
 
-def play_game(node: Coordinator, record: Record, on_cycle: Callable[[Cycle], None] | None) -> None:
+def play_cycles(
+    node: Coordinator, record: Record, on_cycle: Callable[[Cycle], None] | None
+) -> None:
     """Play cycles until the game is over; raises Stopped or Absent to end it early."""
     told: dict[str, Any] | None = None  # the camera's frame the last cycle recorded
     while not node.state.over:
