@@ -6,9 +6,9 @@ The strategies and the rules each keep a numpy reference; their kernels modules
 they will pay off, and never where numba is missing or CHAINCATCH_CORE=numpy is set.
 Importing numba and loading the cached kernels costs a process about 0.7 s, more than the
 numpy reference takes for a whole game of fewer than PAYS_OFF_AGENTS agents: such a game
-plays on numpy, unless the process pays the start-up for several games or while it waits
-anyway (`always`: an experiment's workers, the PettingZoo environment, a coordinator while
-its robots join), or CHAINCATCH_CORE=numba asks for the kernels. Both cores play the
+plays on numpy, unless the process pays the start-up once for game after game (`always`:
+an experiment's workers, the PettingZoo environment), or CHAINCATCH_CORE=numba asks for the
+kernels. `simulate` and `play` choose alike, so that their traces are the same. Both cores play the
 very same games (tests/test_fast_core.py).
 
 The compiled functions are cached on disk (numba's cache beside the source, else in the
@@ -36,8 +36,7 @@ _always = False  # set by `always`: every game of this process on the kernels
 
 def always() -> None:
     """From now on every game of this process plays on the compiled kernels, whatever its
-    size: the process plays game after game (numba's start-up is paid once for them all),
-    or it has the time now (a coordinator waiting for its robots)."""
+    size: the process plays game after game, and numba's start-up is paid once for them all."""
     global _always
     _always = True
 

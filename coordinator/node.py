@@ -49,7 +49,6 @@ from typing import Any
 
 import msgpack
 
-from chaincatch import compiled
 from chaincatch.coordinator.engine import Record, result_object
 from chaincatch.coordinator.hardware import BarrierStats, HardwareSettings, wait_for_gateway
 from chaincatch.coordinator.hardware import await_robots as await_robots  # importable from here too
@@ -607,8 +606,8 @@ def warm_up(state: GameState) -> None:
     kernel (the `fast` extra) is loaded now, while the agents start, not in the first cycle
     (measured: 0.37 s, a first cycle 1000 times as long as the next). Done before the
     coordinator's token and queryables exist, so that no join or reseat waits for it.
-    The start-up is hidden in the join: the coordinator plays on the kernels at any size."""
-    compiled.always()
+    A game too small for the kernels to pay off plays on numpy (chaincatch/compiled.py), as
+    `simulate` plays it: nothing to load then."""
     apply_cycle(state, state.positions.copy())
 
 

@@ -9,6 +9,7 @@ the same trace.
 from __future__ import annotations
 
 import itertools
+import os
 import subprocess
 import sys
 from collections.abc import Callable
@@ -159,9 +160,11 @@ def test_an_agent_process_never_imports_numba() -> None:
 
 
 @pytest.mark.process
-def test_the_coordinator_loads_the_rules_kernel_while_the_robots_join() -> None:
+@pytest.mark.parametrize("agents", [4, compiled.PAYS_OFF_AGENTS])
+def test_the_coordinator_loads_the_rules_kernel_while_the_robots_join(agents: int) -> None:
     """Not in the first cycle (coordinator/node.py `warm_up`): a coordinator that no robot
-    ever joined has loaded it, and its game is untouched."""
+    ever joined has loaded it if its game plays on the kernels (not a small one, as
+    `simulate` would not), and its game is untouched."""
     code = (
         "import queue, sys\n"
         "from chaincatch.coordinator.engine import start_game\n"
@@ -169,7 +172,8 @@ def test_the_coordinator_loads_the_rules_kernel_while_the_robots_join() -> None:
         "from chaincatch.errors import GameError\n"
         "from chaincatch.protocol.params import make_params\n"
         "from chaincatch.protocol.transport import MemoryBus\n"
-        "start = start_game(make_params(agents=4, seed=1))\n"
+        "agents, loads = int(sys.argv[1]), sys.argv[2] == 'True'\n"
+        "start = start_game(make_params(agents=agents, seed=1))\n"
         "assert 'chaincatch.coordinator.kernels' not in sys.modules\n"
         "try:\n"
         "    run_coordinator(MemoryBus().transport(), queue.SimpleQueue(), start,\n"
@@ -178,11 +182,15 @@ def test_the_coordinator_loads_the_rules_kernel_while_the_robots_join() -> None:
         "    pass\n"
         "else:\n"
         "    raise AssertionError('the robots were never there')\n"
-        "assert 'chaincatch.coordinator.kernels' in sys.modules, 'not loaded'\n"
-        "again = start_game(make_params(agents=4, seed=1))\n"
+        "assert ('chaincatch.coordinator.kernels' in sys.modules) == loads, 'loaded?'\n"
+        "again = start_game(make_params(agents=agents, seed=1))\n"
         "assert start.step == 0 and (start.positions == again.positions).all()\n"
     )
-    subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+    env = {k: v for k, v in os.environ.items() if k != compiled.CORE_ENV}
+    loads = agents >= compiled.PAYS_OFF_AGENTS
+    subprocess.run(
+        [sys.executable, "-c", code, str(agents), str(loads)], check=True, timeout=120, env=env
+    )
 
 
 @settings(max_examples=150, deadline=None)
