@@ -1,13 +1,11 @@
-"""Helpers of the monitor tests: bounded waits, a real `chaincatch play` game to follow, and the headless Chromium fixtures (`browser`, `page`: a page that fails
+"""Helpers of the monitor tests: a real `chaincatch play` game to follow, and the headless Chromium fixtures (`browser`, `page`: a page that fails
 its test if it raised, or if anything opened a dialog on it)."""
 
 from __future__ import annotations
 
 import re
 import subprocess
-import sys
-import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,6 +13,7 @@ from typing import TYPE_CHECKING
 
 import pytest
 
+from chaincatch.deploy.processes import chaincatch_argv
 from chaincatch.monitor.browser import CHROMIUM, launch
 
 if TYPE_CHECKING:  # imported by the fixture, which skips without playwright
@@ -28,15 +27,6 @@ BROWSER = [
         reason="needs Debian's chromium at /usr/bin/chromium (apt-get install chromium)",
     ),
 ]
-
-
-def wait_for(condition: Callable[[], object], what: str, seconds: float = 10.0) -> None:
-    """Poll `condition` until true; fail the test after `seconds`."""
-    deadline = time.monotonic() + seconds
-    while not condition():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what}")
-        time.sleep(0.01)
 
 
 @dataclass
@@ -55,10 +45,7 @@ def play_game(
     """Start `chaincatch play` (coordinator + one process per agent); killed on exit if alive."""
     trace = tmp_path / "play.jsonl"
     process = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "chaincatch",
+        chaincatch_argv(
             "play",
             "--agents",
             str(agents),
@@ -71,7 +58,7 @@ def play_game(
             "--quiet",
             "--json",
             *extra,
-        ],
+        ),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

@@ -2,7 +2,8 @@
 
 They start and stop processes through `chaincatch.deploy.processes` (the one place that
 does: `chaincatch_argv`, `stop`'s SIGINT then SIGKILL after a grace), adding only what a
-test needs on top, such as the output in pipes.
+test needs on top, such as the output in pipes (`run_cli`, `started`). `wait_for` is the
+tests' one poller: every wait for a condition, with a deadline, goes through it.
 """
 
 from __future__ import annotations
@@ -10,12 +11,77 @@ from __future__ import annotations
 import signal
 import socket
 import subprocess
+import sys
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager, suppress
 from pathlib import Path
+from typing import TypeVar
 
-from chaincatch.deploy.processes import GRACE, Process, chaincatch_argv, free_port, spawn, stop
+from chaincatch.deploy.processes import (
+    GRACE,
+    Child,
+    Process,
+    chaincatch_argv,
+    free_port,
+    spawn,
+    stop,
+)
+
+T = TypeVar("T")
+
+
+def wait_for(
+    condition: Callable[[], T],
+    what: str | Callable[[], str],
+    timeout: float = 10.0,
+    *,
+    every: float = 0.02,
+    while_running: Child | None = None,
+) -> T:
+    """Poll `condition` every `every` s until it gives a true value, and return that value.
+
+    AssertionError naming `what` (what is awaited; a function to say it only at the failure,
+    e.g. with a log's tail) after `timeout` s, or as soon as `while_running` has exited
+    without the condition met (a process that is gone will not bring it about).
+    """
+    deadline = time.monotonic() + timeout
+    while True:
+        exited = None if while_running is None else while_running.poll()
+        value = condition()  # after the exit check: what it did before it exited counts
+        if value:
+            return value
+        if exited is not None:
+            raise AssertionError(f"the process exited ({exited}) before {_said(what)}")
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {_said(what)} ({timeout:g} s)")
+        time.sleep(every)
+
+
+def _said(what: str | Callable[[], str]) -> str:
+    return what if isinstance(what, str) else what()
+
+
+def run_cli(
+    *args: str,
+    timeout: float | None = 240,
+    python: str = sys.executable,
+    cwd: str | Path | None = None,
+    env: Mapping[str, str] | None = None,
+    stdin: int | None = None,
+) -> subprocess.CompletedProcess[str]:
+    """`chaincatch ARGS...` (`chaincatch_argv`, run by `python`) to its end, its stdout and
+    stderr captured as text; the exit code is the test's to check."""
+    return subprocess.run(
+        chaincatch_argv(*args, python=python),
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        check=False,
+        cwd=cwd,
+        env=env,
+        stdin=stdin,
+    )
 
 
 @contextmanager
@@ -87,10 +153,13 @@ def interrupt_after_steps(
     """Start `argv`, wait until its trace has `steps` cycles, SIGINT it: (code, out, err)."""
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline and trace_steps(trace) < steps and proc.poll() is None:
-            time.sleep(0.1)
-        assert trace_steps(trace) >= steps, "the game did not start"
+        wait_for(
+            lambda: trace_steps(trace) >= steps,
+            f"the game to start ({steps} cycles)",
+            timeout,
+            every=0.1,
+            while_running=proc,
+        )
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=60)
     finally:
@@ -100,11 +169,9 @@ def interrupt_after_steps(
 
 def wait_for_port(port: int, proc: subprocess.Popen[bytes], timeout: float = 60) -> None:
     """Until something listens on 127.0.0.1:`port` (AssertionError if `proc` exits first)."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        assert proc.poll() is None, "the router exited"
+
+    def listens() -> bool:
         with socket.socket() as sock:
-            if sock.connect_ex(("127.0.0.1", port)) == 0:
-                return
-        time.sleep(0.1)
-    raise AssertionError("the router did not listen")
+            return sock.connect_ex(("127.0.0.1", port)) == 0
+
+    wait_for(listens, f"the router to listen on {port}", timeout, every=0.1, while_running=proc)

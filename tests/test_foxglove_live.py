@@ -20,7 +20,8 @@ from typing import Any
 import pytest
 from foxglove_client import FoxgloveClient
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
-from monitor_cases import play_game, stop_process, wait_for
+from monitor_cases import play_game, stop_process
+from process_cases import wait_for
 from synthetic import synthetic_game
 
 from chaincatch.errors import TransportError

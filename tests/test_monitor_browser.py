@@ -16,7 +16,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import pytest
-from monitor_cases import BROWSER, browser_fixture, page_fixture, play_game, wait_for  # noqa: F401 (fixtures)
+from monitor_cases import BROWSER, browser_fixture, page_fixture, play_game  # noqa: F401 (fixtures)
+from process_cases import wait_for
 from synthetic import looping_game, synthetic_game
 
 from chaincatch.defaults import DEFAULT_GAME

@@ -14,7 +14,8 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from monitor_cases import stop_process, wait_for
+from monitor_cases import stop_process
+from process_cases import wait_for
 from synthetic import synthetic_game, write_trace
 
 from chaincatch.cli import build_parser, main

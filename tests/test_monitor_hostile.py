@@ -19,8 +19,8 @@ from typing import TYPE_CHECKING, Any
 
 import msgpack
 import pytest
-from monitor_cases import BROWSER, browser_fixture, page_fixture, wait_for  # noqa: F401 (fixtures)
-from process_cases import router
+from monitor_cases import BROWSER, browser_fixture, page_fixture  # noqa: F401 (fixtures)
+from process_cases import router, wait_for
 from synthetic import synthetic_game, write_trace
 
 from chaincatch.deploy.processes import free_port

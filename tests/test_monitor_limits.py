@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from monitor_cases import wait_for
+from process_cases import wait_for
 from synthetic import synthetic_game
 
 from chaincatch.monitor.server import SPARE_CONNECTIONS, MonitorServer, Viewers, host_name

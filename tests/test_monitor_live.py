@@ -11,8 +11,8 @@ from typing import Any
 
 import msgpack
 import pytest
-from monitor_cases import play_game, wait_for
-from process_cases import finish, router, started
+from monitor_cases import play_game
+from process_cases import finish, router, started, wait_for
 from synthetic import synthetic_game
 
 from chaincatch.deploy.processes import free_port

@@ -10,7 +10,7 @@ from collections.abc import Iterator
 from typing import Any
 
 import pytest
-from monitor_cases import wait_for
+from process_cases import wait_for
 from synthetic import synthetic_game
 
 from chaincatch.defaults import DEFAULT_GAME
