@@ -16,22 +16,20 @@ from __future__ import annotations
 
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
-from process_cases import trace_steps
+from process_cases import trace_steps, wait_for
 
 from chaincatch.coordinator.engine import simulate
 from chaincatch.coordinator.journal import read_journal
 from chaincatch.deploy.play import PlayOptions, play
-from chaincatch.deploy.processes import free_port
+from chaincatch.deploy.processes import chaincatch_argv, free_port
 from chaincatch.protocol.params import make_params
 
 pytestmark = pytest.mark.integration
 
-CLI = [sys.executable, "-m", "chaincatch"]
 # A random chain: the game lasts to its cap.
 GAME = [
     "--agents",
@@ -57,47 +55,42 @@ def start(argv: list[str], log: Path) -> subprocess.Popen[bytes]:
         )
 
 
-def wait_for_steps(trace: Path, steps: int, proc: subprocess.Popen[bytes]) -> None:
-    deadline = time.monotonic() + 90
-    while time.monotonic() < deadline and trace_steps(trace) < steps and proc.poll() is None:
-        time.sleep(0.02)
-    assert trace_steps(trace) >= steps, "the game did not get going"
-
-
-def wait_for_journal(journal: Path, step: int, proc: subprocess.Popen[bytes]) -> None:
-    deadline = time.monotonic() + 90
-    while time.monotonic() < deadline and proc.poll() is None:
-        if read_journal(journal.read_bytes()).last_step >= step:
-            return
-        time.sleep(0.01)
-    raise AssertionError(f"the resumed game never journaled cycle {step}")
-
-
 @pytest.mark.parametrize("rate", ["25", "0"], ids=["between-cycles", "mid-cycle"])
 def test_a_killed_coordinator_resumes_the_game_from_its_journal(tmp_path: Path, rate: str) -> None:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     trace, journal = tmp_path / "game.jsonl", tmp_path / "game.journal"
     expected = tmp_path / "simulated.jsonl"
-    subprocess.run([*CLI, "simulate", *GAME, "--trace", str(expected)], check=True)
-    coordinator = [
-        *CLI, "coordinator", "--game", "resume", *GAME, "--listen", endpoint,
+    subprocess.run(chaincatch_argv("simulate", *GAME, "--trace", str(expected)), check=True)
+    coordinator = chaincatch_argv(
+        "coordinator", "--game", "resume", *GAME, "--listen", endpoint,
         "--trace", str(trace), "--journal", str(journal), "--rate", rate,
-    ]  # fmt: skip
+    )  # fmt: skip
     log = tmp_path / "coordinator.log"
     first = start(coordinator, log)
     agents = [
-        start([*CLI, "agent", "--robot", f"robot-{i}", "--game", "resume", "--connect", endpoint],
-              tmp_path / f"robot-{i}.log")
+        start(chaincatch_argv("agent", "--robot", f"robot-{i}", "--game", "resume",
+                              "--connect", endpoint), tmp_path / f"robot-{i}.log")
         for i in range(4)
     ]  # fmt: skip
     try:
-        wait_for_steps(trace, KILL_AFTER, first)
+        wait_for(
+            lambda: trace_steps(trace) >= KILL_AFTER,
+            "the game to get going",
+            90,
+            while_running=first,
+        )
         first.send_signal(signal.SIGKILL)
         first.wait(10)
         killed_at = read_journal(journal.read_bytes()).last_step
         restarted = time.monotonic()
         second = start(coordinator, log)
-        wait_for_journal(journal, killed_at + 1, second)  # fsynced each cycle: no buffer lag
+        wait_for(  # fsynced each cycle: no buffer lag
+            lambda: read_journal(journal.read_bytes()).last_step > killed_at,
+            f"the resumed game to journal cycle {killed_at + 1}",
+            90,
+            every=0.01,
+            while_running=second,
+        )
         print(f"\nkilled after cycle {killed_at}; the next cycle {time.monotonic() - restarted:.2f} s "
               "after the restart (process start included)")  # fmt: skip
         assert second.wait(120) == 0, log.read_text()

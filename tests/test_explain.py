@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -12,6 +10,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pytest
 from gamecases import state
+from process_cases import run_cli
 
 from chaincatch.agent import strategies as S
 from chaincatch.agent.explain import cost_terms, explain
@@ -27,7 +26,6 @@ if TYPE_CHECKING:  # the page fixture skips without playwright
     from playwright.sync_api import Page
 
 SAMPLE = Path(__file__).parent / "plugins" / "sample.py"
-CLI = [sys.executable, "-m", "chaincatch"]
 GAME = ["--agents", "6", "--seed", "1", "--max-steps", "40", "--width", "30", "--height", "30"]
 SPEC_STEP_KEYS = {"type", "step", "positions", "roles", "chain", "catches", "rejected", "missed"}
 
@@ -80,10 +78,6 @@ def test_a_plugin_names_its_own_terms() -> None:
     s = state([(10, 10), (13, 10)], "ce", escapee=f"{SAMPLE}:naive_terms")
     e = explain(s)[1]
     assert set(e["terms"]) == {"maxconstant", "away"}
-
-
-def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=240, check=False)
 
 
 def lines(path: Path) -> list[dict[str, Any]]:

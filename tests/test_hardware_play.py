@@ -7,17 +7,15 @@ and the `--json` result are simulate's, byte for byte, and SIGINT stops the whol
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 from mcap_cases import check_against_trace, on, read_mcap, trace_lines
-from process_cases import interrupt_after_steps
+from process_cases import interrupt_after_steps, run_cli
+
+from chaincatch.deploy.processes import chaincatch_argv
 
 pytestmark = pytest.mark.integration
-
-CLI = [sys.executable, "-m", "chaincatch"]
 
 CASES = [
     ["--agents", "5", "--width", "20", "--height", "20", "--seed", "3"],
@@ -40,30 +38,22 @@ CASES = [
 ]
 
 
-def run_cli(args: list[str], timeout: float = 240) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [*CLI, *args], capture_output=True, text=True, timeout=timeout, check=False
-    )
-
-
 @pytest.mark.parametrize("game", CASES, ids=lambda g: "-".join(g[1::2][:4]))
 def test_a_hardware_game_is_the_game_simulate_plays(tmp_path: Path, game: list[str]) -> None:
     mcap = tmp_path / "hw.mcap"
     played = run_cli(
-        [
-            "play",
-            "--hardware",
-            "emulated",
-            *game,
-            "--json",
-            "--trace",
-            str(tmp_path / "hw.jsonl"),
-            "--mcap",
-            str(mcap),
-        ]
+        "play",
+        "--hardware",
+        "emulated",
+        *game,
+        "--json",
+        "--trace",
+        str(tmp_path / "hw.jsonl"),
+        "--mcap",
+        str(mcap),
     )
     assert played.returncode == 0, played.stderr
-    simulated = run_cli(["simulate", *game, "--json", "--trace", str(tmp_path / "sim.jsonl")])
+    simulated = run_cli("simulate", *game, "--json", "--trace", str(tmp_path / "sim.jsonl"))
     assert simulated.returncode == 0, simulated.stderr
     assert (tmp_path / "hw.jsonl").read_bytes() == (tmp_path / "sim.jsonl").read_bytes()
     assert played.stdout == simulated.stdout
@@ -82,8 +72,7 @@ def test_sigint_stops_a_hardware_game_and_every_process_it_started(tmp_path: Pat
     trace = tmp_path / "hw.jsonl"
     logs = tmp_path / "agents"
     code, out, err = interrupt_after_steps(
-        [
-            *CLI,
+        chaincatch_argv(
             "play",
             "--hardware",
             "emulated",
@@ -96,7 +85,7 @@ def test_sigint_stops_a_hardware_game_and_every_process_it_started(tmp_path: Pat
             str(trace),
             "--agent-logs",
             str(logs),
-        ],
+        ),
         trace,
     )
     assert code == 0, err
@@ -105,7 +94,7 @@ def test_sigint_stops_a_hardware_game_and_every_process_it_started(tmp_path: Pat
 
 
 def test_more_robots_than_a_gateway_drives_is_a_clear_error_before_any_process() -> None:
-    done = run_cli(["play", "--hardware", "emulated", "--agents", "1001"], timeout=60)
+    done = run_cli("play", "--hardware", "emulated", "--agents", "1001", timeout=60)
     assert done.returncode == 2, done.stderr
     assert "1001 robots; a game's one gateway drives at most 1000" in done.stderr
     assert "chaincatch play: game" not in done.stderr  # no coordinator, agent or gateway began

@@ -12,23 +12,21 @@ import json
 import os
 import socket
 import subprocess
-import sys
-import time
 from pathlib import Path
 from typing import Any
 
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from process_cases import run_cli, wait_for
 
 from chaincatch.coordinator.engine import cycles, start_game
 from chaincatch.coordinator.journal import JournalError, JournalFile
 from chaincatch.coordinator.journal_checks import broken_invariant
-from chaincatch.deploy.processes import free_port
+from chaincatch.deploy.processes import chaincatch_argv, free_port
 from chaincatch.protocol.params import make_params
 
 PARAMS = make_params(agents=6, width=20, height=20, max_steps=40, seed=7, catch_by="any")
-CLI = [sys.executable, "-m", "chaincatch"]
 
 
 def write(path: Path, n: int, params: Any = PARAMS) -> None:
@@ -204,34 +202,27 @@ def test_the_journal_of_a_finished_game_is_not_resumed(tmp_path: Path) -> None:
 # --- one coordinator a journal --------------------------------------------------------------
 
 
-
 def coordinator(journal: Path, *more: str) -> list[str]:
+    """The arguments of `chaincatch coordinator` on `journal`."""
     return [
-        *CLI, "coordinator", "--game", f"owned-{os.getpid()}-{journal.parent.name}",
+        "coordinator", "--game", f"owned-{os.getpid()}-{journal.parent.name}",
         "--agents", "3", "--seed", "5", "--width", "20", "--height", "20", "--max-steps", "60",
         "--listen", f"tcp/127.0.0.1:{free_port()}", "--journal", str(journal),
         "--join-timeout", "30", *more,
     ]  # fmt: skip
 
 
-def wait_for(condition: Any, proc: subprocess.Popen[bytes], what: str) -> None:
-    deadline = time.monotonic() + 30
-    while time.monotonic() < deadline and proc.poll() is None:
-        if condition():
-            return
-        time.sleep(0.02)
-    raise AssertionError(f"{what} (exit {proc.poll()})")
-
-
 @pytest.mark.process
 def test_a_second_coordinator_on_one_journal_is_refused_naming_the_first(tmp_path: Path) -> None:
     journal = tmp_path / "game.journal"
     log = (tmp_path / "first.log").open("wb")
-    first = subprocess.Popen(coordinator(journal), stdin=subprocess.DEVNULL, stderr=log)
+    first = subprocess.Popen(
+        chaincatch_argv(*coordinator(journal)), stdin=subprocess.DEVNULL, stderr=log
+    )
     try:
         wait_for(lambda: b"waiting for 3 robots" in (tmp_path / "first.log").read_bytes(),
-                 first, "the first coordinator did not start")  # fmt: skip
-        second = subprocess.run(coordinator(journal), capture_output=True, text=True, timeout=60)
+                 "the first coordinator to start", 30, while_running=first)  # fmt: skip
+        second = run_cli(*coordinator(journal), timeout=60)
         assert second.returncode == 2, second.stderr
         assert second.stderr.count("\n") == 1 and "Traceback" not in second.stderr
         assert (
@@ -241,7 +232,7 @@ def test_a_second_coordinator_on_one_journal_is_refused_naming_the_first(tmp_pat
         first.kill()  # kill -9: the kernel drops the lock
         first.wait(10)
         third = subprocess.Popen(
-            coordinator(journal), stdin=subprocess.DEVNULL, stderr=subprocess.PIPE
+            chaincatch_argv(*coordinator(journal)), stdin=subprocess.DEVNULL, stderr=subprocess.PIPE
         )
         try:
             line = third.stderr.readline() if third.stderr else b""
@@ -260,7 +251,7 @@ def test_a_second_coordinator_on_one_journal_is_refused_naming_the_first(tmp_pat
 def test_a_damaged_journal_is_one_line_and_exit_2_from_the_command_line(tmp_path: Path) -> None:
     journal = tmp_path / "game.journal"
     journal.write_text('{"type":"journal","version":1,"header":{}}\n[1, 2]\n')
-    ran = subprocess.run(coordinator(journal), capture_output=True, text=True, timeout=60)
+    ran = run_cli(*coordinator(journal), timeout=60)
     assert ran.returncode == 2
     assert ran.stderr.strip().endswith("give another --journal") and ran.stderr.count("\n") == 1
     assert f"{journal}:1: the journal record lacks game" in ran.stderr

@@ -11,25 +11,22 @@ from __future__ import annotations
 
 import os
 import subprocess
-import sys
-import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
 from mcap_cases import on, read_mcap
-from process_cases import trace_steps
+from process_cases import run_cli, trace_steps, wait_for
 
 from chaincatch.coordinator.engine import cycles, start_game
 from chaincatch.coordinator.journal import JournalFile, read_journal
 from chaincatch.coordinator.trace import dumps, header_line
-from chaincatch.deploy.processes import free_port
+from chaincatch.deploy.processes import chaincatch_argv, free_port
 from chaincatch.protocol.params import make_params
 
 pytestmark = pytest.mark.integration
 
-CLI = [sys.executable, "-m", "chaincatch"]
 GAME = ["--agents", "3", "--seed", "5", "--width", "20", "--height", "20", "--max-steps", "80",
         "--chain", "random"]  # fmt: skip
 JOURNAL = Path("game.journal")  # the default: beside the test's other files
@@ -37,10 +34,11 @@ PARAMS = make_params(agents=3, seed=5, width=20, height=20, max_steps=80, chain=
 
 
 def coordinator(tmp_path: Path, *outputs: str, journal: Path | None = JOURNAL) -> list[str]:
-    """The coordinator's command line; its journal `tmp_path/game.journal` unless given."""
+    """The coordinator's arguments (`chaincatch coordinator ...`); its journal
+    `tmp_path/game.journal` unless given."""
     path = tmp_path / "game.journal" if journal is JOURNAL else journal
     return [
-        *CLI, "coordinator", "--game", f"jp-{os.getpid()}-{tmp_path.name}", *GAME,
+        "coordinator", "--game", f"jp-{os.getpid()}-{tmp_path.name}", *GAME,
         "--listen", f"tcp/127.0.0.1:{free_port()}", "--join-timeout", "30",
         *(["--journal", str(path)] if path else []), *outputs,
     ]  # fmt: skip
@@ -60,8 +58,8 @@ def agents(argv: list[str], tmp_path: Path) -> Iterator[list[subprocess.Popen[by
     for i in range(3):
         with (tmp_path / f"robot-{i}.log").open("ab") as log:
             procs.append(subprocess.Popen(
-                [*CLI, "agent", "--robot", f"robot-{i}", "--game", game_of(argv),
-                 "--connect", endpoint_of(argv), "--coordinator-grace", "60"],
+                chaincatch_argv("agent", "--robot", f"robot-{i}", "--game", game_of(argv),
+                                "--connect", endpoint_of(argv), "--coordinator-grace", "60"),
                 stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=log,
             ))  # fmt: skip
     try:
@@ -73,10 +71,8 @@ def agents(argv: list[str], tmp_path: Path) -> Iterator[list[subprocess.Popen[by
             proc.wait(10)
 
 
-def run(argv: list[str]) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        argv, stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=120
-    )
+def run(args: list[str]) -> subprocess.CompletedProcess[str]:
+    return run_cli(*args, timeout=120, stdin=subprocess.DEVNULL)
 
 
 @contextmanager
@@ -98,7 +94,7 @@ def make_room(disk: Path) -> None:
 
 def simulated(tmp_path: Path) -> str:
     expected = tmp_path / "simulated.jsonl"
-    subprocess.run([*CLI, "simulate", *GAME, "--trace", str(expected)], check=True)
+    subprocess.run(chaincatch_argv("simulate", *GAME, "--trace", str(expected)), check=True)
     return expected.read_text()
 
 
@@ -143,20 +139,15 @@ def test_a_full_disk_while_writing_the_trace_is_one_line(tmp_path: Path) -> None
     assert f"cannot write the trace {trace}: No space left on device" in one_line(full.stderr)
 
 
-def wait_for(condition: Callable[[], bool], proc: subprocess.Popen[bytes], what: str) -> None:
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and proc.poll() is None and not condition():
-        time.sleep(0.02)
-    assert condition(), f"{what} (exit {proc.poll()})"
-
-
 def test_the_same_command_line_with_mcap_resumes_after_a_kill(tmp_path: Path) -> None:
     pytest.importorskip("foxglove")
     trace, mcap = tmp_path / "game.jsonl", tmp_path / "game.mcap"
     argv = coordinator(tmp_path, "--trace", str(trace), "--mcap", str(mcap), "--rate", "40")
     with agents(argv, tmp_path) as robots:
-        first = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        wait_for(lambda: trace_steps(trace) >= 15, first, "the game did not get going")
+        first = subprocess.Popen(
+            chaincatch_argv(*argv), stdin=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+        )
+        wait_for(lambda: trace_steps(trace) >= 15, "the game to get going", 60, while_running=first)
         first.kill()
         first.wait(10)
         again = run(argv)
@@ -164,7 +155,7 @@ def test_the_same_command_line_with_mcap_resumes_after_a_kill(tmp_path: Path) ->
         assert [r.wait(60) for r in robots] == [0, 0, 0]
     assert trace.read_text() == simulated(tmp_path)
     states = on(read_mcap(mcap), "/state")
-    played = trace.read_text().count('"type":"step"')
+    played = trace_steps(trace)
     assert [s["step"] for s in states] == list(range(played + 1))  # the start, every cycle once
     assert len(on(read_mcap(mcap), "/result")) == 1
 
@@ -200,7 +191,7 @@ def test_a_trace_of_the_journal_game_is_continued_and_another_is_not(tmp_path: P
     header = header_line(start_game(PARAMS))
     ours = tmp_path / "ours.jsonl"
     ours.write_text(dumps(header) + "\n")
-    going = subprocess.Popen(coordinator(tmp_path, "--trace", str(ours)),
+    going = subprocess.Popen(chaincatch_argv(*coordinator(tmp_path, "--trace", str(ours))),
                              stdin=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)  # fmt: skip
     try:
         line = going.stderr.readline() if going.stderr else ""

@@ -8,25 +8,19 @@ cycle's monitor frame goes out) span at least 29 periods over 30 cycles.
 from __future__ import annotations
 
 import itertools
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 from mcap_cases import read_mcap
+from process_cases import run_cli
 
 from chaincatch.cli import build_parser
 from chaincatch.deploy.play_cli import pace
 
 pytestmark = pytest.mark.integration
 
-CLI = [sys.executable, "-m", "chaincatch"]
 GAME = ["--agents", "5", "--seed", "4", "--max-steps", "30"]
 RATE = 20.0
-
-
-def run(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=240, check=False)
 
 
 def test_a_paced_game_is_the_same_game_with_cycles_at_least_one_period_apart(
@@ -34,11 +28,11 @@ def test_a_paced_game_is_the_same_game_with_cycles_at_least_one_period_apart(
 ) -> None:
     paced, plain = tmp_path / "paced.jsonl", tmp_path / "simulate.jsonl"
     mcap = tmp_path / "paced.mcap"
-    played = run(
+    played = run_cli(
         "play", *GAME, "--rate", f"{RATE:g}", "--trace", str(paced), "--mcap", str(mcap), "--json"
     )
     assert played.returncode == 0, played.stderr
-    simulated = run("simulate", *GAME, "--trace", str(plain), "--json")
+    simulated = run_cli("simulate", *GAME, "--trace", str(plain), "--json")
     assert simulated.returncode == 0, simulated.stderr
     assert played.stdout == simulated.stdout
     assert paced.read_bytes() == plain.read_bytes()
@@ -56,7 +50,7 @@ def test_a_paced_game_is_the_same_game_with_cycles_at_least_one_period_apart(
 @pytest.mark.parametrize("command", ["play", "coordinator"])
 @pytest.mark.parametrize("rate", ["-1", "nan", "inf"])
 def test_a_rate_that_is_not_a_rate_is_one_line_and_exit_2(command: str, rate: str) -> None:
-    done = run(command, "--rate", rate)
+    done = run_cli(command, "--rate", rate)
     assert done.returncode == 2, done.stderr
     assert done.stderr.count("\n") == 1 and "--rate" in done.stderr and "as fast as" in done.stderr
 

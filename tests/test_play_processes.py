@@ -9,23 +9,15 @@ from __future__ import annotations
 import json
 import os
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
-from process_cases import interrupt_after_steps, started
+from process_cases import interrupt_after_steps, run_cli, started
+
+from chaincatch.deploy.processes import chaincatch_argv
 
 pytestmark = pytest.mark.integration
-
-CLI = [sys.executable, "-m", "chaincatch"]
-
-
-def run_cli(args: list[str], timeout: float = 240) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [*CLI, *args], capture_output=True, text=True, timeout=timeout, check=False
-    )
 
 
 CASES = [
@@ -77,9 +69,9 @@ CASES = [
 
 @pytest.mark.parametrize("game", CASES, ids=lambda g: "-".join(g[1::2][:4]))
 def test_play_writes_the_trace_and_result_of_simulate(tmp_path: Path, game: list[str]) -> None:
-    played = run_cli(["play", *game, "--json", "--trace", str(tmp_path / "play.jsonl")])
+    played = run_cli("play", *game, "--json", "--trace", str(tmp_path / "play.jsonl"))
     assert played.returncode == 0, played.stderr
-    simulated = run_cli(["simulate", *game, "--json", "--trace", str(tmp_path / "sim.jsonl")])
+    simulated = run_cli("simulate", *game, "--json", "--trace", str(tmp_path / "sim.jsonl"))
     assert simulated.returncode == 0, simulated.stderr
     assert (tmp_path / "play.jsonl").read_bytes() == (tmp_path / "sim.jsonl").read_bytes()
     assert json.loads(played.stdout) == json.loads(simulated.stdout)
@@ -89,7 +81,9 @@ def test_play_writes_the_trace_and_result_of_simulate(tmp_path: Path, game: list
 def test_play_stops_cleanly_on_sigint(tmp_path: Path) -> None:
     trace = tmp_path / "play.jsonl"
     code, out, err = interrupt_after_steps(
-        [*CLI, "play", "--agents", "4", "--max-steps", "3000", "--json", "--trace", str(trace)],
+        chaincatch_argv(
+            "play", "--agents", "4", "--max-steps", "3000", "--json", "--trace", str(trace)
+        ),
         trace,
     )
     assert code == 0, err
@@ -102,9 +96,9 @@ def test_play_stops_cleanly_on_sigint(tmp_path: Path) -> None:
 @pytest.mark.skipif(os.environ.get("CHAINCATCH_SKIP_SLOW") == "1", reason="slow test skipped")
 def test_play_runs_100_agents_on_this_machine(tmp_path: Path) -> None:
     game = ["--agents", "100", "--seed", "7", "--max-steps", "30"]
-    played = run_cli(["play", *game, "--json", "--trace", str(tmp_path / "p.jsonl")], 400)
+    played = run_cli("play", *game, "--json", "--trace", str(tmp_path / "p.jsonl"), timeout=400)
     assert played.returncode == 0, played.stderr[-2000:]
-    simulated = run_cli(["simulate", *game, "--trace", str(tmp_path / "s.jsonl")])
+    simulated = run_cli("simulate", *game, "--trace", str(tmp_path / "s.jsonl"))
     assert simulated.returncode == 0, simulated.stderr
     assert (tmp_path / "p.jsonl").read_bytes() == (tmp_path / "s.jsonl").read_bytes()
 

@@ -5,37 +5,30 @@ from __future__ import annotations
 import json
 import logging
 import subprocess
-import sys
-import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 from gamecases import state
+from process_cases import run_cli, wait_for
 
 from chaincatch.agent import plugins
 from chaincatch.agent import strategies as S
 from chaincatch.agent.node import AgentSettings, take_strategies
 from chaincatch.coordinator.engine import simulate
+from chaincatch.deploy.processes import chaincatch_argv
 from chaincatch.errors import ConfigError, StrategyError
 from chaincatch.experiment.plan import chain_method, parse_names
 from chaincatch.protocol.params import ESCAPEE_STRATEGIES, make_params
 
 HERE = Path(__file__).parent
 SAMPLE = HERE / "plugins" / "sample.py"
-CLI = [sys.executable, "-m", "chaincatch"]
 GAME: dict[str, Any] = {"agents": 6, "seed": 3, "max_steps": 200, "width": 30, "height": 30}
 
 
 def sample(fn: str) -> str:
     return f"{SAMPLE}:{fn}"
-
-
-def run_cli(args: list[str], cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [*CLI, *args], capture_output=True, text=True, timeout=240, check=False, cwd=cwd
-    )
 
 
 def without_names(result: dict[str, Any]) -> dict[str, Any]:
@@ -84,7 +77,7 @@ def test_a_bad_plugin_is_an_error_that_names_it(fn: str, says: str) -> None:
 
 @pytest.mark.process
 def test_simulate_with_a_bad_plugin_exits_2_with_one_line(tmp_path: Path) -> None:
-    done = run_cli(["simulate", "--agents", "4", "--escapee", sample("nan"), "--json"])
+    done = run_cli("simulate", "--agents", "4", "--escapee", sample("nan"), "--json")
     assert done.returncode == 2
     assert done.stdout == ""
     assert done.stderr.count("\n") == 1 and "sample.py:nan" in done.stderr
@@ -100,7 +93,7 @@ def test_simulate_with_a_bad_plugin_exits_2_with_one_line(tmp_path: Path) -> Non
 )
 @pytest.mark.process
 def test_unknown_names_exit_2_before_the_game(tmp_path: Path, name: str, says: str) -> None:
-    done = run_cli(["simulate", "--escapee", name], cwd=tmp_path)
+    done = run_cli("simulate", "--escapee", name, cwd=tmp_path)
     assert done.returncode == 2, done.stderr
     assert says in done.stderr and "Traceback" not in done.stderr
 
@@ -125,16 +118,16 @@ def test_an_agent_that_cannot_load_its_strategy_refuses_its_seat() -> None:
 
 @pytest.mark.process
 def test_play_with_a_plugin_that_does_not_load_stops_before_starting(tmp_path: Path) -> None:
-    done = run_cli(["play", "--agents", "3", "--escapee", "missing.py:fn"], cwd=tmp_path)
+    done = run_cli("play", "--agents", "3", "--escapee", "missing.py:fn", cwd=tmp_path)
     assert done.returncode == 2 and "no file missing.py" in done.stderr
 
 
 @pytest.mark.integration
 def test_play_with_a_plugin_is_the_game_of_simulate(tmp_path: Path) -> None:
     game = ["--agents", "5", "--seed", "2", "--max-steps", "60", "--escapee", sample("naive_terms")]
-    played = run_cli(["play", *game, "--json", "--trace", str(tmp_path / "play.jsonl")])
+    played = run_cli("play", *game, "--json", "--trace", str(tmp_path / "play.jsonl"))
     assert played.returncode == 0, played.stderr
-    simulated = run_cli(["simulate", *game, "--json", "--trace", str(tmp_path / "sim.jsonl")])
+    simulated = run_cli("simulate", *game, "--json", "--trace", str(tmp_path / "sim.jsonl"))
     assert (tmp_path / "play.jsonl").read_bytes() == (tmp_path / "sim.jsonl").read_bytes()
     assert played.stdout == simulated.stdout
 
@@ -144,7 +137,7 @@ def test_play_with_a_raising_plugin_misses_the_moves_and_logs_why(tmp_path: Path
     game = ["--agents", "3", "--seed", "1", "--max-steps", "3", "--deadline", "1.5"]
     logs = tmp_path / "logs"
     played = run_cli(
-        ["play", *game, "--escapee", sample("raises"), "--json", "--agent-logs", str(logs)]
+        "play", *game, "--escapee", sample("raises"), "--json", "--agent-logs", str(logs)
     )
     assert played.returncode == 0, played.stderr
     result = json.loads(played.stdout)
@@ -188,19 +181,18 @@ def test_a_robot_whose_plugin_is_missing_refuses_its_seat_over_zenoh(tmp_path: P
     said = tmp_path / "coordinator.err"
     with said.open("wb") as err:
         coordinator = subprocess.Popen(
-            [*CLI, "coordinator", *game, "--escapee", "mine.py:naive_terms", "--listen",
-             endpoint, "--join-timeout", "20", "--quiet"],
+            chaincatch_argv("coordinator", *game, "--escapee", "mine.py:naive_terms",
+                            "--listen", endpoint, "--join-timeout", "20", "--quiet"),
             cwd=plugin_dir, stdout=subprocess.DEVNULL, stderr=err,
         )  # fmt: skip
     try:
-        agent = subprocess.run(
-            [*CLI, "agent", "--robot", "b", "--game", "refuse", "--connect", endpoint,
-             "--join-timeout", "20"],
-            cwd=elsewhere, capture_output=True, text=True, timeout=60, check=False,
+        agent = run_cli(
+            "agent", "--robot", "b", "--game", "refuse", "--connect", endpoint,
+            "--join-timeout", "20", timeout=60, cwd=elsewhere,
         )  # fmt: skip
-        deadline = time.monotonic() + 10  # the coordinator hears it, long before its timeout
-        while "declined its seat" not in said.read_text() and time.monotonic() < deadline:
-            time.sleep(0.05)
+        wait_for(  # the coordinator hears it, long before its timeout
+            lambda: "declined its seat" in said.read_text(), "the declined seat", 10
+        )
     finally:
         coordinator.terminate()
         coordinator.wait(timeout=30)
@@ -221,6 +213,6 @@ def test_a_scenario_names_a_plugin(tmp_path: Path) -> None:
     )
     given, _ = load_scenario(scenario)
     assert make_params(**given).escapee == sample("naive_terms")
-    done = run_cli(["simulate", "--scenario", str(scenario), "--max-steps", "20", "--json"])
+    done = run_cli("simulate", "--scenario", str(scenario), "--max-steps", "20", "--json")
     assert done.returncode == 0, done.stderr
     assert json.loads(done.stdout)["escapee"] == sample("naive_terms")

@@ -9,28 +9,19 @@ then dials them as a careless user would.
 from __future__ import annotations
 
 import json
-import socket
 import subprocess
-import sys
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
-from process_cases import wait_for_port
+from process_cases import run_cli, wait_for_port
 
+from chaincatch.deploy.processes import chaincatch_argv, free_port
 from chaincatch.protocol.zconfig import zenoh_words
 
 pytestmark = pytest.mark.integration
 pytest.importorskip("cryptography")
-
-CLI = [sys.executable, "-m", "chaincatch"]
-
-
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
 
 
 def deployment(port: int) -> str:
@@ -55,12 +46,14 @@ def routers(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Routers]:
     tls_port, plain_port = free_port(), free_port()
     for name in ("ours", "theirs"):
         (base / f"{name}.toml").write_text(deployment(tls_port))
-        subprocess.run([*CLI, "secure", str(base / f"{name}.toml"), "--out", str(base / name)],
-                       check=True, capture_output=True)  # fmt: skip
+        subprocess.run(
+            chaincatch_argv("secure", str(base / f"{name}.toml"), "--out", str(base / name)),
+            check=True, capture_output=True,
+        )  # fmt: skip
     procs = [
-        subprocess.Popen([*CLI, "router", "--config", str(base / "ours" / "router.json5")],
+        subprocess.Popen(chaincatch_argv("router", "--config", str(base / "ours" / "router.json5")),
                          stdin=subprocess.DEVNULL, stderr=subprocess.DEVNULL),
-        subprocess.Popen([*CLI, "router", "--listen", f"tcp/127.0.0.1:{plain_port}"],
+        subprocess.Popen(chaincatch_argv("router", "--listen", f"tcp/127.0.0.1:{plain_port}"),
                          stdin=subprocess.DEVNULL, stderr=subprocess.DEVNULL),
     ]  # fmt: skip
     try:
@@ -75,9 +68,9 @@ def routers(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Routers]:
 
 def agent(*argv: str) -> str:
     """The one line a refused `chaincatch agent --robot fb1` prints (exit code checked)."""
-    ran = subprocess.run(
-        [*CLI, "agent", "--robot", "fb1", "--game", "sess", "--join-timeout", "1", *argv],
-        stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=60,
+    ran = run_cli(
+        "agent", "--robot", "fb1", "--game", "sess", "--join-timeout", "1", *argv,
+        timeout=60, stdin=subprocess.DEVNULL,
     )  # fmt: skip
     assert ran.returncode in (1, 2), ran.stderr
     assert "Traceback" not in ran.stderr and ".rs:" not in ran.stderr, ran.stderr

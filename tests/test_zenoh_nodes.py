@@ -10,8 +10,6 @@ from __future__ import annotations
 import queue
 import signal
 import subprocess
-import sys
-import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -21,9 +19,9 @@ import msgpack
 import pytest
 import zenoh
 from mcap_cases import check_against_trace, read_mcap, trace_lines
-from process_cases import finish, router, started
+from process_cases import finish, router, started, trace_steps, wait_for
 
-from chaincatch.deploy.processes import free_port
+from chaincatch.deploy.processes import chaincatch_argv, free_port
 from chaincatch.monitor.frames import check_header, check_result, check_step
 from chaincatch.protocol import keys
 from chaincatch.protocol.transport import Asked, Inbox, next_event
@@ -31,8 +29,6 @@ from chaincatch.protocol.zconfig import ZenohOptions, build_config
 from chaincatch.protocol.zenoh_transport import ZenohTransport
 
 pytestmark = pytest.mark.integration
-
-CLI = [sys.executable, "-m", "chaincatch"]
 
 
 def test_two_games_share_one_router(tmp_path: Path) -> None:
@@ -85,8 +81,7 @@ def test_two_games_share_one_router(tmp_path: Path) -> None:
         code, _out, err = results[game]
         assert code == 0, err
         sim = subprocess.run(
-            [
-                *CLI,
+            chaincatch_argv(
                 "simulate",
                 "--agents",
                 "3",
@@ -95,7 +90,7 @@ def test_two_games_share_one_router(tmp_path: Path) -> None:
                 *options,
                 "--trace",
                 str(tmp_path / f"sim-{game}.jsonl"),
-            ],
+            ),
             capture_output=True,
             check=True,
         )
@@ -158,14 +153,14 @@ def test_the_monitor_feed_carries_frames_the_monitor_accepts() -> None:
 
 
 def ask_header(session: zenoh.Session) -> dict[str, Any]:
-    deadline = time.monotonic() + 20
-    while time.monotonic() < deadline:
+    def answer() -> dict[str, Any] | None:
         for reply in session.get(keys.monitor_header("mon"), timeout=2.0):
             if reply.ok is not None:
                 header: dict[str, Any] = msgpack.unpackb(reply.ok.payload.to_bytes())
                 return header
-        time.sleep(0.2)
-    raise AssertionError("the coordinator never answered monitor/header")
+        return None
+
+    return wait_for(answer, "the coordinator to answer monitor/header", 20, every=0.2)
 
 
 def test_the_coordinator_names_the_robots_that_did_not_come() -> None:
@@ -269,11 +264,7 @@ def test_an_agent_stopped_mid_game_exits_0_and_the_game_goes_on(tmp_path: Path) 
         started("agent", "--robot", "robot-1", "--game", "mid", "--connect", endpoint),
         started("agent", "--robot", "robot-2", "--game", "mid", "--connect", endpoint) as leaving,
     ):
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and (
-            not trace.exists() or trace.read_text().count('"step"') < 20
-        ):
-            time.sleep(0.05)
+        wait_for(lambda: trace_steps(trace) >= 10, "10 cycles", 60)
         leaving.send_signal(signal.SIGINT)
         assert finish(leaving, 30)[0] == 0
         code, _, err = finish(coord, 120)
