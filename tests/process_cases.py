@@ -8,6 +8,7 @@ tests' one poller: every wait for a condition, with a deadline, goes through it.
 
 from __future__ import annotations
 
+import json
 import signal
 import socket
 import subprocess
@@ -16,7 +17,7 @@ import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager, suppress
 from pathlib import Path
-from typing import TypeVar
+from typing import Any, TypeVar
 
 from chaincatch.deploy.processes import (
     GRACE,
@@ -52,9 +53,9 @@ def wait_for(
         if value:
             return value
         if exited is not None:
-            raise AssertionError(f"the process exited ({exited}) before {_said(what)}")
+            raise AssertionError(f"the process exited ({exited}) while waiting for {_said(what)}")
         if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {_said(what)} ({timeout:g} s)")
+            raise AssertionError(f"timed out after {timeout:g} s waiting for {_said(what)}")
         time.sleep(every)
 
 
@@ -69,15 +70,16 @@ def run_cli(
     cwd: str | Path | None = None,
     env: Mapping[str, str] | None = None,
     stdin: int | None = None,
+    check: bool = False,
 ) -> subprocess.CompletedProcess[str]:
     """`chaincatch ARGS...` (`chaincatch_argv`, run by `python`) to its end, its stdout and
-    stderr captured as text; the exit code is the test's to check."""
+    stderr captured as text; the exit code is the test's to check (or `check`'s)."""
     return subprocess.run(
         chaincatch_argv(*args, python=python),
         capture_output=True,
         text=True,
         timeout=timeout,
-        check=False,
+        check=check,
         cwd=cwd,
         env=env,
         stdin=stdin,
@@ -147,6 +149,15 @@ def trace_steps(trace: Path) -> int:
         return 0
 
 
+def step_lines(trace: Path) -> list[dict[str, Any]]:
+    """The step lines a (possibly still growing) trace holds so far, parsed (a line still
+    being written is left out)."""
+    if not trace.exists():
+        return []
+    lines = [json.loads(ln) for ln in trace.read_text().splitlines() if ln.endswith("}")]
+    return [line for line in lines if line.get("type") == "step"]
+
+
 def interrupt_after_steps(
     argv: list[str], trace: Path, steps: int = 5, timeout: float = 120
 ) -> tuple[int, str, str]:
@@ -165,6 +176,26 @@ def interrupt_after_steps(
     finally:
         stop(proc)
     return proc.returncode, out, err
+
+
+def children_of(pid: int) -> list[int]:
+    """The pids of the children of process `pid` right now (Linux /proc)."""
+    found = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        found += [int(c) for c in (task / "children").read_text().split()]
+    return found
+
+
+def wait_for_rows(results: Path, rows: int, proc: Child, timeout: float) -> None:
+    """Until the results file of a running `chaincatch experiment` (`proc`) holds more than
+    `rows` lines."""
+    wait_for(
+        lambda: results.exists() and results.read_text().count("\n") > rows,
+        f"{rows} rows in {results}",
+        timeout,
+        every=0.05,
+        while_running=proc,
+    )
 
 
 def wait_for_port(port: int, proc: subprocess.Popen[bytes], timeout: float = 60) -> None:

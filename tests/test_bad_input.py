@@ -11,10 +11,10 @@ from __future__ import annotations
 import json
 import os
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from process_cases import run_cli
 
 pytestmark = pytest.mark.process  # every test here starts the command as a process
 
@@ -485,14 +485,8 @@ def folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def run_case(argv: list[str], folder: Path) -> subprocess.CompletedProcess[str]:
     env = {**os.environ, "PYTHONPATH": str(folder / "guard")}
-    return subprocess.run(
-        [sys.executable, "-m", "chaincatch", *(a.format(d=folder) for a in argv)],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
-        env=env,
-        stdin=subprocess.DEVNULL,
+    return run_cli(
+        *(a.format(d=folder) for a in argv), timeout=120, env=env, stdin=subprocess.DEVNULL
     )
 
 

@@ -14,13 +14,12 @@ from __future__ import annotations
 import errno
 import os
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from process_cases import run_cli
 
 from chaincatch import checks
 from chaincatch.cli import main
@@ -184,13 +183,6 @@ def test_nothing_reads_toml_but_the_one_reader() -> None:
 )
 def test_a_real_process_says_one_line_and_exits_2(tmp_path: Path, argv: list[str]) -> None:
     (tmp_path / "deep.toml").write_text(DEEP)
-    done = subprocess.run(
-        [sys.executable, "-m", "chaincatch", *argv],
-        cwd=tmp_path,
-        capture_output=True,
-        text=True,
-        timeout=60,
-        check=False,
-    )
+    done = run_cli(*argv, timeout=60, cwd=tmp_path)
     assert done.returncode == 2 and done.stderr.count("\n") == 1, done.stderr
     assert "Traceback" not in done.stderr

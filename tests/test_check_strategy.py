@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from process_cases import run_cli
 
 from chaincatch.experiment.conformance import check, roles_of
 from chaincatch.protocol.params import CHAIN_STRATEGIES, ESCAPEE_STRATEGIES
@@ -48,23 +47,15 @@ def test_roles_a_name_is_checked_in() -> None:
     assert roles_of("x.py:f") == ["escapee", "chain"]
 
 
-def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "chaincatch", "check-strategy", *args],
-        capture_output=True,
-        text=True,
-        timeout=240,
-        check=False,
-    )
-
-
 @pytest.mark.process
 def test_the_command_exit_codes_and_json() -> None:
-    good = run_cli(f"{SAMPLE}:naive_terms", "--role", "escapee", "--cycles", "3", "--json")
+    good = run_cli(
+        "check-strategy", f"{SAMPLE}:naive_terms", "--role", "escapee", "--cycles", "3", "--json"
+    )
     assert good.returncode == 0, good.stderr
     (report,) = json.loads(good.stdout)
     assert report["passed"] and report["timings"][1]["agents"] == 100
-    bad = run_cli(f"{SAMPLE}:restless", "--role", "escapee", "--cycles", "2")
+    bad = run_cli("check-strategy", f"{SAMPLE}:restless", "--role", "escapee", "--cycles", "2")
     assert bad.returncode == 1 and "FAILED same state, same move" in bad.stdout
-    unknown = run_cli("bogus")
+    unknown = run_cli("check-strategy", "bogus")
     assert unknown.returncode == 2 and "unknown escapee strategy 'bogus'" in unknown.stderr

@@ -12,13 +12,13 @@ import re
 import shlex
 import subprocess
 import sys
-import time
 import urllib.request
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
+from process_cases import run_cli, wait_for
 
 from chaincatch.deploy.processes import free_port, stop
 
@@ -76,19 +76,18 @@ def serving(line: str, tmp: Path, name: str) -> Iterator[Callable[[str, float], 
             argv(line), cwd=tmp, env=scratch(tmp), stdout=sink, stderr=subprocess.STDOUT, text=True
         )
 
-    def wait_for(pattern: str, seconds: float = 60) -> str:
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            found = re.search(pattern, out.read_text(errors="replace"))
-            if found:
-                return found.group(0)
-            if proc.poll() is not None:
-                break
-            time.sleep(0.1)
-        raise AssertionError(f"{line}: no {pattern!r} in\n{out.read_text()[-2000:]}")
+    def wait_for_output(pattern: str, seconds: float = 60) -> str:
+        found = wait_for(
+            lambda: re.search(pattern, out.read_text(errors="replace")),
+            lambda: f"{pattern!r} from {line} in\n{out.read_text()[-2000:]}",
+            seconds,
+            every=0.1,
+            while_running=proc,
+        )
+        return found.group(0)
 
     try:
-        yield wait_for
+        yield wait_for_output
     finally:
         code = stop(proc, 30)  # one SIGINT, what the README says ends it (then SIGKILL)
     assert code == 0, f"{line} exited {code}:\n{out.read_text()[-2000:]}"
@@ -203,11 +202,7 @@ def test_deploy_mds_dry_run_is_what_launch_prints() -> None:
     doc = (ROOT / "docs" / "deploy.md").read_text(encoding="utf-8")
     shown = doc.split("$ chaincatch launch deploy/lab.toml --host base --dry-run\n", 1)[1]
     shown_lines = shown.split("$ echo $?", 1)[0].strip().splitlines()
-    done = subprocess.run(
-        [sys.executable, "-m", "chaincatch", "launch", "deploy/lab.toml", "--host", "base",
-         "--dry-run"],
-        cwd=ROOT, capture_output=True, text=True, timeout=60,
-    )  # fmt: skip
+    done = run_cli("launch", "deploy/lab.toml", "--host", "base", "--dry-run", timeout=60, cwd=ROOT)
     assert done.returncode == 2 and "$ echo $?\n2\n" in doc
     real = [line.replace(sys.executable, ".../python") for line in done.stdout.splitlines()]
     real += done.stderr.splitlines()

@@ -11,15 +11,15 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import time
 from collections.abc import Iterator
 from contextlib import contextmanager, suppress
 from pathlib import Path
 
 import distributed
 import pytest
+from process_cases import run_cli, wait_for, wait_for_rows
 
-from chaincatch.deploy.processes import stop_all
+from chaincatch.deploy.processes import chaincatch_argv, stop_all
 from chaincatch.experiment.plan import Plan
 from chaincatch.experiment.results import Row, load_results, row_key
 from chaincatch.experiment.runner import execute
@@ -40,12 +40,13 @@ def spawn(*args: str) -> subprocess.Popen[bytes]:
 
 
 def scheduler_address(file: Path, scheduler: subprocess.Popen[bytes]) -> str:
-    deadline = time.monotonic() + START_S
-    while time.monotonic() < deadline and scheduler.poll() is None:
+    def address() -> str | None:
         with suppress(FileNotFoundError, json.JSONDecodeError):
             return str(json.loads(file.read_text())["address"])
-        time.sleep(0.1)
-    pytest.fail(f"the Dask scheduler wrote no {file} (exit {scheduler.poll()})")
+        return None
+
+    what = f"the Dask scheduler to write {file}"
+    return wait_for(address, what, START_S, every=0.1, while_running=scheduler)
 
 
 @contextmanager
@@ -74,24 +75,14 @@ def outcome(rows: list[Row]) -> dict[tuple[int, str, str], tuple[object, ...]]:
     return {row_key(r): tuple(v for k, v in r.items() if k != "wall_time") for r in rows}
 
 
-def wait_for_rows(path: Path, rows: int, proc: subprocess.Popen[str], limit: float) -> None:
-    deadline = time.monotonic() + limit
-    while time.monotonic() < deadline and proc.poll() is None:
-        if path.exists() and path.read_text().count("\n") > rows:
-            return
-        time.sleep(0.05)
-    pytest.fail(f"no {rows} rows in {path} in time (exit {proc.poll()})")
-
-
 def started_run(address: str, out: Path, games: list[str]) -> subprocess.Popen[str]:
     """`experiment --dask ADDRESS` in its own process, once it has written 3 rows."""
     run = subprocess.Popen(
-        [sys.executable, "-m", "chaincatch", "experiment", "--quiet", "--dask", address,
-         "--out", str(out), *games],
+        chaincatch_argv("experiment", "--quiet", "--dask", address, "--out", str(out), *games),
         stderr=subprocess.PIPE,
         text=True,
     )  # fmt: skip
-    wait_for_rows(out / "results.csv", 3, run, limit=120)
+    wait_for_rows(out / "results.csv", 3, run, 120)
     return run
 
 
@@ -111,12 +102,9 @@ def test_a_run_on_dask_equals_the_local_run_and_outlives_a_dead_worker(tmp_path:
 
 
 def test_an_unreachable_scheduler_is_one_line_and_exit_code_2(tmp_path: Path) -> None:
-    done = subprocess.run(
-        [sys.executable, "-m", "chaincatch", "experiment", "--quiet", "--dask",
-         "tcp://127.0.0.1:9", "--out", str(tmp_path / "x"), *PLAN_ARGS],
-        capture_output=True,
-        text=True,
-        timeout=120,
+    done = run_cli(
+        "experiment", "--quiet", "--dask", "tcp://127.0.0.1:9", "--out", str(tmp_path / "x"),
+        *PLAN_ARGS, timeout=120,
     )  # fmt: skip
     assert done.returncode == 2, done.stderr
     assert done.stderr.count("\n") == 1, done.stderr

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from test_experiment_run import cli
+from process_cases import run_cli
 
 from chaincatch.experiment.cli import main
 from chaincatch.experiment.plan import Plan
@@ -59,7 +59,7 @@ def edit_json(path: Path, change: Callable[[dict[str, Any]], None]) -> None:
 def refused(out: Path, *args: str) -> str:
     """Rerun into `out`: one line, exit code 2, results.csv and run.json untouched."""
     before = {n: (out / n).read_bytes() for n in ("run.json", "results.csv")}
-    run = cli(*ARGS, *args, "--out", str(out))
+    run = run_cli("experiment", "--quiet", *ARGS, *args, "--out", str(out))
     assert run.returncode == 2, run.stderr
     assert run.stderr.count("\n") == 1, run.stderr
     assert {n: (out / n).read_bytes() for n in before} == before
@@ -121,7 +121,7 @@ def test_run_json_fields_are_exact(copy: Path, field: str, value: Any, message: 
 def test_a_repeated_row_is_reported_and_dropped(copy: Path, done: Path) -> None:
     lines = (copy / "results.csv").read_text().splitlines(keepends=True)
     (copy / "results.csv").write_text("".join([*lines, lines[2]]))
-    run = cli(*ARGS, "--out", str(copy))
+    run = run_cli("experiment", "--quiet", *ARGS, "--out", str(copy))
     assert run.returncode == 0, run.stderr
     assert f"results.csv:6: {describe(load_results(copy / 'results.csv')[1])} again, with " in (
         run.stderr
@@ -135,7 +135,7 @@ def test_a_repeated_row_is_reported_and_dropped(copy: Path, done: Path) -> None:
 def test_out_naming_a_file_is_one_line(tmp_path: Path) -> None:
     (tmp_path / "f").write_text("mine\n")
     for out in (tmp_path / "f", tmp_path / "f" / "run"):
-        run = cli(*ARGS, "--out", str(out))
+        run = run_cli("experiment", "--quiet", *ARGS, "--out", str(out))
         assert run.returncode == 2 and run.stderr.count("\n") == 1, run.stderr
         assert f"--out {out}:" in run.stderr
     assert (tmp_path / "f").read_text() == "mine\n"

@@ -12,13 +12,12 @@ import json
 import os
 import signal
 import subprocess
-import sys
-import time
 from pathlib import Path
-from typing import Any
 
 import pytest
+from process_cases import run_cli, wait_for_rows
 
+from chaincatch.deploy.processes import chaincatch_argv
 from chaincatch.errors import ConfigError
 from chaincatch.experiment.cli import main
 from chaincatch.experiment.plan import Plan
@@ -39,16 +38,6 @@ SMALL_ARGS = [
     "--agents", "3:6", "--experiments", "2", "--escapees", "random,k-circle",
     "--chains", "random,tagging-ends,variance-any", "--max-steps", "150",
 ]  # fmt: skip
-
-
-def cli(*args: str, **kw: Any) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "chaincatch", "experiment", "--quiet", *args],
-        capture_output=True,
-        text=True,
-        timeout=240,
-        **kw,
-    )
 
 
 @pytest.fixture(scope="module")
@@ -132,10 +121,12 @@ def test_report_only_plays_nothing_and_marks_an_incomplete_run(
 
 
 def test_other_options_are_refused_in_the_same_directory(small_run: Path) -> None:
-    done = cli(*SMALL_ARGS, "--out", str(small_run))
+    done = run_cli("experiment", "--quiet", *SMALL_ARGS, "--out", str(small_run))
     assert done.returncode == 0, done.stderr
     assert "0 played now" in done.stderr
-    other = cli(*SMALL_ARGS, "--experiments", "3", "--out", str(small_run))
+    other = run_cli(
+        "experiment", "--quiet", *SMALL_ARGS, "--experiments", "3", "--out", str(small_run)
+    )
     assert other.returncode == 2
     assert "other options (experiments: 2 there, 3 now)" in other.stderr
 
@@ -157,19 +148,10 @@ def test_other_options_are_refused_in_the_same_directory(small_run: Path) -> Non
 def test_bad_options_give_one_line_and_exit_code_2(
     tmp_path: Path, args: list[str], message: str
 ) -> None:
-    done = cli(*args, "--out", str(tmp_path / "x"))
+    done = run_cli("experiment", "--quiet", *args, "--out", str(tmp_path / "x"))
     assert done.returncode == 2
     assert done.stderr.count("\n") == 1 and message in done.stderr, done.stderr
     assert not (tmp_path / "x").exists()
-
-
-def wait_for_rows(path: Path, rows: int, proc: subprocess.Popen[str], limit: float = 200) -> None:
-    start = time.monotonic()
-    while time.monotonic() - start < limit and proc.poll() is None:
-        if path.exists() and path.read_text().count("\n") > rows:
-            return
-        time.sleep(0.05)
-    pytest.fail(f"no {rows} rows in {path} in time (exit {proc.poll()})")
 
 
 def _default_sigint() -> None:
@@ -185,22 +167,13 @@ KILL_ARGS = ["--agents", "3:8", "--experiments", "2", "--max-steps", "200", "--j
 def test_an_interrupted_run_is_readable_and_resumes(tmp_path: Path, how: signal.Signals) -> None:
     out = tmp_path / "killed"
     proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "chaincatch",
-            "experiment",
-            "--quiet",
-            *KILL_ARGS,
-            "--out",
-            str(out),
-        ],
+        chaincatch_argv("experiment", "--quiet", *KILL_ARGS, "--out", str(out)),
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,
         preexec_fn=_default_sigint,
     )
-    wait_for_rows(out / "results.csv", 5, proc)
+    wait_for_rows(out / "results.csv", 5, proc, 200)
     os.killpg(proc.pid, how) if how == signal.SIGKILL else proc.send_signal(how)
     _, err = proc.communicate(timeout=60)
     if how == signal.SIGINT:
@@ -209,7 +182,7 @@ def test_an_interrupted_run_is_readable_and_resumes(tmp_path: Path, how: signal.
     first = load_results(out / "results.csv")
     assert 5 <= len(first) < 50
     assert not list(out.glob(".*.tmp"))
-    done = cli(*KILL_ARGS, "--out", str(out))
+    done = run_cli("experiment", "--quiet", *KILL_ARGS, "--out", str(out))
     assert done.returncode == 0, done.stderr
     assert f"{50 - len(first)} played now, {len(first)} already done" in done.stderr
     rows = load_results(out / "results.csv")

@@ -11,13 +11,12 @@ byte goes through the gateway's XBee API frames, and simulated time keeps to wal
 from __future__ import annotations
 
 import re
-import subprocess
-import sys
 from itertools import pairwise
 from pathlib import Path
 
 import pytest
 from firmware_cases import built_firmware
+from process_cases import run_cli
 
 from chaincatch.coordinator.engine import simulate
 from chaincatch.coordinator.rules import Cycle
@@ -116,13 +115,7 @@ def test_a_missing_firmware_is_one_line_and_exit_2(tmp_path: Path) -> None:
         ["play", "--agents", "2", "--hardware", "emulated", "--firmware", str(missing)],
         ["play", "--agents", "2", "--firmware", str(missing)],
     ):
-        done = subprocess.run(
-            [sys.executable, "-m", "chaincatch", *argv],
-            capture_output=True,
-            text=True,
-            timeout=60,
-            check=False,
-        )
+        done = run_cli(*argv, timeout=60)
         assert done.returncode == 2, done.stderr
         lines = done.stderr.strip().splitlines()
         assert len(lines) == 1 and "Traceback" not in done.stderr, done.stderr

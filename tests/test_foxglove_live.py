@@ -12,7 +12,6 @@ import base64
 import json
 import re
 import subprocess
-import sys
 import threading
 from pathlib import Path
 from typing import Any
@@ -21,9 +20,10 @@ import pytest
 from foxglove_client import FoxgloveClient
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from monitor_cases import play_game, stop_process
-from process_cases import wait_for
+from process_cases import run_cli, wait_for
 from synthetic import synthetic_game
 
+from chaincatch.deploy.processes import chaincatch_argv
 from chaincatch.errors import TransportError
 from chaincatch.monitor.foxglove_live import FoxgloveFeed, FoxgloveServer
 from chaincatch.monitor.sources import MemorySource
@@ -152,13 +152,7 @@ def test_a_taken_port_is_a_clear_error(server: FoxgloveServer) -> None:
 )
 @pytest.mark.process
 def test_bad_foxglove_options_are_one_line_and_exit_2(args: list[str], message: str) -> None:
-    run = subprocess.run(
-        [sys.executable, "-m", "chaincatch", "monitor", *args],
-        capture_output=True,
-        text=True,
-        timeout=60,
-        check=False,
-    )
+    run = run_cli("monitor", *args, timeout=60)
     assert run.returncode == 2, run.stderr
     assert run.stderr.count("\n") == 1 and message in run.stderr
 
@@ -167,10 +161,7 @@ def test_bad_foxglove_options_are_one_line_and_exit_2(args: list[str], message: 
 def test_a_live_play_game_reaches_a_websocket_client_through_the_monitor(tmp_path: Path) -> None:
     with play_game(tmp_path, 6, 5, 100, "--rate", "25") as game:  # 4 s: time to watch
         monitor = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "chaincatch",
+            chaincatch_argv(
                 "monitor",
                 "--foxglove",
                 "--foxglove-port",
@@ -178,7 +169,7 @@ def test_a_live_play_game_reaches_a_websocket_client_through_the_monitor(tmp_pat
                 "--no-page",
                 "--connect",
                 game.endpoint,
-            ],
+            ),
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,

@@ -9,13 +9,13 @@ and `export`, and increasing wall times for `play`.
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 from pathlib import Path
 from typing import Any
 
 import pytest
 from mcap_cases import Read, check_against_trace, on, read_mcap, topics, trace_lines
+from process_cases import run_cli
 
 from chaincatch.cli import main
 from chaincatch.errors import ConfigError
@@ -95,13 +95,7 @@ def test_export_writes_the_same_messages_as_simulate(tmp_path: Path) -> None:
 def test_export_of_a_broken_trace_is_one_line_and_exit_2(tmp_path: Path) -> None:
     trace = tmp_path / "broken.jsonl"
     trace.write_text('{"type": "step"}\n')
-    run = subprocess.run(
-        [sys.executable, "-m", "chaincatch", "export", str(trace), "--mcap", str(tmp_path / "x")],
-        capture_output=True,
-        text=True,
-        timeout=60,
-        check=False,
-    )
+    run = run_cli("export", str(trace), "--mcap", str(tmp_path / "x"), timeout=60)
     assert run.returncode == 2
     assert run.stderr.count("\n") == 1 and "header" in run.stderr
     assert not (tmp_path / "x").exists()
@@ -109,13 +103,7 @@ def test_export_of_a_broken_trace_is_one_line_and_exit_2(tmp_path: Path) -> None
 
 @pytest.mark.process
 def test_an_mcap_file_in_a_missing_folder_is_one_line_and_exit_2(tmp_path: Path) -> None:
-    run = subprocess.run(
-        [sys.executable, "-m", "chaincatch", "simulate", "--mcap", str(tmp_path / "no" / "x.mcap")],
-        capture_output=True,
-        text=True,
-        timeout=60,
-        check=False,
-    )
+    run = run_cli("simulate", "--mcap", str(tmp_path / "no" / "x.mcap"), timeout=60)
     assert run.returncode == 2, run.stderr
     assert run.stderr.count("\n") == 1 and "folder that exists" in run.stderr
     assert run.stdout == ""
@@ -130,25 +118,8 @@ def test_without_foxglove_sdk_the_error_names_the_extra(monkeypatch: pytest.Monk
 @pytest.mark.integration
 def test_play_records_the_live_game_at_wall_time_with_each_robot(tmp_path: Path) -> None:
     mcap, trace = tmp_path / "play.mcap", tmp_path / "play.jsonl"
-    run = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "chaincatch",
-            "play",
-            *GAME,
-            "--max-steps",
-            "120",
-            "--mcap",
-            str(mcap),
-            "--trace",
-            str(trace),
-            "--json",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=240,
-        check=False,
+    run = run_cli(
+        "play", *GAME, "--max-steps", "120", "--mcap", str(mcap), "--trace", str(trace), "--json"
     )
     assert run.returncode == 0, run.stderr
     messages, lines = read_mcap(mcap), trace_lines(trace)

@@ -4,13 +4,11 @@ what to fix, and `chaincatch emulate-radio` serves it and stops on SIGINT/SIGTER
 from __future__ import annotations
 
 import signal
-import subprocess
-import sys
 from pathlib import Path
 from typing import Any
 
 import pytest
-from process_cases import started
+from process_cases import run_cli, started
 
 from chaincatch.errors import ConfigError
 from chaincatch.gateway.config import MAX_ROBOTS, load_radio_config, radio_config_from_dict
@@ -113,18 +111,8 @@ def test_emulate_radio_prints_its_url_serves_and_stops_on_a_signal(
 
 @pytest.mark.process
 def test_emulate_radio_refuses_a_bad_probability(tmp_path: Path) -> None:
-    cmd = [
-        sys.executable,
-        "-m",
-        "chaincatch",
-        "emulate-radio",
-        "--robots",
-        str(EXAMPLE),
-        "--loss",
-        "1.5",
-        "--duration",
-        "0.1",
-    ]
-    done = subprocess.run(cmd, capture_output=True, text=True, timeout=30, check=False)
+    done = run_cli(
+        "emulate-radio", "--robots", str(EXAMPLE), "--loss", "1.5", "--duration", "0.1", timeout=30
+    )
     assert done.returncode == 2
     assert "not a probability" in done.stderr

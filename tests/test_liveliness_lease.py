@@ -21,7 +21,7 @@ from contextlib import AbstractContextManager, ExitStack, contextmanager
 
 import pytest
 
-from chaincatch.deploy.processes import free_port
+from chaincatch.deploy.processes import chaincatch_argv, free_port
 from chaincatch.protocol.transport import Inbox, Presence, next_event
 from chaincatch.protocol.zconfig import LEASE_MS, ZenohOptions, build_config
 from chaincatch.protocol.zenoh_transport import ZenohTransport
@@ -62,9 +62,7 @@ def process(argv: list[str], ready: str, stream: str = "stdout") -> Iterator[sub
 
 
 def router(endpoint: str) -> AbstractContextManager[subprocess.Popen[str]]:
-    return process(
-        [sys.executable, "-m", "chaincatch", "router", "--listen", endpoint], "listening", "stderr"
-    )
+    return process(chaincatch_argv("router", "--listen", endpoint), "listening", "stderr")
 
 
 def holder(endpoint: str, key: str) -> AbstractContextManager[subprocess.Popen[str]]:

@@ -9,7 +9,6 @@ in-memory frame source appears, moves on, and a second game can be chosen.
 from __future__ import annotations
 
 import subprocess
-import sys
 from collections import Counter
 from collections.abc import Iterator
 from pathlib import Path
@@ -21,6 +20,7 @@ from process_cases import wait_for
 from synthetic import looping_game, synthetic_game
 
 from chaincatch.defaults import DEFAULT_GAME
+from chaincatch.deploy.processes import chaincatch_argv
 from chaincatch.monitor.replay import Trace, compact_trace, read_trace
 from chaincatch.monitor.server import MonitorServer
 from chaincatch.monitor.sources import MemorySource, paced
@@ -39,18 +39,7 @@ pytestmark = [*BROWSER, pytest.mark.timeout(180)]
 def real_trace(tmp_path_factory: pytest.TempPathFactory) -> Trace:
     path = tmp_path_factory.mktemp("replay") / "seed1.jsonl"
     subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "chaincatch",
-            "simulate",
-            "--seed",
-            "1",
-            "--agents",
-            "10",
-            "--trace",
-            str(path),
-        ],
+        chaincatch_argv("simulate", "--seed", "1", "--agents", "10", "--trace", str(path)),
         check=True,
         timeout=120,
         stdout=subprocess.DEVNULL,

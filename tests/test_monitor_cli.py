@@ -6,7 +6,6 @@ import io
 import json
 import signal
 import subprocess
-import sys
 import threading
 import urllib.request
 from collections.abc import Callable
@@ -19,6 +18,7 @@ from process_cases import wait_for
 from synthetic import synthetic_game, write_trace
 
 from chaincatch.cli import build_parser, main
+from chaincatch.deploy.processes import chaincatch_argv
 from chaincatch.monitor import cli as monitor_cli
 from chaincatch.monitor.replay_cli import replay
 from chaincatch.monitor.sources import MemorySource
@@ -146,7 +146,7 @@ def test_monitor_in_the_terminal_closes_its_source() -> None:
 def test_the_replay_command_stops_cleanly_on_ctrl_c(trace: Path, sigint_ignored: bool) -> None:
     """Also when started as a script's background job, which inherits SIGINT ignored (so
     Python never raises KeyboardInterrupt): `kill -INT` still stops it, with exit code 0."""
-    argv = [sys.executable, "-m", "chaincatch", "replay", str(trace), "--port", "0"]
+    argv = chaincatch_argv("replay", str(trace), "--port", "0")
     if sigint_ignored:
         argv = ["sh", "-c", 'trap "" INT; exec "$@"', "sh", *argv]
     process = subprocess.Popen(

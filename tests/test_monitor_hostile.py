@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import copy
 import json
-import subprocess
-import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -20,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 import msgpack
 import pytest
 from monitor_cases import BROWSER, browser_fixture, page_fixture  # noqa: F401 (fixtures)
-from process_cases import router, wait_for
+from process_cases import router, run_cli, wait_for
 from synthetic import synthetic_game, write_trace
 
 from chaincatch.deploy.processes import free_port
@@ -60,12 +58,7 @@ def test_the_issues_trace_is_refused_by_replay(tmp_path: Path) -> None:
     trace = write_trace(tmp_path / "forged.jsonl", frames)
     with pytest.raises(TraceError, match="'missed_moves' must be an integer"):
         read_trace(trace)
-    done = subprocess.run(
-        [sys.executable, "-m", "chaincatch", "replay", str(trace)],
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
+    done = run_cli("replay", str(trace), timeout=60)
     assert done.returncode == 2, done.stderr
     assert "missed_moves" in done.stderr and "Traceback" not in done.stderr
 

@@ -10,7 +10,6 @@ from __future__ import annotations
 import re
 import socket
 import subprocess
-import sys
 import threading
 import time
 from collections.abc import Iterator
@@ -22,6 +21,7 @@ import pytest
 from process_cases import wait_for
 from synthetic import synthetic_game
 
+from chaincatch.deploy.processes import chaincatch_argv
 from chaincatch.monitor.server import SPARE_CONNECTIONS, MonitorServer, Viewers, host_name
 from chaincatch.monitor.sse_client import EventStream
 
@@ -203,13 +203,12 @@ def test_the_replay_command_stays_bounded_under_500_idle_connections(tmp_path: P
     are closed after --idle-timeout, and then the page and the trace are served."""
     trace = tmp_path / "game.jsonl"
     subprocess.run(
-        [sys.executable, "-m", "chaincatch", "simulate", "--agents", "5", "--max-steps", "80",
-         "--quiet", "--trace", str(trace)],
+        chaincatch_argv("simulate", "--agents", "5", "--max-steps", "80", "--quiet", "--trace",
+                        str(trace)),
         check=True, capture_output=True, timeout=60,
     )  # fmt: skip
     proc = subprocess.Popen(
-        [sys.executable, "-m", "chaincatch", "replay", str(trace), "--max-viewers", "8",
-         "--idle-timeout", "1"],
+        chaincatch_argv("replay", str(trace), "--max-viewers", "8", "--idle-timeout", "1"),
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     try:

@@ -10,7 +10,6 @@ import re
 import select
 import struct
 import subprocess
-import sys
 import termios
 from pathlib import Path
 from types import SimpleNamespace
@@ -19,6 +18,7 @@ import pytest
 from synthetic import looping_game, synthetic_game, write_trace
 
 from chaincatch.defaults import DEFAULT_GAME
+from chaincatch.deploy.processes import chaincatch_argv
 from chaincatch.monitor.hub import Hub
 from chaincatch.monitor.record import GameRecord, start_record
 from chaincatch.monitor.terminal import choose_scale, colour, follow, render
@@ -136,7 +136,7 @@ def test_replay_in_a_terminal_prints_no_control_character_of_the_trace(tmp_path:
     """`replay --terminal` in a real pty (so it draws with its own colours): the trace's
     escape sequences reach the terminal as '?', never as themselves."""
     trace = hostile_trace(tmp_path / "hostile.jsonl")
-    command = [sys.executable, "-m", "chaincatch", "replay", str(trace), "--terminal"]
+    command = chaincatch_argv("replay", str(trace), "--terminal")
     out = run_in_pty([*command, "--speed", "0"])
     assert "GAME OVER" in out and "k-circle?]0;pwned?" in out
     assert "\x1b]" not in out and "\x07" not in out and "\x1b[2J" not in out

@@ -22,15 +22,16 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import pytest
+from process_cases import trace_steps, wait_for
 
 from chaincatch.deploy.hardware_play import robots_toml
-from chaincatch.deploy.processes import stop_all
+from chaincatch.deploy.processes import chaincatch_argv, stop_all
 
 pytestmark = pytest.mark.integration
 
@@ -123,7 +124,7 @@ connect = ["tcp/10.77.2.1:7447"]
 
 
 def chaincatch(ns: str, *args: str) -> list[str]:
-    return ["ip", "netns", "exec", ns, sys.executable, "-m", "chaincatch", *args]
+    return ["ip", "netns", "exec", ns, *chaincatch_argv(*args)]
 
 
 def spread(tmp: Path) -> dict[str, Path]:
@@ -202,11 +203,6 @@ def catches_in_trace(trace: Path) -> list[list[int]]:
     ]  # fmt: skip
 
 
-def cycles_in(trace: Path) -> int:
-    """The cycles a trace being written holds so far."""
-    return trace.read_text().count('"type":"step"')
-
-
 def games_served(events: Path) -> list[Game]:
     """The games a monitor's page was sent, in order (a header with a new "started" begins
     the next game): each one's catches, in order, and the cycle its result gives."""
@@ -250,21 +246,13 @@ def watch_on_b(folder: Path, tmp: Path, events: Path) -> list[subprocess.Popen[s
         ]  # fmt: skip
 
 
-def wait_for(what: str, found: Callable[[], bool], seconds: float) -> None:
-    deadline = time.monotonic() + seconds
-    while not found():
-        assert time.monotonic() < deadline, what
-        time.sleep(0.05)
-
-
 def simulated(tmp: Path) -> bytes:
     options = [
         f"--{key.replace('_', '-')}={str(value).strip(chr(34))}" for key, value in GAME.items()
     ]
     trace = tmp / "sim.jsonl"
     subprocess.run(
-        [sys.executable, "-m", "chaincatch", "simulate", "--agents", "6", *options,
-         "--trace", str(trace)],
+        chaincatch_argv("simulate", "--agents", "6", *options, "--trace", str(trace)),
         capture_output=True, timeout=120, check=True,
     )  # fmt: skip
     return trace.read_bytes()
@@ -282,30 +270,29 @@ def test_the_labs_day_two_secure_games_across_three_namespaces(
     watching: list[subprocess.Popen[str]] = []
     try:
         first = launch(A, folders[A], logs[A])
-        wait_for("game 1's first catch in its trace", lambda: trace1.exists()
-                 and '"catches":[{' in trace1.read_text(), 120)  # fmt: skip
-        started_at = cycles_in(trace1)
+        wait_for(lambda: trace1.exists() and '"catches":[{' in trace1.read_text(),
+                 "game 1's first catch in its trace", 120)  # fmt: skip
+        started_at = trace_steps(trace1)
         watching += watch_on_b(folders[B], tmp_path, events)
-        wait_for("game 1 on the late monitor's page", lambda: games_served(events) != [], 60)
+        wait_for(lambda: games_served(events) != [], "game 1 on the late monitor's page", 60)
         print(
             f"a monitor on pi-a started at game 1's cycle {started_at} (first catch: cycle "
-            f"{catches_in_trace(trace1)[0][0]}) was sent game 1 at its cycle {cycles_in(trace1)}"
+            f"{catches_in_trace(trace1)[0][0]}) was sent game 1 at its cycle {trace_steps(trace1)}"
         )
         assert first.wait(timeout=240) == 0, logs[A].read_text()[-3000:]
-        wait_for("game 1's every catch on the late monitor's page",
-                 lambda: served_whole(events, 1, trace1), 60)  # fmt: skip
+        wait_for(lambda: served_whole(events, 1, trace1),
+                 "game 1's every catch on the late monitor's page", 60)  # fmt: skip
         second_at = time.monotonic()
         second = launch(A, folders[A], logs[A])
-        wait_for("game 2's first cycle", lambda: trace2.exists()
-                 and '"type":"step"' in trace2.read_text(), 120)  # fmt: skip
+        wait_for(lambda: trace_steps(trace2) > 0, "game 2's first cycle", 120)
         now = time.monotonic()
         print(
             f"launch to the second game's first cycle: {now - began:.1f} s "
             f"({now - second_at:.1f} s after the second launch --host base)"
         )
         assert second.wait(timeout=240) == 0, logs[A].read_text()[-3000:]
-        wait_for("game 2, header to result, on the same page",
-                 lambda: served_whole(events, 2, trace2), 60)  # fmt: skip
+        wait_for(lambda: served_whole(events, 2, trace2),
+                 "game 2, header to result, on the same page", 60)  # fmt: skip
         assert games_served(events)[0].catches != []
     finally:
         for proc in [*watching, *robots]:

@@ -11,13 +11,14 @@ import json
 import os
 import signal
 import subprocess
-import sys
-import time
 from collections.abc import Iterator
 from contextlib import contextmanager, suppress
 from pathlib import Path
 
 import pytest
+from process_cases import trace_steps, wait_for
+
+from chaincatch.deploy.processes import chaincatch_argv
 
 pytestmark = pytest.mark.process  # every test here starts the command as a process
 
@@ -28,7 +29,7 @@ LIMIT = 240.0  # seconds for anything to happen on a loaded machine
 @contextmanager
 def game(trace: Path, *extra: str) -> Iterator[subprocess.Popen[str]]:
     """`chaincatch play` in a session of its own; killed with its agents on exit."""
-    argv = [sys.executable, "-m", "chaincatch", *PLAY, "--trace", str(trace), *extra]
+    argv = chaincatch_argv(*PLAY, "--trace", str(trace), *extra)
     proc = subprocess.Popen(
         argv,
         stdout=subprocess.PIPE,
@@ -47,25 +48,19 @@ def game(trace: Path, *extra: str) -> Iterator[subprocess.Popen[str]]:
             os.killpg(proc.pid, signal.SIGKILL)
 
 
-def steps_in(trace: Path) -> int:
-    if not trace.exists():
-        return 0
-    return sum(1 for line in trace.read_text().splitlines() if line.startswith('{"type":"step"'))
-
-
 def wait_for_steps(trace: Path, steps: int, proc: subprocess.Popen[str]) -> None:
-    deadline = time.monotonic() + LIMIT
-    while steps_in(trace) < steps:
-        assert proc.poll() is None, proc.communicate()[1][-2000:]
-        assert time.monotonic() < deadline, f"no {steps} cycles in {LIMIT} s"
-        time.sleep(0.05)
+    def what() -> str:  # with what it said once it has exited (a running game is not waited for)
+        said = "" if proc.poll() is None else f": {proc.communicate()[1][-2000:]}"
+        return f"{steps} cycles{said}"
+
+    wait_for(lambda: trace_steps(trace) >= steps, what, LIMIT, while_running=proc)
 
 
 def test_a_sigkill_loses_at_most_the_cycle_in_progress(tmp_path: Path) -> None:
     trace = tmp_path / "killed.jsonl"
     with game(trace) as proc:
         wait_for_steps(trace, 5, proc)
-        seen = steps_in(trace)
+        seen = trace_steps(trace)
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait(timeout=LIMIT)
     text = trace.read_text()

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from process_cases import run_cli
 
 pytestmark = pytest.mark.integration
 
@@ -66,14 +67,7 @@ def venv(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def run(python: Path, *args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [str(python), "-m", "chaincatch", *args],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        check=False,
-        cwd=cwd,
-    )
+    return run_cli(*args, python=str(python), timeout=300, cwd=cwd)
 
 
 def same_game(a: str, b: str) -> bool:
@@ -91,12 +85,7 @@ def test_the_plugin_is_installed_and_only_there(venv: Path) -> None:
     listed = run(venv, "check-strategy", "demo-naive", "--cycles", "3", "--json")
     assert listed.returncode == 0, listed.stderr
     assert [r["role"] for r in json.loads(listed.stdout)] == ["escapee", "chain"]
-    outside = subprocess.run(
-        [sys.executable, "-m", "chaincatch", "simulate", "--escapee", "demo-naive"],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
+    outside = run_cli("simulate", "--escapee", "demo-naive")
     assert outside.returncode == 2 and "unknown escapee strategy 'demo-naive'" in outside.stderr
 
 

@@ -20,14 +20,15 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
 
 import pytest
+from process_cases import children_of, run_cli, wait_for
 
 from chaincatch.agent import guard
+from chaincatch.deploy.processes import chaincatch_argv
 from chaincatch.errors import StrategyError
 from chaincatch.experiment.results import load_results
 
@@ -113,14 +114,7 @@ def plugin(tmp_path: Path) -> Path:
 
 
 def cli(cwd: Path, *args: str, timeout: float = 60) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "chaincatch", *args],
-        cwd=cwd,
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        check=False,
-    )
+    return run_cli(*args, timeout=timeout, cwd=cwd)
 
 
 def one_error_line(done: subprocess.CompletedProcess[str], *words: str) -> str:
@@ -296,30 +290,24 @@ def test_a_plugin_error_in_a_worker_keeps_the_rows_and_says_so(plugin: Path) -> 
 # --- Ctrl-C and SIGTERM always end a run -------------------------------------------------------
 
 
-def children_of(pid: int) -> list[int]:
-    found = []
-    for task in Path(f"/proc/{pid}/task").iterdir():
-        found += [int(c) for c in (task / "children").read_text().split()]
-    return found
-
-
 @pytest.mark.parametrize("first", [signal.SIGINT, signal.SIGTERM])
 def test_signals_over_and_over_while_the_run_stops_still_end_it_with_130(
     plugin: Path, first: signal.Signals
 ) -> None:
     out = plugin.parent / "run"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "chaincatch", "experiment", "--agents", "6", "--experiments",
-         "4", "--max-steps", "100000", "--quiet", "--escapees", "plug.py:slow", "--chains",
-         "random", "--jobs", "2", "--out", str(out)],
+        chaincatch_argv("experiment", "--agents", "6", "--experiments", "4", "--max-steps",
+                        "100000", "--quiet", "--escapees", "plug.py:slow", "--chains", "random",
+                        "--jobs", "2", "--out", str(out)),
         cwd=plugin.parent, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
+
+    def two_workers() -> list[int] | None:
+        found = children_of(proc.pid)
+        return found if len(found) >= 2 else None
+
     try:
-        deadline = time.monotonic() + 30
-        while len(children_of(proc.pid)) < 2 and time.monotonic() < deadline:
-            time.sleep(0.05)
-        workers = children_of(proc.pid)
-        assert len(workers) >= 2, "no workers started"
+        workers = wait_for(two_workers, "the run's workers to start", 30, while_running=proc)
         proc.send_signal(first)
         deadline = time.monotonic() + 20
         while proc.poll() is None and time.monotonic() < deadline:

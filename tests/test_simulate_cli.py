@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from process_cases import run_cli
 
 from chaincatch.cli import main
 
@@ -42,13 +42,7 @@ TRACE_PARAMS = {
 
 
 def chaincatch(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "chaincatch", *args],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
-    )
+    return run_cli(*args, timeout=120)
 
 
 def test_json_prints_the_result_object_and_nothing_else() -> None:
