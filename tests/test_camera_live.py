@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 import pytest
 from camera_cases import HEIGHT, WIDTH, markers_of, names_of, scatter
-from process_cases import running
+from process_cases import running, wait_for
 
 from chaincatch.camera.detect import CameraSetup, Detector
 from chaincatch.camera.live import LiveSettings, Tracker, run_live
@@ -208,13 +208,10 @@ def test_the_live_camera_films_the_true_poses_and_waits_for_a_recording(tmp_path
 
         assert until(inbox, an_image, 10, publish_truth)
         # the recording is not there yet: the second camera says so and goes on trying
-        deadline = time.monotonic() + 15
-        while (
-            "trying again" not in (tmp_path / "file.log").read_text()
-            and time.monotonic() < deadline
-        ):
-            time.sleep(0.1)
-        assert waiting.poll() is None and "trying again" in (tmp_path / "file.log").read_text()
+        log = tmp_path / "file.log"
+        wait_for(lambda: "trying again" in log.read_text(), "the second camera to try again", 15,
+                 every=0.1, while_running=waiting)  # fmt: skip
+        assert waiting.poll() is None and "trying again" in log.read_text()
         renderer = Renderer(WIDTH, HEIGHT, markers_of(NAMES), CLEAN, seed=2)
         made = tmp_path / "making.avi"
         writer = cv2.VideoWriter(str(made), cv2.VideoWriter.fourcc(*"MJPG"), 10.0, CLEAN.size)

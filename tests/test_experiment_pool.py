@@ -18,6 +18,7 @@ from pathlib import Path
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+from process_cases import children_of, wait_for
 
 from chaincatch.experiment.pool import JOBS_PER_CORE, pool_size
 from chaincatch.experiment.results import load_results
@@ -130,22 +131,6 @@ def group_alive(pgid: int) -> list[int]:
     return alive
 
 
-def children_of(pid: int) -> list[int]:
-    found = []
-    for task in Path(f"/proc/{pid}/task").iterdir():
-        found += [int(c) for c in (task / "children").read_text().split()]
-    return found
-
-
-def wait_until(check: object, limit: float) -> bool:
-    deadline = time.monotonic() + limit
-    while time.monotonic() < deadline:
-        if check():  # type: ignore[operator]
-            return True
-        time.sleep(0.05)
-    return False
-
-
 def kill_group(proc: subprocess.Popen[str]) -> None:
     """Whatever a failed test left of the run's group (never anything else)."""
     for pid in group_alive(proc.pid):
@@ -205,12 +190,14 @@ def test_a_run_too_big_to_hold_is_one_line_before_anything_starts(
 def test_no_worker_outlives_a_sigkilled_parent(tmp_path: Path) -> None:
     proc = start(tmp_path / "run", *SLOW_ARGS, "--jobs", "2")
     try:
-        assert wait_until(lambda: len(children_of(proc.pid)) >= 2, 60), "no workers started"
+        wait_for(lambda: len(children_of(proc.pid)) >= 2, "the run's workers to start", 60)
         workers = children_of(proc.pid)
         os.kill(proc.pid, signal.SIGKILL)  # the parent only: its workers are not told
         proc.wait(timeout=10)
-        assert wait_until(lambda: not group_alive(proc.pid), 5.0), (
-            f"orphaned workers {group_alive(proc.pid)} of {workers}"
+        wait_for(
+            lambda: not group_alive(proc.pid),
+            lambda: f"the workers to end (orphaned: {group_alive(proc.pid)} of {workers})",
+            5.0,
         )
     finally:
         kill_group(proc)
@@ -228,7 +215,11 @@ def test_sigterm_at_any_moment_stops_the_run_promptly_and_whole(
         time.sleep(after)
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=20)
-        assert wait_until(lambda: not group_alive(proc.pid), 5.0), group_alive(proc.pid)
+        wait_for(
+            lambda: not group_alive(proc.pid),
+            lambda: f"the run's group to end (alive: {group_alive(proc.pid)})",
+            5.0,
+        )
     finally:
         kill_group(proc)
     assert proc.returncode in (130, -signal.SIGTERM), err  # -15: before Python ran our code

@@ -13,6 +13,7 @@ from collections.abc import Iterator
 
 import pytest
 from firmware_cases import Build, built_firmware, read_exactly
+from process_cases import wait_for
 
 from chaincatch.gateway.drivers import (
     HEADINGS,
@@ -119,9 +120,8 @@ def test_a_hung_firmware_is_reset_by_its_watchdog_says_hello_and_plays_on() -> N
         assert read_exactly(sim, 8, 5.0) == encode_grid(GridStarted(3, 10, 10))
         sim.hang()
         assert read_exactly(sim, 4, 5.0) == encode_grid(GridHello(3)), sim.other
-        deadline = time.monotonic() + 5.0  # the reset's line comes on the side channel,
-        while not sim.resets and time.monotonic() < deadline:  # which may lag the UART
-            time.sleep(0.01)
+        # the reset's line comes on the side channel, which may lag the UART
+        wait_for(lambda: sim.resets, lambda: f"the watchdog's reset ({sim.other})", 5.0, every=0.01)
         assert sim.hung_at_ms is not None and len(sim.resets) == 1, (sim.resets, sim.other)
         kind, at_ms = sim.resets[0]
         assert kind == "watchdog"

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+from process_cases import wait_for
 
 from chaincatch.coordinator.engine import start_game
 from chaincatch.coordinator.hardware import HardwareSettings, judge
@@ -365,9 +366,7 @@ def test_the_bridge_starts_moves_and_reports_each_cycle() -> None:
         }
         coordinator.publish(keys.events(GAME), encode(EventsMsg(GAME, 2)))  # not the end
         coordinator.publish(keys.events(GAME), encode(GameOverMsg(GAME, 2, {}, False)))
-        deadline = time.monotonic() + 20
-        while not code and time.monotonic() < deadline:  # the robots are idle: it leaves
-            time.sleep(0.05)
+        wait_for(lambda: code, "the bridge to leave", 20)  # the robots are idle: it leaves
         assert code == [0]
 
 

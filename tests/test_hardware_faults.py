@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from process_cases import run_cli, wait_for
 
 from chaincatch.coordinator.journal import read_journal
 from chaincatch.deploy.hardware_play import read_url, robots_toml
@@ -76,9 +77,7 @@ class Lab:
 
     def router(self) -> None:
         self.start("router", "router", "--listen", self.endpoint)
-        deadline = time.monotonic() + 30
-        while "listening" not in self.log("router").read_text() and time.monotonic() < deadline:
-            time.sleep(0.02)
+        wait_for(lambda: "listening" in self.log("router").read_text(), "the router's line", 30)
 
     def radio(self) -> Process:
         radio = spawn(
@@ -165,13 +164,7 @@ def drained(
 
 def simulated(tmp: Path) -> tuple[dict[str, Any], str]:
     expected = tmp / "simulated.jsonl"
-    done = subprocess.run(
-        chaincatch_argv("simulate", *GAME, "--json", "--trace", str(expected)),
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=True,
-    )
+    done = run_cli("simulate", *GAME, "--json", "--trace", str(expected), timeout=120, check=True)
     return json.loads(done.stdout), expected.read_text()
 
 

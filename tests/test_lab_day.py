@@ -12,6 +12,7 @@ import uuid
 from pathlib import Path
 
 import pytest
+from process_cases import run_cli, trace_steps, wait_for
 
 from chaincatch.deploy.deployment import GameFiles, numbered
 from chaincatch.deploy.processes import chaincatch_argv, free_port, stop
@@ -68,21 +69,13 @@ def game_id(plan: Path) -> str:
 
 
 def launch(plan: Path, host: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        chaincatch_argv("launch", str(plan), "--host", host),
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    return run_cli("launch", str(plan), "--host", host, timeout=120)
 
 
-def first_cycle_written(trace: Path, deadline: float) -> float:
+def first_cycle_written(trace: Path, timeout: float) -> float:
     """When the trace's first step line was there (polled)."""
-    while time.monotonic() < deadline:
-        if trace.exists() and '"type":"step"' in trace.read_text():
-            return time.monotonic()
-        time.sleep(0.05)
-    raise AssertionError(f"{trace} got no cycle")
+    wait_for(lambda: trace_steps(trace) > 0, f"a cycle in {trace}", timeout, every=0.05)
+    return time.monotonic()
 
 
 @pytest.mark.integration
@@ -108,7 +101,7 @@ def test_two_games_in_a_row_with_the_robot_host_started_once(tmp_path: Path) -> 
             stderr=subprocess.PIPE,
             text=True,
         )
-        cycle_at = first_cycle_written(tmp_path / "day.2.jsonl", time.monotonic() + 90)
+        cycle_at = first_cycle_written(tmp_path / "day.2.jsonl", 90)
         _, err = second.communicate(timeout=120)
         assert second.returncode == 0, err[-3000:]
         print(
@@ -301,11 +294,8 @@ def test_agents_that_stay_play_game_after_game_even_past_a_coordinator_lost(
 @pytest.mark.process
 def test_zenohs_errors_reach_the_user_without_a_rust_source_path(tmp_path: Path) -> None:
     closed = f"tcp/127.0.0.1:{free_port()}"  # nobody listens there
-    done = subprocess.run(
-        chaincatch_argv("agent", "--robot", "r1", "--connect", closed, "--join-timeout", "0.5"),
-        capture_output=True,
-        text=True,
-        timeout=60,
+    done = run_cli(
+        "agent", "--robot", "r1", "--connect", closed, "--join-timeout", "0.5", timeout=60
     )
     assert done.returncode != 0 and "cannot open a Zenoh session" in done.stderr
     assert ".rs:" not in done.stderr and "Traceback" not in done.stderr, done.stderr

@@ -9,6 +9,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
+from process_cases import run_cli
 
 from chaincatch.deploy.hardware_play import robots_toml
 from chaincatch.deploy.processes import chaincatch_argv, free_port
@@ -55,12 +56,7 @@ def stop_router(plan: Path) -> None:
 def launch_one_game(plan: Path) -> subprocess.CompletedProcess[str]:
     """`launch --host here` of a one-host deployment, then its router stopped."""
     try:
-        return subprocess.run(
-            chaincatch_argv("launch", str(plan), "--host", "here"),
-            capture_output=True,
-            text=True,
-            timeout=300,
-        )
+        return run_cli("launch", str(plan), "--host", "here", timeout=300)
     finally:
         stop_router(plan)
 
@@ -72,15 +68,10 @@ def test_a_deployment_with_an_emulated_radio_plays_simulates_game_through_the_ga
     launched = launch_one_game(plan)
     assert launched.returncode == 0, launched.stderr[-3000:]
     options = [f"--{key}={value}" for key, value in GAME.items()]
-    simulated = subprocess.run(
-        chaincatch_argv(
-            "simulate", "--agents", "4", *options, "--json", "--trace", str(tmp_path / "sim.jsonl")
-        ),
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=True,
-    )
+    simulated = run_cli(
+        "simulate", "--agents", "4", *options, "--json", "--trace", str(tmp_path / "sim.jsonl"),
+        timeout=120, check=True,
+    )  # fmt: skip
     assert json.loads(launched.stdout) == json.loads(simulated.stdout)
     assert (tmp_path / "launch.1.jsonl").read_bytes() == (tmp_path / "sim.jsonl").read_bytes()
     steps = json.loads(launched.stdout)["steps"]

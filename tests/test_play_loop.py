@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import queue
 import threading
-import time
 from collections.abc import Callable, Iterator
 from contextlib import ExitStack, contextmanager
 from typing import Any
@@ -18,6 +17,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from process_cases import wait_for
 
 from chaincatch.agent.node import AgentSettings, run_agent
 from chaincatch.coordinator.engine import simulate, start_game
@@ -374,10 +374,7 @@ def test_a_join_asked_on_another_robots_key_gets_no_seat() -> None:
     thread.start()
     with bus.transport() as rogue:
         request = encode(JoinRequest("t6", "robot-1"))
-        for _ in range(200):  # until the coordinator serves
-            if bus.queryables:
-                break
-            time.sleep(0.05)
+        wait_for(lambda: bus.queryables, "the coordinator to serve", 10, every=0.05)
         assert rogue.ask(keys.join("t6", "robot-0"), request, 5.0) == []
         assert len(rogue.ask(keys.join("t6", "robot-1"), request, 5.0)) == 1
     inbox.put(Stop("test"))

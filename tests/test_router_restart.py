@@ -13,14 +13,12 @@ to its cap with every move missed.
 
 from __future__ import annotations
 
-import json
 import signal
 import time
 from pathlib import Path
-from typing import Any
 
 import pytest
-from process_cases import trace_steps
+from process_cases import step_lines, trace_steps, wait_for
 
 from chaincatch.deploy.processes import Process, chaincatch_argv, free_port, spawn, stop_all
 
@@ -50,15 +48,8 @@ OUTAGES_S = (1.0, 3.0, None)
 
 def router(endpoint: str, log: Path) -> Process:
     proc = spawn(chaincatch_argv("router", "--listen", endpoint), log)
-    deadline = time.monotonic() + 30
-    while "listening" not in log.read_text() and time.monotonic() < deadline:
-        time.sleep(0.02)
+    wait_for(lambda: "listening" in log.read_text(), "the router's line", 30, while_running=proc)
     return proc
-
-
-def steps_of(trace: Path) -> list[dict[str, Any]]:
-    lines = [json.loads(line) for line in trace.read_text().splitlines()]
-    return [line for line in lines if line["type"] == "step"]
 
 
 def game(tmp_path: Path, endpoint: str, *extra: str) -> list[Process]:
@@ -72,10 +63,12 @@ def game(tmp_path: Path, endpoint: str, *extra: str) -> list[Process]:
                                endpoint)  # fmt: skip
         procs.append(spawn(argv, tmp_path / f"robot-{i}.log"))
     try:
-        deadline = time.monotonic() + 90
-        while trace_steps(trace) < KILL_AFTER and time.monotonic() < deadline:
-            assert procs[0].poll() is None, (tmp_path / "coordinator.log").read_text()
-            time.sleep(0.02)
+        wait_for(
+            lambda: trace_steps(trace) >= KILL_AFTER,
+            lambda: f"{KILL_AFTER} cycles:\n{(tmp_path / 'coordinator.log').read_text()}",
+            90,
+            while_running=procs[0],
+        )
     except BaseException:
         stop_all(procs)  # the caller never gets them: none may outlive the test
         raise
@@ -102,7 +95,7 @@ def away(outage_s: float | None, trace: Path) -> None:
         return
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:
-        if any(s["missed"] == [0, 1, 2, 3] for s in steps_of(trace)[KILL_AFTER - 5 :]):
+        if any(s["missed"] == [0, 1, 2, 3] for s in step_lines(trace)[KILL_AFTER - 5 :]):
             return
         time.sleep(0.01)
 
@@ -131,7 +124,7 @@ def test_a_router_restarted_mid_game_heals_and_the_trace_shows_the_missed_cycles
         stop_all(procs)
     log = (tmp_path / "coordinator.log").read_text()
     assert codes == [0] * 5, log
-    steps = steps_of(tmp_path / "game.jsonl")
+    steps = step_lines(tmp_path / "game.jsonl")
     assert len(steps) == 160
     missed = [s["step"] for s in steps if s["missed"]]
     if outage_s is None or outage_s > DEADLINE_S:
@@ -158,5 +151,5 @@ def test_a_router_that_stays_gone_stops_the_game_after_the_absent_limit(tmp_path
     log = (tmp_path / "coordinator.log").read_text()
     assert code == 1, log
     assert "no robot answered for 3 s (--absent-limit)" in log
-    steps = steps_of(tmp_path / "game.jsonl")
+    steps = step_lines(tmp_path / "game.jsonl")
     assert KILL_AFTER <= len(steps) < 100, "it ran on with every move missed"

@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from process_cases import wait_for_port
+from process_cases import run_cli, step_lines, wait_for, wait_for_port
 
 from chaincatch.deploy.processes import chaincatch_argv, free_port
 from chaincatch.protocol import keys
@@ -86,9 +86,7 @@ def lab(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Lab]:
 
 
 def test_the_secured_router_listens_on_tls_only_without_the_warning(lab: Lab) -> None:
-    deadline = time.monotonic() + 30
-    while "listening" not in lab.router_log.read_text() and time.monotonic() < deadline:
-        time.sleep(0.1)
+    wait_for(lambda: "listening" in lab.router_log.read_text(), "the router's line", 30, every=0.1)
     assert lab.router_log.read_text().splitlines() == [
         f"chaincatch router: listening on tls/127.0.0.1:{lab.port}"
     ]
@@ -212,12 +210,7 @@ def coordinator_process(lab: Lab, *argv: str) -> subprocess.Popen[str]:
 
 
 def simulated(tmp_path: Path) -> dict[str, object]:
-    done = subprocess.run(
-        chaincatch_argv("simulate", "--agents", str(len(ROBOTS)), *GAME_ARGS, "--json"),
-        capture_output=True,
-        text=True,
-        check=True,
-    )
+    done = run_cli("simulate", "--agents", str(len(ROBOTS)), *GAME_ARGS, "--json", check=True)
     result: dict[str, object] = json.loads(done.stdout)
     return result
 
@@ -280,20 +273,10 @@ def test_the_secured_game_equals_simulate_while_robot_b_attacks(lab: Lab, tmp_pa
 
 def test_play_secure_is_the_simulated_game_over_tls_and_the_access_rules(tmp_path: Path) -> None:
     game = ["--agents", "5", "--seed", "8", "--width", "24", "--height", "24", "--max-steps", "80"]
-    simulate = subprocess.run(
-        chaincatch_argv("simulate", *game, "--json", "--trace", str(tmp_path / "sim.jsonl")),
-        capture_output=True,
-        text=True,
-        check=True,
+    simulate = run_cli(
+        "simulate", *game, "--json", "--trace", str(tmp_path / "sim.jsonl"), check=True
     )
-    played = subprocess.run(
-        chaincatch_argv(
-            "play", "--secure", *game, "--json", "--trace", str(tmp_path / "play.jsonl")
-        ),
-        capture_output=True,
-        text=True,
-        timeout=240,
-    )
+    played = run_cli("play", "--secure", *game, "--json", "--trace", str(tmp_path / "play.jsonl"))
     assert played.returncode == 0, played.stderr
     assert played.stdout == simulate.stdout
     assert (tmp_path / "play.jsonl").read_bytes() == (tmp_path / "sim.jsonl").read_bytes()
@@ -304,11 +287,8 @@ def test_play_secure_with_robots_and_the_monitor_is_the_simulated_game(tmp_path:
     """`play --secure --hardware emulated --monitor`: the gateway joins with the gateway's
     credential, the page with the read-only monitor's, every link TLS through the rules."""
     game = ["--agents", "4", "--seed", "5", "--width", "20", "--height", "20", "--max-steps", "40"]
-    simulate = subprocess.run(
-        chaincatch_argv("simulate", *game, "--json", "--trace", str(tmp_path / "sim.jsonl")),
-        capture_output=True,
-        text=True,
-        check=True,
+    simulate = run_cli(
+        "simulate", *game, "--json", "--trace", str(tmp_path / "sim.jsonl"), check=True
     )
     argv = ["play", "--secure", "--hardware", "emulated", "--monitor", *game, "--json"]
     proc = subprocess.Popen(
@@ -344,21 +324,14 @@ def test_play_secure_with_robots_and_the_monitor_is_the_simulated_game(tmp_path:
     assert len(games) == 1 and games[0]["over"] and games[0]["step"] == steps
 
 
-def trace_steps(path: Path) -> list[dict[str, Any]]:
-    if not path.exists():
-        return []
-    lines = [json.loads(ln) for ln in path.read_text().splitlines() if ln.endswith("}")]
-    return [line for line in lines if line.get("type") == "step"]
-
-
 def wait_steps(path: Path, ok: Any, what: str, timeout: float = 120) -> list[dict[str, Any]]:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        steps = trace_steps(path)
-        if ok(steps):
-            return steps
-        time.sleep(0.1)
-    raise AssertionError(f"the game never got to: {what}")
+    """The trace's step lines once `ok` of them is true (it is never true of none)."""
+
+    def reached() -> list[dict[str, Any]] | None:
+        steps = step_lines(path)
+        return steps if ok(steps) else None
+
+    return wait_for(reached, f"the game to get to: {what}", timeout, every=0.1)
 
 
 def test_a_robot_restarting_with_its_own_credential_gets_its_seat_back(
@@ -408,22 +381,10 @@ def test_a_secured_deployment_with_a_gateway_plays_simulates_game(tmp_path: Path
     subprocess.run(chaincatch_argv("secure", str(plan)), check=True, capture_output=True)
     launched = launch_one_game(plan)
     assert launched.returncode == 0, launched.stderr[-3000:]
-    assert (
-        "--config"
-        in subprocess.run(
-            chaincatch_argv("launch", str(plan), "--host", "here", "--dry-run"),
-            capture_output=True,
-            text=True,
-            check=True,
-        ).stdout
-    )
+    dry_run = run_cli("launch", str(plan), "--host", "here", "--dry-run", check=True)
+    assert "--config" in dry_run.stdout
     options = [f"--{key}={value}" for key, value in HW_GAME.items()]
-    simulated = subprocess.run(
-        chaincatch_argv("simulate", "--agents", str(len(NAMES)), *options, "--json"),
-        capture_output=True,
-        text=True,
-        check=True,
-    )
+    simulated = run_cli("simulate", "--agents", str(len(NAMES)), *options, "--json", check=True)
     assert json.loads(launched.stdout) == json.loads(simulated.stdout)
     steps = json.loads(launched.stdout)["steps"]
     assert f"hardware: {steps} cycle(s), {steps} reported, 0 without a report" in launched.stderr
@@ -473,11 +434,6 @@ def test_a_monitor_credential_that_names_no_game_needs_game(lab: Lab, tmp_path: 
     del config["metadata"]  # a credential made by hand, or by an older chaincatch secure
     bare = tmp_path / "monitor.json5"
     bare.write_text(json.dumps(config))
-    done = subprocess.run(
-        chaincatch_argv("monitor", "--config", str(bare), "--port", "0"),
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
+    done = run_cli("monitor", "--config", str(bare), "--port", "0", timeout=60)
     assert done.returncode == 2
     assert "watch its own game only" in done.stderr and "give --game ID" in done.stderr

@@ -10,7 +10,6 @@ import logging
 import math
 import queue
 import threading
-import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
@@ -19,6 +18,7 @@ from pathlib import Path
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+from process_cases import wait_for
 from test_gateway_zenoh import GAME, ROBOTS, game_start, next_report
 
 from chaincatch.coordinator.engine import start_game
@@ -248,9 +248,8 @@ class Camera:
 
     def shoot(self, frames: int = 3) -> None:
         """Wait until `frames` more frames went out (what the test set up is filmed)."""
-        until, deadline = self.frames + frames, time.monotonic() + 10
-        while self.frames < until and time.monotonic() < deadline:
-            time.sleep(0.005)
+        until = self.frames + frames
+        wait_for(lambda: self.frames >= until, f"{frames} more frames", 10, every=0.005)
 
     def run(self, stop: threading.Event) -> None:
         while not stop.wait(0.02):
@@ -444,9 +443,7 @@ def test_a_grid_robot_that_restarts_is_driven_back_to_its_game_cell_by_its_own_w
         robot.model.boot()  # power lost and back: it has no start any more
         later = [play_goal(coordinator, reports, step, GOALS[step - 1]) for step in (2, 3)]
         coordinator.publish(keys.events(GAME), encode(GameOverMsg(GAME, 3, {}, False)))
-        deadline = time.monotonic() + 10
-        while stands(network, "robot-1") != GOALS[-1][1] and time.monotonic() < deadline:
-            time.sleep(0.02)
+        wait_for(lambda: stands(network, "robot-1") == GOALS[-1][1], "robot-1 at its last goal", 10)
     assert [name for name, _ in later[0].failed] == ["robot-1"], later
     assert "may not have happened" in later[0].failed[0][1]
     assert [stands(network, f"robot-{i}") for i in range(3)] == list(GOALS[-1])

@@ -10,12 +10,11 @@ frame we send at the limits of the wire format.
 from __future__ import annotations
 
 import json
-import time
-from collections.abc import Callable
 
 import msgpack
 import pytest
 import zenoh
+from process_cases import wait_for
 
 from chaincatch.deploy.processes import free_port
 from chaincatch.protocol import messages as m
@@ -43,21 +42,13 @@ def received(sub: zenoh.Session, pub: zenoh.Session) -> list[int]:
         "cc-test/payload", lambda s: got.append(len(s.payload.to_bytes()))
     )
     publisher = pub.declare_publisher("cc-test/payload")
-    wait(lambda: publisher.matching_status.matching, "the subscriber to be known")  # type: ignore[attr-defined]
+    wait_for(lambda: publisher.matching_status.matching, "the subscriber to be known", 20)  # type: ignore[attr-defined]
     for size in SIZES:
         publisher.put(b"x" * size)
-    wait(lambda: got and got[-1] == SIZES[-1], "the last payload")
+    wait_for(lambda: got and got[-1] == SIZES[-1], "the last payload", 20)
     subscriber.undeclare()
     publisher.undeclare()
     return got
-
-
-def wait(condition: Callable[[], object], what: str, seconds: float = 20.0) -> None:
-    deadline = time.monotonic() + seconds
-    while not condition():
-        if time.monotonic() > deadline:
-            pytest.fail(f"timed out waiting for {what}")
-        time.sleep(0.02)
 
 
 def test_every_config_limits_payloads_and_takes_no_shared_memory() -> None:
