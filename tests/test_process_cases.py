@@ -1,0 +1,56 @@
+"""The tests' one poller, `process_cases.wait_for`: it gives back what it waited for, and
+fails saying what that was, at its deadline or as soon as the process it watches is gone."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from itertools import count
+
+import pytest
+from process_cases import wait_for
+
+
+def test_it_returns_the_first_true_value_of_the_condition() -> None:
+    polls = count(1)
+
+    def third() -> int | None:
+        n = next(polls)
+        return n if n >= 3 else None
+
+    assert wait_for(third, "the third poll", 5, every=0.01) == 3
+
+
+def test_at_its_deadline_it_fails_naming_what_it_waited_for() -> None:
+    with pytest.raises(AssertionError, match=r"timed out after 0\.05 s waiting for a miracle"):
+        wait_for(lambda: False, "a miracle", 0.05, every=0.01)
+
+
+def test_what_is_said_only_when_it_fails() -> None:
+    said: list[str] = []
+
+    def what() -> str:
+        said.append("asked")
+        return "the tail of a log"
+
+    assert wait_for(lambda: True, what, 5)
+    assert said == []
+    with pytest.raises(AssertionError, match="waiting for the tail of a log"):
+        wait_for(lambda: False, what, 0.01, every=0.01)
+    assert said == ["asked"]
+
+
+@pytest.mark.process
+def test_it_fails_at_once_when_the_process_it_watches_has_exited() -> None:
+    proc = subprocess.Popen([sys.executable, "-c", "raise SystemExit(3)"])
+    proc.wait(timeout=60)
+    # a deadline far away: only the exit can end this wait
+    with pytest.raises(AssertionError, match=r"the process exited \(3\) while waiting for x"):
+        wait_for(lambda: False, "x", 600, while_running=proc)
+
+
+@pytest.mark.process
+def test_a_condition_met_by_a_process_that_then_exited_still_counts() -> None:
+    proc = subprocess.Popen([sys.executable, "-c", "pass"])
+    proc.wait(timeout=60)
+    assert wait_for(lambda: "done", "its last word", 5, while_running=proc) == "done"
