@@ -203,9 +203,19 @@ def run_live(
         seen = tracker.see(image, now)
         warnings.update("arena", "; ".join(seen.problems) or None)
         warnings.update("robots", unseen.update(seen.poses, now))
-        publisher.publish(frame, now - start, now, image, seen, tracker.detector.setup)
+        publisher.publish(
+            frame, taken_at(source, now) - start, now, image, seen, tracker.detector.setup
+        )
         frame += 1
     return 0
+
+
+def taken_at(source: Source, now: float) -> float:
+    """When the frame read at `now` was taken: a synthetic frame when its true poses were
+    (the gateway tells a frame of a robot at rest by it), any other when it was read."""
+    if isinstance(source, SyntheticSource) and source.taken_at is not None:
+        return min(now, source.taken_at)
+    return now
 
 
 def _stopped(inbox: Inbox, source: Source, game: str) -> bool:

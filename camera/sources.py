@@ -5,6 +5,8 @@ A source's `read()` gives the next frame, or None when it has none now (a camera
 unplugged, a stream that stopped, no true poses yet); the live loop then warns and asks
 again, and a camera source opens its device again, so a camera that comes back is used
 again. `ended` says a video file has been read to its end (a file does not come back).
+A synthetic frame is of the moment its true poses were taken, not of when it was drawn
+(`taken_at`): on a loaded machine poses wait, and drawing takes a while.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import numpy as np
 
 from chaincatch.camera.synthetic import Look, Renderer, Truth
 from chaincatch.closing import Closing
+from chaincatch.gateway.strays import ClockMatch
 from chaincatch.protocol.messages import ObservedPoses
 
 SYNTHETIC = "synthetic"
@@ -115,10 +118,15 @@ class SyntheticSource(Closing):
         self._truth: dict[str, Truth] | None = None
         self._next = time.monotonic()
         self.fed_at: float | None = None
+        self._radio = ClockMatch()  # the emulated radio's clock, set to ours
+        self._truth_at = 0.0  # when the poses fed last were taken (our clock)
+        self.taken_at: float | None = None  # when the poses of the last frame were taken
 
     def feed(self, poses: ObservedPoses) -> None:
         self._truth = truth_of(poses)
         self.fed_at = time.monotonic()
+        self._radio.heard(poses.time, self.fed_at)
+        self._truth_at = min(self.fed_at, self._radio.ours(poses.time) or self.fed_at)
 
     def read(self) -> np.ndarray | None:
         if self._truth is None:
@@ -127,6 +135,7 @@ class SyntheticSource(Closing):
         if now < self._next:
             time.sleep(self._next - now)
         self._next = max(self._next + self.period, time.monotonic())
+        self.taken_at = self._truth_at
         return self.renderer.render(self._truth).image
 
     def close(self) -> None:

@@ -23,11 +23,15 @@ each robot that the camera (or, without it, a grid robot's own word) has off its
 gets corrective moves before its next move, and at game over; a robot still off after a few
 cycles has its next move reported failed, saying where it is. A cycle's moves wait for a
 frame that shows the robots at rest (at most `look_s`); a camera that stops or loses the
-robots is one warning, and the robots are followed as without it.
+robots is one warning, and the robots are followed as without it. After game over the
+gateway drains: it finishes once every robot the camera watches has been seen at rest on its
+game cell after its last move (corrective moves included), or given up as a stray, or after
+`drain_s`; its last line, `strays: ...`, names the robots not seen so, and why.
 
 A message that fails validation is counted and logged (`Rejections`), never fatal; the port
 is the `Gateway`'s business (it reopens a port that disappears). The loop ends on a `Stop`
-(SIGINT, SIGTERM) or, once the game is over, when the robots are idle (or `drain_s` passed).
+(SIGINT, SIGTERM) or, once the game is over, when the robots are idle and seen on their cells
+(or `drain_s` passed).
 """
 
 from __future__ import annotations
@@ -113,7 +117,8 @@ class Bridge:
     rested_at: dict[str, float] = field(default_factory=dict)  # each robot's last job's end
     failing: dict[tuple[str, int], str] = field(default_factory=dict)  # strays reported
     recheck: bool = False  # game over, strays were sent back: look again when they stop
-    final_checks: int = 0
+    settled: set[str] = field(default_factory=set)  # seen on their cell since their last job
+    gave_up: set[str] = field(default_factory=set)  # strays not brought back at game over
     said_waiting: int = 0  # "waiting for the coordinator" lines said so far
 
     def __post_init__(self) -> None:
@@ -145,7 +150,8 @@ def on_received(bridge: Bridge, event: Received) -> None:
     elif kind_of(event.payload)[0] == GameOverMsg.KIND:  # on `events`: the rest is not ours
         decode(GameOverMsg, event.payload, game)
         log.info("game %s is over: the gateway finishes what is in flight", game)
-        bridge.over_at = bridge.clock()
+        if bridge.over_at is None:  # the coordinator says it again while the gateway drains
+            bridge.over_at = bridge.clock()
         if bridge.follower.started and bridge.held is None:  # the last cycle's strays too
             hold(bridge, CycleGoal(game, bridge.follower.step, ()))
 
@@ -183,10 +189,12 @@ def hold(bridge: Bridge, goal: CycleGoal) -> None:
 
 
 def release_when_seen(bridge: Bridge) -> None:
-    """The goal held goes out when no robot waits for a frame any more."""
+    """The goal held goes out when no robot waits for a frame any more (a cycle's moves wait
+    at most `look_s`; the checks after game over as long as the drain)."""
     if bridge.held is None:
         return
-    waited = bridge.clock() - bridge.held_at >= bridge.settings.loop.look_s
+    final = bridge.held.step <= bridge.follower.step  # a check after game over: no moves
+    waited = not final and bridge.clock() - bridge.held_at >= bridge.settings.loop.look_s
     if waited or not any(awaits_camera(bridge, n) for n in bridge.follower.cells):
         release(bridge)
 
@@ -200,16 +208,33 @@ def release(bridge: Bridge) -> None:
     sent = [bring_back(bridge, name, corrections_cycle) for name in sorted(bridge.follower.cells)]
     if goal.step > bridge.follower.step:
         apply(bridge, bridge.follower.on_positions(goal.step, goal.positions, goal.roles))
-    elif any(sent) and bridge.final_checks < bridge.settings.loop.give_up:
-        bridge.final_checks += 1  # the game is over: look again once they are done
-        bridge.recheck = True
+    elif any(sent):
+        bridge.recheck = True  # the game is over: look again once they are done
 
 
 def check_again(bridge: Bridge) -> None:
-    """Game over, the robots brought back have stopped: are they on their cells now?"""
-    if bridge.recheck and bridge.gw.link.idle():
+    """Game over, the robots have stopped: the ones brought back, or not yet seen on their
+    cells since their last move (the last cycle's, say, or a check's made too soon) are
+    looked at again."""
+    if bridge.over_at is None or bridge.held is not None or not bridge.gw.link.idle():
+        return
+    if bridge.recheck or awaited(bridge):
         bridge.recheck = False
         hold(bridge, CycleGoal(bridge.game, bridge.follower.step, ()))
+
+
+def unsettled(bridge: Bridge) -> list[str]:
+    """The robots not seen at rest on their game cell since their last move, nor given up."""
+    done = bridge.settled | bridge.gave_up
+    return sorted(name for name in bridge.follower.cells if name not in done)
+
+
+def awaited(bridge: Bridge) -> list[str]:
+    """Game over: the unsettled robots that the camera watches, which the drain waits for."""
+    camera = bridge.camera
+    if not camera.watching:
+        return []
+    return [name for name in unsettled(bridge) if not camera.lost_sight(name)]
 
 
 def idle(bridge: Bridge, name: str) -> bool:
@@ -243,7 +268,9 @@ def stands(bridge: Bridge, name: str) -> tuple[Cell, str, Sighting | None] | Non
 
 def bring_back(bridge: Bridge, name: str, cycle: int) -> bool:
     """Check robot `name` against its game cell; corrective moves if it is off, and its
-    move of `cycle` reported failed once it stayed off too long. Whether any were sent."""
+    move of `cycle` reported failed once it stayed off too long (after game over: given
+    up, no more moves). Whether any were sent; a robot the camera saw at rest on its cell,
+    needing nothing, is settled."""
     where = stands(bridge, name)
     if where is None:
         return False
@@ -254,15 +281,23 @@ def bring_back(bridge: Bridge, name: str, cycle: int) -> bool:
         if bridge.strays.reported[name] == 1:
             log.warning("robot %s: %s", name, verdict.failure)
         bridge.failing[(name, cycle)] = verdict.failure
+        if bridge.over_at is not None:  # no move of its own is left to report it by
+            bridge.gave_up.add(name)
+            return False
     if verdict.steps:
         log.info("robot %s stands on %s (%s), not %s: brought back", name, cell, source, game)
     link = bridge.gw.link.robots[name]
     if sighting is not None and link.config.driver == "firebird":
-        return drive_firebird(bridge, name, cycle, sighting, game, bool(verdict.steps))
-    if verdict.steps:
+        sent = drive_firebird(bridge, name, cycle, sighting, game, bool(verdict.steps))
+    elif verdict.steps:
         bridge.gw.bring_back(name, cycle, cell, verdict.steps)
         bridge.strays.sent(name, moves=len(verdict.steps))
-    return bool(verdict.steps)
+        sent = True
+    else:
+        sent = False
+    if sighting is not None and not sent:
+        bridge.settled.add(name)
+    return sent
 
 
 def drive_firebird(
@@ -334,6 +369,7 @@ def ask_start(bridge: Bridge) -> None:
 def on_radio(bridge: Bridge, event: GatewayEvent) -> None:
     if isinstance(event, LinkHealth):  # after every job, a corrective move's too
         bridge.rested_at[event.robot] = bridge.clock()
+        bridge.settled.discard(event.robot)  # it may have moved: to be seen again
     if isinstance(event, MoveDone) and (event.robot, event.cycle) in bridge.failing:
         event = MoveFailed(event.robot, event.cycle, bridge.failing.pop((event.robot, event.cycle)))
     if isinstance(event, MoveDone | MoveFailed) and event.cycle == START_CYCLE:
@@ -421,12 +457,40 @@ def handle_inbox(bridge: Bridge, inbox: Inbox) -> bool:
 
 
 def finished(bridge: Bridge) -> bool:
-    """The game is over and the robots are idle (or took longer than `drain_s`)."""
+    """The game is over, the robots are idle and every one the camera watches was seen at
+    rest on its cell (or given up); or that took longer than `drain_s`."""
     if bridge.over_at is None:
         return False
+    if drained(bridge):
+        return True
+    idle = bridge.held is None and not bridge.recheck and bridge.gw.link.idle()
+    return idle and not awaited(bridge)
+
+
+def drained(bridge: Bridge) -> bool:
+    """The drain's `drain_s` passed since game over."""
+    over = bridge.over_at
+    return over is not None and bridge.clock() - over > bridge.settings.drain_s
+
+
+def strays_line(bridge: Bridge) -> str:
+    """The last line: the strays, and, after game over with a camera, the robots it did not
+    see at rest on their cell after their last move, and why."""
+    line = bridge.strays.line()
+    camera = bridge.camera
+    unseen = unsettled(bridge) if bridge.over_at is not None and camera.frames else []
+    if not unseen:
+        return line
+    if drained(bridge):
+        why = f"the drain's {bridge.settings.drain_s:g} s passed"
+    elif camera.state != "up":
+        why = "the camera stopped" if camera.state == "stopped" else "the camera saw none"
+    else:
+        why = "the camera lost sight of them"
     return (
-        bridge.held is None and not bridge.recheck and bridge.gw.link.idle()
-    ) or bridge.clock() - bridge.over_at > bridge.settings.drain_s
+        f"{line}, {len(unseen)} not seen at rest on their cell after their last move "
+        f"{unseen} ({why})"
+    )
 
 
 def run_bridge(
@@ -468,7 +532,7 @@ def run_bridge(
             publish_health(bridge)
     publish_health(bridge)
     print(summary(bridge), file=sys.stderr, flush=True)
-    print(bridge.strays.line(), file=sys.stderr, flush=True)
+    print(strays_line(bridge), file=sys.stderr, flush=True)
     return EXIT_OK
 
 

@@ -4,8 +4,10 @@ The game's state is where the robots must be; a stock Fire Bird, timed open-loop
 little every move, and any robot may slip, be bumped, miss a move or restart. Two things say
 where a robot really stands:
 
-- the overhead camera (`ObservedPoses` on `camera/poses`), when it has seen the robot since
-  the robot came to rest (`CameraView`);
+- the overhead camera (`ObservedPoses` on `camera/poses`), when it has seen the robot in a
+  frame taken since the robot came to rest (`CameraView`: a frame's time is on the camera's
+  clock; the quickest frame yet sets it against the gateway's, so a frame that comes late,
+  as on a loaded machine, is known for the old frame it is);
 - a grid robot's own word (its last DONE or STARTED), when the camera has not.
 
 `StrayBook.check` compares that cell with the robot's game cell once the cycle is done and
@@ -32,6 +34,9 @@ from chaincatch.protocol.messages import ObservedPoses, RobotPose
 Cell = tuple[int, int]
 Step = tuple[int, int]
 CENTRE = 0.5  # a cell's centre, from its corner, in the camera's convention
+# how fast the camera's clock may drift from the gateway's: 0.1 %, more than two machines'
+# clocks do, far less than a loaded machine delays a frame
+CLOCK_DRIFT = 1e-3
 
 
 @dataclass(frozen=True)
@@ -39,7 +44,7 @@ class LoopSettings:
     """How the gateway uses the camera to bring its strays back."""
 
     stale_s: float = 1.0  # no camera frame for this long: the camera has stopped
-    lag_s: float = 0.1  # a frame this soon after a robot's move may still show it moving
+    lag_s: float = 0.1  # a frame taken this soon after a robot's move may still show it moving
     look_s: float = 0.5  # a cycle's moves wait at most this for a frame of robots at rest
     min_confidence: float = 0.5  # a sighting less sure than this is not one
     give_up: int = 3  # checks in a row a stray may stay off before it is reported
@@ -49,10 +54,39 @@ class LoopSettings:
 
 @dataclass(frozen=True)
 class Sighting:
-    """Where the camera saw a robot, and when the frame came (the gateway's clock)."""
+    """Where the camera saw a robot, when the frame came (the gateway's clock) and when it
+    was taken (the camera's)."""
 
     pose: RobotPose
     at: float
+    taken: float = 0.0
+
+
+@dataclass
+class ClockMatch:
+    """Another process's clock set against ours from the times it stamps its messages with
+    (a camera's frames, the emulated radio's true poses), for the time each was taken.
+
+    No message comes before it is taken, so the smallest difference yet between when one
+    came and its stamp is the nearest to the clocks' own difference: a message that comes
+    late, as on a loaded machine, is known for the old one it is. That difference may creep
+    up by `CLOCK_DRIFT` of the time since (two machines' clocks drift apart); a clock that
+    goes back has started again, and is learnt afresh."""
+
+    offset: float | None = None  # our clock less theirs
+    offset_at: float = 0.0
+    last: float = 0.0
+
+    def heard(self, stamped: float, now: float) -> None:
+        """A message stamped `stamped` (their clock) came at `now` (ours)."""
+        if self.offset is None or stamped < self.last:
+            self.offset = now - stamped
+        crept = self.offset + CLOCK_DRIFT * max(0.0, now - self.offset_at)
+        self.offset, self.offset_at, self.last = min(crept, now - stamped), now, stamped
+
+    def ours(self, stamped: float) -> float | None:
+        """Their time `stamped` on our clock (at the latest); None before any message."""
+        return None if self.offset is None else stamped + self.offset
 
 
 @dataclass
@@ -66,15 +100,17 @@ class CameraView:
     state: str = "none"  # none (never a frame), up, blind (sees none of mine), stopped
     lost: set[str] = field(default_factory=set)  # robots whose loss was said
     frames: int = 0
+    clock: ClockMatch = field(default_factory=ClockMatch)  # the camera's clock, set to ours
 
     def on_frame(self, poses: ObservedPoses, now: float) -> list[str]:
         """A frame came at `now`; what to warn about."""
         self.frame_at, self.frames = now, self.frames + 1
+        self.clock.heard(poses.time, now)
         warnings: list[str] = []
         mine = {n: p for n, p in poses.robots.items() if n in self.robots}
         for name, pose in mine.items():
             if pose.seen and pose.confidence >= self.settings.min_confidence:
-                self.seen[name] = Sighting(pose, now)
+                self.seen[name] = Sighting(pose, now, poses.time)
         visible = [n for n in self.robots if self._sees(n, now)]
         if not visible:
             if self.state != "blind":
@@ -94,6 +130,11 @@ class CameraView:
             )
         self.lost -= set(visible)
         return warnings
+
+    def taken_at(self, sighting: Sighting) -> float:
+        """When the frame of `sighting` was taken, on the gateway's clock (at the latest)."""
+        taken = self.clock.ours(sighting.taken)
+        return sighting.at if taken is None else min(sighting.at, taken)
 
     def tick(self, now: float) -> list[str]:
         """Time passed: a camera that sent no frame for `stale_s` has stopped."""
@@ -117,10 +158,11 @@ class CameraView:
         return self.state == "up"
 
     def at_rest(self, name: str, since: float) -> Sighting | None:
-        """Robot `name` seen in a frame that came `lag_s` after `since` (its last move's
-        end), so it shows the robot at rest; None when there is none yet."""
+        """Robot `name` seen in a frame taken `lag_s` after `since` (its last move's end), so
+        it shows the robot at rest; None when there is none yet. However late a frame comes,
+        one taken before the move ended is not one of the robot at rest."""
         sighting = self.seen.get(name)
-        if sighting is None or sighting.at < since + self.settings.lag_s:
+        if sighting is None or self.taken_at(sighting) < since + self.settings.lag_s:
             return None
         return sighting
 

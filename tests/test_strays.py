@@ -253,11 +253,13 @@ class Camera:
             time.sleep(0.005)
 
     def run(self, stop: threading.Event) -> None:
+        began = time.monotonic()  # a frame's time is when it was taken, on the camera's clock
         while not stop.wait(0.02):
             robots = self.fault(true_poses(self.network, GAME, 0, 0.0, 0.0).robots)
             if robots is not None:
                 self.frames += 1
-                poses = ObservedPoses(GAME, self.frames, self.frames * 0.02, robots)
+                taken = time.monotonic() - began
+                poses = ObservedPoses(GAME, self.frames, taken, robots)
                 self.transport.publish(keys.camera_poses(GAME), encode(poses))
 
 
