@@ -63,8 +63,10 @@ FIRST_MARKER, LAST_MARKER = 4, 49  # robots' ArUco ids in DICT_4X4_50 (0-3: the 
 # the camera reads 99 % of rough frames' markers at 64 pixels a cell (docs/camera.md)
 CAMERA_PIXELS_PER_CELL, CAMERA_MAX_SIDE = 64, 3840
 # the synthetic camera renders and searches every frame on this machine: a few frames a
-# second under load, each showing the truth of up to a frame before; the gateway waits
-# for frames surely taken after a move, and longer for them
+# second under load. The gateway tells a late frame by when it was taken (its clock set
+# by the quickest frame), so the lag covers the camera's quickest delay from poses to
+# frame (drawing and the marker search, 0.1-0.2 s here), not its worst; a cycle's moves
+# wait longer than the gateway's default for a frame of the robots at rest
 SYNTHETIC_CAMERA_PATIENCE = ("--camera-lag", "0.3", "--camera-look", "2")
 CAMERA_READY, CAMERA_START_S = "chaincatch camera: game", 60.0  # its first line; OpenCV loads
 # emulated Fire Birds, quick: a cell in 0.05 s, 45 degrees in 0.0625 s

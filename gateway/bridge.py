@@ -54,6 +54,7 @@ from chaincatch.gateway.strays import (
     Sighting,
     StrayBook,
     firebird_plan,
+    near_edge,
 )
 from chaincatch.protocol import keys
 from chaincatch.protocol.messages import (
@@ -303,15 +304,16 @@ def bring_back(bridge: Bridge, name: str, cycle: int) -> bool:
 def drive_firebird(
     bridge: Bridge, name: str, cycle: int, sighting: Sighting, game: Cell, off: bool
 ) -> bool:
-    """A Fire Bird the camera saw: one timed move to its cell's centre when it is off it,
-    or a turn when its heading drifted; whether one was sent."""
+    """A Fire Bird the camera saw: one timed move to its cell's centre when it is off it or
+    near its edge, or a turn when its heading drifted; whether one was sent."""
     calibration = bridge.gw.link.robots[name].config.calibration
-    slack = bridge.settings.loop.heading_slack_deg
-    plan = firebird_plan(sighting.pose, game, off, calibration, slack)
+    loop = bridge.settings.loop
+    plan = firebird_plan(sighting.pose, game, off, calibration, loop.heading_slack_deg, loop.edge)
     if plan is None:
         return False
     bridge.gw.drive_back(name, cycle, plan, game)
-    bridge.strays.sent(name, moves=int(off), turns=int(not off))
+    moved = off or near_edge(sighting.pose, game, loop.edge)
+    bridge.strays.sent(name, moves=int(moved), turns=int(not moved))
     return True
 
 

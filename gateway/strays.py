@@ -50,6 +50,9 @@ class LoopSettings:
     give_up: int = 3  # checks in a row a stray may stay off before it is reported
     max_corrections: int = 2  # corrective moves a robot gets before one cycle's move
     heading_slack_deg: float = 10.0  # a Fire Bird seen further off a grid heading is turned
+    # a Fire Bird seen on its cell but further from its centre along an axis is centred: a
+    # camera's error of a few hundredths of a cell could have it over the edge
+    edge: float = 0.4
 
 
 @dataclass(frozen=True)
@@ -255,14 +258,28 @@ def heading_error(pose: RobotPose) -> float:
     return wrapped(pose.heading - 45.0 * round(pose.heading / 45.0))
 
 
+def near_edge(pose: RobotPose, game: Cell, edge: float) -> bool:
+    """The robot seen at `pose` is further than `edge` cells from its cell's centre along
+    an axis."""
+    dx, dy = game[0] + CENTRE - pose.x, game[1] + CENTRE - pose.y
+    return max(abs(dx), abs(dy)) > edge
+
+
 def firebird_plan(
-    pose: RobotPose, game: Cell, off: bool, calibration: Calibration, slack_deg: float
+    pose: RobotPose,
+    game: Cell,
+    off: bool,
+    calibration: Calibration,
+    slack_deg: float,
+    edge: float = CENTRE,
 ) -> FirebirdMove | None:
     """A Fire Bird seen at `pose`: off its cell (`off`), straight to the centre of its game
     cell and turned to a grid heading; on it, but with its heading more than `slack_deg`
-    off the grid's, turned (and centred); else None. Its moves are timed open-loop from a
+    off the grid's, or further than `edge` from its centre (the camera's error could have
+    it over the edge), turned and centred; else None. Its moves are timed open-loop from a
     grid heading, so a heading off the grid's would take every later move askew."""
-    if not off and abs(heading_error(pose)) <= slack_deg:
+    askew = abs(heading_error(pose)) > slack_deg
+    if not (off or askew or near_edge(pose, game, edge)):
         return None
     dx, dy = game[0] + CENTRE - pose.x, game[1] + CENTRE - pose.y
     plan = firebird_goto(dx, dy, pose.heading, calibration)

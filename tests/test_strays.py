@@ -194,6 +194,14 @@ def test_a_firebird_on_its_cell_facing_a_grid_heading_needs_nothing() -> None:
     assert back is not None and back.commands
 
 
+def test_a_firebird_on_its_cell_but_near_its_edge_is_centred() -> None:
+    near = RobotPose(True, 4.95, 4.5, 90.0, 1.0)  # 0.45 cell from the centre: the camera's
+    plan = firebird_plan(near, (4, 4), False, CALIBRATION, slack_deg=10, edge=0.4)  # error
+    assert plan is not None and plan.commands  # could have it over the edge: centred
+    inside = replace(near, x=4.85)
+    assert firebird_plan(inside, (4, 4), False, CALIBRATION, slack_deg=10, edge=0.4) is None
+
+
 # --- the emulator's drift and truth ----------------------------------------------------------
 
 
