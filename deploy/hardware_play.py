@@ -66,8 +66,10 @@ CAMERA_PIXELS_PER_CELL, CAMERA_MAX_SIDE = 64, 3840
 # second under load. The gateway tells a late frame by when it was taken (its clock set
 # by the quickest frame), so the lag covers the camera's quickest delay from poses to
 # frame (drawing and the marker search, 0.1-0.2 s here), not its worst; a cycle's moves
-# wait longer than the gateway's default for a frame of the robots at rest
-SYNTHETIC_CAMERA_PATIENCE = ("--camera-lag", "0.3", "--camera-look", "2")
+# wait longer than the gateway's default for a frame of the robots at rest, and a camera
+# is not taken for stopped before 3 s without a frame (at a load of 14 here it sent none
+# for over a second, twice in a game)
+SYNTHETIC_CAMERA_PATIENCE = ("--camera-lag", "0.3", "--camera-look", "2", "--camera-stale", "3")
 CAMERA_READY, CAMERA_START_S = "chaincatch camera: game", 60.0  # its first line; OpenCV loads
 # emulated Fire Birds, quick: a cell in 0.05 s, 45 degrees in 0.0625 s
 QUICK_FIREBIRD = {"cell_cm": 3.0, "speed_cm_s": 60.0, "turn_deg_s": 720.0, "settle_s": 0.02,

@@ -233,9 +233,17 @@ def unsettled(bridge: Bridge) -> list[str]:
 def awaited(bridge: Bridge) -> list[str]:
     """Game over: the unsettled robots that the camera watches, which the drain waits for."""
     camera = bridge.camera
-    if not camera.watching:
+    if not looking(bridge):
         return []
     return [name for name in unsettled(bridge) if not camera.lost_sight(name)]
+
+
+def looking(bridge: Bridge) -> bool:
+    """The camera is waited for: it sends frames and sees robots, or, once the game is
+    over, it has stopped sending them (on a loaded machine it may be slow, not gone: the
+    drain waits for it, at most `drain_s`)."""
+    camera = bridge.camera
+    return camera.watching or (bridge.over_at is not None and camera.state == "stopped")
 
 
 def idle(bridge: Bridge, name: str) -> bool:
@@ -244,9 +252,10 @@ def idle(bridge: Bridge, name: str) -> bool:
 
 
 def awaits_camera(bridge: Bridge, name: str) -> bool:
-    """Robot `name` is at rest, the camera is watching it, but no frame of it at rest came."""
+    """Robot `name` is at rest, the camera is looked to for it, but no frame of it at rest
+    came."""
     camera = bridge.camera
-    if not (camera.watching and idle(bridge, name)) or camera.lost_sight(name):
+    if not (looking(bridge) and idle(bridge, name)) or camera.lost_sight(name):
         return False
     return camera.at_rest(name, bridge.rested_at.get(name, 0.0)) is None
 
@@ -257,7 +266,7 @@ def stands(bridge: Bridge, name: str) -> tuple[Cell, str, Sighting | None] | Non
     if not idle(bridge, name):
         return None
     sighting = None
-    if bridge.camera.watching:
+    if looking(bridge):
         sighting = bridge.camera.at_rest(name, bridge.rested_at.get(name, 0.0))
     if sighting is not None:
         return sighting.pose.cell, "the camera", sighting
@@ -484,9 +493,10 @@ def strays_line(bridge: Bridge) -> str:
     if not unseen:
         return line
     if drained(bridge):
-        why = f"the drain's {bridge.settings.drain_s:g} s passed"
-    elif camera.state != "up":
-        why = "the camera stopped" if camera.state == "stopped" else "the camera saw none"
+        stopped = "; the camera had stopped" if camera.state == "stopped" else ""
+        why = f"the drain's {bridge.settings.drain_s:g} s passed{stopped}"
+    elif camera.state == "blind":
+        why = "the camera saw none"
     else:
         why = "the camera lost sight of them"
     return (

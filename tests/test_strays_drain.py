@@ -74,9 +74,11 @@ class LateCamera:
     frames: int = 0
     next_at: float = 0.0
     in_flight: deque[tuple[float, ObservedPoses]] = field(default_factory=deque)
+    pause_after_over: float = 0.0  # no frame taken for this long after game over
 
-    def tick(self, now: float) -> None:
-        if now >= self.next_at:
+    def tick(self, now: float, over_at: float | None) -> None:
+        paused = over_at is not None and now < over_at + self.pause_after_over
+        if now >= self.next_at and not paused:
             self.next_at, self.frames = now + self.period, self.frames + 1
             robots = true_poses(self.network, GAME, self.frames, now, 0.0).robots
             taken = ObservedPoses(GAME, self.frames, CAMERA_CLOCK + now, robots)
@@ -148,7 +150,7 @@ class World:
         self.now += TICK_S
         if self.now > LIMIT_S:
             raise AssertionError(f"the gateway has not finished in {LIMIT_S:g} s of the game")
-        self.camera.tick(self.now)
+        self.camera.tick(self.now, self.coordinator.over_at)
         self.coordinator.tick(self.now, self.network)
 
 
@@ -192,6 +194,7 @@ def play(
     period: float = 0.05,
     drain_s: float = 10.0,
     on_last: Any = None,
+    pause_after_over: float = 0.0,
 ) -> Played:
     """The three goals of tests/test_strays.py, then game over, filmed by a late camera."""
     bus = MemoryBus()
@@ -199,7 +202,7 @@ def play(
     with bus.transport() as transport, bus.transport() as coordinator, bus.transport() as lens:
         world = World(
             network,
-            LateCamera(network, lens, period, latency),
+            LateCamera(network, lens, period, latency, pause_after_over=pause_after_over),
             Coordinator(coordinator, list(GOALS), on_last),
         )
         port = ReopeningPort("simulated", 115200, opener=lambda *_, **__: SimulatedSerial(world))
@@ -242,6 +245,17 @@ def test_after_game_over_the_gateway_finishes_once_the_camera_saw_every_robot_on
     assert over_at is not None and played.world.now - over_at < 10.0  # not by drain_s
     assert played.strays.startswith("strays: 1 found off their cell, 2 corrective"), played.strays
     assert "not seen" not in played.strays
+
+
+def test_the_drain_waits_for_a_camera_that_stopped_a_while(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """No frame for 2 s after game over, the camera taken for stopped after 0.5 s: the
+    drain waits for it (on a loaded machine a camera is slow, not gone)."""
+    settings = LoopSettings(lag_s=0.1, look_s=0.5, stale_s=0.5)
+    played = play(capsys, settings, 0.1, on_last=bumped, pause_after_over=2.0)
+    assert played.stands() == list(GOALS[-1])
+    assert played.strays.startswith("strays: 1 found off their cell, 2 corrective"), played.strays
 
 
 def test_a_drain_that_ends_before_the_camera_saw_the_robots_says_so(
