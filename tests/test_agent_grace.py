@@ -5,6 +5,11 @@ goes at once): a coordinator crashes mid-game and a new one takes the game id; t
 wait, ask for their seats again and play the new coordinator's game to the end, the very
 game `simulate` plays. A coordinator that never comes back: the agents exit with 1 after
 `coordinator_grace`, saying so.
+
+Robust under load: the kernels are compiled (or loaded from numba's cache) by `simulate`
+in this process before any clock starts: the coordinator's and the agents' threads would
+otherwise do it on their first cycle, and it took 17 s here at a load of 11, longer than
+an agent waited for its seat. Every wait is a deadline for a thread's end, never a sleep.
 """
 
 from __future__ import annotations
@@ -12,6 +17,7 @@ from __future__ import annotations
 import logging
 import queue
 import threading
+import time
 from typing import Any
 
 import pytest
@@ -25,6 +31,14 @@ from chaincatch.protocol.params import Params, make_params
 from chaincatch.protocol.transport import Inbox, MemoryBus, MemoryTransport, Stop
 
 GAME = "grace"
+SEAT_TIMEOUT_S = 30.0  # a deadline: an agent is seated as soon as the coordinator answers
+
+
+def join_all(threads: list[threading.Thread], timeout: float) -> None:
+    """Wait for every thread's end, all within one deadline."""
+    deadline = time.monotonic() + timeout
+    for thread in threads:
+        thread.join(max(0.0, deadline - time.monotonic()))
 
 
 class Agents:
@@ -41,13 +55,12 @@ class Agents:
             thread.start()
 
     def _run(self, bus: MemoryBus, name: str, inbox: Inbox, grace: float) -> None:
-        settings = AgentSettings(GAME, name, join_timeout=10.0, coordinator_grace=grace)
+        settings = AgentSettings(GAME, name, join_timeout=SEAT_TIMEOUT_S, coordinator_grace=grace)
         with bus.transport() as transport:
             self.codes[name] = run_agent(transport, inbox, settings)
 
     def join(self, timeout: float) -> dict[str, int]:
-        for thread in self.threads:
-            thread.join(timeout)
+        join_all(self.threads, timeout)
         for inbox in self.inboxes:  # never leave a thread behind, whatever went wrong
             inbox.put(Stop("test over"))
         return self.codes
@@ -69,7 +82,7 @@ class CoordinatorThread:
 
     def _run(self, params: Params, on_cycle: Any, settings: dict[str, Any]) -> None:
         inbox: Inbox = queue.SimpleQueue()
-        config = CoordinatorSettings(GAME, join_timeout=20.0, **settings)
+        config = CoordinatorSettings(GAME, join_timeout=SEAT_TIMEOUT_S, **settings)
         try:
             self.outcome = run_coordinator(
                 self.transport, inbox, start_game(params), config, on_cycle
@@ -86,6 +99,7 @@ class CoordinatorThread:
 
 def test_agents_wait_for_a_new_coordinator_and_play_its_game_to_the_end() -> None:
     params = make_params(agents=4, width=20, height=20, max_steps=30, seed=3)
+    expected = simulate(params)  # and the kernels compiled before any clock starts
     bus = MemoryBus()
     crashed_at: list[int] = []
 
@@ -103,7 +117,7 @@ def test_agents_wait_for_a_new_coordinator_and_play_its_game_to_the_end() -> Non
     second.thread.join(60)
     codes = agents.join(30)
     assert second.outcome is not None and not second.outcome.aborted
-    assert second.outcome.result == simulate(params)
+    assert second.outcome.result == expected
     assert len(steps) == params.max_steps or second.outcome.result["finished"]
     assert codes == {name: 0 for name in start_game(params).names}
 
@@ -111,6 +125,7 @@ def test_agents_wait_for_a_new_coordinator_and_play_its_game_to_the_end() -> Non
 def test_agents_give_up_after_the_grace_and_say_so(caplog: pytest.LogCaptureFixture) -> None:
     caplog.set_level(logging.WARNING, logger="chaincatch.agent")
     params = make_params(agents=3, width=16, height=16, max_steps=200, seed=4)
+    simulate(params)  # the kernels compiled before any clock starts
     bus = MemoryBus()
 
     def crash_at_cycle_3(cycle: Cycle) -> None:

@@ -156,8 +156,9 @@ def test_the_synthetic_camera_brings_every_drifting_fire_bird_back_to_its_cell(
     assert len(observed) > 6, observed  # the trace says where the camera saw the robots
     errors = pose_errors(tmp_path)
     report("with the synthetic camera", errors, seconds)
-    assert all(a <= 0.5 for _, a in errors.values()), errors  # each on its game cell
-    strays = (tmp_path / "logs" / "gateway.log").read_text().splitlines()[-1]
+    gateway_log = (tmp_path / "logs" / "gateway.log").read_text()
+    assert all(a <= 0.5 for _, a in errors.values()), (errors, gateway_log[-3000:])  # on its cell
+    strays = gateway_log.splitlines()[-1]
     assert strays.startswith("strays:") and "0 corrective move(s) {}" not in strays, strays
 
 

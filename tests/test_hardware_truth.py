@@ -35,8 +35,11 @@ def test_play_hardware_emulated_with_the_radios_truth_as_the_camera(tmp_path: Pa
     hardware = HardwareOptions(
         truth=True,
         emulator_argv=("--drift", DRIFT, "--seed", "2", "--truth-every", "0.05"),
-        # a loaded machine delivers poses late: trust only frames well after a move ends
-        gateway_argv=("--camera-lag", "0.3", "--camera-look", "2"),
+        # the gateway's own --camera-lag (0.1 s): it tells a late frame by the time it was
+        # taken (the radio's), so the lag covers the relay's quickest delay, a few ms, not a
+        # loaded machine's worst; a cycle's moves wait up to 2 s for a frame at rest (the
+        # drain after game over waits for one of every robot, whatever this says)
+        gateway_argv=("--camera-look", "2"),
         log_dir=str(tmp_path),
     )
     cycles: list[Cycle] = []
@@ -68,6 +71,7 @@ def test_play_hardware_emulated_with_the_radios_truth_as_the_camera(tmp_path: Pa
         for i, name in enumerate(NAMES)
     }
     print(f"\nplay --hardware emulated, a perfect camera: worst distance along an axis {off}")
-    assert all(d <= 0.5 for d in off.values()), off
-    strays = (tmp_path / "gateway.log").read_text().splitlines()[-1]
+    gateway_log = (tmp_path / "gateway.log").read_text()
+    assert all(d <= 0.5 for d in off.values()), (off, gateway_log[-3000:])
+    strays = gateway_log.splitlines()[-1]
     assert strays.startswith("strays:") and "0 corrective move(s) {}, 0 heading" not in strays
