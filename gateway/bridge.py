@@ -231,11 +231,16 @@ def unsettled(bridge: Bridge) -> list[str]:
 
 
 def awaited(bridge: Bridge) -> list[str]:
-    """Game over: the unsettled robots that the camera watches, which the drain waits for."""
-    camera = bridge.camera
+    """Game over: the unsettled robots that the camera watches and the radio reaches, which
+    the drain waits for."""
+    camera, robots = bridge.camera, bridge.gw.link.robots
     if not looking(bridge):
         return []
-    return [name for name in unsettled(bridge) if not camera.lost_sight(name)]
+    return [
+        name
+        for name in unsettled(bridge)
+        if not (camera.lost_sight(name) or robots[name].health.unreachable)
+    ]
 
 
 def looking(bridge: Bridge) -> bool:
@@ -495,10 +500,12 @@ def strays_line(bridge: Bridge) -> str:
     if drained(bridge):
         stopped = "; the camera had stopped" if camera.state == "stopped" else ""
         why = f"the drain's {bridge.settings.drain_s:g} s passed{stopped}"
+    elif not finished(bridge):
+        why = "the gateway was stopped"
     elif camera.state == "blind":
         why = "the camera saw none"
     else:
-        why = "the camera lost sight of them"
+        why = "the camera lost sight of them, or the radio cannot reach them"
     return (
         f"{line}, {len(unseen)} not seen at rest on their cell after their last move "
         f"{unseen} ({why})"
