@@ -125,8 +125,7 @@ class SyntheticSource(Closing):
     def feed(self, poses: ObservedPoses) -> None:
         self._truth = truth_of(poses)
         self.fed_at = time.monotonic()
-        self._radio.heard(poses.time, self.fed_at)
-        self._truth_at = min(self.fed_at, self._radio.ours(poses.time) or self.fed_at)
+        self._truth_at = self._radio.heard(poses.time, self.fed_at)
 
     def read(self) -> np.ndarray | None:
         if self._truth is None:

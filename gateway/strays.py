@@ -80,12 +80,14 @@ class ClockMatch:
     offset_at: float = 0.0
     last: float = 0.0
 
-    def heard(self, stamped: float, now: float) -> None:
-        """A message stamped `stamped` (their clock) came at `now` (ours)."""
+    def heard(self, stamped: float, now: float) -> float:
+        """A message stamped `stamped` (their clock) came at `now` (ours): when it was taken,
+        on our clock (at the latest)."""
         if self.offset is None or stamped < self.last:
             self.offset = now - stamped
         crept = self.offset + CLOCK_DRIFT * max(0.0, now - self.offset_at)
         self.offset, self.offset_at, self.last = min(crept, now - stamped), now, stamped
+        return stamped + self.offset
 
     def ours(self, stamped: float) -> float | None:
         """Their time `stamped` on our clock (at the latest); None before any message."""

@@ -17,6 +17,7 @@ however late its frames come (or `drain_s` passed: the strays line says so).
 from __future__ import annotations
 
 import queue
+import time
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
@@ -51,6 +52,27 @@ def test_a_frame_that_comes_late_is_known_for_the_old_frame_it_is() -> None:
     assert view.at_rest("a", since=10.4) is not None
     view.on_frame(ObservedPoses(GAME, 1, 0.5, {"a": seen(2.5, 3.5)}), now=20.0)  # restarted
     assert view.at_rest("a", since=19.85) is not None  # its clock learnt afresh
+
+
+def test_a_synthetic_frame_is_stamped_with_when_its_poses_were_taken(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Poses that waited in the camera's inbox, then a frame drawn 2 s later: the frame is
+    of the moment the radio took them, on the camera's clock."""
+    pytest.importorskip("cv2")
+    from chaincatch.camera import live, sources
+    from chaincatch.camera.synthetic import CLEAN
+
+    clock = [100.0]
+    monkeypatch.setattr(time, "monotonic", lambda: clock[0])  # the source's clock
+    source = sources.SyntheticSource(4, 4, {"a": 4}, CLEAN, seed=0, fps=10)
+    source.feed(ObservedPoses(GAME, 1, 5.0, {"a": seen(1.5, 1.5)}))  # came at once
+    clock[0] = 101.0
+    source.feed(ObservedPoses(GAME, 2, 5.5, {"a": seen(1.5, 2.5)}))  # waited 0.5 s
+    clock[0] = 103.0
+    assert source.read() is not None
+    assert source.taken_at == pytest.approx(100.5, abs=0.01)  # (0.1 % of clock drift)
+    assert live.taken_at(source, now=103.0) == source.taken_at  # the time it publishes
 
 
 TICK_S = 0.005  # one read of the port: as long as a real read waits for its first byte
