@@ -4,8 +4,10 @@ The game's state is where the robots must be; a stock Fire Bird, timed open-loop
 little every move, and any robot may slip, be bumped, miss a move or restart. Two things say
 where a robot really stands:
 
-- the overhead camera (`ObservedPoses` on `camera/poses`), when it has seen the robot since
-  the robot came to rest (`CameraView`);
+- the overhead camera (`ObservedPoses` on `camera/poses`), when it has seen the robot in a
+  frame taken since the robot came to rest (`CameraView`: a frame's time is on the camera's
+  clock; the quickest frame yet sets it against the gateway's, so a frame that comes late,
+  as on a loaded machine, is known for the old frame it is);
 - a grid robot's own word (its last DONE or STARTED), when the camera has not.
 
 `StrayBook.check` compares that cell with the robot's game cell once the cycle is done and
@@ -32,6 +34,9 @@ from chaincatch.protocol.messages import ObservedPoses, RobotPose
 Cell = tuple[int, int]
 Step = tuple[int, int]
 CENTRE = 0.5  # a cell's centre, from its corner, in the camera's convention
+# how fast the camera's clock may drift from the gateway's: 0.1 %, more than two machines'
+# clocks do, far less than a loaded machine delays a frame
+CLOCK_DRIFT = 1e-3
 
 
 @dataclass(frozen=True)
@@ -39,20 +44,54 @@ class LoopSettings:
     """How the gateway uses the camera to bring its strays back."""
 
     stale_s: float = 1.0  # no camera frame for this long: the camera has stopped
-    lag_s: float = 0.1  # a frame this soon after a robot's move may still show it moving
+    lag_s: float = 0.1  # a frame taken this soon after a robot's move may still show it moving
     look_s: float = 0.5  # a cycle's moves wait at most this for a frame of robots at rest
     min_confidence: float = 0.5  # a sighting less sure than this is not one
     give_up: int = 3  # checks in a row a stray may stay off before it is reported
     max_corrections: int = 2  # corrective moves a robot gets before one cycle's move
     heading_slack_deg: float = 10.0  # a Fire Bird seen further off a grid heading is turned
+    # a Fire Bird seen on its cell but further from its centre along an axis is centred: a
+    # camera's error of a few hundredths of a cell could have it over the edge
+    edge: float = 0.4
 
 
 @dataclass(frozen=True)
 class Sighting:
-    """Where the camera saw a robot, and when the frame came (the gateway's clock)."""
+    """Where the camera saw a robot, when the frame came (the gateway's clock) and when it
+    was taken (the camera's)."""
 
     pose: RobotPose
     at: float
+    taken: float = 0.0
+
+
+@dataclass
+class ClockMatch:
+    """Another process's clock set against ours from the times it stamps its messages with
+    (a camera's frames, the emulated radio's true poses), for the time each was taken.
+
+    No message comes before it is taken, so the smallest difference yet between when one
+    came and its stamp is the nearest to the clocks' own difference: a message that comes
+    late, as on a loaded machine, is known for the old one it is. That difference may creep
+    up by `CLOCK_DRIFT` of the time since (two machines' clocks drift apart); a clock that
+    goes back has started again, and is learnt afresh."""
+
+    offset: float | None = None  # our clock less theirs
+    offset_at: float = 0.0
+    last: float = 0.0
+
+    def heard(self, stamped: float, now: float) -> float:
+        """A message stamped `stamped` (their clock) came at `now` (ours): when it was taken,
+        on our clock (at the latest)."""
+        if self.offset is None or stamped < self.last:
+            self.offset = now - stamped
+        crept = self.offset + CLOCK_DRIFT * max(0.0, now - self.offset_at)
+        self.offset, self.offset_at, self.last = min(crept, now - stamped), now, stamped
+        return stamped + self.offset
+
+    def ours(self, stamped: float) -> float | None:
+        """Their time `stamped` on our clock (at the latest); None before any message."""
+        return None if self.offset is None else stamped + self.offset
 
 
 @dataclass
@@ -66,15 +105,17 @@ class CameraView:
     state: str = "none"  # none (never a frame), up, blind (sees none of mine), stopped
     lost: set[str] = field(default_factory=set)  # robots whose loss was said
     frames: int = 0
+    clock: ClockMatch = field(default_factory=ClockMatch)  # the camera's clock, set to ours
 
     def on_frame(self, poses: ObservedPoses, now: float) -> list[str]:
         """A frame came at `now`; what to warn about."""
         self.frame_at, self.frames = now, self.frames + 1
+        self.clock.heard(poses.time, now)
         warnings: list[str] = []
         mine = {n: p for n, p in poses.robots.items() if n in self.robots}
         for name, pose in mine.items():
             if pose.seen and pose.confidence >= self.settings.min_confidence:
-                self.seen[name] = Sighting(pose, now)
+                self.seen[name] = Sighting(pose, now, poses.time)
         visible = [n for n in self.robots if self._sees(n, now)]
         if not visible:
             if self.state != "blind":
@@ -94,6 +135,11 @@ class CameraView:
             )
         self.lost -= set(visible)
         return warnings
+
+    def taken_at(self, sighting: Sighting) -> float:
+        """When the frame of `sighting` was taken, on the gateway's clock (at the latest)."""
+        taken = self.clock.ours(sighting.taken)
+        return sighting.at if taken is None else min(sighting.at, taken)
 
     def tick(self, now: float) -> list[str]:
         """Time passed: a camera that sent no frame for `stale_s` has stopped."""
@@ -117,10 +163,11 @@ class CameraView:
         return self.state == "up"
 
     def at_rest(self, name: str, since: float) -> Sighting | None:
-        """Robot `name` seen in a frame that came `lag_s` after `since` (its last move's
-        end), so it shows the robot at rest; None when there is none yet."""
+        """Robot `name` seen in a frame taken `lag_s` after `since` (its last move's end), so
+        it shows the robot at rest; None when there is none yet. However late a frame comes,
+        one taken before the move ended is not one of the robot at rest."""
         sighting = self.seen.get(name)
-        if sighting is None or sighting.at < since + self.settings.lag_s:
+        if sighting is None or self.taken_at(sighting) < since + self.settings.lag_s:
             return None
         return sighting
 
@@ -213,14 +260,28 @@ def heading_error(pose: RobotPose) -> float:
     return wrapped(pose.heading - 45.0 * round(pose.heading / 45.0))
 
 
+def near_edge(pose: RobotPose, game: Cell, edge: float) -> bool:
+    """The robot seen at `pose` is further than `edge` cells from its cell's centre along
+    an axis."""
+    dx, dy = game[0] + CENTRE - pose.x, game[1] + CENTRE - pose.y
+    return max(abs(dx), abs(dy)) > edge
+
+
 def firebird_plan(
-    pose: RobotPose, game: Cell, off: bool, calibration: Calibration, slack_deg: float
+    pose: RobotPose,
+    game: Cell,
+    off: bool,
+    calibration: Calibration,
+    slack_deg: float,
+    edge: float = CENTRE,
 ) -> FirebirdMove | None:
     """A Fire Bird seen at `pose`: off its cell (`off`), straight to the centre of its game
     cell and turned to a grid heading; on it, but with its heading more than `slack_deg`
-    off the grid's, turned (and centred); else None. Its moves are timed open-loop from a
+    off the grid's, or further than `edge` from its centre (the camera's error could have
+    it over the edge), turned and centred; else None. Its moves are timed open-loop from a
     grid heading, so a heading off the grid's would take every later move askew."""
-    if not off and abs(heading_error(pose)) <= slack_deg:
+    askew = abs(heading_error(pose)) > slack_deg
+    if not (off or askew or near_edge(pose, game, edge)):
         return None
     dx, dy = game[0] + CENTRE - pose.x, game[1] + CENTRE - pose.y
     plan = firebird_goto(dx, dy, pose.heading, calibration)

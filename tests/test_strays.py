@@ -10,6 +10,7 @@ import logging
 import math
 import queue
 import threading
+import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
@@ -194,6 +195,14 @@ def test_a_firebird_on_its_cell_facing_a_grid_heading_needs_nothing() -> None:
     assert back is not None and back.commands
 
 
+def test_a_firebird_on_its_cell_but_near_its_edge_is_centred() -> None:
+    near = RobotPose(True, 4.95, 4.5, 90.0, 1.0)  # 0.45 cell from the centre: the camera's
+    plan = firebird_plan(near, (4, 4), False, CALIBRATION, slack_deg=10, edge=0.4)  # error
+    assert plan is not None and plan.commands  # could have it over the edge: centred
+    inside = replace(near, x=4.85)
+    assert firebird_plan(inside, (4, 4), False, CALIBRATION, slack_deg=10, edge=0.4) is None
+
+
 # --- the emulator's drift and truth ----------------------------------------------------------
 
 
@@ -252,11 +261,13 @@ class Camera:
         wait_for(lambda: self.frames >= until, f"{frames} more frames", 10, every=0.005)
 
     def run(self, stop: threading.Event) -> None:
+        began = time.monotonic()  # a frame's time is when it was taken, on the camera's clock
         while not stop.wait(0.02):
             robots = self.fault(true_poses(self.network, GAME, 0, 0.0, 0.0).robots)
             if robots is not None:
                 self.frames += 1
-                poses = ObservedPoses(GAME, self.frames, self.frames * 0.02, robots)
+                taken = time.monotonic() - began
+                poses = ObservedPoses(GAME, self.frames, taken, robots)
                 self.transport.publish(keys.camera_poses(GAME), encode(poses))
 
 
