@@ -300,78 +300,23 @@ def play_with_emulated_radio(
     if hardware.camera:  # the camera films the radio's truth
         hardware = replace(hardware, truth=True)
     names = start_game(params, placement).names
-    if len(names) > MAX_ROBOTS:
-        raise ConfigError(
-            f"--hardware emulated: {len(names)} robots; a game's one gateway drives at most "
-            f"{MAX_ROBOTS}: play with --agents {MAX_ROBOTS} or fewer"
-        )
+    check_robot_count(len(names))
     codes: dict[str, int] = {}
     with ExitStack() as stack:
         logs = stack.enter_context(log_dir(hardware.log_dir, "chaincatch-hw-"))
-        if robots_file is None:
-            robots_file = str(logs / "robots.toml")
-            reply_s = FIRMWARE_REPLY_TIMEOUT_S if hardware.firmware else 1.0
-            written = robots_toml(
-                names, hardware.baud, reply_s, firebirds=hardware.firebirds, markers=hardware.camera
-            )
-            Path(robots_file).write_text(written, encoding="utf-8")
-        robots = [r.name for r in load_radio_config(robots_file).robots if r.name in names]
-        radio_file = robots_file
-
-        def radio_up(extra: tuple[str, ...] = ()) -> str:
-            told = replace(hardware, emulator_argv=(*hardware.emulator_argv, *extra))
-            return stack.enter_context(
-                emulated_radio(radio_file, told, options.python, logs, codes)
-            )
-
-        url = "" if hardware.truth else radio_up()
-        waiting = HardwareSettings(hardware.barrier_timeout, robots=frozenset(robots))
+        robots_file = robots_file or write_robot_file(logs, names, hardware)
+        rig = Rig(stack, params, options, hardware, logs, codes, robots_file)
+        if not hardware.truth:  # else started once the game has its id (Rig.start)
+            rig.url = rig.radio_up()
 
         def gateway_up(game: str, endpoint: str, agents: AgentProcesses) -> None:
-            nonlocal url
-
-            def joins_of(part: str) -> tuple[str, ...]:
-                network = agents.network.options_of(part) if agents.network else None
-                return tuple(network.argv()) if network else ("--connect", endpoint)
-
-            joins = joins_of(GATEWAY)
-            if hardware.truth:  # on the game's network: started once the game has its id
-                url = radio_up(("--truth", "--game", game, *joins))
-            if hardware.camera:  # before the gateway, which it outlives (the last checks)
-                frame = "x".join(map(str, camera_frame_size(params.width, params.height)))
-                filming = chaincatch_argv(
-                    CAMERA, "--source", "synthetic", "--robots", robots_file,
-                    "--width", str(params.width), "--height", str(params.height),
-                    "--frame-size", frame, "--game", game, *joins_of(CAMERA),
-                    *hardware.camera_argv, python=options.python,
-                )  # fmt: skip
-                stack.enter_context(camera_process(filming, logs, codes))
-            argv = chaincatch_argv(
-                GATEWAY,
-                "--port",
-                url,
-                "--robots",
-                robots_file,
-                "--game",
-                game,
-                *joins,
-                *(SYNTHETIC_CAMERA_PATIENCE if hardware.camera else ()),
-                *hardware.gateway_argv,
-                python=options.python,
-            )
-            stack.enter_context(gateway_process(argv, logs, codes))
+            rig.start(game, endpoint, agents)
             if on_ready is not None:
                 on_ready(game, endpoint, agents)
 
+        played = with_robots(options, hardware, robots_file, names)
         outcome, agent_codes = play(
-            params,
-            placement,
-            # the network stays while the gateway brings its robots onto their last cells
-            replace(options, hardware=waiting, linger=GATEWAY_DRAIN_S + 2.0),
-            on_start,
-            on_cycle,
-            inbox,
-            gateway_up,
+            params, placement, played, on_start, on_cycle, inbox, gateway_up
         )
         stack.close()
         if outcome.robots is not None:
@@ -379,3 +324,87 @@ def play_with_emulated_radio(
     if GATEWAY not in codes:
         raise GameError("the gateway never started: see the log above")
     return outcome, {**agent_codes, **codes}
+
+
+def with_robots(
+    options: PlayOptions, hardware: HardwareOptions, robots_file: str, names: Sequence[str]
+) -> PlayOptions:
+    """`options` for a game with robots: each cycle waits for the robots of the file that
+    play, and the network stays while the gateway brings them onto their last cells."""
+    robots = [r.name for r in load_radio_config(robots_file).robots if r.name in names]
+    waiting = HardwareSettings(hardware.barrier_timeout, robots=frozenset(robots))
+    return replace(options, hardware=waiting, linger=GATEWAY_DRAIN_S + 2.0)
+
+
+def check_robot_count(robots: int) -> None:
+    if robots > MAX_ROBOTS:
+        raise ConfigError(
+            f"--hardware emulated: {robots} robots; a game's one gateway drives at most "
+            f"{MAX_ROBOTS}: play with --agents {MAX_ROBOTS} or fewer"
+        )
+
+
+def write_robot_file(logs: Path, names: Sequence[str], hardware: HardwareOptions) -> str:
+    """The robot file of the game's robots, written in `logs`: its path."""
+    path = logs / "robots.toml"
+    reply_s = FIRMWARE_REPLY_TIMEOUT_S if hardware.firmware else 1.0
+    written = robots_toml(
+        names, hardware.baud, reply_s, firebirds=hardware.firebirds, markers=hardware.camera
+    )
+    path.write_text(written, encoding="utf-8")
+    return str(path)
+
+
+def joins_of(agents: AgentProcesses, endpoint: str, part: str) -> tuple[str, ...]:
+    """How `part` joins the game's network: as the agents' network says, else `endpoint`."""
+    network = agents.network.options_of(part) if agents.network else None
+    return tuple(network.argv()) if network else ("--connect", endpoint)
+
+
+@dataclass
+class Rig:
+    """The emulated hardware of one game: the radio, the camera and the gateway, each
+    entered into `stack` (stopped with it), their exit codes in `codes`."""
+
+    stack: ExitStack
+    params: Params
+    options: PlayOptions
+    hardware: HardwareOptions
+    logs: Path
+    codes: dict[str, int]
+    robots_file: str
+    url: str = ""  # the emulated radio's serial port, once it runs
+
+    def radio_up(self, extra: tuple[str, ...] = ()) -> str:
+        told = replace(self.hardware, emulator_argv=(*self.hardware.emulator_argv, *extra))
+        radio = emulated_radio(self.robots_file, told, self.options.python, self.logs, self.codes)
+        return self.stack.enter_context(radio)
+
+    def start(self, game: str, endpoint: str, agents: AgentProcesses) -> None:
+        """Once the game has its id: the radio that publishes its truth on the game's
+        network (if asked), the camera (before the gateway, which it outlives: the last
+        checks), the gateway."""
+        joins = joins_of(agents, endpoint, GATEWAY)
+        if self.hardware.truth:
+            self.url = self.radio_up(("--truth", "--game", game, *joins))
+        if self.hardware.camera:
+            filming = self.camera_argv(game, joins_of(agents, endpoint, CAMERA))
+            self.stack.enter_context(camera_process(filming, self.logs, self.codes))
+        gateway = self.gateway_argv(game, joins)
+        self.stack.enter_context(gateway_process(gateway, self.logs, self.codes))
+
+    def camera_argv(self, game: str, joins: tuple[str, ...]) -> list[str]:
+        width, height = self.params.width, self.params.height
+        frame = "x".join(map(str, camera_frame_size(width, height)))
+        return chaincatch_argv(
+            CAMERA, "--source", "synthetic", "--robots", self.robots_file,
+            "--width", str(width), "--height", str(height), "--frame-size", frame,
+            "--game", game, *joins, *self.hardware.camera_argv, python=self.options.python,
+        )  # fmt: skip
+
+    def gateway_argv(self, game: str, joins: tuple[str, ...]) -> list[str]:
+        patience = SYNTHETIC_CAMERA_PATIENCE if self.hardware.camera else ()
+        return chaincatch_argv(
+            GATEWAY, "--port", self.url, "--robots", self.robots_file, "--game", game, *joins,
+            *patience, *self.hardware.gateway_argv, python=self.options.python,
+        )  # fmt: skip
