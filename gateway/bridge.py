@@ -49,11 +49,13 @@ from chaincatch.gateway.link import START_CYCLE, LinkHealth, MoveDone, MoveFaile
 from chaincatch.gateway.strays import (
     CameraView,
     Cell,
+    Floor,
     LoopSettings,
     Sighting,
     StrayBook,
     firebird_plan,
     near_edge,
+    waypoint,
 )
 from chaincatch.protocol import keys
 from chaincatch.protocol.messages import (
@@ -290,7 +292,7 @@ def bring_back(bridge: Bridge, name: str, cycle: int) -> bool:
         return False
     cell, source, sighting = where
     game = bridge.follower.cells[name]
-    verdict = bridge.strays.check(name, cell, game, source)
+    verdict = bridge.strays.check(name, cell, game, source, floor_for(bridge, name))
     if verdict.failure is not None:
         if bridge.strays.reported[name] == 1:
             log.warning("robot %s: %s", name, verdict.failure)
@@ -302,30 +304,55 @@ def bring_back(bridge: Bridge, name: str, cycle: int) -> bool:
         log.info("robot %s stands on %s (%s), not %s: brought back", name, cell, source, game)
     link = bridge.gw.link.robots[name]
     if sighting is not None and link.config.driver == "firebird":
-        sent = drive_firebird(bridge, name, cycle, sighting, game, bool(verdict.steps))
+        to = game if cell == game else waypoint(cell, game, verdict.steps)
+        sent = to is not None and drive_firebird(bridge, name, cycle, sighting, to, cell != game)
     elif verdict.steps:
         bridge.gw.bring_back(name, cycle, cell, verdict.steps)
         bridge.strays.sent(name, moves=len(verdict.steps))
         sent = True
     else:
         sent = False
-    if sighting is not None and not sent:
+    if sighting is not None and cell == game and not sent:
         bridge.settled.add(name)
     return sent
 
 
+def floor_for(bridge: Bridge, name: str) -> Floor | None:
+    """Where robot `name`'s corrective moves may drive: the arena, but the cells where the
+    gateway's other robots belong and where they were last seen or said they stood."""
+    arena = bridge.follower.arena
+    if arena is None:
+        return None
+    blocked: set[Cell] = set()
+    for other, cell in bridge.follower.cells.items():
+        if other != name:
+            blocked.add(cell)
+            blocked.update(last_known(bridge, other))
+    return Floor(arena.width, arena.height, frozenset(blocked))
+
+
+def last_known(bridge: Bridge, name: str) -> tuple[Cell, ...]:
+    """Where robot `name` was last seen by the camera, and where it last said it stood."""
+    sighting = bridge.camera.seen.get(name)
+    seen = (sighting.pose.cell,) if sighting is not None else ()
+    link = bridge.gw.link.robots[name]
+    said = (link.confirmed_cell,) if link.config.driver == "grid" else ()
+    return seen + said
+
+
 def drive_firebird(
-    bridge: Bridge, name: str, cycle: int, sighting: Sighting, game: Cell, off: bool
+    bridge: Bridge, name: str, cycle: int, sighting: Sighting, to: Cell, off: bool
 ) -> bool:
-    """A Fire Bird the camera saw: one timed move to its cell's centre when it is off it or
-    near its edge, or a turn when its heading drifted; whether one was sent."""
+    """A Fire Bird the camera saw: one timed move to the centre of cell `to` (its game cell,
+    or the first of a way round other robots) when it is off its cell or near its edge, or
+    a turn when its heading drifted; whether one was sent."""
     calibration = bridge.gw.link.robots[name].config.calibration
     loop = bridge.settings.loop
-    plan = firebird_plan(sighting.pose, game, off, calibration, loop.heading_slack_deg, loop.edge)
+    plan = firebird_plan(sighting.pose, to, off, calibration, loop.heading_slack_deg, loop.edge)
     if plan is None:
         return False
-    bridge.gw.drive_back(name, cycle, plan, game)
-    moved = off or near_edge(sighting.pose, game, loop.edge)
+    bridge.gw.drive_back(name, cycle, plan, to)
+    moved = off or near_edge(sighting.pose, to, loop.edge)
     bridge.strays.sent(name, moves=int(moved), turns=int(not moved))
     return True
 

@@ -190,6 +190,110 @@ def steps_toward(stands: Cell, target: Cell, limit: int) -> list[Step]:
     return out
 
 
+@dataclass(frozen=True)
+class Floor:
+    """Where a corrective move may drive: inside the walls of a `width` x `height` arena
+    (rules.md, D1: the outer ring is wall), never onto a `blocked` cell (where the
+    gateway's other robots stand, or belong)."""
+
+    width: int
+    height: int
+    blocked: frozenset[Cell] = frozenset()
+
+    def free(self, cell: Cell) -> bool:
+        x, y = cell
+        inside = 0 < x < self.width - 1 and 0 < y < self.height - 1
+        return inside and cell not in self.blocked
+
+    def may_step(self, at: Cell, step: Step) -> bool:
+        """One step from `at` onto a free cell; a diagonal one not between two robots."""
+        (x, y), (dx, dy) = at, step
+        if not self.free((x + dx, y + dy)):
+            return False
+        return not (dx and dy and not self.free((x + dx, y)) and not self.free((x, y + dy)))
+
+
+STEPS: tuple[Step, ...] = tuple(
+    (dx, dy) for dx in (-1, 0, 1) for dy in (-1, 0, 1) if (dx, dy) != (0, 0)
+)
+
+
+def path_toward(stands: Cell, target: Cell, limit: int, floor: Floor | None) -> list[Step]:
+    """At most `limit` one-cell steps from `stands` toward `target`, the first of a
+    shortest path over `floor` (the straight steps when nothing is in their way); none
+    when `target` cannot be reached now (another robot stands on it, or walls it in): the
+    robot waits, and is checked again."""
+    straight = steps_toward(stands, target, cells_off(stands, target))
+    if floor is None or _clear(stands, straight, floor):
+        return straight[:limit]
+    if not floor.free(target):
+        return []
+    return _shortest(stands, target, floor)[:limit]
+
+
+def waypoint(stands: Cell, target: Cell, steps: tuple[Step, ...]) -> Cell | None:
+    """Where a Fire Bird, which drives in one straight timed move, goes for `steps` (a
+    `path_toward`): to `target` when they are the straight way there, else to the first
+    cell of the way round; None when it is to wait."""
+    if not steps:
+        return None
+    if steps == tuple(steps_toward(stands, target, len(steps))):
+        return target
+    return stands[0] + steps[0][0], stands[1] + steps[0][1]
+
+
+def _clear(stands: Cell, steps: list[Step], floor: Floor) -> bool:
+    at = stands
+    for step in steps:
+        if not floor.may_step(at, step):
+            return False
+        at = (at[0] + step[0], at[1] + step[1])
+    return True
+
+
+def _shortest(stands: Cell, target: Cell, floor: Floor) -> list[Step]:
+    """The steps of a shortest path (breadth first, in a box round the two cells, so that
+    it stays as small as the detour); none when there is none."""
+    box = _box(stands, target, floor)
+    came: dict[Cell, tuple[Cell, Step]] = {}
+    frontier, seen = [stands], {stands}
+    while frontier and target not in seen:
+        ahead: list[Cell] = []
+        for at in frontier:
+            for step in STEPS:
+                cell = (at[0] + step[0], at[1] + step[1])
+                if cell not in seen and _within(cell, box) and floor.may_step(at, step):
+                    seen.add(cell)
+                    came[cell] = (at, step)
+                    ahead.append(cell)
+        frontier = ahead
+    return _steps_back(came, stands, target) if target in seen else []
+
+
+DETOUR = 3  # cells round the straight path that a way round other robots may use
+
+
+def _box(a: Cell, b: Cell, floor: Floor) -> tuple[int, int, int, int]:
+    return (
+        max(1, min(a[0], b[0]) - DETOUR),
+        max(1, min(a[1], b[1]) - DETOUR),
+        min(floor.width - 2, max(a[0], b[0]) + DETOUR),
+        min(floor.height - 2, max(a[1], b[1]) + DETOUR),
+    )
+
+
+def _within(cell: Cell, box: tuple[int, int, int, int]) -> bool:
+    return box[0] <= cell[0] <= box[2] and box[1] <= cell[1] <= box[3]
+
+
+def _steps_back(came: dict[Cell, tuple[Cell, Step]], stands: Cell, target: Cell) -> list[Step]:
+    steps, at = [], target
+    while at != stands:
+        at, step = came[at]
+        steps.append(step)
+    return steps[::-1]
+
+
 def cells_off(stands: Cell, target: Cell) -> int:
     return max(abs(stands[0] - target[0]), abs(stands[1] - target[1]))
 
@@ -215,9 +319,12 @@ class StrayBook:
     turns: Counter[str] = field(default_factory=Counter)  # Fire Birds' headings set right
     last: dict[str, Cell] = field(default_factory=dict)  # where each stray was found last
 
-    def check(self, name: str, stands: Cell, game: Cell, source: str) -> Verdict:
+    def check(
+        self, name: str, stands: Cell, game: Cell, source: str, floor: Floor | None = None
+    ) -> Verdict:
         """Robot `name` stands on `stands` (`source` says who says so); its game cell is
-        `game`. The corrective moves, and a failure once it stays off too long."""
+        `game`. The corrective moves (over `floor`: round the other robots), and a failure
+        once it stays off too long."""
         if stands == game:
             self.off[name] = 0
             self.last.pop(name, None)
@@ -228,7 +335,7 @@ class StrayBook:
         self.off[name] = 1 if afresh else self.off[name] + 1
         self.last[name] = stands
         self.strays[name] += 1
-        steps = steps_toward(stands, game, self.settings.max_corrections)
+        steps = path_toward(stands, game, self.settings.max_corrections, floor)
         failure = None
         if self.off[name] > self.settings.give_up:
             self.reported[name] += 1

@@ -291,3 +291,33 @@ def test_a_drain_that_ends_before_the_camera_saw_the_robots_says_so(
         "3 not seen at rest on their cell after their last move "
         "['robot-0', 'robot-1', 'robot-2'] (the drain's 1 s passed)"
     ), played.strays
+
+
+def test_a_stray_is_driven_round_a_robot_in_its_way_not_through_it(
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Robot 2 is pushed from its last cell (8, 8) to (4, 8), robot 1 on (5, 8) between: the
+    straight way back goes through robot 1; the corrective moves go round it, inside the
+    walls, and robot 2 ends on its cell."""
+    trail: list[tuple[int, int] | None] = []  # robot 2's cells from the push on
+    receive = VirtualGrid.receive
+
+    def followed(robot: VirtualGrid, data: bytes, at: float) -> list[tuple[float, bytes]]:
+        answer = receive(robot, data, at)
+        if trail and robot.config.name == "robot-2":
+            trail.append(robot.stands)
+        return answer
+
+    def pushed(network: RadioNetwork) -> None:
+        robot = network.robots["robot-2"]
+        assert isinstance(robot, VirtualGrid) and robot.stands == (8, 8)
+        robot.stands = (4, 8)
+        trail.append(robot.stands)
+
+    monkeypatch.setattr(VirtualGrid, "receive", followed)
+    played = play(capsys, LoopSettings(lag_s=0.1, look_s=0.5, stale_s=2.0), 0.1, on_last=pushed)
+    assert played.stands() == list(GOALS[-1])
+    assert trail[0] == (4, 8) and trail[-1] == (8, 8), trail
+    assert (5, 8) not in trail, trail  # never onto robot 1's cell
+    assert all(0 < x < 9 and 0 < y < 9 for x, y in filter(None, trail))  # inside the walls
+    assert played.strays.startswith("strays: 2 found off their cell, 4 corrective"), played.strays
