@@ -53,6 +53,15 @@ class JournalError(ConfigError):
     """A journal that cannot be resumed from as given (another game, damaged)."""
 
 
+class FinishedJournal(JournalError):
+    """The journal of a game that is over: never resumed. It carries what it holds, for the
+    one thing still to do with it (coordinator/resume.py `finish_trace`)."""
+
+    def __init__(self, message: str, journal: Journal) -> None:
+        super().__init__(message)
+        self.journal = journal
+
+
 @dataclass
 class Journal:
     """What a journal holds: its game, the robots' tokens, its cycles (as written)."""
@@ -187,10 +196,11 @@ def check_unfinished(journal: Journal, params: Params, path: str) -> None:
         return
     last = cycle_from(journal.cycles[-1], params, ())
     if last.state.over:
-        raise JournalError(
+        raise FinishedJournal(
             f"{path} is the journal of game {journal.game!r}, finished at cycle "
             f"{last.state.step}: a finished game is not resumed; give a new --journal file "
-            "(and a new --game id) to play the next game"
+            "(and a new --game id) to play the next game",
+            journal,
         )
 
 

@@ -32,10 +32,16 @@ from chaincatch.coordinator.game_cli import (
     report,
 )
 from chaincatch.coordinator.hardware import HardwareSettings
-from chaincatch.coordinator.journal import JournalFile
+from chaincatch.coordinator.journal import FinishedJournal, JournalFile
 from chaincatch.coordinator.node import CoordinatorSettings, Outcome, Resumed, run_coordinator
 from chaincatch.coordinator.options import add_game_options, add_memory_option, game_from_args
-from chaincatch.coordinator.resume import continue_trace, mcap_replay, owned_outputs, resume
+from chaincatch.coordinator.resume import (
+    continue_trace,
+    finish_trace,
+    mcap_replay,
+    owned_outputs,
+    resume,
+)
 from chaincatch.coordinator.rules import Cycle
 from chaincatch.coordinator.simulate_cli import add_output_options, check_outputs
 from chaincatch.defaults import DEFAULT_ENDPOINT
@@ -133,7 +139,10 @@ def run(args: argparse.Namespace) -> int:
     inbox: Inbox = queue.SimpleQueue()
     stop_on_signals(inbox)
     with ExitStack() as stack:
-        journal, resumed, done = open_journal(stack, args, start)
+        try:
+            journal, resumed, done = open_journal(stack, args, start)
+        except FinishedJournal as over:
+            return trace_finished(args, start, over)
         transport = stack.enter_context(
             ZenohTransport.open(config, retry_for=settings.join_timeout)
         )
@@ -169,6 +178,22 @@ def open_journal(
     if resumed is not None and args.trace:
         continue_trace(args.trace, start, done)
     return journal, resumed, done
+
+
+def trace_finished(args: argparse.Namespace, start: GameState, over: FinishedJournal) -> int:
+    """The game of the journal is over: its trace's missing result written (exit 0), the
+    coordinator killed just before it had; else the refusal (a finished game is not
+    resumed)."""
+    if not args.trace or not finish_trace(args.trace, start, over.journal):
+        raise over
+    print(
+        f"chaincatch coordinator: game {args.game} was over at cycle "
+        f"{over.journal.last_step}; its trace {args.trace} lacked the result, written now "
+        "from the journal",
+        file=sys.stderr,
+        flush=True,
+    )
+    return 0
 
 
 def settings_from_args(

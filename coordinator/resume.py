@@ -29,8 +29,8 @@ from pathlib import Path
 from typing import Any
 
 from chaincatch.checks import json_value, new_file
-from chaincatch.coordinator.engine import Record
-from chaincatch.coordinator.journal import JournalFile, cycles_of
+from chaincatch.coordinator.engine import Record, result_object
+from chaincatch.coordinator.journal import Journal, JournalFile, cycles_of
 from chaincatch.coordinator.node import Resumed
 from chaincatch.coordinator.rules import Cycle
 from chaincatch.coordinator.trace import dumps, header_line, step_line
@@ -44,12 +44,43 @@ def resume(journal: JournalFile, start: GameState) -> tuple[Resumed | None, list
     """The game to go on from (None for a new journal) and the cycles it already played."""
     if not journal.resumed:
         return None, []
-    done = list(cycles_of(journal.journal, start.params, start.names))
+    done, record, state = replayed(journal.journal, start)
+    return Resumed(state, record, dict(journal.journal.tokens)), done
+
+
+def replayed(journal: Journal, start: GameState) -> tuple[list[Cycle], Record, GameState]:
+    """The journal's cycles from `start`: each one, the record they make, the last state."""
+    done = list(cycles_of(journal, start.params, start.names))
     record, state = Record(), start
     for cycle in done:
         record.add(cycle)
         state = cycle.state
-    return Resumed(state, record, dict(journal.journal.tokens)), done
+    return done, record, state
+
+
+def finish_trace(path: str | Path, start: GameState, journal: Journal) -> bool:
+    """The trace at `path` of the game `journal` holds to its end, but without its result
+    (its coordinator was killed between the last cycle's journal record and the result):
+    its steps made the journal's and the result written, as the coordinator would have.
+    Whether it was such a trace (a missing one, another game's, or a whole one: untouched)."""
+    path = Path(path)
+    if not path.is_file() or not trace_is_of(path, start) or has_result(path):
+        return False
+    done, record, state = replayed(journal, start)
+    continue_trace(path, start, done)
+    try:
+        with path.open("a", encoding="utf-8") as file:
+            file.write(dumps({"type": "result", **result_object(state, record)}) + "\n")
+    except OSError as exc:
+        raise ConfigError(f"cannot write the result into {path}: {exc.strerror or exc}") from None
+    return True
+
+
+def has_result(path: Path) -> bool:
+    """The trace's last whole line is its result."""
+    lines = path.read_text(encoding="utf-8", errors="replace").split("\n")[:-1]
+    last = _parsed(lines[-1]) if lines else None
+    return last is not None and last.get("type") == "result"
 
 
 # --- whose files ----------------------------------------------------------------------------

@@ -255,3 +255,36 @@ def test_a_damaged_journal_is_one_line_and_exit_2_from_the_command_line(tmp_path
     assert ran.returncode == 2
     assert ran.stderr.strip().endswith("give another --journal") and ran.stderr.count("\n") == 1
     assert f"{journal}:1: the journal record lacks game" in ran.stderr
+
+
+# --- a game over whose coordinator died before its result ---------------------------------
+
+
+@pytest.mark.process
+@pytest.mark.parametrize("lost", [1, 3])  # the result; the last two steps and the result
+def test_a_game_over_whose_trace_lacks_its_result_gets_it_from_the_journal(
+    tmp_path: Path, lost: int
+) -> None:
+    """The coordinator was killed after the last cycle's journal record, before the trace
+    had that cycle's line or the result: the same command line writes them, exits 0, and
+    the trace is then the game's whole trace (simulate's); once whole, it is refused again."""
+    argv = coordinator(tmp_path / "game.journal", "--trace", str(tmp_path / "game.jsonl"))
+    game = argv[argv.index("--game") + 1]
+    params = make_params(agents=3, seed=5, width=20, height=20, max_steps=60)
+    with JournalFile.open(tmp_path / "game.journal", game, start_game(params)) as journal:
+        for cycle in cycles(start_game(params)):
+            journal.cycle(cycle)
+    same_game = ["--agents", "3", "--seed", "5", "--width", "20", "--height", "20",
+                 "--max-steps", "60"]  # fmt: skip
+    assert " ".join(same_game) in " ".join(argv)
+    simulated = run_cli("simulate", *same_game, "--trace", str(tmp_path / "whole.jsonl"))
+    assert simulated.returncode == 0, simulated.stderr
+    whole = (tmp_path / "whole.jsonl").read_text().splitlines(keepends=True)
+    (tmp_path / "game.jsonl").write_text("".join(whole[:-lost]))
+    finished = run_cli(*argv, timeout=60)
+    assert finished.returncode == 0, finished.stderr
+    assert "lacked the result, written now from the journal" in finished.stderr
+    assert (tmp_path / "game.jsonl").read_text() == "".join(whole)
+    again = run_cli(*argv, timeout=60)
+    assert again.returncode == 2 and "a finished game is not resumed" in again.stderr
+    assert (tmp_path / "game.jsonl").read_text() == "".join(whole)
