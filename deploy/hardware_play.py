@@ -52,6 +52,7 @@ from chaincatch.deploy.processes import (
 from chaincatch.errors import ConfigError, GameError
 from chaincatch.gateway.config import MAX_ROBOTS, load_radio_config
 from chaincatch.gateway.simavr_robot import simulator_for
+from chaincatch.protocol import access
 from chaincatch.protocol.params import Params
 from chaincatch.protocol.state import GameState
 from chaincatch.protocol.transport import Inbox
@@ -386,7 +387,8 @@ class Rig:
         checks), the gateway."""
         joins = joins_of(agents, endpoint, GATEWAY)
         if self.hardware.truth:
-            self.url = self.radio_up(("--truth", "--game", game, *joins))
+            truth = joins_of(agents, endpoint, access.EMULATOR)  # its own credential, if any
+            self.url = self.radio_up(("--truth", "--game", game, *truth))
         if self.hardware.camera:
             filming = self.camera_argv(game, joins_of(agents, endpoint, CAMERA))
             self.stack.enter_context(camera_process(filming, self.logs, self.codes))

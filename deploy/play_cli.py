@@ -194,16 +194,11 @@ def run(args: argparse.Namespace) -> int:
 
 
 def check_hardware_options(args: argparse.Namespace) -> None:
-    """The emulated radio's options without it, and a camera on a secured router: refused."""
+    """The emulated radio's options without it: refused."""
     for given, name in ((args.firmware, "--firmware"), (args.drift, "--drift"),
                         (args.camera, "--camera")):  # fmt: skip
         if given is not None and args.hardware != "emulated":
             raise ConfigError(f"{name} is for the emulated radio's robots: add --hardware emulated")
-    if args.camera and args.secure:
-        raise ConfigError(
-            "--camera synthetic films the emulated radio's true poses, which a secured "
-            "router does not carry: drop --secure or --camera"
-        )
 
 
 def play_options(args: argparse.Namespace) -> PlayOptions:

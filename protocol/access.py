@@ -1,7 +1,8 @@
 """Who may do what on a game's keys: the access rules as data, and the router's ACL from them.
 
 Every process of a secured game holds one credential, a certificate whose common name says
-which part it is (`coordinator`, `gateway`, `monitor`, `camera`, `robot-NAME`). `GRANTS` lists, for
+which part it is (`coordinator`, `gateway`, `monitor`, `camera`, `emulator`, `robot-NAME`).
+`GRANTS` lists, for
 every key of `protocol/keys.py` (and the gateway's), which part may publish it, subscribe
 to it, ask it, answer it, hold its liveliness token or watch it; `{name}` in a robot's
 grant is that robot's own name. Everything not granted is denied at the router.
@@ -31,6 +32,7 @@ PUT, SUBSCRIBE, QUERY, SERVE, TOKEN, WATCH = "put", "subscribe", "query", "serve
 ACTIONS = (PUT, SUBSCRIBE, QUERY, SERVE, TOKEN, WATCH)
 COORDINATOR, ROBOT, GATEWAY, MONITOR = "coordinator", "robot", "gateway", "monitor"
 CAMERA = "camera"
+EMULATOR = "emulator"  # `chaincatch emulate-radio --truth`: a lab tests without robots
 CREDENTIAL_METADATA = "chaincatch"  # a credential's Zenoh `metadata` entry: {game, part}
 
 
@@ -72,6 +74,11 @@ GRANTS: tuple[Grant, ...] = (
     # radio's true poses in, for `--source synthetic`
     *_grants(CAMERA, PUT, "camera/poses", "camera/image"),
     *_grants(CAMERA, SUBSCRIBE, "emulator/truth"),
+    # the emulated radio (`chaincatch emulate-radio --truth`): its robots' true poses out;
+    # the game's start in (the arena its robots stand in)
+    *_grants(EMULATOR, PUT, "emulator/truth"),
+    *_grants(EMULATOR, SUBSCRIBE, "start"),
+    *_grants(EMULATOR, QUERY, "start"),
     # a monitor: watches; never a move (a move carries its robot's token) nor a seat
     *_grants(MONITOR, SUBSCRIBE, "state", "events", "monitor", "gateway/done", "gateway/health"),
     *_grants(MONITOR, SUBSCRIBE, "camera/poses", "camera/image"),
@@ -101,7 +108,9 @@ def config_file(part: Part) -> str:
 def parts_of(robots: Sequence[str]) -> tuple[Part, ...]:
     """Every credential of a game with these robots."""
     named = tuple(Part(ROBOT, keys.check_name(name)) for name in robots)
-    return (Part(COORDINATOR), *named, Part(GATEWAY), Part(MONITOR), Part(CAMERA))
+    return (
+        Part(COORDINATOR), *named, Part(GATEWAY), Part(MONITOR), Part(CAMERA), Part(EMULATOR)
+    )
 
 
 def grants_of(part: Part, game: str) -> list[tuple[str, str]]:

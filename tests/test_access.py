@@ -13,6 +13,7 @@ from chaincatch.protocol.access import (
     ACTIONS,
     CAMERA,
     COORDINATOR,
+    EMULATOR,
     GATEWAY,
     MONITOR,
     PUT,
@@ -38,8 +39,9 @@ def may(part: Part, action: str, key: str, game: str) -> bool:
 GAME = "lab"
 ROBOTS = ("fb1", "fb2")
 C, G, M, CAM = Part(COORDINATOR), Part(GATEWAY), Part(MONITOR), Part(CAMERA)
+EMU = Part(EMULATOR)
 FB1, FB2 = Part(ROBOT, "fb1"), Part(ROBOT, "fb2")
-EVERYONE = (C, FB1, FB2, G, M, CAM)
+EVERYONE = (C, FB1, FB2, G, M, CAM, EMU)
 
 # key -> action -> who may do it (everyone else may not)
 TABLE: dict[str, dict[str, set[Part]]] = {
@@ -54,7 +56,7 @@ TABLE: dict[str, dict[str, set[Part]]] = {
     keys.monitor(GAME): {PUT: {C}, SUBSCRIBE: {M}},
     keys.monitor_header(GAME): {SERVE: {C}, QUERY: {M}},
     keys.monitor_history(GAME): {SERVE: {C}, QUERY: {M}},
-    keys.start(GAME): {PUT: {C}, SERVE: {C}, SUBSCRIBE: {G}, QUERY: {G}},
+    keys.start(GAME): {PUT: {C}, SERVE: {C}, SUBSCRIBE: {G, EMU}, QUERY: {G, EMU}},
     keys.alive(GAME, "fb1"): {TOKEN: {FB1}, WATCH: {C, M}},
     keys.all_alive(GAME): {WATCH: {C, M}},
     keys.coordinator(GAME): {TOKEN: {C}, WATCH: {FB1, FB2, G, M}},
@@ -64,7 +66,7 @@ TABLE: dict[str, dict[str, set[Part]]] = {
     keys.gateway_alive(GAME): {TOKEN: {G}, WATCH: {C, M}},
     keys.camera_poses(GAME): {PUT: {CAM}, SUBSCRIBE: {C, G, M}},
     keys.camera_image(GAME): {PUT: {CAM}, SUBSCRIBE: {M}},
-    keys.emulator_truth(GAME): {SUBSCRIBE: {CAM}},
+    keys.emulator_truth(GAME): {PUT: {EMU}, SUBSCRIBE: {CAM}},
 }
 
 
@@ -86,7 +88,9 @@ def test_nothing_of_another_game_and_nothing_of_the_whole_tree() -> None:
 
 def test_one_credential_per_part_named_by_its_common_name() -> None:
     names = [part.common_name for part in parts_of(ROBOTS)]
-    assert names == ["coordinator", "robot-fb1", "robot-fb2", "gateway", "monitor", "camera"]
+    assert names == [
+        "coordinator", "robot-fb1", "robot-fb2", "gateway", "monitor", "camera", "emulator"
+    ]  # fmt: skip
 
 
 def _rules_of(acl: dict[str, object], cn: str) -> dict[tuple[str, str], list[str]]:
@@ -111,6 +115,7 @@ def test_the_router_acl_denies_by_default_and_knows_each_subject() -> None:
         "gateway",
         "monitor",
         "camera",
+        "emulator",
     }
     assert len({r["id"] for r in acl["rules"]}) == len(acl["rules"])
 

@@ -62,7 +62,6 @@ def test_the_written_robot_file_has_fire_birds_with_markers_and_the_frames_fit_t
         (["--camera", "synthetic"], "--camera is for the emulated radio's robots: add --hardware"),
         (["--drift", "0.2"], "--drift is for the emulated radio's robots: add --hardware"),
         (["--hardware", "emulated", "--drift", "1.5"], "--drift 1.5: give a fraction from 0"),
-        (["--hardware", "emulated", "--camera", "synthetic", "--secure"], "drop --secure or"),
         (["--hardware", "emulated", "--drift", "0.1", "--firmware", "{d}/x.elf"], "give one"),
         (["--hardware", "emulated", "--camera", "synthetic", "--agents", "47"], "at most 46"),
     ],
@@ -147,10 +146,15 @@ def test_drifting_fire_birds_end_off_their_cells_without_a_camera(tmp_path: Path
 
 
 @pytest.mark.integration
+@pytest.mark.parametrize("secure", [(), ("--secure",)], ids=["plain", "secure"])
 def test_the_synthetic_camera_brings_every_drifting_fire_bird_back_to_its_cell(
-    tmp_path: Path,
+    tmp_path: Path, secure: tuple[str, ...]
 ) -> None:
-    run, seconds = played(tmp_path, "--camera", "synthetic")
+    """Under `--secure` too: the radio's truth, the camera's poses and the gateway's moves
+    each cross the router's rules with the part's own credential."""
+    if secure:
+        pytest.importorskip("cryptography", reason="--secure needs the 'secure' extra")
+    run, seconds = played(tmp_path, "--camera", "synthetic", *secure)
     assert run.returncode == 0, run.stderr[-3000:]
     observed = [seen for seen in same_game_as_simulate(tmp_path) if seen]
     assert len(observed) > 6, observed  # the trace says where the camera saw the robots

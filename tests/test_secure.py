@@ -41,7 +41,9 @@ def pem(tls: Any, key: str) -> bytes:
 def test_one_credential_and_config_per_part(tmp_path: Path) -> None:
     out = tmp_path / "creds"
     assert main(["secure", str(LAB), "--out", str(out)]) == 0
-    parts = ["coordinator", *(f"robot-{r}" for r in ROBOTS), "gateway", "monitor", "camera"]
+    parts = [
+        "coordinator", *(f"robot-{r}" for r in ROBOTS), "gateway", "monitor", "camera", "emulator"
+    ]  # fmt: skip
     assert sorted(p.name for p in out.iterdir()) == sorted(
         ["ca.pem", "router.json5", *(f"{p}.json5" for p in parts)]
     )
