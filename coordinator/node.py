@@ -480,11 +480,12 @@ class Outcome:
 @dataclass(frozen=True)
 class Resumed:
     """A game taken up from its journal: the state after its last cycle, its record so far,
-    the robots' tokens."""
+    the robots' tokens, and the cycles it played (the monitor's history of them)."""
 
     state: GameState
     record: Record
     tokens: dict[int, str]
+    cycles: tuple[Cycle, ...] = ()
 
 
 @contextmanager
@@ -616,6 +617,8 @@ def take_up(node: Coordinator, resumed: Resumed) -> Record:
     node.state = resumed.state
     node.box = MoveBox(resumed.state.step + 1)
     node.roster.restore(resumed.tokens)
+    for cycle in resumed.cycles:  # a monitor that joins now sees the game from its start
+        node.history.add({**step_line(cycle), "game": node.game})
     log.warning("game %s resumed at cycle %d from its journal", node.game, node.state.step)
     return resumed.record
 

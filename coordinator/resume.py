@@ -45,7 +45,7 @@ def resume(journal: JournalFile, start: GameState) -> tuple[Resumed | None, list
     if not journal.resumed:
         return None, []
     done, record, state = replayed(journal.journal, start)
-    return Resumed(state, record, dict(journal.journal.tokens)), done
+    return Resumed(state, record, dict(journal.journal.tokens), tuple(done)), done
 
 
 def replayed(journal: Journal, start: GameState) -> tuple[list[Cycle], Record, GameState]:
