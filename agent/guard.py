@@ -5,7 +5,9 @@ agent process), so while it loads and while it decides (`guarded`):
 
 - it cannot end the process: `sys.exit`, `SystemExit` and `os._exit` become a
   `PluginExit` naming it (a plugin that exited used to leave `simulate` and
-  `check-strategy` with exit code 0 and no output, a result that lies);
+  `check-strategy` with exit code 0 and no output, a result that lies). A thread the
+  plugin starts is held too: its `os._exit` ends that thread alone, and the plugin's
+  next call is that `PluginExit` (`sys.exit` in a thread ends only the thread anyway);
 - it has a time limit, `set_decision_timeout` (`--decision-timeout`): past it, a
   `DecisionTimeout` naming it. On the main thread a SIGALRM timer interrupts the plugin
   (pure Python, `time.sleep`, the next bytecode after a long C call) and fires again every
@@ -69,8 +71,10 @@ class _Overran(BaseException):
 
 
 _limit: float | None = None  # the decision time limit of this process, in seconds
-_inside = threading.local()  # .depth: plugin calls under way on this thread
+_inside = threading.local()  # .depth: plugin calls under way on this thread; .name: whose
 _real_exit = os._exit
+_real_start = threading.Thread.start
+_thread_exits: list[tuple[str, int]] = []  # (plugin, code): os._exit in a plugin's thread
 
 
 def add_decision_timeout_option(parser: argparse.ArgumentParser) -> None:
@@ -91,20 +95,53 @@ def set_decision_timeout(seconds: float | None) -> None:
 
 
 def _guarded_exit(status: int) -> NoReturn:
-    """os._exit, but within a plugin: an error that names it, not the end of the process."""
-    if getattr(_inside, "depth", 0):
+    """os._exit, but within a plugin or a thread it started: an error that names it, not
+    the end of the process."""
+    if getattr(_inside, "depth", 0) or getattr(_inside, "plugin_thread", None):
         raise _Exited(status)
     _real_exit(status)
 
 
+def _guarded_start(thread: threading.Thread) -> None:
+    """Thread.start, but a thread started within a plugin call is the plugin's: its
+    os._exit ends it alone, and is said at the plugin's next call."""
+    name = getattr(_inside, "name", None) if getattr(_inside, "depth", 0) else None
+    if name is not None:
+        run = thread.run
+
+        def held() -> None:
+            _inside.plugin_thread = name
+            try:
+                run()
+            except _Exited as exc:
+                _thread_exits.append((name, exc.code))
+
+        thread.run = held  # type: ignore[method-assign]
+    _real_start(thread)
+
+
 @contextmanager
-def _exits_refused() -> Iterator[None]:
+def _exits_refused(name: str | None = None) -> Iterator[None]:
     os._exit = _guarded_exit  # stays: outside a plugin it is the real os._exit
+    threading.Thread.start = _guarded_start  # type: ignore[method-assign,assignment]  # stays
+    outer = getattr(_inside, "name", None)
     _inside.depth = getattr(_inside, "depth", 0) + 1
+    _inside.name = name or outer
     try:
         yield
     finally:
         _inside.depth -= 1
+        _inside.name = outer
+
+
+def _check_threads() -> None:
+    """PluginExit for an os._exit that a plugin's thread called since the last call."""
+    if _thread_exits:
+        name, code = _thread_exits.pop(0)
+        raise PluginExit(
+            f"a thread of strategy {name!r} called os._exit({code}): a strategy returns its "
+            "costs and never ends the process; remove the exit"
+        )
 
 
 @dataclass
@@ -158,9 +195,11 @@ def _on_helper_thread(call: Callable[[], T], limit: float) -> T:
     can take a signal, and a thread cannot be stopped, so one that overruns is left."""
     outcome: list[tuple[bool, Any]] = []
 
+    name = getattr(_inside, "name", None)
+
     def run() -> None:
         try:
-            with _exits_refused():
+            with _exits_refused(name):
                 outcome.append((True, call()))
         except BaseException as exc:  # handed to the caller below
             outcome.append((False, exc))
@@ -181,8 +220,9 @@ def guarded(name: str, what: str, call: Callable[[], T]) -> T:
     exits and overruns made errors that name it; any exception of its own is a
     StrategyError too."""
     limit = _limit
+    _check_threads()
     try:
-        with _exits_refused():
+        with _exits_refused(name):
             return _limited(call, None if limit is None else _Timed(name, what, limit))
     except _Exited as exc:
         raise PluginExit(

@@ -53,6 +53,13 @@ def sys_exit(c):
 def raises_exit(c):
     raise SystemExit(3)
 
+def exits_in_a_thread(c):
+    import threading
+    worker = threading.Thread(target=os._exit, args=(0,))
+    worker.start()
+    worker.join()
+    return np.zeros(c.shape)
+
 def swallowing_exit(c):
     try:
         os._exit(0)
@@ -135,6 +142,8 @@ def one_error_line(done: subprocess.CompletedProcess[str], *words: str) -> str:
         (["simulate", "--escapee"], "plug.py:os_exit", "os._exit(0)"),
         (["simulate", "--json", "--escapee"], "plug.py:sys_exit", "SystemExit(0)"),
         (["simulate", "--json", "--escapee"], "plug.py:swallowing_exit", "os._exit(0)"),
+        (["simulate", "--json", "--escapee"], "plug.py:exits_in_a_thread", "a thread of"),
+        (["check-strategy"], "plug.py:exits_in_a_thread", "os._exit(0)"),
         (["simulate", "--chain"], "exits_at_import.py:f", "while loading"),
         (["simulate", "--json", "--escapee"], "exits_at_import.py:f", "while loading"),
         (["check-strategy"], "plug.py:os_exit", "os._exit(0)"),
