@@ -218,15 +218,25 @@ STEPS: tuple[Step, ...] = tuple(
 )
 
 
+# a way round other robots is looked for this many cells off at most: a robot seen further
+# (a camera's pose may say anything up to MAX_COORD) goes straight while that is free, or
+# waits; the search stays within (PLAN_CELLS + 2 DETOUR) squared cells
+PLAN_CELLS = 32
+
+
 def path_toward(stands: Cell, target: Cell, limit: int, floor: Floor | None) -> list[Step]:
     """At most `limit` one-cell steps from `stands` toward `target`, the first of a
     shortest path over `floor` (the straight steps when nothing is in their way); none
-    when `target` cannot be reached now (another robot stands on it, or walls it in): the
-    robot waits, and is checked again."""
-    straight = steps_toward(stands, target, cells_off(stands, target))
-    if floor is None or _clear(stands, straight, floor):
+    when `target` cannot be reached now (another robot stands on it, or walls it in, or it
+    is further than PLAN_CELLS with the straight way taken): the robot waits, and is
+    checked again."""
+    if floor is None:
+        return steps_toward(stands, target, limit)
+    off = cells_off(stands, target)
+    straight = steps_toward(stands, target, min(off, PLAN_CELLS))
+    if _clear(stands, straight, floor):
         return straight[:limit]
-    if not floor.free(target):
+    if off > PLAN_CELLS or not floor.free(target):
         return []
     return _shortest(stands, target, floor)[:limit]
 

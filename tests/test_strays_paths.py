@@ -11,6 +11,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from chaincatch.gateway.strays import (
+    PLAN_CELLS,
     STEPS,
     Floor,
     LoopSettings,
@@ -81,6 +82,18 @@ def test_two_robots_in_the_way_are_driven_round() -> None:
     steps = path_toward((3, 5), (6, 5), 10, floor)
     assert len(steps) == 3 and walk((3, 5), steps, floor) == (6, 5)
     assert steps_toward((3, 5), (6, 5), 10) == [(1, 0)] * 3  # straight through them
+
+
+def test_a_robot_seen_far_off_goes_straight_or_waits_and_is_never_searched_round() -> None:
+    """A camera's pose may be anything up to MAX_COORD: the search round other robots stays
+    within PLAN_CELLS, so a far stray whose straight way is taken waits."""
+    far, home = (6 + PLAN_CELLS + 1, 5), (6, 5)
+    floor = Floor(200, 12, frozenset({(far[0] - 1, 5), (far[0] - 1, 4), (far[0] - 1, 6)}))
+    assert distance(far, home, floor) is not None  # a way round exists
+    assert path_toward(far, home, 2, floor) == []
+    assert path_toward(far, home, 2, Floor(200, 12)) == [(-1, 0), (-1, 0)]
+    hostile = (60_000, 5)  # beyond the arena: its first straight steps are walls
+    assert path_toward(hostile, home, 2, Floor(200, 12)) == []
 
 
 def test_no_squeezing_diagonally_between_two_robots() -> None:
