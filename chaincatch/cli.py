@@ -25,6 +25,7 @@ import sys
 from collections.abc import Sequence
 from typing import NoReturn
 
+from chaincatch import compiled
 from chaincatch.checks import shown_path
 from chaincatch.errors import ChainCatchError, ConfigError
 from chaincatch.extras import extra_of, install_hint
@@ -107,6 +108,11 @@ def register_missing(sub: argparse._SubParsersAction[Parser], name: str, extra: 
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        compiled.chosen()  # before any game: a CHAINCATCH_CORE typo is one line
+    except ConfigError as exc:
+        print(f"chaincatch: error: {exc}", file=sys.stderr)
+        return exc.exit_code
     if argv == ["--version"]:  # at once: the whole parser imports every command's module
         print(version_line())
         return 0

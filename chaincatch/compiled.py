@@ -27,6 +27,8 @@ import tempfile
 from functools import lru_cache
 from types import ModuleType
 
+from chaincatch.errors import ConfigError
+
 CORE_ENV = "CHAINCATCH_CORE"  # "numpy": every game on the reference; "numba": on the kernels
 # one game of fewer agents plays faster on numpy than with numba's start-up: `simulate`'s
 # wall time, numpy over numba, was 0.79 at 250 agents, 0.97 at 400 and 1.50 at 700
@@ -41,10 +43,25 @@ def always() -> None:
     _always = True
 
 
+CHOICES = ("numba", "numpy", "")  # "": the core where it pays off
+
+
+def chosen() -> str:
+    """CHAINCATCH_CORE, checked: "numba", "numpy" or "" (ConfigError for anything else: a
+    typo must not choose a core silently)."""
+    choice = os.environ.get(CORE_ENV, "")
+    if choice not in CHOICES:
+        raise ConfigError(
+            f"{CORE_ENV}={choice!r}: give numba or numpy, or unset it for the core that "
+            "pays off (chaincatch --version says which is installed)"
+        )
+    return choice
+
+
 def compiled_for(agents: int | None) -> bool:
     """Whether a game of `agents` agents plays on the compiled kernels here (None: of any
     size, the kernels being asked for by name)."""
-    choice = os.environ.get(CORE_ENV, "")
+    choice = chosen()
     if choice == "numpy" or not _numba_installed():
         return False
     return choice == "numba" or _always or agents is None or agents >= PAYS_OFF_AGENTS

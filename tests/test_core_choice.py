@@ -11,9 +11,11 @@ import subprocess
 import sys
 
 import pytest
+from process_cases import run_cli
 
 from chaincatch import compiled
 from chaincatch.coordinator.engine import simulate
+from chaincatch.errors import ConfigError
 from chaincatch.protocol.params import make_params
 
 pytest.importorskip("numba")
@@ -78,3 +80,20 @@ def test_a_small_simulate_never_imports_numba_and_a_large_one_does(agents: int, 
     ).stdout.splitlines()  # fmt: skip
     result, imported = json.loads("\n".join(out[:-1])), json.loads(out[-1])
     assert (result["core"], imported) == (core, core == "numba"), out
+
+
+def test_a_core_that_is_neither_is_refused_not_taken_for_one(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setenv(compiled.CORE_ENV, "Numba")
+    with pytest.raises(ConfigError, match="CHAINCATCH_CORE='Numba': give numba or numpy"):
+        compiled.compiled_for(500)
+
+
+@pytest.mark.process
+@pytest.mark.parametrize("command", [["simulate", "--agents", "5"], ["--version"]])
+def test_a_chaincatch_core_typo_is_one_line_and_exit_2(command: list[str]) -> None:
+    ran = run_cli(*command, timeout=60, env={**os.environ, compiled.CORE_ENV: "fast"})
+    assert ran.returncode == 2 and ran.stdout == "", ran
+    assert ran.stderr.count("\n") == 1 and "Traceback" not in ran.stderr, ran.stderr
+    assert "CHAINCATCH_CORE='fast': give numba or numpy" in ran.stderr
