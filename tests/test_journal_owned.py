@@ -9,6 +9,7 @@ The unit tests damage journals by hand and with Hypothesis; the process tests ru
 from __future__ import annotations
 
 import json
+import math
 import os
 import socket
 import subprocess
@@ -261,9 +262,10 @@ def test_a_damaged_journal_is_one_line_and_exit_2_from_the_command_line(tmp_path
 
 
 @pytest.mark.process
-@pytest.mark.parametrize("lost", [1, 3])  # the result; the last two steps and the result
+# the result; the last two steps and the result; half the result (killed as it wrote it)
+@pytest.mark.parametrize("lost", [1, 3, 0.5])
 def test_a_game_over_whose_trace_lacks_its_result_gets_it_from_the_journal(
-    tmp_path: Path, lost: int
+    tmp_path: Path, lost: float
 ) -> None:
     """The coordinator was killed after the last cycle's journal record, before the trace
     had that cycle's line or the result: the same command line writes them, exits 0, and
@@ -280,7 +282,9 @@ def test_a_game_over_whose_trace_lacks_its_result_gets_it_from_the_journal(
     simulated = run_cli("simulate", *same_game, "--trace", str(tmp_path / "whole.jsonl"))
     assert simulated.returncode == 0, simulated.stderr
     whole = (tmp_path / "whole.jsonl").read_text().splitlines(keepends=True)
-    (tmp_path / "game.jsonl").write_text("".join(whole[:-lost]))
+    kept = "".join(whole[: -math.ceil(lost)])
+    torn = whole[-1][: int(len(whole[-1]) * (1 - lost))] if lost < 1 else ""
+    (tmp_path / "game.jsonl").write_text(kept + torn)
     finished = run_cli(*argv, timeout=60)
     assert finished.returncode == 0, finished.stderr
     assert "lacked the result, written now from the journal" in finished.stderr
