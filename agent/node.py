@@ -44,6 +44,7 @@ from chaincatch.agent.strategies import decide
 from chaincatch.errors import ConfigError, GameError, StrategyError
 from chaincatch.protocol import keys
 from chaincatch.protocol.messages import (
+    GAME_OVER,
     MAX_REASON,
     Bounds,
     GameOverMsg,
@@ -69,7 +70,6 @@ log = logging.getLogger("chaincatch.agent")
 
 EXIT_OVER, EXIT_LOST = 0, 1
 SAY_EVERY = 15.0  # seconds between two "waiting for the coordinator" lines
-OVER_REASON = "the game is over"  # the refusal of a coordinator whose game has ended
 
 
 @dataclass(frozen=True)
@@ -183,8 +183,8 @@ def join_game(
     while True:
         try:
             seat = ask_seat(transport, settings)
-        except GameError as exc:
-            if not (settings.stay and OVER_REASON in str(exc)):
+        except GameOver:
+            if not settings.stay:
                 raise
             seat = None  # the last game's coordinator, still saying goodbye
         if seat is not None:
@@ -200,6 +200,11 @@ def join_game(
             raise Stopped(event.reason)  # before the agent was seated
 
 
+class GameOver(GameError):
+    """The coordinator refused the seat because its game is over (an agent that stays
+    waits for the next game)."""
+
+
 def say(settings: AgentSettings, line: str) -> None:
     """One line for the person at this robot's host (whatever the log level)."""
     print(f"chaincatch agent {settings.name}: {line}", file=sys.stderr, flush=True)
@@ -212,7 +217,8 @@ def read_seat(raw: bytes, settings: AgentSettings) -> Seat | None:
         check_envelope(data, kind, settings.game)
         if kind == JoinRefused.KIND:
             refused = build_message(JoinRefused, data, None)
-            raise GameError(f"robot {settings.name!r} was refused a seat: {refused.reason}")
+            error = GameOver if refused.reason == GAME_OVER else GameError
+            raise error(f"robot {settings.name!r} was refused a seat: {refused.reason}")
         reply = build_message(JoinReply, data, None)
     except MessageRejected as exc:
         log.warning("bad join reply: %s", exc)

@@ -62,6 +62,7 @@ from chaincatch.errors import GameError
 from chaincatch.protocol import keys
 from chaincatch.protocol.feed_history import FeedHistory
 from chaincatch.protocol.messages import (
+    GAME_OVER,
     VERSION,
     Bounds,
     EventsMsg,
@@ -242,7 +243,7 @@ def seat_reply(node: Coordinator, name: str) -> JoinReply | JoinRefused:
             node.game, name, f"no robot {name!r} in this game (robots: {known}, ...)"
         )
     if node.over:
-        return JoinRefused(node.game, name, "the game is over")
+        return JoinRefused(node.game, name, GAME_OVER)
     robot, token = node.roster.seat(name)
     x, y = (int(v) for v in node.state.positions[robot])
     log.info("robot %s seated as id %d", name, robot)

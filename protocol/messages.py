@@ -100,9 +100,12 @@ class JoinReply:
     names: tuple[str, ...]
 
 
+GAME_OVER = "the game is over"  # a JoinRefused's reason when the game has ended
+
+
 @dataclass(frozen=True)
 class JoinRefused:
-    """No seat: an unknown robot name, or a game that is over."""
+    """No seat: an unknown robot name, or a game that is over (`reason` GAME_OVER)."""
 
     KIND = "refused"
     game: str
