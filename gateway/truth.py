@@ -17,6 +17,7 @@ import logging
 from dataclasses import dataclass
 
 from chaincatch.gateway.radio_network import RadioNetwork, VirtualFirebird, VirtualGrid
+from chaincatch.gateway.simavr_robot import FirmwareGrid
 from chaincatch.protocol import keys
 from chaincatch.protocol.messages import (
     GameStart,
@@ -41,6 +42,12 @@ def true_pose(robot: object, now: float) -> RobotPose:
             return RobotPose(False)
         x, y, heading = robot.pose_at(now)
         return RobotPose(True, x + CENTRE, y + CENTRE, heading, 1.0)
+    if isinstance(robot, FirmwareGrid):  # its body in simavr, as the simulator last said
+        pose = robot.robot.pose
+        if not robot.placed or pose is None:
+            return RobotPose(False)
+        x, y = pose.x_mm / robot.cell_mm + CENTRE, pose.y_mm / robot.cell_mm + CENTRE
+        return RobotPose(True, x, y, pose.theta_deg % 360.0, 1.0)
     stands = getattr(robot, "stands", None)  # a grid robot: the cell it stands on
     if stands is None:
         return RobotPose(False)

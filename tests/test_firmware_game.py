@@ -106,6 +106,26 @@ def test_the_game_goes_on_through_a_reset_a_hang_lost_dones_and_uart_noise(
     assert lost and int(lost[1]) > 0, log  # some statuses and DONEs never came back
 
 
+def test_firmware_robots_filmed_by_the_synthetic_camera_play_the_game(tmp_path: Path) -> None:
+    """The radio's truth of a firmware robot is its body in simavr (the simulator's last
+    pose): the camera films it and the game is simulate's."""
+    pytest.importorskip("cv2", reason="the synthetic camera needs the 'camera' extra")
+    build = built_firmware()
+    observed: list[dict[str, object]] = []
+    hardware = HardwareOptions(
+        firmware=str(build.elf), truth=True, camera=True, log_dir=str(tmp_path)
+    )
+    options = PlayOptions(on_observed=observed.append)
+    outcome, codes = play_with_emulated_radio(GAME, None, options, hardware=hardware)
+    assert all(code == 0 for code in codes.values()), (codes, tail(tmp_path))
+    assert outcome.result == simulate(GAME)
+    assert observed, tail(tmp_path)  # the camera saw the robots, and the trace says where
+
+
+def tail(logs: Path) -> str:
+    return "\n".join(f"{p.name}: {p.read_text()[-1500:]}" for p in sorted(logs.glob("*.log")))
+
+
 def test_a_missing_firmware_is_one_line_and_exit_2(tmp_path: Path) -> None:
     robots = tmp_path / "robots.toml"
     robots.write_text(robots_toml(["robot-0"]), encoding="utf-8")
