@@ -5,8 +5,9 @@ step frame, the result: docs/protocol.md, "The monitor feed") and answers them o
 ``chaincatch/<game>/monitor/history`` (`keys.monitor_history`). A monitor started at cycle
 500 then shows the whole game so far: its timeline, every catch, every missed move.
 
-Bounded, whatever the game's length: the latest `KEPT_STEPS` step frames are kept, and
-older ones are folded into the oldest kept one (`merge_steps`: the later positions, the
+Bounded, whatever the game's length and size: the latest `KEPT_STEPS` step frames are
+kept (fewer when their answer would pass HISTORY_BUDGET bytes), and older ones are folded
+into the oldest kept one (`merge_steps`: the later positions, the
 events of both in order, ``skipped`` counting the cycles folded in). A kept step frame is
 lean (without the per-robot maps that only the latest one needs: presence, decision
 times, link health); the latest is kept whole.
@@ -30,6 +31,9 @@ Frame = dict[str, Any]
 EVENT_LISTS = ("catches", "rejected", "missed")  # what folding must never lose
 LIVE_MAPS = ("presence", "decision_ms", "link_health")  # the latest frame's only
 KEPT_STEPS = 1000
+# bytes: an answer stays under this, half the largest payload a link takes (zconfig's
+# MAX_PAYLOAD), whatever the robots and the cycles
+HISTORY_BUDGET = 2 << 20
 
 
 def merge_steps(older: Mapping[str, Any], newer: Mapping[str, Any]) -> Frame:
@@ -81,11 +85,27 @@ class FeedHistory:
             steps[-1] = {**self.latest, **steps[-1], **_maps(self.latest)}
         return [self.header, *steps, *([self.result] if self.result is not None else [])]
 
-    def encode(self, game: str) -> bytes:
-        """The answer of the history queryable."""
-        body = {"v": VERSION, "game": game, "frames": self.frames()}
-        packed: bytes = msgpack.packb(body, use_bin_type=True)
-        return packed
+    def encode(self, game: str, budget: int = HISTORY_BUDGET) -> bytes:
+        """The answer of the history queryable, within `budget` bytes: a history larger
+        than that (a long game of many robots) is folded, two step frames into one, until
+        it fits (or holds one step frame), and keeps no more frames from then on."""
+        while True:
+            body = {"v": VERSION, "game": game, "frames": self.frames()}
+            packed: bytes = msgpack.packb(body, use_bin_type=True)
+            if len(packed) <= budget or not self._fold():
+                return packed
+
+    def _fold(self) -> bool:
+        """Every two step frames merged into one (`merge_steps`); False if one is left."""
+        steps = list(self.steps)
+        if len(steps) <= 1:
+            return False
+        folded = [merge_steps(a, b) for a, b in zip(steps[::2], steps[1::2], strict=False)]
+        if len(steps) % 2:
+            folded.append(steps[-1])
+        self.steps = deque(folded)
+        self.kept = len(folded)
+        return True
 
 
 def _maps(frame: Frame) -> Frame:

@@ -273,6 +273,37 @@ def test_the_feed_history_is_bounded_and_loses_no_event(kept: int) -> None:
     assert record.catches == RESULT["catches"]
 
 
+def test_a_history_too_large_for_a_link_is_folded_until_it_fits_and_loses_no_event() -> None:
+    """1000 cycles of 400 robots pass the budget (a link drops an answer over MAX_PAYLOAD,
+    and a late monitor would get nothing): folded, it fits, every event kept."""
+    from chaincatch.protocol.feed_history import HISTORY_BUDGET
+    from chaincatch.protocol.zconfig import MAX_PAYLOAD
+
+    assert HISTORY_BUDGET < MAX_PAYLOAD
+    history = FeedHistory()
+    history.add({**HEADER, "v": 1})
+    robots = [[x % 70 + 1, x // 70 + 1] for x in range(400)]
+    steps = [
+        {"type": "step", "step": k, "positions": robots, "roles": ["escapee"] * 400,
+         "chain": [], "catches": [[k, 0, 1]] if k % 100 == 0 else [], "rejected": [],
+         "missed": [[k, k % 400]]}
+        for k in range(1, 1001)
+    ]  # fmt: skip
+    for frame in steps:
+        history.add(frame)
+    whole = len(msgpack.packb({"frames": history.frames()}, use_bin_type=True))
+    budget = 1 << 20
+    assert whole > budget  # as it stood, the answer would not fit
+    frames = decode_history(history.encode(DEFAULT_GAME, budget))
+    assert frames is not None and len(msgpack.packb(frames, use_bin_type=True)) <= budget
+    kept = frames[1:]
+    assert 1 < len(kept) < len(steps) and kept[-1]["step"] == 1000
+    assert sum(1 + f.get("skipped", 0) for f in kept) == len(steps)  # every cycle counted
+    assert _events(kept) == _events(steps)  # no catch, rejection or missed move lost
+    history.add({**steps[-1], "step": 1001})
+    assert len(decode_history(history.encode(DEFAULT_GAME, budget)) or []) == len(frames)
+
+
 def test_a_history_answer_that_is_not_one_is_refused() -> None:
     assert decode_history(b"\xc1") is None
     assert decode_history(msgpack.packb({"v": 99, "frames": []})) is None
