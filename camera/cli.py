@@ -143,7 +143,7 @@ def add_calibrate(actions: Any) -> None:
     c = actions.add_parser(
         "calibrate",
         help="the lens from images of a ChArUco board",
-        description="Photograph the printed ChArUco board (`camera markers --board`) flat, "
+        description="Photograph the printed ChArUco board (`camera markers --charuco`) flat, "
         "whole, from 10 or more angles across the frame; this finds the lens and saves it.",
     )
     c.add_argument(
