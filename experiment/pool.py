@@ -39,6 +39,8 @@ from multiprocessing.process import BaseProcess
 from typing import Any
 
 from chaincatch.errors import ChainCatchError
+from chaincatch.protocol.transport import ignore_signals
+from chaincatch.stopping import on_stop_signals
 
 JOBS_PER_CORE = 4  # more workers than this per core only slow every game down
 PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
@@ -201,8 +203,7 @@ def signals_held() -> Iterator[None]:
         yield  # signals are the main thread's
         return
     kept: list[int] = []
-    signals = (signal.SIGINT, signal.SIGTERM)
-    previous = {s: signal.signal(s, lambda signum, _: kept.append(signum)) for s in signals}
+    previous = on_stop_signals(lambda signum, _: kept.append(signum))
     try:
         yield
     finally:
@@ -217,8 +218,7 @@ def stopped_for_good() -> None:
     cut that line short, nor kill the process by SIGTERM while Python shuts down (it puts
     back the default handlers), which would lose the exit code 130."""
     if threading.current_thread() is threading.main_thread():
-        for signum in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(signum, signal.SIG_IGN)
+        ignore_signals()
 
 
 def worker_setup(parent: int) -> None:
