@@ -8,7 +8,6 @@ state or move would change the game) and express (no batching delay).
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 import time
@@ -17,7 +16,7 @@ from typing import Any
 import zenoh
 
 from chaincatch.closing import Closing
-from chaincatch.protocol.session_errors import session_error
+from chaincatch.protocol.session_errors import connect_endpoints, session_error
 from chaincatch.protocol.transport import Asked, Inbox, Presence, Received
 from chaincatch.waiting import Waiting
 
@@ -27,8 +26,7 @@ SAY_EVERY = 5.0  # seconds between two "waiting for the router" lines
 
 def waiting_line(config: zenoh.Config, waited: float, limit: float) -> str:
     """'waiting for the router at tcp/...: 15 of 60 s' (or '15 s' without a limit)."""
-    found = json.loads(config.get_json("connect/endpoints"))
-    endpoints = found if isinstance(found, list) else []
+    endpoints = connect_endpoints(config)
     where = f" at {', '.join(map(str, endpoints))}" if endpoints else ""
     of = (
         f"{waited:.0f} of {limit:.0f} s"
