@@ -29,6 +29,7 @@ from __future__ import annotations
 import base64
 import logging
 import queue
+import threading
 from collections.abc import Iterator
 from dataclasses import dataclass
 
@@ -98,6 +99,7 @@ class LiveSource:
         self._games: dict[str, Followed] = {}
         self._health: dict[str, dict[str, object]] = {}  # game -> robot -> counters
         self._asked: set[str] = set()  # games whose history was asked (once a game)
+        self._closing = threading.Lock()
 
     @property
     def feed_key(self) -> str:
@@ -135,11 +137,20 @@ class LiveSource:
                 elif isinstance(event, Received):
                     yield from self._received(event.payload)
         finally:
-            if self.owns_transport:
-                self.transport.close()
+            self._close_transport()
 
     def close(self) -> None:
+        """Stop the frames, and close the session it owns here and now, in the caller's
+        thread: the frames may be read on a daemon thread, and a process that exits while a
+        thread is inside a Zenoh session is aborted by its runtime (SIGABRT, seen on a
+        loaded machine when the pump's own close outlasted the server's join)."""
         self._inbox.put(Stop("monitor closed"))
+        self._close_transport()
+
+    def _close_transport(self) -> None:
+        if self.owns_transport:
+            with self._closing:  # the pump's finally and close() may both come here
+                self.transport.close()
 
     def _received(self, payload: bytes) -> Iterator[Frame]:
         frame = decode_frame(payload)

@@ -87,6 +87,22 @@ def subscribed(bus: MemoryBus, count: int = 1) -> Callable[[], bool]:
     return lambda: sum(expr.endswith("/monitor") for expr, _, _ in bus.subscribers) >= count
 
 
+@pytest.mark.parametrize("read", [False, True], ids=["never-read", "read-on-a-thread"])
+def test_closing_a_source_closes_the_session_it_owns_there_and_then(read: bool) -> None:
+    """In the caller's thread, read or not: the frames may be read on a daemon thread, and
+    a process that exits while a thread is inside a Zenoh session is aborted."""
+    transport = MemoryBus().transport()
+    source = LiveSource(transport, "owned", owns_transport=True)
+    reader = threading.Thread(target=lambda: list(source.frames()), daemon=True)
+    if read:
+        reader.start()
+    source.close()
+    assert transport.closed  # before the reader, if any, has even seen the stop
+    if read:
+        reader.join(5)
+        assert not reader.is_alive()
+
+
 def test_a_monitor_started_first_gets_every_frame_in_order() -> None:
     bus = MemoryBus()
     coordinator = FakeCoordinator(bus, game_frames("g1"))

@@ -122,6 +122,6 @@ def test_play_with_monitor_serves_the_game_until_sigint() -> None:
             games = json.loads(response.read())["games"]
         assert len(games) == 1 and games[0]["over"] and games[0]["step"] == 60
         proc.send_signal(signal.SIGINT)
-        out, _ = proc.communicate(timeout=30)
-    assert proc.returncode == 0
+        out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0, err[-3000:]  # once -6: aborted with a session still open
     assert json.loads(out)["agents"] == 4
