@@ -296,10 +296,10 @@ def bring_back(bridge: Bridge, name: str, cycle: int) -> bool:
     if verdict.failure is not None:
         if bridge.strays.reported[name] == 1:
             log.warning("robot %s: %s", name, verdict.failure)
-        bridge.failing[(name, cycle)] = verdict.failure
         if bridge.over_at is not None:  # no move of its own is left to report it by
             bridge.gave_up.add(name)
             return False
+        bridge.failing[(name, cycle)] = verdict.failure
     if verdict.steps:
         log.info("robot %s stands on %s (%s), not %s: brought back", name, cell, source, game)
     link = bridge.gw.link.robots[name]
@@ -412,8 +412,11 @@ def on_radio(bridge: Bridge, event: GatewayEvent) -> None:
     if isinstance(event, LinkHealth):  # after every job, a corrective move's too
         bridge.rested_at[event.robot] = bridge.clock()
         bridge.settled.discard(event.robot)  # it may have moved: to be seen again
-    if isinstance(event, MoveDone) and (event.robot, event.cycle) in bridge.failing:
-        event = MoveFailed(event.robot, event.cycle, bridge.failing.pop((event.robot, event.cycle)))
+    stray = None
+    if isinstance(event, MoveDone | MoveFailed):  # a stray's move failed with its reason
+        stray = bridge.failing.pop((event.robot, event.cycle), None)
+    if isinstance(event, MoveDone) and stray is not None:
+        event = MoveFailed(event.robot, event.cycle, stray)
     if isinstance(event, MoveDone | MoveFailed) and event.cycle == START_CYCLE:
         if isinstance(event, MoveDone) and resuming(bridge):  # no move was made from it yet
             bridge.follower.stands(event.robot, event.cell)

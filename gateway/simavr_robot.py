@@ -11,7 +11,6 @@ back, at the simulated UART's 9600 baud and in simulated time kept to wall time.
 from __future__ import annotations
 
 import contextlib
-import math
 import os
 import random
 import subprocess
@@ -348,8 +347,3 @@ def firmware_grid(
     body = seeded_body(config.name, wheel_error, seed)
     rng = random.Random(f"noise:{seed}:{config.name}")
     return FirmwareGrid(config, SimulatedRobot(firmware, body), uart_noise=uart_noise, rng=rng)
-
-
-def off_cell(stands: tuple[float, float], cell: tuple[int, int]) -> float:
-    """How far (in cells) a true position is from a cell's centre."""
-    return math.hypot(stands[0] - cell[0], stands[1] - cell[1])
