@@ -211,7 +211,7 @@ def test_the_live_camera_films_the_true_poses_and_waits_for_a_recording(tmp_path
         log = tmp_path / "file.log"
         wait_for(lambda: "trying again" in log.read_text(), "the second camera to try again", 15,
                  every=0.1, while_running=waiting)  # fmt: skip
-        assert waiting.poll() is None and "trying again" in log.read_text()
+        assert waiting.poll() is None
         renderer = Renderer(WIDTH, HEIGHT, markers_of(NAMES), CLEAN, seed=2)
         made = tmp_path / "making.avi"
         writer = cv2.VideoWriter(str(made), cv2.VideoWriter.fourcc(*"MJPG"), 10.0, CLEAN.size)

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from process_cases import run_cli
 from test_bad_input import GUARD
 from test_hardware_faults import trace_lines
 from test_strays_camera import true_poses
@@ -94,11 +95,7 @@ def play_argv(tmp: Path, *extra: str) -> list[str]:
 
 def same_game_as_simulate(tmp: Path) -> list[dict[str, Any] | None]:
     """The trace is simulate's but for "observed"; the step lines' "observed"."""
-    expected = subprocess.run(
-        chaincatch_argv("simulate", *GAME, "--trace", str(tmp / "simulated.jsonl")),
-        check=True, timeout=120, capture_output=True,
-    )  # fmt: skip
-    assert expected.returncode == 0
+    run_cli("simulate", *GAME, "--trace", str(tmp / "simulated.jsonl"), timeout=120, check=True)
     lines = [json.loads(line) for line in (tmp / "trace.jsonl").read_text().splitlines()]
     observed = [line.pop("observed", None) for line in lines if line["type"] == "step"]
     simulated = (tmp / "simulated.jsonl").read_text().splitlines()

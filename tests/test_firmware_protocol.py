@@ -28,6 +28,7 @@ from firmware_cases import (
 )
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
+from process_cases import wait_for
 
 from chaincatch.gateway.drivers import GridDone, GridStarted, encode_grid
 from chaincatch.gateway.simavr_robot import Body, SimulatedRobot
@@ -238,13 +239,18 @@ def test_the_firmware_in_simavr_answers_as_the_model(robot: SimulatedRobot, stre
     assert quiet_for(robot, 4.0) == b""  # and nothing more, once any move had time to end
 
 
-def quiet_for(robot: SimulatedRobot, sim_s: float) -> bytes:
-    """What the firmware sends in the next `sim_s` seconds of simulated time."""
+def quiet_for(robot: SimulatedRobot, sim_s: float, wall_s: float = 60.0) -> bytes:
+    """What the firmware sends in the next `sim_s` seconds of simulated time (a simulator
+    that stalls fails the test after `wall_s` seconds of wall time, not hangs it)."""
     until = robot.ask_stats().sim_s + sim_s
-    out = b""
-    while robot.ask_stats().sim_s < until:
-        out += robot.read()
-    return out + robot.read()
+    out = bytearray()
+
+    def passed() -> bool:
+        out.extend(robot.read())
+        return robot.ask_stats().sim_s >= until
+
+    wait_for(passed, f"{sim_s:g} s of simulated time", wall_s, every=0)
+    return bytes(out) + robot.read()
 
 
 def test_a_flood_during_a_move_overflows_the_ring_buffer_and_the_robot_plays_on(
