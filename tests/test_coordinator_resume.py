@@ -18,6 +18,7 @@ import signal
 import subprocess
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 from process_cases import trace_steps, wait_for
@@ -26,7 +27,11 @@ from chaincatch.coordinator.engine import simulate
 from chaincatch.coordinator.journal import read_journal
 from chaincatch.deploy.play import PlayOptions, play
 from chaincatch.deploy.processes import chaincatch_argv, free_port
+from chaincatch.protocol import keys
+from chaincatch.protocol.feed_history import decode_history
 from chaincatch.protocol.params import make_params
+from chaincatch.protocol.zconfig import ZenohOptions, build_config
+from chaincatch.protocol.zenoh_transport import ZenohTransport
 
 pytestmark = pytest.mark.integration
 
@@ -46,6 +51,14 @@ GAME = [
     "random",
 ]
 KILL_AFTER = 30  # cycles in the trace
+
+
+def asked_history(endpoint: str, game: str) -> list[dict[str, Any]] | None:
+    """The coordinator's monitor history, asked over a real Zenoh session (None: no answer)."""
+    config = build_config(ZenohOptions(connect=(endpoint,)))
+    with ZenohTransport.open(config, retry_for=5.0) as monitor:
+        answers = monitor.ask(keys.monitor_history(game), b"", 5.0)
+    return decode_history(answers[0]) if answers else None
 
 
 def start(argv: list[str], log: Path) -> subprocess.Popen[bytes]:
@@ -93,6 +106,12 @@ def test_a_killed_coordinator_resumes_the_game_from_its_journal(tmp_path: Path, 
         )
         print(f"\nkilled after cycle {killed_at}; the next cycle {time.monotonic() - restarted:.2f} s "
               "after the restart (process start included)")  # fmt: skip
+        history = asked_history(endpoint, "resume")  # what a monitor started now is given
+        if rate != "0":  # a paced game is still on (one at full speed may be over by now)
+            assert history is not None, log.read_text()
+        if history is not None:
+            steps = [frame["step"] for frame in history if frame["type"] == "step"]
+            assert steps[:killed_at] == list(range(1, killed_at + 1)), steps  # the journal's
         assert second.wait(120) == 0, log.read_text()
         codes = [agent.wait(60) for agent in agents]
     finally:
