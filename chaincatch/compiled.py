@@ -32,6 +32,7 @@ from chaincatch.errors import ConfigError
 CORE_ENV = "CHAINCATCH_CORE"  # "numpy": every game on the reference; "numba": on the kernels
 # one game of fewer agents plays faster on numpy than with numba's start-up: `simulate`'s
 # wall time, numpy over numba, was 0.79 at 250 agents, 0.97 at 400 and 1.50 at 700
+# (farm-bench; bench/bench_core_choice.py measures it again)
 PAYS_OFF_AGENTS = 400
 _always = False  # set by `always`: every game of this process on the kernels
 
