@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import queue
-import socket
 import sys
 import time
 from collections.abc import Callable
@@ -32,6 +31,7 @@ import numpy as np
 
 from chaincatch.camera.detect import CameraSetup, Detector
 from chaincatch.camera.synthetic import CLEAN, ROUGH, Look, Renderer, Truth
+from chaincatch.deploy.processes import free_port
 from chaincatch.protocol import keys
 from chaincatch.protocol.messages import ObservedPoses, decode, encode
 from chaincatch.protocol.transport import Inbox, Received
@@ -65,15 +65,9 @@ def cpu_ms(step: Callable[[], object], calls: int) -> float:
     return float(np.median(times)) / 1e6
 
 
-def free_endpoint() -> str:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return f"tcp/127.0.0.1:{sock.getsockname()[1]}"
-
-
 def frame_to_poses_ms(detector: Detector, frames: list[np.ndarray], calls: int) -> float:
     """Median wall time from a frame in hand to its poses received by another session."""
-    endpoint = free_endpoint()
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
     listener = build_config(ZenohOptions(mode="peer", listen=(endpoint,)))
     talker = build_config(ZenohOptions(mode="peer", connect=(endpoint,)))
     inbox: Inbox = queue.SimpleQueue()
