@@ -41,7 +41,7 @@ from typing import Any
 
 from chaincatch.agent import plugins
 from chaincatch.agent.strategies import decide
-from chaincatch.errors import ConfigError, GameError, StrategyError
+from chaincatch.errors import ConfigError, GameError, StrategyError, TooLate
 from chaincatch.protocol import keys
 from chaincatch.protocol.messages import (
     GAME_OVER,
@@ -183,7 +183,7 @@ def join_game(
     while True:
         try:
             seat = ask_seat(transport, settings)
-        except GameOver:
+        except TooLate:
             if not settings.stay:
                 raise
             seat = None  # the last game's coordinator, still saying goodbye
@@ -200,11 +200,6 @@ def join_game(
             raise Stopped(event.reason)  # before the agent was seated
 
 
-class GameOver(GameError):
-    """The coordinator refused the seat because its game is over (an agent that stays
-    waits for the next game)."""
-
-
 def say(settings: AgentSettings, line: str) -> None:
     """One line for the person at this robot's host (whatever the log level)."""
     print(f"chaincatch agent {settings.name}: {line}", file=sys.stderr, flush=True)
@@ -217,7 +212,7 @@ def read_seat(raw: bytes, settings: AgentSettings) -> Seat | None:
         check_envelope(data, kind, settings.game)
         if kind == JoinRefused.KIND:
             refused = build_message(JoinRefused, data, None)
-            error = GameOver if refused.reason == GAME_OVER else GameError
+            error = TooLate if refused.reason == GAME_OVER else GameError
             raise error(f"robot {settings.name!r} was refused a seat: {refused.reason}")
         reply = build_message(JoinReply, data, None)
     except MessageRejected as exc:

@@ -1,9 +1,10 @@
 """`chaincatch agent --robot NAME`: one robot's agent process (see agent/node.py).
 
 Connects to the game's Zenoh network (default: a coordinator or router on
-tcp/127.0.0.1:7447), joins as NAME, plays until game over (with --stay: game after game, until Ctrl-C); exit
-code 0 on game over,
-SIGINT and SIGTERM, 1 when the coordinator was gone for longer than --coordinator-grace.
+tcp/127.0.0.1:7447), joins as NAME, plays until game over (with --stay: game after game,
+until Ctrl-C). Exit code 0 on game over, SIGINT and SIGTERM; 1 when the coordinator was gone
+for longer than --coordinator-grace; 3 when the seat was refused because the game was over
+before this robot joined (without --stay).
 """
 
 from __future__ import annotations
@@ -39,7 +40,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = sub.add_parser(
         "agent",
         help="one robot's agent process",
-        description="Join a game as one robot and decide its moves from the shared state.",
+        description="Join a game as one robot and decide its moves from the shared state. "
+        "Exit code 0 on game over or Ctrl-C; 1 when the coordinator stayed away for longer "
+        "than --coordinator-grace; 3 when the game was over before this robot was seated.",
     )
     parser.add_argument(
         "--robot", required=True, type=key_name(), metavar="NAME", help="this robot's name"

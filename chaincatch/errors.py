@@ -31,6 +31,14 @@ class GameError(ChainCatchError):
     exit_code = 1
 
 
+class TooLate(GameError):
+    """A seat asked of a game that is already over: the robot played nothing and nothing
+    went wrong with it (`play` stopped before every agent was seated does not count it as a
+    failure; an agent with --stay waits for the next game instead)."""
+
+    exit_code = 3
+
+
 class TransportError(ChainCatchError):
     """A Zenoh session, serial port or socket that cannot be opened."""
 

@@ -44,7 +44,7 @@ from chaincatch.deploy.processes import (
     stop_all,
     wait_all,
 )
-from chaincatch.errors import TransportError
+from chaincatch.errors import TooLate, TransportError
 from chaincatch.protocol.params import Params
 from chaincatch.protocol.state import GameState
 from chaincatch.protocol.transport import Inbox
@@ -151,7 +151,13 @@ class AgentProcesses:
             self.procs[name] = spawn(argv, log_path)
 
     def failed(self) -> dict[str, int]:
-        return {name: code for name, code in self.codes.items() if code != 0}
+        """The agents that exited with an error (one refused because the game was already
+        over played nothing and did nothing wrong: see `too_late`)."""
+        return {name: code for name, code in self.codes.items() if not fine(code)}
+
+    def too_late(self) -> list[str]:
+        """The agents whose game was over before they were seated (play stopped early)."""
+        return [name for name, code in self.codes.items() if code == TooLate.exit_code]
 
     def stop(self, grace: float = 20.0, wait_first: bool = True) -> None:
         """Wait for the agents to leave; SIGINT those that stay, SIGKILL after `grace`."""
@@ -159,6 +165,11 @@ class AgentProcesses:
             wait_all(self.procs.values(), grace / 2)
         codes = stop_all(self.procs.values(), grace / 2)
         self.codes = dict(zip(self.procs, codes, strict=True))
+
+
+def fine(code: int) -> bool:
+    """An exit code of a game's process that is no failure: 0, or an agent too late."""
+    return code in (0, TooLate.exit_code)
 
 
 def agent_argv(
@@ -215,6 +226,8 @@ def report_failures(agents: AgentProcesses) -> None:
     for name, code in sorted(agents.failed().items()):
         tail = _tail(agents.logs[name])
         log.warning("agent %s exited with %d%s", name, code, f": {tail}" if tail else "")
+    if late := agents.too_late():
+        log.info("%d agent(s) not seated before the game ended: %s", len(late), ", ".join(late))
 
 
 def _tail(path: Path, lines: int = 3) -> str:

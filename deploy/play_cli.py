@@ -26,7 +26,7 @@ from chaincatch.coordinator.game_cli import (
 from chaincatch.coordinator.node import Outcome
 from chaincatch.coordinator.options import add_game_options, add_memory_option, game_from_args
 from chaincatch.coordinator.simulate_cli import add_output_options, check_outputs
-from chaincatch.deploy.play import AgentProcesses, NetworkFactory, PlayOptions, play
+from chaincatch.deploy.play import AgentProcesses, NetworkFactory, PlayOptions, fine, play
 from chaincatch.errors import ConfigError
 from chaincatch.protocol.transport import Inbox, Stop, next_event, stop_on_signals
 from chaincatch.protocol.zconfig import ZenohOptions
@@ -230,8 +230,9 @@ def game_runner(
 
 
 def exit_code(codes: dict[str, int]) -> int:
-    """1 when any process of the game (agents, gateway, radio emulator) exited with an error."""
-    failed = {name: code for name, code in codes.items() if code != 0}
+    """1 when any process of the game (agents, gateway, radio emulator) exited with an error
+    (an agent refused because play was stopped before it was seated is none)."""
+    failed = {name: code for name, code in codes.items() if not fine(code)}
     if failed:
         print(
             f"chaincatch play: {len(failed)} process(es) exited with an error: {failed}",

@@ -21,9 +21,12 @@ import zenoh
 from mcap_cases import check_against_trace, read_mcap, trace_lines
 from process_cases import finish, router, started, trace_steps, wait_for
 
+from chaincatch.deploy.play_cli import exit_code
 from chaincatch.deploy.processes import chaincatch_argv, free_port
+from chaincatch.errors import TooLate
 from chaincatch.monitor.frames import check_header, check_result, check_step
 from chaincatch.protocol import keys
+from chaincatch.protocol.messages import GAME_OVER, JoinRefused, encode
 from chaincatch.protocol.transport import Asked, Inbox, next_event
 from chaincatch.protocol.zconfig import ZenohOptions, build_config
 from chaincatch.protocol.zenoh_transport import ZenohTransport
@@ -272,3 +275,23 @@ def test_an_agent_stopped_mid_game_exits_0_and_the_game_goes_on(tmp_path: Path) 
     assert "robot robot-2 (id 2) is missing" in err
     steps = [line for line in trace.read_text().splitlines() if '"type":"step"' in line]
     assert len(steps) > 25 and '"missed":[2]' in steps[-1]  # it played on without robot-2
+
+
+def test_an_agent_that_comes_after_the_game_is_over_exits_with_3_and_says_so() -> None:
+    """The test is the coordinator still saying goodbye: it answers the join with "the game
+    is over". The agent played nothing and did nothing wrong: 3, which `play` (stopped
+    before every agent was seated) does not count as a failure, while 1 stays one."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    asks: Inbox = queue.SimpleQueue()
+    config = build_config(ZenohOptions(mode="peer", listen=(endpoint,)))
+    with ZenohTransport.open(config) as coordinator:
+        coordinator.serve(keys.join("gone", "robot-0"), asks)
+        with started("agent", "--robot", "robot-0", "--game", "gone", "--connect", endpoint) as late:
+            asked = next_event(asks, 60)
+            assert isinstance(asked, Asked), "the agent asked for no seat in 60 s"
+            asked.answer(encode(JoinRefused("gone", "robot-0", GAME_OVER)))
+            code, _, err = finish(late, 30)
+    assert code == TooLate.exit_code == 3
+    assert "robot 'robot-0' was refused a seat: the game is over" in err
+    assert exit_code({"robot-0": 0, "robot-1": code}) == 0
+    assert exit_code({"robot-0": code, "robot-1": 1}) == 1
