@@ -2,6 +2,9 @@
 
 import sys
 
-from chaincatch.cli import main
+try:
+    from chaincatch.cli import main
+except KeyboardInterrupt:  # Ctrl-C while it starts: a stop, as cli.main says it
+    sys.exit(130)
 
 sys.exit(main())

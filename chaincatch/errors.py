@@ -6,6 +6,8 @@ The command line prints `chaincatch <command>: error: <message>` and exits with
 
 from __future__ import annotations
 
+EXIT_INTERRUPTED = 130  # a command stopped by Ctrl-C before it could stop in order (128 + SIGINT)
+
 
 class ChainCatchError(Exception):
     """Base of every error this project raises on purpose."""

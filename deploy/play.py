@@ -19,6 +19,7 @@ from __future__ import annotations
 import logging
 import os
 import queue
+import signal
 import sys
 import uuid
 from collections.abc import Callable, Iterator, Sequence
@@ -44,7 +45,7 @@ from chaincatch.deploy.processes import (
     stop_all,
     wait_all,
 )
-from chaincatch.errors import TooLate, TransportError
+from chaincatch.errors import EXIT_INTERRUPTED, TooLate, TransportError
 from chaincatch.protocol.params import Params
 from chaincatch.protocol.state import GameState
 from chaincatch.protocol.transport import Inbox
@@ -142,6 +143,9 @@ class AgentProcesses:
     codes: dict[str, int] = field(default_factory=dict)
     template: Template | None = None
     network: PlayNetwork | None = None  # where they play: on_ready's gateway and monitor too
+    # the game was stopped (Ctrl-C, absent robots): an agent still waiting for its seat
+    # would wait out its join timeout, so all are stopped at once instead of waited for
+    game_stopped: bool = False
 
     def start(self, name: str, argv: Sequence[str], log_path: Path) -> None:
         self.logs[name] = log_path
@@ -153,23 +157,29 @@ class AgentProcesses:
     def failed(self) -> dict[str, int]:
         """The agents that exited with an error (one refused because the game was already
         over played nothing and did nothing wrong: see `too_late`)."""
-        return {name: code for name, code in self.codes.items() if not fine(code)}
+        return {n: code for n, code in self.codes.items() if not fine(code, self.game_stopped)}
 
     def too_late(self) -> list[str]:
         """The agents whose game was over before they were seated (play stopped early)."""
         return [name for name, code in self.codes.items() if code == TooLate.exit_code]
 
-    def stop(self, grace: float = 20.0, wait_first: bool = True) -> None:
-        """Wait for the agents to leave; SIGINT those that stay, SIGKILL after `grace`."""
-        if wait_first:
+    def stop(self, grace: float = 20.0) -> None:
+        """Wait for the agents to leave (not when the game was stopped); SIGINT those that
+        stay, SIGKILL after `grace`."""
+        if not self.game_stopped:
             wait_all(self.procs.values(), grace / 2)
         codes = stop_all(self.procs.values(), grace / 2)
         self.codes = dict(zip(self.procs, codes, strict=True))
 
 
-def fine(code: int) -> bool:
-    """An exit code of a game's process that is no failure: 0, or an agent too late."""
-    return code in (0, TooLate.exit_code)
+def fine(code: int, stopped: bool = False) -> bool:
+    """An exit code of a game's process that is no failure: 0, an agent too late, and in a
+    game that was stopped, a process interrupted while it started (the stop's SIGINT, or
+    the terminal's Ctrl-C that reaches every process of play at once)."""
+    return code in (0, TooLate.exit_code) or (stopped and code in INTERRUPTED)
+
+
+INTERRUPTED = (EXIT_INTERRUPTED, -signal.SIGINT)  # by a command; by SIGINT before it began
 
 
 def agent_argv(
@@ -216,7 +226,8 @@ def agent_processes(
                 agents.start(name, argv, logs / f"{name}.log")
             yield agents
         except BaseException:
-            agents.stop(grace, wait_first=False)  # no game over will come: stop them now
+            agents.game_stopped = True  # no game over will come: stop them now
+            agents.stop(grace)
             raise
         agents.stop(grace)
         report_failures(agents)
@@ -274,6 +285,7 @@ def play(
             if on_ready is not None:
                 on_ready(game, endpoint, agents)
             outcome = run_coordinator(net.transport, inbox, start, settings, on_cycle=on_cycle)
+            agents.game_stopped = outcome.aborted
     return outcome, agents.codes
 
 

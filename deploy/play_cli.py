@@ -190,7 +190,7 @@ def run(args: argparse.Namespace) -> int:
         report(outcome, recorded, args.json)
         if on_ready is not None and not outcome.aborted:
             keep_monitor_open(inbox)
-    return exit_code(codes)
+    return exit_code(codes, outcome.aborted)
 
 
 def check_hardware_options(args: argparse.Namespace) -> None:
@@ -229,10 +229,10 @@ def game_runner(
     return partial(play_with_emulated_radio, hardware=replace(hardware, log_dir=args.agent_logs))
 
 
-def exit_code(codes: dict[str, int]) -> int:
+def exit_code(codes: dict[str, int], stopped: bool = False) -> int:
     """1 when any process of the game (agents, gateway, radio emulator) exited with an error
-    (an agent refused because play was stopped before it was seated is none)."""
-    failed = {name: code for name, code in codes.items() if not fine(code)}
+    (`fine`: an agent refused because play was stopped before it was seated is none)."""
+    failed = {name: code for name, code in codes.items() if not fine(code, stopped)}
     if failed:
         print(
             f"chaincatch play: {len(failed)} process(es) exited with an error: {failed}",

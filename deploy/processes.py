@@ -32,13 +32,14 @@ from multiprocessing.process import BaseProcess
 from pathlib import Path
 from typing import IO, Protocol
 
-from chaincatch.errors import TransportError
+from chaincatch.errors import EXIT_INTERRUPTED, TransportError
 
 GRACE = 10.0  # seconds between SIGINT and SIGKILL
 Process = subprocess.Popen[bytes]
 # what the template imports once for every agent forked from it
 TEMPLATE_PRELOAD = ("chaincatch.cli", "chaincatch.agent.node_cli", "chaincatch.deploy.processes")
 SPAWN_ENV = "CHAINCATCH_SPAWN_AGENTS"  # "1": spawn every agent, never fork from a template
+BEGIN_WAIT = 5.0  # seconds a signal waits for a forked process to begin (`Forked`)
 
 
 class Child(Protocol):
@@ -147,10 +148,18 @@ def read_line(proc: Process, timeout_s: float, what: str) -> str:
 
 
 class Forked:
-    """A process forked from the `Template`, seen through what `Child` needs."""
+    """A process forked from the `Template`, seen through what `Child` needs.
 
-    def __init__(self, proc: BaseProcess) -> None:
+    A signal waits until the process runs `run_forked`, which says so by creating its log
+    (until BEGIN_WAIT s after the fork at most): before that, in the fork server's own
+    code, a SIGINT is lost or ends it with 1 and no word, a failure that play would report
+    for a mere Ctrl-C.
+    """
+
+    def __init__(self, proc: BaseProcess, log: Path | None = None) -> None:
         self._proc = proc
+        self._log = log
+        self._begun_by = time.monotonic() + BEGIN_WAIT
 
     @property
     def pid(self) -> int:
@@ -166,7 +175,15 @@ class Forked:
 
     def send_signal(self, sig: int) -> None:
         if self._proc.exitcode is None:
+            self._wait_begun()
             os.kill(self.pid, sig)
+
+    def _wait_begun(self) -> None:
+        while not self._begun() and time.monotonic() < self._begun_by:
+            time.sleep(0.005)
+
+    def _begun(self) -> bool:
+        return self._log is None or self._log.exists() or self._proc.exitcode is not None
 
     def wait(self, timeout: float | None = None) -> int:
         self._proc.join(timeout)
@@ -197,21 +214,27 @@ class Template:
 
     def fork(self, args: Sequence[str], log: Path | None = None) -> Forked:
         """`chaincatch ARGS...` in a process forked from the template, stderr into `log`."""
+        if log is not None:
+            log.unlink(missing_ok=True)  # its log appears when it begins (`Forked`)
         proc = self._context.Process(
             target=run_forked, args=(list(args), str(log) if log else None), daemon=False
         )
         proc.start()
-        return Forked(proc)
+        return Forked(proc, log)
 
 
 def run_forked(args: list[str], log: str | None) -> None:
     """The body of a forked process: `chaincatch ARGS...` as `python -m chaincatch` runs
     it, with stdout closed and stderr into `log`."""
-    from chaincatch.cli import main
+    try:
+        if log is not None:  # first: it says that this process runs our code now
+            with open(log, "wb") as err:
+                os.dup2(err.fileno(), 2)
+        with open(os.devnull, "wb") as null:
+            os.dup2(null.fileno(), 1)
+        from chaincatch.cli import main
 
-    with open(os.devnull, "wb") as null:
-        os.dup2(null.fileno(), 1)
-    if log is not None:
-        with open(log, "wb") as err:
-            os.dup2(err.fileno(), 2)
-    sys.exit(main(args))
+        code = main(args)
+    except KeyboardInterrupt:  # SIGINT before the command took over its stop: as cli.main
+        code = EXIT_INTERRUPTED
+    sys.exit(code)

@@ -9,8 +9,12 @@ from __future__ import annotations
 
 import logging
 import os
+import queue
 import signal
+import sys
+import threading
 import time
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -20,6 +24,7 @@ from chaincatch.coordinator.trace import step_line
 from chaincatch.deploy.play import AgentProcesses, PlayOptions, agent_argv, play
 from chaincatch.deploy.processes import Process, spawn, stop_all, wait_all
 from chaincatch.protocol.params import make_params
+from chaincatch.protocol.transport import Inbox, Stop
 
 pytestmark = pytest.mark.integration
 
@@ -156,3 +161,38 @@ def test_an_agent_stopped_for_15_s_is_reported_within_the_lease_and_plays_on(
     assert codes == {f"robot-{i}": 0 for i in range(4)}
     assert f"robot robot-{victim} (id {victim}) is missing" in caplog.text
     assert f"robot robot-{victim} (id {victim}) is back" in caplog.text
+
+
+def test_the_agents_of_a_stopped_game_are_stopped_at_once_not_waited_for(
+    tmp_path: Path,
+) -> None:
+    """An agent still waiting for its seat when the game is stopped (Ctrl-C at cycle 0)
+    would wait out its join timeout: play SIGINTs it at once instead of waiting half its
+    grace for it to leave (here 600 s, a process that never leaves by itself)."""
+    sleeper = spawn([sys.executable, "-c", "import time; time.sleep(600)"], tmp_path / "s.log")
+    agents = AgentProcesses(procs={"robot-0": sleeper}, game_stopped=True)
+    stopping = threading.Thread(target=agents.stop, args=(1200.0,), daemon=True)
+    stopping.start()
+    try:
+        stopping.join(60)
+        assert not stopping.is_alive(), "stop() waited for an agent of a stopped game"
+        assert agents.codes.keys() == {"robot-0"} and sleeper.poll() is not None
+    finally:
+        stop_all([sleeper], 5)
+
+
+def test_a_game_stopped_before_it_starts_stops_its_agents_and_none_fails() -> None:
+    """A Stop as soon as the agents are started: the outcome is stopped at cycle 0, play
+    stops every agent at once, and none counts as failed (seated, waiting, or too late)."""
+    params = make_params(agents=6, seed=2, width=20, height=20)
+    inbox: Inbox = queue.SimpleQueue()
+    seen: dict[str, AgentProcesses] = {}
+
+    def on_ready(game: str, endpoint: str, agents: AgentProcesses) -> None:
+        seen["agents"] = agents
+        inbox.put(Stop("the test's Ctrl-C"))
+
+    outcome, codes = play(params, inbox=inbox, on_ready=on_ready)
+    assert outcome.aborted and outcome.played == 0
+    assert seen["agents"].game_stopped
+    assert len(codes) == 6 and seen["agents"].failed() == {}, codes

@@ -7,6 +7,7 @@ the template has imported what an agent needs and opened none. The game is simul
 from __future__ import annotations
 
 import os
+import signal
 import sys
 from pathlib import Path
 from typing import Any
@@ -15,7 +16,8 @@ import pytest
 
 from chaincatch.coordinator.engine import simulate
 from chaincatch.deploy.play import AgentProcesses, PlayOptions, play
-from chaincatch.deploy.processes import SPAWN_ENV, Forked, Template
+from chaincatch.deploy.processes import SPAWN_ENV, Forked, Template, free_port, stop_all
+from chaincatch.errors import EXIT_INTERRUPTED
 from chaincatch.protocol.params import make_params
 
 pytestmark = pytest.mark.integration
@@ -56,3 +58,27 @@ def test_another_interpreter_is_spawned(monkeypatch: pytest.MonkeyPatch) -> None
     assert not Template.available("/usr/bin/false")
     monkeypatch.setenv(SPAWN_ENV, "1")
     assert not Template.available(sys.executable)
+
+
+def test_a_forked_agent_signalled_as_it_is_forked_stops_as_a_stop_not_a_failure(
+    tmp_path: Path,
+) -> None:
+    """SIGINT at once after the fork (a Ctrl-C as play starts): it reaches the agent once it
+    runs chaincatch's code, which ends it as a stop (0, or 130 before its own handler); in
+    the fork server's code it would end it with 1 and no word."""
+    template = Template()
+    endpoint = f"tcp/127.0.0.1:{free_port()}"  # nobody there: the agents wait for their seats
+    agents = [
+        template.fork(
+            ["agent", "--robot", f"r{i}", "--game", "g", "--connect", endpoint],
+            tmp_path / f"r{i}.log",
+        )
+        for i in range(4)
+    ]
+    try:
+        for agent in agents:
+            agent.send_signal(signal.SIGINT)
+        codes = [agent.wait(30) for agent in agents]
+    finally:
+        stop_all(agents, 5)
+    assert set(codes) <= {0, EXIT_INTERRUPTED}, codes
