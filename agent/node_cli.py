@@ -104,7 +104,7 @@ def main(settings: AgentSettings, network: ZenohOptions) -> int:
     config = build_config(network.with_defaults(connect=[DEFAULT_ENDPOINT]))
     check_credential(credential_of(config), settings.name, network.config)
     wait = math.inf if settings.stay else settings.join_timeout
-    with ZenohTransport.open(config, retry_for=wait) as transport:
+    with ZenohTransport.open(config, retry_for=wait, inbox=inbox) as transport:
         try:
             return run_agent(transport, inbox, settings)
         finally:

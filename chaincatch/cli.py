@@ -27,8 +27,9 @@ from typing import NoReturn
 
 from chaincatch import compiled
 from chaincatch.checks import shown_path
-from chaincatch.errors import ChainCatchError, ConfigError
+from chaincatch.errors import EXIT_INTERRUPTED, ChainCatchError, ConfigError
 from chaincatch.extras import extra_of, install_hint
+from chaincatch.stopping import Stopped
 
 # command name -> module that registers it (order = order in --help)
 COMMANDS: dict[str, str] = {
@@ -124,7 +125,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"chaincatch {wanted}: interrupted" if wanted else "chaincatch: interrupted",
             file=sys.stderr,
         )
-        return 130
+        return EXIT_INTERRUPTED
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
@@ -142,7 +143,10 @@ def run_command(args: argparse.Namespace) -> int:
         return exc.exit_code
     except KeyboardInterrupt:
         print(f"chaincatch {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+    except Stopped as exc:  # told to stop before its work began (e.g. waiting for a router)
+        print(f"chaincatch {args.command}: stopped ({exc.reason})", file=sys.stderr)
+        return 0
     except BrokenPipeError:  # stdout closed early (e.g. piped into head): not an error
         with contextlib.suppress(OSError):
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

@@ -144,7 +144,7 @@ def run(args: argparse.Namespace) -> int:
         except FinishedJournal as over:
             return trace_finished(args, start, over)
         transport = stack.enter_context(
-            ZenohTransport.open(config, retry_for=settings.join_timeout)
+            ZenohTransport.open(config, retry_for=settings.join_timeout, inbox=inbox)
         )
         replay = mcap_replay(args.mcap, args.game, start, done)
         recorded = stack.enter_context(

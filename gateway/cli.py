@@ -143,7 +143,7 @@ def main(
     zconfig = build_config(network.with_defaults(connect=[DEFAULT_ENDPOINT]))
     with (
         Gateway.open(port, config, baud=baud, escaped=api_mode == 2) as gw,
-        ZenohTransport.open(zconfig, retry_for=settings.join_timeout) as transport,
+        ZenohTransport.open(zconfig, retry_for=settings.join_timeout, inbox=inbox) as transport,
     ):
         if check_ap:
             check_api_mode(gw, api_mode)

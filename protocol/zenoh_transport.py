@@ -17,11 +17,13 @@ import zenoh
 
 from chaincatch.closing import Closing
 from chaincatch.protocol.session_errors import connect_endpoints, session_error
-from chaincatch.protocol.transport import Asked, Inbox, Presence, Received
+from chaincatch.protocol.transport import Asked, Inbox, Presence, Received, Stop, next_event
+from chaincatch.stopping import Stopped
 from chaincatch.waiting import Waiting
 
 log = logging.getLogger("chaincatch.zenoh")
 SAY_EVERY = 5.0  # seconds between two "waiting for the router" lines
+RETRY_EVERY = 0.2  # seconds between two tries to open the session
 
 
 def waiting_line(config: zenoh.Config, waited: float, limit: float) -> str:
@@ -45,9 +47,12 @@ class ZenohTransport(Closing):
         self._keep: list[Any] = []  # subscribers, queryables, tokens: alive while we are
 
     @classmethod
-    def open(cls, config: zenoh.Config, retry_for: float = 0.0) -> ZenohTransport:
+    def open(
+        cls, config: zenoh.Config, retry_for: float = 0.0, inbox: Inbox | None = None
+    ) -> ZenohTransport:
         """Open a session; retry for `retry_for` seconds (math.inf: until stopped) while its
-        router is not up yet, saying every SAY_EVERY seconds what it waits for."""
+        router is not up yet, saying every SAY_EVERY seconds what it waits for. A Stop in
+        `inbox` meanwhile (the node's Ctrl-C) raises Stopped: the wait is not a hang."""
         waiting = Waiting(time.monotonic(), SAY_EVERY, retry_for)
         while True:
             try:
@@ -58,7 +63,7 @@ class ZenohTransport(Closing):
                     raise session_error(config, exc) from None
                 if (seconds := waiting.due(now)) is not None:
                     log.warning("%s", waiting_line(config, seconds, retry_for))
-                time.sleep(0.2)
+                pause(inbox, RETRY_EVERY)
 
     def close(self) -> None:
         if self.session.is_closed():
@@ -122,3 +127,13 @@ def _answerer(query: zenoh.Query) -> Any:
             query.drop()
 
     return answer
+
+
+def pause(inbox: Inbox | None, seconds: float) -> None:
+    """`seconds` between two tries, cut short by a Stop in `inbox` (raised as Stopped)."""
+    if inbox is None:
+        time.sleep(seconds)
+        return
+    event = next_event(inbox, seconds)
+    if isinstance(event, Stop):
+        raise Stopped(f"{event.reason} while waiting for the router")

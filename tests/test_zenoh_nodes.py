@@ -245,6 +245,22 @@ def test_an_agent_without_a_network_gives_up_with_a_clear_error() -> None:
     assert "cannot open a Zenoh session" in err
 
 
+
+@pytest.mark.parametrize("command", ["agent --robot robot-0 --stay", "coordinator --agents 2"])
+def test_ctrl_c_while_it_waits_for_its_router_stops_it_at_once_with_0(command: str) -> None:
+    """The router is not up yet: the session's wait (until Ctrl-C with --stay, the join
+    timeout otherwise) ends at the first SIGINT, in a line, not after the wait."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"  # nobody there
+    args = [*command.split(), "--game", "unrouted", "--connect", endpoint, "--join-timeout", "600"]
+    with started(*args) as proc:
+        assert proc.stderr is not None
+        line = proc.stderr.readline()  # after SAY_EVERY s: it is in the session's wait
+        assert "waiting for the router" in line, line
+        proc.send_signal(signal.SIGINT)
+        code, _, err = finish(proc, 30)
+    assert code == 0, err
+    assert f"chaincatch {command.split()[0]}: stopped (SIGINT while waiting for the router)" in err
+
 def test_an_agent_stopped_mid_game_exits_0_and_the_game_goes_on(tmp_path: Path) -> None:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     trace = tmp_path / "t.jsonl"
