@@ -98,11 +98,13 @@ class Calibration:
             if getattr(self, name) < 0:
                 raise ConfigError(f"calibration {name} must be >= 0, got {getattr(self, name)}")
 
-    def drive_s(self, dx: int, dy: int) -> float:
+    def drive_s(self, dx: float, dy: float) -> float:
+        """How long a straight drive by (dx, dy) cells takes."""
         return math.hypot(dx, dy) * self.cell_cm / self.speed_cm_s
 
-    def turn_s(self, steps: int) -> float:
-        return abs(steps) * 45.0 / self.turn_deg_s
+    def turn_s(self, degrees: float) -> float:
+        """How long a spin on the spot by `degrees` (either way) takes."""
+        return abs(degrees) / self.turn_deg_s
 
 
 @dataclass(frozen=True)
@@ -125,6 +127,36 @@ class FirebirdMove:
         return self.commands[-1].at_s if self.commands else 0.0
 
 
+TURN_SLACK_DEG = 2.0  # a turn smaller than this is not worth its two bytes
+
+
+def _spin(
+    commands: list[TimedCommand], t: float, degrees: float, calibration: Calibration
+) -> float:
+    """Turn by `degrees` (positive: left) from `t`; the time the next command may go."""
+    if abs(degrees) < TURN_SLACK_DEG:
+        return t
+    commands.append(TimedCommand(t, LEFT if degrees > 0 else RIGHT))
+    t += calibration.turn_s(degrees)
+    commands.append(TimedCommand(t, STOP))
+    return t + calibration.settle_s
+
+
+def _drive(
+    commands: list[TimedCommand],
+    t: float,
+    drive: bytes,
+    dx: float,
+    dy: float,
+    calibration: Calibration,
+) -> float:
+    """Drive (`FORWARD` or `BACK`) straight by (dx, dy) cells from `t`; the time of the stop."""
+    commands.append(TimedCommand(t, drive))
+    t += calibration.drive_s(dx, dy)
+    commands.append(TimedCommand(t, STOP))
+    return t
+
+
 def firebird_move(dx: int, dy: int, heading: int, calibration: Calibration) -> FirebirdMove:
     """The timed bytes that move a stock Fire Bird V one cell; (0, 0) sends nothing."""
     if (dx, dy) == (0, 0):
@@ -136,19 +168,12 @@ def firebird_move(dx: int, dy: int, heading: int, calibration: Calibration) -> F
         if abs(back_steps) < abs(steps):
             steps, drive, new_heading = back_steps, BACK, (target + 4) % 8
     commands: list[TimedCommand] = []
-    t = 0.0
-    if steps:
-        commands.append(TimedCommand(0.0, LEFT if steps > 0 else RIGHT))
-        t = calibration.turn_s(steps)
-        commands.append(TimedCommand(t, STOP))
-        t += calibration.settle_s
-    commands.append(TimedCommand(t, drive))
-    commands.append(TimedCommand(t + calibration.drive_s(dx, dy), STOP))
+    t = _spin(commands, 0.0, 45.0 * steps, calibration)
+    _drive(commands, t, drive, dx, dy, calibration)
     return FirebirdMove(tuple(commands), new_heading)
 
 
-TURN_SLACK_DEG = 2.0  # a turn smaller than this is not worth its two bytes
-GOTO_SLACK_CELLS = 0.05  # nor a drive shorter than this
+GOTO_SLACK_CELLS = 0.05  # a corrective drive shorter than this is not worth its bytes
 
 
 def wrapped(degrees: float) -> float:
@@ -157,18 +182,6 @@ def wrapped(degrees: float) -> float:
     if wrapped > 180.0:
         return wrapped - 360.0
     return wrapped + 360.0 if wrapped <= -180.0 else wrapped
-
-
-def _spin(
-    commands: list[TimedCommand], t: float, degrees: float, calibration: Calibration
-) -> float:
-    """Turn by `degrees` (positive: left) from `t`; the time the next command may go."""
-    if abs(degrees) < TURN_SLACK_DEG:
-        return t
-    commands.append(TimedCommand(t, LEFT if degrees > 0 else RIGHT))
-    t += abs(degrees) / calibration.turn_deg_s
-    commands.append(TimedCommand(t, STOP))
-    return t + calibration.settle_s
 
 
 def firebird_goto(
@@ -188,10 +201,7 @@ def firebird_goto(
             turn, drive = wrapped(turn + 180.0), BACK
         t = _spin(commands, t, turn, calibration)
         heading += turn if abs(turn) >= TURN_SLACK_DEG else 0.0
-        commands.append(TimedCommand(t, drive))
-        t += distance * calibration.cell_cm / calibration.speed_cm_s
-        commands.append(TimedCommand(t, STOP))
-        t += calibration.settle_s
+        t = _drive(commands, t, drive, dx, dy, calibration) + calibration.settle_s
     final = round(heading / 45.0) % 8
     _spin(commands, t, wrapped(45.0 * final - heading), calibration)
     return FirebirdMove(tuple(commands), final)
