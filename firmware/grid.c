@@ -114,7 +114,7 @@ static uint16_t stepped(uint16_t v, int8_t d) {
     return (uint16_t)(v + d);
 }
 
-static uint8_t heading_of(int8_t dx, int8_t dy) {
+uint8_t grid_heading_of(int8_t dx, int8_t dy) {
     for (uint8_t h = 0; h < 8; h++)
         if (HEADING_DX[h] == dx && HEADING_DY[h] == dy) return h;
     return 0;
@@ -148,7 +148,7 @@ grid_action grid_handle(grid_robot *r, const grid_message *in, grid_message *rep
     if (!(r->has_last_seq && r->last_seq == in->seq)) {
         r->x = stepped(r->x, in->dx);
         r->y = stepped(r->y, in->dy);
-        if (in->dx || in->dy) r->heading = heading_of(in->dx, in->dy);
+        if (in->dx || in->dy) r->heading = grid_heading_of(in->dx, in->dy);
         r->last_seq = in->seq;
         r->has_last_seq = 1;
         action = GRID_MOVE_THEN_ANSWER;

@@ -48,6 +48,10 @@ uint8_t grid_next(grid_parser *p, grid_message *out);
 void grid_robot_boot(grid_robot *r, grid_message *hello); /* keeps the id, forgets the rest */
 grid_action grid_handle(grid_robot *r, const grid_message *in, grid_message *reply);
 
+/* The heading (0..7, counter-clockwise from +x in 45-degree steps) of a one-cell move
+ * (dx, dy); 0 for (0, 0). The one table of headings: the motion code turns by it too. */
+uint8_t grid_heading_of(int8_t dx, int8_t dy);
+
 /* The bytes of `m` into out (at least GRID_MAX_MESSAGE); returns their count. */
 uint8_t grid_encode(const grid_message *m, uint8_t *out);
 

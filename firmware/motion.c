@@ -9,6 +9,7 @@
 #include <avr/io.h>
 
 #include "board.h"
+#include "grid.h"
 #include "motion.h"
 
 #define RAMP_PER_TICK 6   /* duty gained each 5 ms from the start */
@@ -111,11 +112,8 @@ static void begin_drive(void) {
 }
 
 void motion_begin(uint8_t heading, int8_t dx, int8_t dy) {
-    static const int8_t DX[8] = {1, 1, 0, -1, -1, -1, 0, 1};
-    static const int8_t DY[8] = {0, 1, 1, 1, 0, -1, -1, -1};
     if (!dx && !dy) return;
-    uint8_t to = 0;
-    while (to < 8 && !(DX[to] == dx && DY[to] == dy)) to++;
+    uint8_t to = grid_heading_of(dx, dy);
     int8_t steps = (int8_t)((to - heading) & 7);
     if (steps > 4) steps = (int8_t)(steps - 8); /* a half turn goes left, as the gateway's */
     drive_cells_diag = (int8_t)(dx && dy);
