@@ -257,13 +257,20 @@ def idle(bridge: Bridge, name: str) -> bool:
     return link.in_flight is None and not link.queue and not link.health.unreachable
 
 
+def seen_at_rest(bridge: Bridge, name: str) -> Sighting | None:
+    """The camera's frame of robot `name` at rest since its last job ended; None when the
+    camera is not looked to, or no such frame came yet."""
+    if not looking(bridge):
+        return None
+    return bridge.camera.at_rest(name, bridge.rested_at.get(name, 0.0))
+
+
 def awaits_camera(bridge: Bridge, name: str) -> bool:
     """Robot `name` is at rest, the camera is looked to for it, but no frame of it at rest
     came."""
-    camera = bridge.camera
-    if not (looking(bridge) and idle(bridge, name)) or camera.lost_sight(name):
+    if not (looking(bridge) and idle(bridge, name)) or bridge.camera.lost_sight(name):
         return False
-    return camera.at_rest(name, bridge.rested_at.get(name, 0.0)) is None
+    return seen_at_rest(bridge, name) is None
 
 
 def stands(bridge: Bridge, name: str) -> tuple[Cell, str, Sighting | None] | None:
@@ -271,9 +278,7 @@ def stands(bridge: Bridge, name: str) -> tuple[Cell, str, Sighting | None] | Non
     still moves, cannot be reached, or is a Fire Bird without a camera)."""
     if not idle(bridge, name):
         return None
-    sighting = None
-    if looking(bridge):
-        sighting = bridge.camera.at_rest(name, bridge.rested_at.get(name, 0.0))
+    sighting = seen_at_rest(bridge, name)
     if sighting is not None:
         return sighting.pose.cell, "the camera", sighting
     link = bridge.gw.link.robots[name]
