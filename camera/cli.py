@@ -21,6 +21,7 @@ import glob
 import logging
 import queue
 import sys
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -40,7 +41,7 @@ from chaincatch.camera.live import LiveSettings, Source, Tracker, offline, run_l
 from chaincatch.camera.sheet import labels, write_board, write_sheet
 from chaincatch.camera.sources import SYNTHETIC, SyntheticSource, VideoSource
 from chaincatch.camera.synthetic import CLEAN, ROUGH
-from chaincatch.checks import integer, new_file, number
+from chaincatch.checks import in_range, integer, new_file, number
 from chaincatch.defaults import DEFAULT_ENDPOINT
 from chaincatch.errors import ConfigError
 from chaincatch.gateway.config import load_radio_config
@@ -100,7 +101,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     synthetic.add_argument("--seed", type=integer(0), default=0, help="the renderer's seed")
     synthetic.add_argument(
         "--frame-size",
-        type=frame_size,
+        type=FRAME_SIZE,
         default=CLEAN.size,
         metavar="WxH",
         help="the synthetic camera's pixels (default 1280x720; a robot's marker needs about "
@@ -158,7 +159,7 @@ def add_calibrate(actions: Any) -> None:
 def add_board_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--board",
-        type=board_size,
+        type=BOARD_SIZE,
         default=(7, 5),
         metavar="COLSxROWS",
         help="the board's squares (default 7x5)",
@@ -206,20 +207,26 @@ def add_markers(actions: Any) -> None:
     m.set_defaults(func=run_markers)
 
 
-def frame_size(text: str) -> tuple[int, int]:
-    width, _, height = text.lower().partition("x")
-    if not (width.isdigit() and height.isdigit()) or not (
-        64 <= int(width) <= 8192 and 64 <= int(height) <= 8192
-    ):
-        raise argparse.ArgumentTypeError(f"{text!r}: give WxH in pixels, e.g. 1920x1080")
-    return int(width), int(height)
+def size_pair(
+    name: str, rule: str, low: int, high: int | None = None
+) -> Callable[[str], tuple[int, int]]:
+    """An argparse type: two whole numbers written AxB, each in [low, high]; `rule` says
+    what to give in the option's own words."""
+
+    def parse(text: str) -> tuple[int, int]:
+        first, _, second = text.lower().partition("x")
+        if not (first.isdigit() and second.isdigit()) or not (
+            in_range(int(first), low, high) and in_range(int(second), low, high)
+        ):
+            raise argparse.ArgumentTypeError(f"{text!r}: give {rule}")
+        return int(first), int(second)
+
+    parse.__name__ = name
+    return parse
 
 
-def board_size(text: str) -> tuple[int, int]:
-    cols, _, rows = text.lower().partition("x")
-    if not (cols.isdigit() and rows.isdigit()) or min(int(cols), int(rows)) < 3:
-        raise argparse.ArgumentTypeError(f"{text!r}: give COLSxROWS, e.g. 7x5 (3 or more each)")
-    return int(cols), int(rows)
+FRAME_SIZE = size_pair("frame_size", "WxH in pixels, e.g. 1920x1080", 64, 8192)
+BOARD_SIZE = size_pair("board_size", "COLSxROWS, e.g. 7x5 (3 or more each)", 3)
 
 
 def board_of(args: argparse.Namespace) -> Board:

@@ -305,6 +305,18 @@ def test_a_bad_frame_size_is_an_argument_error(capsys: pytest.CaptureFixture[str
     assert "give WxH in pixels" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("board", ["2x5", "7x", "7by5"])
+def test_a_bad_board_is_an_argument_error(
+    board: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "board.png"
+    with pytest.raises(SystemExit) as stop:
+        main(["camera", "markers", "--charuco", "--board", board, "--out", str(out)])
+    assert stop.value.code == 2
+    assert "give COLSxROWS, e.g. 7x5 (3 or more each)" in capsys.readouterr().err
+    assert not out.exists()
+
+
 def test_the_published_image_is_small_and_shows_what_was_found() -> None:
     names = names_of(3)
     renderer = Renderer(WIDTH, HEIGHT, markers_of(names), CLEAN, seed=1)
