@@ -19,7 +19,7 @@ import numpy as np
 
 from chaincatch.camera.synthetic import Look, Renderer, Truth
 from chaincatch.closing import Closing
-from chaincatch.gateway.strays import ClockMatch
+from chaincatch.protocol.clocks import ClockMatch
 from chaincatch.protocol.messages import ObservedPoses
 
 SYNTHETIC = "synthetic"

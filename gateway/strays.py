@@ -6,8 +6,8 @@ where a robot really stands:
 
 - the overhead camera (`ObservedPoses` on `camera/poses`), when it has seen the robot in a
   frame taken since the robot came to rest (`CameraView`: a frame's time is on the camera's
-  clock; the quickest frame yet sets it against the gateway's, so a frame that comes late,
-  as on a loaded machine, is known for the old frame it is);
+  clock; the quickest frame yet sets it against the gateway's, `protocol.clocks.ClockMatch`,
+  so a frame that comes late, as on a loaded machine, is known for the old frame it is);
 - a grid robot's own word (its last DONE or STARTED), when the camera has not.
 
 `StrayBook.check` compares that cell with the robot's game cell once the cycle is done and
@@ -29,14 +29,12 @@ from collections import Counter
 from dataclasses import dataclass, field
 
 from chaincatch.gateway.drivers import Calibration, FirebirdMove, firebird_goto, wrapped
+from chaincatch.protocol.clocks import ClockMatch
 from chaincatch.protocol.messages import ObservedPoses, RobotPose
 
 Cell = tuple[int, int]
 Step = tuple[int, int]
 CENTRE = 0.5  # a cell's centre, from its corner, in the camera's convention
-# how fast the camera's clock may drift from the gateway's: 0.1 %, more than two machines'
-# clocks do, far less than a loaded machine delays a frame
-CLOCK_DRIFT = 1e-3
 
 
 @dataclass(frozen=True)
@@ -63,35 +61,6 @@ class Sighting:
     pose: RobotPose
     at: float
     taken: float = 0.0
-
-
-@dataclass
-class ClockMatch:
-    """Another process's clock set against ours from the times it stamps its messages with
-    (a camera's frames, the emulated radio's true poses), for the time each was taken.
-
-    No message comes before it is taken, so the smallest difference yet between when one
-    came and its stamp is the nearest to the clocks' own difference: a message that comes
-    late, as on a loaded machine, is known for the old one it is. That difference may creep
-    up by `CLOCK_DRIFT` of the time since (two machines' clocks drift apart); a clock that
-    goes back has started again, and is learnt afresh."""
-
-    offset: float | None = None  # our clock less theirs
-    offset_at: float = 0.0
-    last: float = 0.0
-
-    def heard(self, stamped: float, now: float) -> float:
-        """A message stamped `stamped` (their clock) came at `now` (ours): when it was taken,
-        on our clock (at the latest)."""
-        if self.offset is None or stamped < self.last:
-            self.offset = now - stamped
-        crept = self.offset + CLOCK_DRIFT * max(0.0, now - self.offset_at)
-        self.offset, self.offset_at, self.last = min(crept, now - stamped), now, stamped
-        return stamped + self.offset
-
-    def ours(self, stamped: float) -> float | None:
-        """Their time `stamped` on our clock (at the latest); None before any message."""
-        return None if self.offset is None else stamped + self.offset
 
 
 @dataclass
