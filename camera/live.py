@@ -47,6 +47,11 @@ class Source(Protocol):
     is_file: bool
     ended: bool
 
+    @property
+    def taken_at(self) -> float | None:
+        """When the frame read last was taken (on `time.monotonic`); None: when it was read."""
+        ...
+
     def read(self) -> np.ndarray | None: ...
 
     def close(self) -> None: ...
@@ -211,11 +216,10 @@ def run_live(
 
 
 def taken_at(source: Source, now: float) -> float:
-    """When the frame read at `now` was taken: a synthetic frame when its true poses were
-    (the gateway tells a frame of a robot at rest by it), any other when it was read."""
-    if isinstance(source, SyntheticSource) and source.taken_at is not None:
-        return min(now, source.taken_at)
-    return now
+    """When the frame read at `now` was taken, as its source says (a synthetic frame: when
+    its true poses were, by which the gateway tells a frame of a robot at rest), or else
+    when it was read."""
+    return now if source.taken_at is None else min(now, source.taken_at)
 
 
 def _stopped(inbox: Inbox, source: Source, game: str) -> bool:

@@ -5,8 +5,9 @@ A source's `read()` gives the next frame, or None when it has none now (a camera
 unplugged, a stream that stopped, no true poses yet); the live loop then warns and asks
 again, and a camera source opens its device again, so a camera that comes back is used
 again. `ended` says a video file has been read to its end (a file does not come back).
-A synthetic frame is of the moment its true poses were taken, not of when it was drawn
-(`taken_at`): on a loaded machine poses wait, and drawing takes a while.
+`taken_at` says when the frame read last was taken: a camera's or a file's frame when it
+is read (None), a synthetic frame at the moment its true poses were taken, not when it was
+drawn: on a loaded machine poses wait, and drawing takes a while.
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ class VideoSource(Closing):
         # a path, there or not yet: a file that is not there yet is waited for
         self.is_file = not is_device(spec) and "://" not in spec
         self.ended = False
+        self.taken_at: float | None = None  # a frame is taken when it is read
         self._capture: cv2.VideoCapture | None = None
         self._opened_at = -REOPEN_S
         self.frames = 0

@@ -37,7 +37,7 @@ NAMES = names_of(4)
 class Frames:
     """A source that gives these frames (None: no frame now), then stops the loop."""
 
-    spec, is_file, ended = "test-camera", False, False
+    spec, is_file, ended, taken_at = "test-camera", False, False, None
 
     def __init__(self, frames: list[np.ndarray | None], inbox: Inbox) -> None:
         self.frames, self.inbox = list(frames), inbox
