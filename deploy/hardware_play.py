@@ -30,7 +30,6 @@ import math
 import subprocess
 import sys
 import threading
-import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, replace
@@ -48,6 +47,7 @@ from chaincatch.deploy.processes import (
     read_line,
     spawn,
     stop,
+    wait_ready,
 )
 from chaincatch.errors import ConfigError, GameError
 from chaincatch.gateway.config import MAX_ROBOTS, load_radio_config
@@ -220,19 +220,16 @@ def emulated_radio(
 def camera_ready(proc: Process, log_file: Path, timeout_s: float) -> bool:
     """Wait for the camera's first line (its session is open: it films from the game's
     start), at most `timeout_s`; a camera not ready is a warning, never the game's end."""
-    deadline = time.monotonic() + timeout_s
-    while CAMERA_READY not in log_file.read_text(encoding="utf-8", errors="replace"):
-        if proc.poll() is not None or time.monotonic() > deadline:
-            code = proc.poll()
-            why = f"not ready in {timeout_s:g} s" if code is None else f"exit code {code}"
-            log.warning(
-                "the camera is not filming (%s; its log: %s): the game goes on without it",
-                why,
-                log_file,
-            )
-            return False
-        time.sleep(0.05)
-    return True
+    if wait_ready(proc, log_file, CAMERA_READY, timeout_s):
+        return True
+    code = proc.poll()
+    why = f"not ready in {timeout_s:g} s" if code is None else f"exit code {code}"
+    log.warning(
+        "the camera is not filming (%s; its log: %s): the game goes on without it",
+        why,
+        log_file,
+    )
+    return False
 
 
 @contextmanager

@@ -53,7 +53,6 @@ from chaincatch.deploy.deployment import (
 from chaincatch.deploy.robot_host import HostLines, relay
 from chaincatch.errors import ConfigError, TransportError
 from chaincatch.protocol.transport import Inbox, Stop, next_event, stop_on_signals
-from chaincatch.waiting import Waiting
 
 GRACE = 15.0  # seconds between SIGINT and SIGKILL
 
@@ -381,23 +380,19 @@ class RouterService:
         say(f"router started (pid {proc.pid}, log {self.log_file}); it outlives the game")
 
     def wait_listening(self, proc: processes.Process) -> None:
-        waiting = Waiting(time.monotonic(), SAY_EVERY, ROUTER_UP_TIMEOUT)
-        while b"listening on" not in self.log_file.read_bytes():
-            now = time.monotonic()
-            if proc.poll() is not None or waiting.over(now):
-                tail = self.log_file.read_text(errors="replace").strip().splitlines()[-1:]
-                processes.stop(proc)
-                self.pid_file.unlink(missing_ok=True)
-                raise TransportError(
-                    f"the router did not start ({' '.join(tail) or 'no output'}); see "
-                    f"{self.log_file}"
-                )
-            if waiting.due(now) is not None:
-                say(
-                    f"waiting for the router to listen: {waiting.waited(now):.0f} of "
-                    f"{ROUTER_UP_TIMEOUT:g} s"
-                )
-            time.sleep(0.05)
+        def still_waiting(seconds: float) -> None:
+            say(f"waiting for the router to listen: {seconds:.0f} of {ROUTER_UP_TIMEOUT:g} s")
+
+        if processes.wait_ready(
+            proc, self.log_file, "listening on", ROUTER_UP_TIMEOUT, still_waiting, SAY_EVERY
+        ):
+            return
+        tail = self.log_file.read_text(errors="replace").strip().splitlines()[-1:]
+        processes.stop(proc)
+        self.pid_file.unlink(missing_ok=True)
+        raise TransportError(
+            f"the router did not start ({' '.join(tail) or 'no output'}); see {self.log_file}"
+        )
 
     def stop(self) -> int:
         """`launch FILE --stop`: SIGINT the router, SIGKILL it after GRACE s; exit code 0."""

@@ -4,6 +4,8 @@ Every part runs as `python -m chaincatch COMMAND ...` (`chaincatch_argv`), its s
 log file of a log directory (`log_dir`: the one asked for, or a temporary one), stdin
 closed. It is stopped as a user stops it: SIGINT first, SIGKILL only after a grace period
 (`stop`, `stop_all`), so every part can say goodbye on Zenoh and write its last lines.
+A part that says in its log when it is ready (the router "listening on", the camera's first
+line) is waited for by `wait_ready`.
 
 Many processes of this very interpreter (play's agents) are forked instead from a template
 process (`Template`: multiprocessing's fork server) that has imported numpy, the
@@ -17,6 +19,7 @@ multiprocessing program, a script that calls `play` keeps its top level under
 
 from __future__ import annotations
 
+import math
 import multiprocessing
 import os
 import selectors
@@ -26,15 +29,17 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from multiprocessing.process import BaseProcess
 from pathlib import Path
 from typing import IO, Protocol
 
 from chaincatch.errors import TransportError
+from chaincatch.waiting import Waiting
 
 GRACE = 10.0  # seconds between SIGINT and SIGKILL
+POLL_S = 0.05  # seconds between two looks at a log for its ready line
 Process = subprocess.Popen[bytes]
 # what the template imports once for every agent forked from it
 TEMPLATE_PRELOAD = ("chaincatch.cli", "chaincatch.agent.node_cli", "chaincatch.deploy.processes")
@@ -141,6 +146,29 @@ def read_line(proc: Process, timeout_s: float, what: str) -> str:
     if not line:
         raise TransportError(f"{what} exited ({proc.poll()}) before printing a line")
     return line
+
+
+def wait_ready(
+    proc: Child,
+    log: Path,
+    ready: str,
+    timeout_s: float,
+    waiting: Callable[[float], None] | None = None,
+    every: float = math.inf,
+) -> bool:
+    """Whether `proc` wrote its `ready` line into `log` (its stderr) within `timeout_s`
+    (False: it exited first, or the time ran out; `proc.poll()` says which). While it
+    waits, `waiting(seconds waited)` every `every` s."""
+    clock = Waiting(time.monotonic(), every, timeout_s)
+    mark = ready.encode()
+    while mark not in log.read_bytes():
+        now = time.monotonic()
+        if proc.poll() is not None or clock.over(now):
+            return False
+        if waiting is not None and clock.due(now) is not None:
+            waiting(clock.waited(now))
+        time.sleep(POLL_S)
+    return True
 
 
 # --- forked from a template ----------------------------------------------------------
