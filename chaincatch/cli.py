@@ -23,7 +23,7 @@ import importlib
 import os
 import sys
 from collections.abc import Sequence
-from typing import NoReturn
+from typing import Any, NoReturn
 
 from chaincatch import compiled
 from chaincatch.checks import shown_path
@@ -63,9 +63,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
         prog="chaincatch",
         description="Chain Catch: simulate, play over Zenoh, drive robots, monitor, evaluate.",
     )
-    parser.add_argument(
-        "--version", action="version", version=version_line(), help="the version and the core"
-    )
+    parser.add_argument("--version", action=VersionAction, help="the version and the core")
     sub = parser.add_subparsers(dest="command", metavar="<command>")
     for name, module_name in COMMANDS.items():
         if only is not None and name != only:
@@ -80,6 +78,21 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
             continue
         module.register(sub)
     return parser
+
+
+class VersionAction(argparse._VersionAction):
+    """argparse's `--version`, its line made only when it is asked for: the line reads the
+    installed packages' metadata, which every other command line would pay for."""
+
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: str | Sequence[Any] | None,
+        option_string: str | None = None,
+    ) -> None:
+        self.version = version_line()
+        super().__call__(parser, namespace, values, option_string)
 
 
 def version_line() -> str:

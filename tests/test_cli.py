@@ -92,3 +92,26 @@ def test_the_table_of_extras_names_every_optional_extra_of_pyproject() -> None:
     assert set(MODULE_EXTRAS.values()) == extras
     assert extra_of("foxglove.websocket") == "foxglove"
     assert extra_of("chaincatch.deploy") is None and extra_of(None) is None
+
+
+def test_the_version_line_is_made_only_when_it_is_asked_for(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    made: list[str] = []
+    real = cli.version_line
+
+    def counted() -> str:
+        made.append("made")
+        return real()
+
+    monkeypatch.setattr(cli, "version_line", counted)
+    parser = cli.build_parser("simulate")
+    parser.parse_args(["simulate", "--agents", "5"])
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--help"])
+    assert made == []  # neither building the parser nor another command line made it
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as stopped:
+        parser.parse_args(["--version"])
+    assert stopped.value.code == 0 and made == ["made"]
+    assert capsys.readouterr().out == real() + "\n"  # as argparse's own version action
