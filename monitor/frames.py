@@ -19,6 +19,8 @@ frame may carry optional extras that a live source adds and a trace does not hav
 - ``"decision_ms"``: ``{robot name: milliseconds}``, each agent's decision time;
 - ``"link_health"``: ``{robot name: str | number | {key: scalar}}``, the gateway's view;
 - ``"skipped"``: how many step frames the server folded into this one (set by the hub).
+- ``"dropped"``: how many events (catches, rejected catches, missed moves) of the game
+  before it a coordinator's history had no room for (protocol/feed_history.py).
 
 - ``"explain"``: per agent, null or its decision term by term (a ``--explain`` trace);
 - ``"trap"``: the first cycle of the two-state loop the game is in (set by the record).
@@ -240,7 +242,7 @@ def _check_extras(frame: Mapping[str, Any], n: int, step: int) -> None:
         value = frame.get(key)
         if value is not None and value != -1:
             _check_ids([value], n, f"step {step} {key}")
-    for key in ("skipped", "trap"):
+    for key in ("skipped", "trap", "dropped"):
         value = frame.get(key)
         if value is not None and (not _is_int(value) or value < 0):
             raise ProtocolError(f"step {step}: {key!r} must be a count, got {_short(value)}")

@@ -79,6 +79,7 @@ class GameRecord:
     catches: list[dict[str, Any]] = field(default_factory=list)
     rejected: list[dict[str, Any]] = field(default_factory=list)
     missed: dict[int, int] = field(default_factory=dict)
+    dropped: int = 0  # events the coordinator's history had no room for (feed_history.py)
     result: Frame | None = None
     trap_since: int | None = None
     trap: FrameTrapWatch | None = None
@@ -148,6 +149,7 @@ class GameRecord:
         self.rejected.extend(frame["rejected"])
         for agent in frame["missed"]:
             self.missed[agent] = self.missed.get(agent, 0) + 1
+        self.dropped += frame.get("dropped") or 0
 
     def catch_up(self) -> list[Frame]:
         """The frames that bring a new viewer to the present: header, one step, result."""
@@ -158,6 +160,8 @@ class GameRecord:
             summary["rejected"] = list(self.rejected)
             summary["missed"] = [a for a, n in sorted(self.missed.items()) for _ in range(n)]
             summary["skipped"] = max(self.step - 1, 0)
+            if self.dropped:
+                summary["dropped"] = self.dropped
             frames.append(self.annotated(summary))
         if self.result is not None:
             frames.append(self.result)

@@ -12,12 +12,22 @@ events of both in order, ``skipped`` counting the cycles folded in). A kept step
 lean (without the per-robot maps that only the latest one needs: presence, decision
 times, link health); the latest is kept whole.
 
+Folded down to one step frame, a long game can still hold more events than the budget
+(thousands of missed moves a cycle, for hours): then the oldest events go, missed moves
+first, then rejected catches, then catches (`drop_oldest`), and the step frame says how many
+in ``dropped`` (a count, summed when frames are merged), which the monitor shows. Before
+any event goes, the latest frame's per-cycle extras do (the per-robot maps, the
+explanations, the camera's poses: the next frame of the feed brings them again). What is
+left is the header, one step frame's positions, roles and chain, and the result: the size
+of the game, not of its length.
+
 The answer is one msgpack map: ``{"v": VERSION, "game": id, "frames": [header, step...,
 result?]}``, each frame as on the feed without its ``"v"``.
 """
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from collections.abc import Mapping
 from typing import Any
@@ -29,7 +39,10 @@ from chaincatch.protocol.messages import VERSION
 Frame = dict[str, Any]
 
 EVENT_LISTS = ("catches", "rejected", "missed")  # what folding must never lose
+DROP_ORDER = ("missed", "rejected", "catches")  # what a history past its budget drops first
 LIVE_MAPS = ("presence", "decision_ms", "link_health")  # the latest frame's only
+# a cycle's own extras, which the next frame of the feed brings again: the last to go
+FRESH_EXTRAS = (*LIVE_MAPS, "explain", "observed")
 KEPT_STEPS = 1000
 # bytes: an answer stays under this, half the largest payload a link takes (zconfig's
 # MAX_PAYLOAD), whatever the robots and the cycles
@@ -47,7 +60,22 @@ def merge_steps(older: Mapping[str, Any], newer: Mapping[str, Any]) -> Frame:
     for key in EVENT_LISTS:
         merged[key] = list(older.get(key, [])) + list(newer.get(key, []))
     merged["skipped"] = int(older.get("skipped", 0)) + 1 + int(newer.get("skipped", 0))
+    if "dropped" in older or "dropped" in newer:
+        merged["dropped"] = int(older.get("dropped", 0)) + int(newer.get("dropped", 0))
     return merged
+
+
+def drop_oldest(step: Mapping[str, Any], over: int) -> Frame | None:
+    """`step` with about `over` bytes of its oldest events dropped, of the first list of
+    DROP_ORDER that has any, and counted in "dropped"; None when it holds no event."""
+    for key in DROP_ORDER:
+        events = list(step.get(key, []))
+        if events:
+            each = len(msgpack.packb(events, use_bin_type=True)) / len(events)
+            count = min(len(events), max(1, math.ceil(over / each)))
+            dropped = int(step.get("dropped", 0)) + count
+            return {**step, key: events[count:], "dropped": dropped}
+    return None
 
 
 class FeedHistory:
@@ -88,11 +116,13 @@ class FeedHistory:
     def encode(self, game: str, budget: int = HISTORY_BUDGET) -> bytes:
         """The answer of the history queryable, within `budget` bytes: a history larger
         than that (a long game of many robots) is folded, two step frames into one, until
-        it fits (or holds one step frame), and keeps no more frames from then on."""
+        it fits, and keeps no more frames from then on; one step frame still too large
+        loses the latest's fresh extras, then its oldest events (counted in "dropped")."""
         while True:
             body = {"v": VERSION, "game": game, "frames": self.frames()}
             packed: bytes = msgpack.packb(body, use_bin_type=True)
-            if len(packed) <= budget or not self._fold():
+            over = len(packed) - budget
+            if over <= 0 or not (self._fold() or self._freshen() or self._drop(over)):
                 return packed
 
     def _fold(self) -> bool:
@@ -105,6 +135,29 @@ class FeedHistory:
             folded.append(steps[-1])
         self.steps = deque(folded)
         self.kept = len(folded)
+        return True
+
+
+    def _drop(self, over: int) -> bool:
+        """About `over` bytes of the one step frame's oldest events dropped; False if it
+        has none left."""
+        if not self.steps:
+            return False
+        lighter = drop_oldest(self.steps[0], over)
+        if lighter is None:
+            return False
+        self.steps[0] = lighter
+        return True
+
+    def _freshen(self) -> bool:
+        """The latest frame without its fresh extras; False if it has none."""
+        latest = self.latest
+        if latest is None or not any(k in latest for k in FRESH_EXTRAS):
+            return False
+        self.latest = {k: v for k, v in latest.items() if k not in FRESH_EXTRAS}
+        if self.steps:
+            step = self.steps[-1]
+            self.steps[-1] = {k: v for k, v in step.items() if k not in FRESH_EXTRAS}
         return True
 
 

@@ -285,3 +285,15 @@ def test_the_page_shows_the_pace_of_a_live_game(
         page.goto(server.url)
         page.wait_for_function("window.chaincatch.view.header !== null", timeout=WAIT_MS)
         assert page.inner_text("#pace") == shown
+
+
+def test_the_page_says_how_many_events_a_history_had_no_room_for(page: Page) -> None:
+    game = list(synthetic_game(agents=5, width=20, height=20, steps=3))
+    game[1] = {**game[1], "skipped": 40, "dropped": 7}  # a history answer folded and cut
+    with MonitorServer(source=MemorySource(game)) as server:
+        page.goto(server.url)
+        page.wait_for_function("window.chaincatch.view.dropped === 7", timeout=WAIT_MS)
+        page.wait_for_function(
+            "document.querySelector('#drops').textContent.includes('7 events')", timeout=WAIT_MS
+        )
+        assert "not in the timeline" in page.inner_text("#drops")

@@ -17,7 +17,7 @@
   // ---- what the page shows: one game, its current frame, its timeline so far ----------
   const view = {
     mode: null, game: null, games: [], header: null, frame: null, result: null,
-    timeline: [], missed: {}, received: 0, drawn: 0, skipped: 0, error: "", rejected: 0, poses: null,
+    timeline: [], missed: {}, received: 0, drawn: 0, skipped: 0, dropped: 0, error: "", rejected: 0, poses: null,
     labels: [], endedAt: 0,  // the names drawn on the arena; when the result came
     selected: null, layout: null,  // the agent clicked (its --explain shown), the arena's layout
   };
@@ -105,7 +105,7 @@
       for (const k of ["leader", "target"]) {
         need(f[k] === undefined || f[k] === null || f[k] === -1 || isId(n)(f[k]), `${where} ${k} is an agent`);
       }
-      for (const k of ["skipped", "trap"]) {
+      for (const k of ["skipped", "trap", "dropped"]) {
         need(f[k] === undefined || f[k] === null || (isInt(f[k]) && f[k] >= 0), `${where} ${k} is a count`);
       }
       const map = (k, test) => need(optional(f[k], (m) => isObj(m) && Object.values(m).every(test)),
@@ -187,6 +187,7 @@
     view.timeline = [];
     view.missed = {};
     view.skipped = 0;
+    view.dropped = 0;
     view.received = 0;
     selectGame(view.game);
     buildRobotRows(header);
@@ -209,6 +210,7 @@
     view.timeline = view.timeline.concat(eventsOf(frame));
     for (const id of frame.missed || []) view.missed[id] = (view.missed[id] || 0) + 1;
     view.skipped += frame.skipped || 0;
+    view.dropped += frame.dropped || 0;
     view.received += 1;
     view.frame = frame;
     view.result = null;  // a step after a result: the game went on (the server dropped it)
@@ -870,9 +872,22 @@
   function feedText() {
     if (view.mode !== "live") return `a recorded game of ${replay.frames.length - 1} cycles`;
     const updates = `${view.received} ${view.received === 1 ? "update" : "updates"} received`;
+    return feedCycles(updates) + droppedText();
+  }
+
+  function feedCycles(updates) {
     if (!view.skipped) return `${updates}, every cycle drawn`;
+    if (view.dropped) return `${updates}; ${view.skipped} cycles were not drawn one by one`;
     return `${updates}; ${view.skipped} cycles were not drawn one by one (from before this page `
       + "opened, or too fast to show), but every catch of theirs is in the timeline";
+  }
+
+  // Events of the early game that the coordinator's history had no room for.
+  function droppedText() {
+    if (!view.dropped) return "";
+    const events = view.dropped === 1 ? "1 event" : `${view.dropped} events`;
+    return `; ${events} of the early game (missed moves first) were too many for the `
+      + "coordinator's history and are not in the timeline or the missed counts";
   }
 
   // Elapsed time from the coordinator's start; for a paced game, the time left at most.
