@@ -137,7 +137,6 @@ class FeedHistory:
         self.kept = len(folded)
         return True
 
-
     def _drop(self, over: int) -> bool:
         """About `over` bytes of the one step frame's oldest events dropped; False if it
         has none left."""
