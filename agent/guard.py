@@ -12,18 +12,20 @@ agent process), so while it loads and while it decides (`guarded`):
   `DecisionTimeout` naming it. On the main thread a SIGALRM timer interrupts the plugin
   (pure Python, `time.sleep`, the next bytecode after a long C call) and fires again every
   half second; a plugin that swallows it for STUBBORN_GRACE_S more ends its process, with
-  one line and exit code 2. On any other thread (a Dask worker) the call runs on a helper
-  thread that is abandoned if it overruns.
+  one line and exit code 2. On any other thread (a Dask worker) the call runs on that
+  thread's helper thread (one for all its calls), which is abandoned if it overruns.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import queue
 import signal
 import sys
 import threading
 import time
+import weakref
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -190,11 +192,41 @@ def _limited(call: Callable[[], T], timed: _Timed | None) -> T:
         signal.setitimer(signal.ITIMER_REAL, 0)
 
 
-def _on_helper_thread(call: Callable[[], T], limit: float) -> T:
-    """`call()` on a daemon thread, waited for `limit` seconds: no thread but the main one
-    can take a signal, and a thread cannot be stopped, so one that overruns is left."""
-    outcome: list[tuple[bool, Any]] = []
+class _Helper:
+    """The one thread that runs the plugin calls of one other thread (a Dask worker's task
+    thread), so that a call is not a thread started. Its calls come one at a time, from
+    the thread that owns it, which waits for each; one that overruns is left to finish
+    there, and the owner's next call takes a new helper. A helper ends with its owner (the
+    owner's thread-local goes, and the finalizer sends it its stop)."""
 
+    def __init__(self) -> None:
+        self.pid = os.getpid()  # a fork keeps the owner's thread-local, not this thread
+        self.calls: queue.SimpleQueue[Callable[[], None] | None] = queue.SimpleQueue()
+        self.thread = threading.Thread(
+            target=_serve, args=(self.calls,), name="chaincatch-plugin", daemon=True
+        )
+        _real_start(self.thread)  # not a plugin's thread: it serves all of its owner's
+        weakref.finalize(self, self.calls.put, None)
+
+
+def _serve(calls: queue.SimpleQueue[Callable[[], None] | None]) -> None:
+    while (call := calls.get()) is not None:
+        call()
+
+
+def _helper() -> _Helper:
+    """This thread's helper, made on its first plugin call (again after an overrun)."""
+    helper: _Helper | None = getattr(_inside, "helper", None)
+    if helper is None or helper.pid != os.getpid():
+        helper = _inside.helper = _Helper()
+    return helper
+
+
+def _on_helper_thread(call: Callable[[], T], limit: float) -> T:
+    """`call()` on this thread's helper, waited for `limit` seconds: no thread but the main
+    one can take a signal, and a thread cannot be stopped, so one that overruns is left."""
+    outcome: list[tuple[bool, Any]] = []
+    done = threading.Event()
     name = getattr(_inside, "name", None)
 
     def run() -> None:
@@ -203,11 +235,12 @@ def _on_helper_thread(call: Callable[[], T], limit: float) -> T:
                 outcome.append((True, call()))
         except BaseException as exc:  # handed to the caller below
             outcome.append((False, exc))
+        finally:
+            done.set()
 
-    helper = threading.Thread(target=run, name="chaincatch-plugin", daemon=True)
-    helper.start()
-    helper.join(limit)
-    if not outcome:
+    _helper().calls.put(run)
+    if not done.wait(limit):
+        _inside.helper = None  # busy with the overrun for good, maybe: the next call's is new
         raise _Overran
     ok, value = outcome[0]
     if ok:
