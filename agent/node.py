@@ -40,6 +40,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from chaincatch.agent import plugins
+from chaincatch.agent.lines import agent_line, next_game_text, over_text, seated_text, waiting_text
 from chaincatch.agent.strategies import decide
 from chaincatch.errors import ConfigError, GameError, StrategyError, TooLate
 from chaincatch.protocol import keys
@@ -193,8 +194,7 @@ def join_game(
         if waiting.over(now):
             raise no_coordinator(settings.game, settings.join_timeout)
         if (seconds := waiting.due(now)) is not None:
-            say(settings, f"waiting for the coordinator of game {settings.game}: "
-                f"{seconds:.0f} s {limit}")  # fmt: skip
+            say(settings, waiting_text(settings.game, seconds, limit))
         event = next_event(inbox, settings.retry)
         if isinstance(event, Stop):
             raise Stopped(event.reason)  # before the agent was seated
@@ -202,7 +202,7 @@ def join_game(
 
 def say(settings: AgentSettings, line: str) -> None:
     """One line for the person at this robot's host (whatever the log level)."""
-    print(f"chaincatch agent {settings.name}: {line}", file=sys.stderr, flush=True)
+    print(agent_line(settings.name, line), file=sys.stderr, flush=True)
 
 
 def read_seat(raw: bytes, settings: AgentSettings) -> Seat | None:
@@ -222,10 +222,7 @@ def read_seat(raw: bytes, settings: AgentSettings) -> Seat | None:
         log.warning("join reply for %r, not %r", reply.name, settings.name)
         return None
     take_strategies(settings, reply.params)
-    say(
-        settings,
-        f"seated in game {settings.game} as id {reply.id} ({reply.role} at {reply.x}, {reply.y})",
-    )
+    say(settings, seated_text(settings.game, reply.id, reply.role, reply.x, reply.y))
     return Seat(
         reply.id, reply.token, reply.params, reply.names, keys.move(settings.game, reply.name)
     )
@@ -294,10 +291,8 @@ def over_line(over: GameOverMsg, seat: Seat) -> str:
         fate = f"caught at cycle {mine.get('step')} by {name(mine.get('by'))}"
     else:
         fate = f"made {made} catch(es)" if made else "never caught"
-    return (
-        f"game {over.game} over at cycle {over.cycle}: {how}, {len(catches)} catch(es); "
-        f"{names[seat.id] if seat.id < len(names) else seat.id} {fate}"
-    )
+    me = names[seat.id] if seat.id < len(names) else seat.id
+    return over_text(over.game, over.cycle, f"{how}, {len(catches)} catch(es)", f"{me} {fate}")
 
 
 def run_agent(
@@ -327,7 +322,7 @@ def run_agent(
             say(settings, over_line(over, seat))
         if not settings.stay:
             return EXIT_OVER if not isinstance(over, int) else over
-        say(settings, f"waiting for the next game of {game} (until Ctrl-C)")
+        say(settings, next_game_text(game))
 
 
 def play_game(
