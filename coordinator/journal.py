@@ -9,9 +9,9 @@ seeded draws are functions of (seed, cycle), so the state is the whole seed stre
 
 The pure part reads and checks a journal's text: each record's shape as it is read
 (`read_journal`), then that it is this game's (`check_same_game`), every value and the
-game's invariants on every state (`check_cycles`, coordinator/journal_checks.py), and that
-the game is not over (`check_unfinished`: a finished game is never taken for a crash); and
-it rebuilds the cycles (`cycles_of`). `JournalFile` is the edge: it locks the file (one
+game's invariants on every state (`check_cycles`, coordinator/journal_checks.py, which
+rebuilds each cycle as it checks it: the journal is walked once), and that the game is not
+over (`check_unfinished`: a finished game is never taken for a crash). `JournalFile` is the edge: it locks the file (one
 coordinator a journal), drops a torn last record (a line the kill cut short), then appends
 each record and flushes and fsyncs it before `append` returns, so a record is on disk
 before the coordinator publishes the next state. A record the disk cannot take is cut off
@@ -74,6 +74,7 @@ class Journal:
     torn: bool = False
     lines: list[int] = field(default_factory=list)  # each cycle's line in the file
     seats_line: int = 0  # the line of the last seats record (0: none)
+    played: list[Cycle] = field(default_factory=list)  # its cycles rebuilt, once checked
 
     @property
     def last_step(self) -> int:
@@ -179,22 +180,28 @@ def _check_next(journal: Journal, step: int, where: str, line: int) -> None:
         raise damaged(where, f"cycle {step} follows cycle {journal.last_step}", line)
 
 
-def check_cycles(journal: Journal, params: Params, path: str) -> None:
-    """Every record's values and the state it holds, against the game (JournalError)."""
+def check_cycles(journal: Journal, start: GameState, path: str) -> None:
+    """Every record's values and the state it holds, against the game (JournalError), each
+    rebuilt as the rules made it once checked (`journal.played`): the one walk a resume
+    makes through its journal's cycles."""
+    params = start.params
     with journal_errors():
         if journal.seats_line:
             check_ids(
                 journal.tokens, params.agents, f"{path}:{journal.seats_line}", journal.seats_line
             )
+        played = []
         for record, line in zip(journal.cycles, journal.lines, strict=True):
             check_cycle(record, params, f"{path}:{line}", line)
+            played.append(cycle_from(record, params, start.names))
+    journal.played = played
 
 
 def check_unfinished(journal: Journal, params: Params, path: str) -> None:
     """JournalError for the journal of a finished game: it is never taken for a crash."""
     if not journal.cycles:
         return
-    last = cycle_from(journal.cycles[-1], params, ())
+    last = journal.played[-1] if journal.played else cycle_from(journal.cycles[-1], params, ())
     if last.state.over:
         raise FinishedJournal(
             f"{path} is the journal of game {journal.game!r}, finished at cycle "
@@ -256,7 +263,8 @@ def _order(key: Any, value: Any) -> tuple[bool, int, str]:
 
 
 def cycles_of(journal: Journal, params: Params, names: tuple[str, ...]) -> Iterator[Cycle]:
-    """The journal's cycles, as the rules made them."""
+    """The journal's cycles, as the rules made them (rebuilt again: a journal read by
+    `JournalFile.open` has them in `played`)."""
     for record in journal.cycles:
         yield cycle_from(record, params, names)
 
@@ -300,7 +308,7 @@ class JournalFile(Closing):
                 return cls._new(path, game, start, file)
             journal = read_journal(raw, str(path))
             check_same_game(journal, game, start, str(path))
-            check_cycles(journal, start.params, str(path))
+            check_cycles(journal, start, str(path))
             check_unfinished(journal, start.params, str(path))
             if journal.torn:
                 file.truncate(journal.good_bytes)

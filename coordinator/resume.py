@@ -49,8 +49,10 @@ def resume(journal: JournalFile, start: GameState) -> tuple[Resumed | None, list
 
 
 def replayed(journal: Journal, start: GameState) -> tuple[list[Cycle], Record, GameState]:
-    """The journal's cycles from `start`: each one, the record they make, the last state."""
-    done = list(cycles_of(journal, start.params, start.names))
+    """The journal's cycles from `start`: each one, the record they make, the last state
+    (the cycles `JournalFile.open` rebuilt as it checked them, not rebuilt again)."""
+    whole = len(journal.played) == len(journal.cycles)
+    done = list(journal.played) if whole else list(cycles_of(journal, start.params, start.names))
     record, state = Record(), start
     for cycle in done:
         record.add(cycle)

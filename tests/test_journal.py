@@ -151,3 +151,34 @@ def test_seats_are_written_only_when_they_change(tmp_path: Path) -> None:
         journal.seats({0: "cc"})
     assert path.read_bytes().count(b'"type":"seats"') == 2
     assert read_journal(path.read_bytes()).tokens == {0: "cc"}
+
+
+def test_a_resume_checks_and_rebuilds_each_journaled_cycle_once(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from chaincatch.coordinator import journal as journal_module
+    from chaincatch.coordinator.resume import resume
+
+    path = tmp_path / "game.journal"
+    write(path, 9, {0: "aa"})
+    walked: list[str] = []
+
+    def counted(name: str) -> None:
+        real = getattr(journal_module, name)
+
+        def call(record: dict[str, object], *args: object) -> object:
+            walked.append(f"{name} {record['step']}")
+            return real(record, *args)
+
+        monkeypatch.setattr(journal_module, name, call)
+
+    counted("check_cycle")
+    counted("cycle_from")
+    start = start_game(PARAMS)
+    with JournalFile.open(path, "lab", start) as journal:
+        resumed, done = resume(journal, start)
+    assert sorted(walked) == sorted(f"{name} {k}" for name in ("check_cycle", "cycle_from")
+                                    for k in range(1, 10))  # fmt: skip
+    assert resumed is not None and resumed.cycles == tuple(done) and len(done) == 9
+    for mine, theirs in zip(done, played(9), strict=True):
+        assert same_state(mine.state, theirs.state)
