@@ -118,3 +118,19 @@ def test_the_count_is_a_count_and_adds_up_when_frames_are_merged() -> None:
     for bad in (-1, "many", 1.5, True):
         with pytest.raises(ProtocolError, match="'dropped' must be a count"):
             check_step({**newer, "dropped": bad}, HEADER)
+
+
+def test_the_latest_frames_fresh_extras_go_before_any_event() -> None:
+    """Per-robot maps the next frame brings again are the first to go: an answer that fits
+    without them loses no event, and the next frame has its maps again."""
+    steps = [step(k, missed=1, catches=0, rejected=0) for k in range(1, 4)]
+    big = {f"robot-{i}": "alive" for i in range(AGENTS)} | {f"x{i}": "alive" for i in range(2000)}
+    steps[-1] = {**steps[-1], "presence": big}
+    history = played(steps)
+    lean = len(played([{**s, "presence": {}} for s in steps]).encode(DEFAULT_GAME))
+    frames = decode_history(history.encode(DEFAULT_GAME, lean + 200))
+    assert frames is not None and all("dropped" not in f for f in frames)
+    assert "presence" not in frames[-1]
+    assert events(frames, "missed") == [m for s in steps for m in s["missed"]]
+    history.add({**step(4, 1, 0, 0), "v": 1})
+    assert "presence" in history.frames()[-1]
