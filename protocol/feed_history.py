@@ -41,7 +41,7 @@ Frame = dict[str, Any]
 EVENT_LISTS = ("catches", "rejected", "missed")  # what folding must never lose
 DROP_ORDER = ("missed", "rejected", "catches")  # what a history past its budget drops first
 LIVE_MAPS = ("presence", "decision_ms", "link_health")  # the latest frame's only
-# a cycle's own extras, which the next frame of the feed brings again: the last to go
+# a cycle's own extras, which the next frame of the feed brings again: the first to go
 FRESH_EXTRAS = (*LIVE_MAPS, "explain", "observed")
 KEPT_STEPS = 1000
 # bytes: an answer stays under this, half the largest payload a link takes (zconfig's
