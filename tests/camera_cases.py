@@ -1,10 +1,12 @@
 """Shared by the camera's tests and bench/bench_camera.py: robots scattered on an arena,
-their frames rendered, and the detection figures measured against the truth."""
+their frames rendered, and the detection figures measured against the truth; and, for the
+games with drifting Fire Birds, how far each robot ended from its game cell."""
 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+import re
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -98,3 +100,23 @@ class Figures:
             f"{100 * self.cell_share:.2f} %, heading within 22.5 deg {100 * self.heading_share:.2f} % "
             f"(worst {self.worst_heading:.1f} deg)"
         )
+
+
+def true_poses(radio_log: str) -> dict[str, tuple[float, float]]:
+    """What the emulated radio said at its end: each Fire Bird's true position, in cells."""
+    found = re.findall(r"robot (\S+): at .*true pose \(([-\d.]+), ([-\d.]+)\)", radio_log)
+    return {name: (float(x), float(y)) for name, x, y in found}
+
+
+def pose_errors(
+    final: Sequence[Sequence[int]], radio_log: str, names: Sequence[str]
+) -> dict[str, tuple[float, float]]:
+    """Each robot's distance from the centre of its final game cell (`final`, by id, of the
+    robots `names`), in cells, from the radio's last word (`radio_log`): straight, and along
+    the worse axis (at most 0.5: the robot is on its cell)."""
+    poses = true_poses(radio_log)
+    errors = {}
+    for i, name in enumerate(names):
+        (x, y), centre = poses[name], (final[i][0] + 0.5, final[i][1] + 0.5)
+        errors[name] = (math.dist((x, y), centre), max(abs(x - centre[0]), abs(y - centre[1])))
+    return errors

@@ -12,7 +12,6 @@ warning and the game goes on to its end.
 from __future__ import annotations
 
 import json
-import math
 import os
 import signal
 import subprocess
@@ -21,10 +20,10 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from camera_cases import pose_errors
 from process_cases import run_cli
 from test_bad_input import GUARD
-from test_hardware_faults import trace_lines
-from test_strays_camera import true_poses
+from test_hardware_faults import final_positions
 
 from chaincatch.deploy.hardware_play import camera_frame_size, robots_toml
 from chaincatch.deploy.processes import chaincatch_argv, spawn
@@ -103,17 +102,10 @@ def same_game_as_simulate(tmp: Path) -> list[dict[str, Any] | None]:
     return observed
 
 
-def pose_errors(tmp: Path) -> dict[str, tuple[float, float]]:
-    """Each robot's distance from its final game cell's centre, in cells: straight, and
-    along the worse axis (at most 0.5: on its cell), from the radio's last word."""
-    steps = trace_lines(tmp / "trace.jsonl")
-    final = steps[max(steps)]["positions"]
-    poses = true_poses((tmp / "logs" / "emulate-radio.log").read_text())
-    errors = {}
-    for i, name in enumerate(NAMES):
-        (x, y), centre = poses[name], (final[i][0] + 0.5, final[i][1] + 0.5)
-        errors[name] = (math.dist((x, y), centre), max(abs(x - centre[0]), abs(y - centre[1])))
-    return errors
+def errors_at_the_end(tmp: Path) -> dict[str, tuple[float, float]]:
+    """`pose_errors` of the game played in `tmp` (its trace and its radio's log)."""
+    radio_log = (tmp / "logs" / "emulate-radio.log").read_text()
+    return pose_errors(final_positions(tmp / "trace.jsonl"), radio_log, NAMES)
 
 
 def report(what: str, errors: dict[str, tuple[float, float]], seconds: float) -> None:
@@ -137,7 +129,7 @@ def test_drifting_fire_birds_end_off_their_cells_without_a_camera(tmp_path: Path
     run, seconds = played(tmp_path)
     assert run.returncode == 0, run.stderr[-3000:]
     assert not any(same_game_as_simulate(tmp_path))  # no camera: nothing observed
-    errors = pose_errors(tmp_path)
+    errors = errors_at_the_end(tmp_path)
     report("without the camera", errors, seconds)
     assert max(a for _, a in errors.values()) > 0.5, errors  # a robot is off its cell
 
@@ -155,7 +147,7 @@ def test_the_synthetic_camera_brings_every_drifting_fire_bird_back_to_its_cell(
     assert run.returncode == 0, run.stderr[-3000:]
     observed = [seen for seen in same_game_as_simulate(tmp_path) if seen]
     assert len(observed) > 6, observed  # the trace says where the camera saw the robots
-    errors = pose_errors(tmp_path)
+    errors = errors_at_the_end(tmp_path)
     report("with the synthetic camera", errors, seconds)
     gateway_log = (tmp_path / "logs" / "gateway.log").read_text()
     assert all(a <= 0.5 for _, a in errors.values()), (errors, gateway_log[-3000:])  # on its cell

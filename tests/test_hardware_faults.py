@@ -178,6 +178,12 @@ def trace_lines(trace: Path) -> dict[int, dict[str, Any]]:
     return steps
 
 
+def final_positions(trace: Path) -> list[list[int]]:
+    """Every robot's cell (by id) after the trace's last cycle."""
+    steps = trace_lines(trace)
+    return list(steps[max(steps)]["positions"])
+
+
 def check_reports(
     seen: list[MovesReport], steps: dict[int, dict[str, Any]], resumed_at: int | None = None
 ) -> Counter[int]:
@@ -252,8 +258,7 @@ def test_a_coordinator_killed_while_it_waits_for_the_robots_resumes_and_no_robot
     # the cycle under way when the coordinator died was reported to it, then again to the
     # coordinator that resumed it: the robots had moved, and were not moved again
     assert counts[killed_at + 1] >= 2, counts
-    steps = trace_lines(lab.trace)
-    final = steps[max(steps)]["positions"]
+    final = final_positions(lab.trace)
     robots = robot_lines(lab.log("radio").read_text())
     assert {n: cell for n, (cell, _) in robots.items()} == {
         n: final[i] for i, n in enumerate(NAMES)

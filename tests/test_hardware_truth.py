@@ -15,8 +15,9 @@ from contextlib import ExitStack
 from pathlib import Path
 
 import pytest
+from camera_cases import pose_errors
 from test_hardware_faults import NAMES
-from test_strays_camera import DRIFT, firebirds_toml, perfect_camera, true_poses
+from test_strays_camera import DRIFT, firebirds_toml, perfect_camera
 
 from chaincatch.coordinator.rules import Cycle
 from chaincatch.deploy.hardware_play import HardwareOptions, play_with_emulated_radio
@@ -65,11 +66,8 @@ def test_play_hardware_emulated_with_the_radios_truth_as_the_camera(tmp_path: Pa
     )  # fmt: skip
     assert outcome.result == json.loads(simulated.stdout)
     final = cycles[-1].state.positions.tolist()
-    poses = true_poses((tmp_path / "emulate-radio.log").read_text())
-    off = {
-        name: max(abs(poses[name][0] - final[i][0] - 0.5), abs(poses[name][1] - final[i][1] - 0.5))
-        for i, name in enumerate(NAMES)
-    }
+    errors = pose_errors(final, (tmp_path / "emulate-radio.log").read_text(), NAMES)
+    off = {name: axis for name, (_, axis) in errors.items()}
     print(f"\nplay --hardware emulated, a perfect camera: worst distance along an axis {off}")
     gateway_log = (tmp_path / "gateway.log").read_text()
     assert all(d <= 0.5 for d in off.values()), (off, gateway_log[-3000:])

@@ -15,7 +15,6 @@ which the coordinator writes when a camera is there.
 from __future__ import annotations
 
 import json
-import math
 import queue
 import re
 import signal
@@ -26,7 +25,8 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
-from test_hardware_faults import NAMES, Lab, trace_lines
+from camera_cases import pose_errors
+from test_hardware_faults import NAMES, Lab, final_positions
 
 from chaincatch.deploy.hardware_play import read_url
 from chaincatch.deploy.processes import Process, chaincatch_argv, free_port, spawn
@@ -108,25 +108,6 @@ def perfect_camera(endpoint: str, game: str) -> Iterator[list[int]]:
             thread.join(5)
 
 
-def true_poses(radio_log: str) -> dict[str, tuple[float, float]]:
-    """What the emulator said at its end: each Fire Bird's true position, in cells."""
-    found = re.findall(r"robot (\S+): at .*true pose \(([-\d.]+), ([-\d.]+)\)", radio_log)
-    return {name: (float(x), float(y)) for name, x, y in found}
-
-
-def pose_errors(lab: Lab) -> dict[str, tuple[float, float]]:
-    """Each robot's distance from the centre of its final game cell, in cells: straight,
-    and along the worse axis (at most 0.5: the robot is on its cell)."""
-    steps = trace_lines(lab.trace)
-    final = steps[max(steps)]["positions"]
-    poses = true_poses(lab.log("radio").read_text())
-    errors = {}
-    for i, name in enumerate(NAMES):
-        (x, y), centre = poses[name], (final[i][0] + 0.5, final[i][1] + 0.5)
-        errors[name] = (math.dist((x, y), centre), max(abs(x - centre[0]), abs(y - centre[1])))
-    return errors
-
-
 def play(tmp: Path, camera: bool) -> tuple[dict[str, tuple[float, float]], str]:
     """One game: each robot's final pose error and the gateway's strays line."""
     lab = DriftLab(tmp, f"drift-{'camera' if camera else 'blind'}-{free_port()}")
@@ -151,7 +132,8 @@ def play(tmp: Path, camera: bool) -> tuple[dict[str, tuple[float, float]], str]:
     # the trace records where the camera saw the robots (an optional key: simulate's lacks it)
     assert all(steps) if camera else not any(observed), observed[:3]
     strays = re.findall(r"^strays: .*$", lab.log("gateway").read_text(), re.M)
-    return pose_errors(lab), strays[-1]
+    radio_log = lab.log("radio").read_text()
+    return pose_errors(final_positions(lab.trace), radio_log, NAMES), strays[-1]
 
 
 @contextmanager
