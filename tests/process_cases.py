@@ -2,8 +2,9 @@
 
 They start and stop processes through `chaincatch.deploy.processes` (the one place that
 does: `chaincatch_argv`, `stop`'s SIGINT then SIGKILL after a grace), adding only what a
-test needs on top, such as the output in pipes (`run_cli`, `started`). `wait_for` is the
-tests' one poller: every wait for a condition, with a deadline, goes through it.
+test needs on top, such as the output in pipes (`run_cli`, `started`) or the game a test
+expects (`expected_trace`, `simulate`'s). `wait_for` is the tests' one poller: every wait
+for a condition, with a deadline, goes through it.
 """
 
 from __future__ import annotations
@@ -84,6 +85,15 @@ def run_cli(
         env=env,
         stdin=stdin,
     )
+
+
+def expected_trace(folder: Path, *options: str, name: str = "simulated.jsonl") -> Path:
+    """`chaincatch simulate OPTIONS... --trace folder/name` run to its end: that trace, the
+    game a test's processes must play (byte for byte: the same options give the same game)."""
+    trace = folder / name
+    done = run_cli("simulate", *options, "--trace", str(trace), timeout=120)
+    assert done.returncode == 0, done.stderr[-3000:]
+    return trace
 
 
 @contextmanager

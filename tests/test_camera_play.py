@@ -21,7 +21,7 @@ from typing import Any
 
 import pytest
 from camera_cases import pose_errors
-from process_cases import run_cli
+from process_cases import expected_trace
 from test_bad_input import GUARD
 from test_hardware_faults import final_positions
 
@@ -94,10 +94,9 @@ def play_argv(tmp: Path, *extra: str) -> list[str]:
 
 def same_game_as_simulate(tmp: Path) -> list[dict[str, Any] | None]:
     """The trace is simulate's but for "observed"; the step lines' "observed"."""
-    run_cli("simulate", *GAME, "--trace", str(tmp / "simulated.jsonl"), timeout=120, check=True)
+    simulated = expected_trace(tmp, *GAME).read_text().splitlines()
     lines = [json.loads(line) for line in (tmp / "trace.jsonl").read_text().splitlines()]
     observed = [line.pop("observed", None) for line in lines if line["type"] == "step"]
-    simulated = (tmp / "simulated.jsonl").read_text().splitlines()
     assert lines == [json.loads(line) for line in simulated]
     return observed
 

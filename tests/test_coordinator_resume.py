@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from process_cases import trace_steps, wait_for
+from process_cases import expected_trace, trace_steps, wait_for
 
 from chaincatch.coordinator.engine import simulate
 from chaincatch.coordinator.journal import read_journal
@@ -72,8 +72,7 @@ def start(argv: list[str], log: Path) -> subprocess.Popen[bytes]:
 def test_a_killed_coordinator_resumes_the_game_from_its_journal(tmp_path: Path, rate: str) -> None:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     trace, journal = tmp_path / "game.jsonl", tmp_path / "game.journal"
-    expected = tmp_path / "simulated.jsonl"
-    subprocess.run(chaincatch_argv("simulate", *GAME, "--trace", str(expected)), check=True)
+    expected = expected_trace(tmp_path, *GAME)
     coordinator = chaincatch_argv(
         "coordinator", "--game", "resume", *GAME, "--listen", endpoint,
         "--trace", str(trace), "--journal", str(journal), "--rate", rate,

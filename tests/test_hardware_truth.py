@@ -10,19 +10,18 @@ on its game cell.
 from __future__ import annotations
 
 import json
-import subprocess
 from contextlib import ExitStack
 from pathlib import Path
 
 import pytest
 from camera_cases import pose_errors
+from process_cases import run_cli
 from test_hardware_faults import NAMES
 from test_strays_camera import DRIFT, firebirds_toml, perfect_camera
 
 from chaincatch.coordinator.rules import Cycle
 from chaincatch.deploy.hardware_play import HardwareOptions, play_with_emulated_radio
 from chaincatch.deploy.play import AgentProcesses
-from chaincatch.deploy.processes import chaincatch_argv
 from chaincatch.protocol.params import make_params
 
 pytestmark = pytest.mark.integration
@@ -59,10 +58,9 @@ def test_play_hardware_emulated_with_the_radios_truth_as_the_camera(tmp_path: Pa
         )
     assert set(codes.values()) == {0}, codes
     assert relayed and relayed[0][0] > 0  # the radio's truth came, and was the camera's
-    simulated = subprocess.run(
-        chaincatch_argv("simulate", "--agents", "4", "--width", "20", "--height", "20",
-                        "--seed", "4", "--max-steps", "24", "--chain", "random", "--json"),
-        capture_output=True, text=True, timeout=120, check=True,
+    simulated = run_cli(
+        "simulate", "--agents", "4", "--width", "20", "--height", "20", "--seed", "4",
+        "--max-steps", "24", "--chain", "random", "--json", timeout=120, check=True,
     )  # fmt: skip
     assert outcome.result == json.loads(simulated.stdout)
     final = cycles[-1].state.positions.tolist()

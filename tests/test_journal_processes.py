@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 from mcap_cases import on, read_mcap
-from process_cases import run_cli, trace_steps, wait_for
+from process_cases import expected_trace, run_cli, trace_steps, wait_for
 
 from chaincatch.coordinator.engine import cycles, start_game
 from chaincatch.coordinator.journal import JournalFile, read_journal
@@ -92,12 +92,6 @@ def make_room(disk: Path) -> None:
     subprocess.run(["mount", "-o", "remount,size=4m", str(disk)], check=True)
 
 
-def simulated(tmp_path: Path) -> str:
-    expected = tmp_path / "simulated.jsonl"
-    subprocess.run(chaincatch_argv("simulate", *GAME, "--trace", str(expected)), check=True)
-    return expected.read_text()
-
-
 def one_line(stderr: str) -> str:
     assert "Traceback" not in stderr, stderr
     lines = [line for line in stderr.splitlines() if "error:" in line]
@@ -106,7 +100,8 @@ def one_line(stderr: str) -> str:
 
 
 def test_a_full_disk_is_one_line_and_the_same_command_resumes_the_game(tmp_path: Path) -> None:
-    expected = simulated(tmp_path)  # first: the compiled rules are cached before the disk fills
+    # first: the compiled rules are cached before the disk fills
+    expected = expected_trace(tmp_path, *GAME).read_text()
     trace = tmp_path / "game.jsonl"
     with small_disk(tmp_path / "disk", "16k") as disk:
         journal = disk / "game.journal"
@@ -153,7 +148,7 @@ def test_the_same_command_line_with_mcap_resumes_after_a_kill(tmp_path: Path) ->
         again = run(argv)
         assert again.returncode == 0, again.stderr
         assert [r.wait(60) for r in robots] == [0, 0, 0]
-    assert trace.read_text() == simulated(tmp_path)
+    assert trace.read_text() == expected_trace(tmp_path, *GAME).read_text()
     states = on(read_mcap(mcap), "/state")
     played = trace_steps(trace)
     assert [s["step"] for s in states] == list(range(played + 1))  # the start, every cycle once

@@ -8,7 +8,6 @@ in-memory frame source appears, moves on, and a second game can be chosen.
 
 from __future__ import annotations
 
-import subprocess
 from collections import Counter
 from collections.abc import Iterator
 from pathlib import Path
@@ -16,11 +15,10 @@ from typing import TYPE_CHECKING, Any
 
 import pytest
 from monitor_cases import BROWSER, browser_fixture, page_fixture, play_game  # noqa: F401 (fixtures)
-from process_cases import wait_for
+from process_cases import expected_trace, wait_for
 from synthetic import looping_game, synthetic_game
 
 from chaincatch.defaults import DEFAULT_GAME
-from chaincatch.deploy.processes import chaincatch_argv
 from chaincatch.monitor.replay import Trace, compact_trace, read_trace
 from chaincatch.monitor.server import MonitorServer
 from chaincatch.monitor.sources import MemorySource, paced
@@ -37,14 +35,8 @@ pytestmark = [*BROWSER, pytest.mark.timeout(180)]
 
 @pytest.fixture(scope="module")
 def real_trace(tmp_path_factory: pytest.TempPathFactory) -> Trace:
-    path = tmp_path_factory.mktemp("replay") / "seed1.jsonl"
-    subprocess.run(
-        chaincatch_argv("simulate", "--seed", "1", "--agents", "10", "--trace", str(path)),
-        check=True,
-        timeout=120,
-        stdout=subprocess.DEVNULL,
-    )
-    return read_trace(path)
+    folder = tmp_path_factory.mktemp("replay")
+    return read_trace(expected_trace(folder, "--seed", "1", "--agents", "10", name="seed1.jsonl"))
 
 
 @pytest.fixture

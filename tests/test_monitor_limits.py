@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from process_cases import wait_for
+from process_cases import expected_trace, wait_for
 from synthetic import synthetic_game
 
 from chaincatch.deploy.processes import chaincatch_argv
@@ -201,12 +201,7 @@ def turned_away_at_once(sock: socket.socket) -> bool:
 def test_the_replay_command_stays_bounded_under_500_idle_connections(tmp_path: Path) -> None:
     """The real `chaincatch replay`: its threads stay under the limit, the idle connections
     are closed after --idle-timeout, and then the page and the trace are served."""
-    trace = tmp_path / "game.jsonl"
-    subprocess.run(
-        chaincatch_argv("simulate", "--agents", "5", "--max-steps", "80", "--quiet", "--trace",
-                        str(trace)),
-        check=True, capture_output=True, timeout=60,
-    )  # fmt: skip
+    trace = expected_trace(tmp_path, "--agents", "5", "--max-steps", "80", "--quiet")
     proc = subprocess.Popen(
         chaincatch_argv("replay", str(trace), "--max-viewers", "8", "--idle-timeout", "1"),
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,

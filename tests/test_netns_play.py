@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from process_cases import trace_steps, wait_for
+from process_cases import expected_trace, trace_steps, wait_for
 
 from chaincatch.deploy.hardware_play import robots_toml
 from chaincatch.deploy.processes import chaincatch_argv, stop_all
@@ -250,12 +250,7 @@ def simulated(tmp: Path) -> bytes:
     options = [
         f"--{key.replace('_', '-')}={str(value).strip(chr(34))}" for key, value in GAME.items()
     ]
-    trace = tmp / "sim.jsonl"
-    subprocess.run(
-        chaincatch_argv("simulate", "--agents", "6", *options, "--trace", str(trace)),
-        capture_output=True, timeout=120, check=True,
-    )  # fmt: skip
-    return trace.read_bytes()
+    return expected_trace(tmp, "--agents", "6", *options).read_bytes()
 
 
 def test_the_labs_day_two_secure_games_across_three_namespaces(

@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 
 import pytest
+from process_cases import expected_trace
 from test_hardware_faults import NAMES, Lab, drained, reports, robots_stand, trace_lines
 
 from chaincatch.deploy.hardware_play import read_url
@@ -83,9 +84,7 @@ def test_a_radio_killed_mid_game_and_started_again_brings_every_robot_to_its_gam
         assert second.wait(10) == 0
         seen += drained(inbox, lab.game)
         transport.close()
-        expected = tmp_path / "simulated.jsonl"
-        subprocess.run(chaincatch_argv("simulate", *GAME, "--trace", str(expected)),
-                       check=True, timeout=120, capture_output=True)  # fmt: skip
+        expected = expected_trace(tmp_path, *GAME)
     finally:
         lab.close()
     assert lab.trace.read_text() == expected.read_text()

@@ -26,6 +26,7 @@ from pathlib import Path
 
 import pytest
 from camera_cases import pose_errors
+from process_cases import expected_trace
 from test_hardware_faults import NAMES, Lab, final_positions
 
 from chaincatch.deploy.hardware_play import read_url
@@ -122,9 +123,7 @@ def play(tmp: Path, camera: bool) -> tuple[dict[str, tuple[float, float]], str]:
         assert bool(relayed[0]) == camera
     finally:
         lab.close()
-    expected = tmp / "simulated.jsonl"
-    subprocess.run(chaincatch_argv("simulate", *GAME, "--trace", str(expected)),
-                   check=True, timeout=120, capture_output=True)  # fmt: skip
+    expected = expected_trace(tmp, *GAME)
     lines = [json.loads(line) for line in lab.trace.read_text().splitlines()]
     observed = [line.pop("observed", None) for line in lines]
     assert lines == [json.loads(line) for line in expected.read_text().splitlines()]

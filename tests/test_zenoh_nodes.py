@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import queue
 import signal
-import subprocess
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -19,10 +18,10 @@ import msgpack
 import pytest
 import zenoh
 from mcap_cases import check_against_trace, read_mcap, trace_lines
-from process_cases import finish, router, started, trace_steps, wait_for
+from process_cases import expected_trace, finish, router, started, trace_steps, wait_for
 
 from chaincatch.deploy.play_cli import exit_code
-from chaincatch.deploy.processes import chaincatch_argv, free_port
+from chaincatch.deploy.processes import free_port
 from chaincatch.errors import TooLate
 from chaincatch.monitor.frames import check_header, check_result, check_step
 from chaincatch.protocol import keys
@@ -83,24 +82,10 @@ def test_two_games_share_one_router(tmp_path: Path) -> None:
     for game, options in games.items():
         code, _out, err = results[game]
         assert code == 0, err
-        sim = subprocess.run(
-            chaincatch_argv(
-                "simulate",
-                "--agents",
-                "3",
-                "--max-steps",
-                "60",
-                *options,
-                "--trace",
-                str(tmp_path / f"sim-{game}.jsonl"),
-            ),
-            capture_output=True,
-            check=True,
+        expected = expected_trace(
+            tmp_path, "--agents", "3", "--max-steps", "60", *options, name=f"sim-{game}.jsonl"
         )
-        assert sim.returncode == 0
-        assert (tmp_path / f"{game}.jsonl").read_bytes() == (
-            tmp_path / f"sim-{game}.jsonl"
-        ).read_bytes()
+        assert (tmp_path / f"{game}.jsonl").read_bytes() == expected.read_bytes()
         trace = tmp_path / f"{game}.jsonl"
         check_against_trace(read_mcap(tmp_path / f"{game}.mcap"), trace_lines(trace))
 
