@@ -188,6 +188,23 @@ def interrupt_after_steps(
     return proc.returncode, out, err
 
 
+def one_error_line(stderr: str, *words: str, among: str | None = None) -> str:
+    """The one line of `stderr`, which holds no traceback and every word of `words`. With
+    `among` (such as "error:"), stderr may say more than the error, e.g. a game's progress:
+    the line is then the one line that holds `among`."""
+    assert "Traceback" not in stderr, stderr
+    if among is None:
+        assert stderr.count("\n") == 1, stderr
+        line = stderr
+    else:
+        lines = [line for line in stderr.splitlines() if among in line]
+        assert len(lines) == 1, stderr
+        line = lines[0]
+    for word in words:
+        assert word in line, stderr
+    return line
+
+
 def children_of(pid: int) -> list[int]:
     """The pids of the children of process `pid` right now (Linux /proc)."""
     found = []

@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from process_cases import run_cli
+from process_cases import one_error_line, run_cli
 
 from chaincatch import checks
 from chaincatch.cli import main
@@ -68,8 +68,7 @@ def one_line(capsys: pytest.CaptureFixture[str], argv: list[str]) -> str:
     code = main(argv)
     err = capsys.readouterr().err
     assert code == 2, err
-    assert err.count("\n") == 1 and "Traceback" not in err, err
-    return err
+    return one_error_line(err)
 
 
 @pytest.fixture

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 from mcap_cases import on, read_mcap
-from process_cases import expected_trace, run_cli, trace_steps, wait_for
+from process_cases import expected_trace, one_error_line, run_cli, trace_steps, wait_for
 
 from chaincatch.coordinator.engine import cycles, start_game
 from chaincatch.coordinator.journal import JournalFile, read_journal
@@ -92,13 +92,6 @@ def make_room(disk: Path) -> None:
     subprocess.run(["mount", "-o", "remount,size=4m", str(disk)], check=True)
 
 
-def one_line(stderr: str) -> str:
-    assert "Traceback" not in stderr, stderr
-    lines = [line for line in stderr.splitlines() if "error:" in line]
-    assert len(lines) == 1, stderr
-    return lines[0]
-
-
 def test_a_full_disk_is_one_line_and_the_same_command_resumes_the_game(tmp_path: Path) -> None:
     # first: the compiled rules are cached before the disk fills
     expected = expected_trace(tmp_path, *GAME).read_text()
@@ -108,7 +101,7 @@ def test_a_full_disk_is_one_line_and_the_same_command_resumes_the_game(tmp_path:
         argv = coordinator(tmp_path, "--trace", str(trace), journal=journal)
         with agents(argv, tmp_path) as robots:
             full = run(argv)  # the journal fills the disk a few dozen cycles in
-            line = one_line(full.stderr)
+            line = one_error_line(full.stderr, among="error:")
             assert full.returncode == 2
             assert (
                 f"cannot write journal {journal}: No space left on device; the game so far "
@@ -131,7 +124,9 @@ def test_a_full_disk_while_writing_the_trace_is_one_line(tmp_path: Path) -> None
         with agents(argv, tmp_path):
             full = run(argv)
     assert full.returncode == 2
-    assert f"cannot write the trace {trace}: No space left on device" in one_line(full.stderr)
+    one_error_line(
+        full.stderr, f"cannot write the trace {trace}: No space left on device", among="error:"
+    )
 
 
 def test_the_same_command_line_with_mcap_resumes_after_a_kill(tmp_path: Path) -> None:
@@ -174,7 +169,7 @@ def test_a_file_of_another_game_is_not_continued_without_force(
     other.write_text("my notes, not a trace\n")
     ran = run(coordinator(tmp_path, option, str(other), "--join-timeout", "1"))
     assert ran.returncode == 2
-    refusal = one_line(ran.stderr)
+    refusal = one_error_line(ran.stderr, among="error:")
     assert "the file exists and is not of the journal's game" in refusal or (
         cycles_in_it < 0 and "the file exists; give --force to replace it" in refusal
     )
@@ -222,5 +217,5 @@ def test_a_resume_whose_trace_is_read_only_is_one_line(tmp_path: Path) -> None:
     with read_only(folder) as view:
         ran = run(coordinator(tmp_path, "--trace", str(view / "game.jsonl")))
     assert ran.returncode == 2
-    line = one_line(ran.stderr)
+    line = one_error_line(ran.stderr, among="error:")
     assert f"cannot continue the trace {view / 'game.jsonl'}: Read-only file system" in line

@@ -1,5 +1,6 @@
 """The tests' one poller, `process_cases.wait_for`: it gives back what it waited for, and
-fails saying what that was, at its deadline or as soon as the process it watches is gone."""
+fails saying what that was, at its deadline or as soon as the process it watches is gone.
+And `one_error_line`, the check of a bad input's one line."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import sys
 from itertools import count
 
 import pytest
-from process_cases import wait_for
+from process_cases import one_error_line, wait_for
 
 
 def test_it_returns_the_first_true_value_of_the_condition() -> None:
@@ -54,3 +55,29 @@ def test_a_condition_met_by_a_process_that_then_exited_still_counts() -> None:
     proc = subprocess.Popen([sys.executable, "-c", "pass"])
     proc.wait(timeout=60)
     assert wait_for(lambda: "done", "its last word", 5, while_running=proc) == "done"
+
+
+def test_one_error_line_is_the_line_and_holds_every_word() -> None:
+    said = "chaincatch play: error: --drift 1.5: give a fraction from 0 to 1\n"
+    assert one_error_line(said, "--drift 1.5", "fraction") == said
+    progress = "waiting for 3 robots\nchaincatch coordinator: error: disk full\n"
+    assert one_error_line(progress, "disk full", among="error:") == progress.splitlines()[1]
+
+
+@pytest.mark.parametrize(
+    ("stderr", "words", "among"),
+    [
+        ("chaincatch: error: one\nchaincatch: error: two\n", (), None),  # two lines
+        ("chaincatch: error: no end of line", (), None),
+        ("Traceback (most recent call last): error:\n", (), None),
+        ("chaincatch: error: disk full\n", ("--journal",), None),  # a word missing
+        ("waiting\nchaincatch: error: one\n", (), None),  # more said, no `among`
+        ("a: error: one\nb: error: two\n", (), "error:"),
+        ("waiting for 3 robots\n", (), "error:"),
+    ],
+)
+def test_one_error_line_fails_on_anything_else(
+    stderr: str, words: tuple[str, ...], among: str | None
+) -> None:
+    with pytest.raises(AssertionError):
+        one_error_line(stderr, *words, among=among)

@@ -25,7 +25,7 @@ import time
 from pathlib import Path
 
 import pytest
-from process_cases import children_of, run_cli, wait_for
+from process_cases import children_of, one_error_line, run_cli, wait_for
 
 from chaincatch.agent import guard
 from chaincatch.deploy.processes import chaincatch_argv
@@ -124,15 +124,6 @@ def cli(cwd: Path, *args: str, timeout: float = 60) -> subprocess.CompletedProce
     return run_cli(*args, timeout=timeout, cwd=cwd)
 
 
-def one_error_line(done: subprocess.CompletedProcess[str], *words: str) -> str:
-    """The one line of stderr, which must hold every word of `words`."""
-    err = done.stderr
-    assert err.count("\n") == 1 and "Traceback" not in err, err
-    for word in words:
-        assert word in err, err
-    return err
-
-
 # --- a plugin that ends its process is an error: exit code 2, one line naming it -------------
 
 
@@ -159,7 +150,7 @@ def test_a_plugin_that_exits_is_exit_code_2_and_one_line_naming_it(
     done = cli(plugin.parent, *command, strategy, limit, "5")
     assert done.returncode == 2, done
     assert done.stdout == ""
-    one_error_line(done, f"strategy {strategy!r}", said, "never ends the process")
+    one_error_line(done.stderr, f"strategy {strategy!r}", said, "never ends the process")
 
 
 @pytest.mark.parametrize(
@@ -198,7 +189,8 @@ def test_a_plugin_that_hangs_fails_past_the_decision_timeout(plugin: Path, args:
     done = cli(plugin.parent, *args, "--decision-timeout", "0.3", timeout=60)
     assert done.returncode == 2, done
     strategy = next(a for a in args if a.startswith("plug.py:"))
-    one_error_line(done, f"strategy {strategy!r} took longer than 0.3 s", "--decision-timeout")
+    said = f"strategy {strategy!r} took longer than 0.3 s"
+    one_error_line(done.stderr, said, "--decision-timeout")
 
 
 @pytest.mark.parametrize("command", [["simulate", "--escapee"], ["check-strategy", "--json"]])
@@ -207,7 +199,8 @@ def test_a_plugin_that_swallows_its_overrun_still_ends_with_one_line(
 ) -> None:
     done = cli(plugin.parent, *command, "plug.py:stubborn", "--decision-timeout", "0.3")
     assert done.returncode == 2 and done.stdout == "", done
-    one_error_line(done, "strategy 'plug.py:stubborn' took longer than 0.3 s", "would not stop")
+    said = "strategy 'plug.py:stubborn' took longer than 0.3 s"
+    one_error_line(done.stderr, said, "would not stop")
 
 
 def test_the_decision_timeout_has_a_default_and_its_reason_in_the_help(plugin: Path) -> None:
@@ -293,7 +286,7 @@ def test_a_plugin_error_in_a_worker_keeps_the_rows_and_says_so(plugin: Path) -> 
         "--chains", "random", "--out", str(out),
     )  # fmt: skip
     assert done.returncode == 2, done
-    one_error_line(done, "called os._exit(0)", "games done are kept in")
+    one_error_line(done.stderr, "called os._exit(0)", "games done are kept in")
 
 
 # --- Ctrl-C and SIGTERM always end a run -------------------------------------------------------
