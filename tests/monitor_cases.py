@@ -1,5 +1,7 @@
-"""Helpers of the monitor tests: a real `chaincatch play` game to follow, and the headless Chromium fixtures (`browser`, `page`: a page that fails
-its test if it raised, or if anything opened a dialog on it)."""
+"""Helpers of the monitor tests: a real `chaincatch play` game to follow, a Zenoh session
+of our own that publishes monitor frames (`publisher`, `put`), and the headless Chromium
+fixtures (`browser`, `page`: a page that fails its test if it raised, or if anything opened
+a dialog on it)."""
 
 from __future__ import annotations
 
@@ -11,10 +13,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import msgpack
 import pytest
 
 from chaincatch.deploy.processes import chaincatch_argv
 from chaincatch.monitor.browser import CHROMIUM, launch
+from chaincatch.monitor.frames import Frame
+from chaincatch.protocol import keys
+from chaincatch.protocol.zconfig import ZenohOptions, build_config
+from chaincatch.protocol.zenoh_transport import ZenohTransport
 
 if TYPE_CHECKING:  # imported by the fixture, which skips without playwright
     from playwright.sync_api import Browser, Dialog, Page
@@ -27,6 +34,21 @@ BROWSER = [
         reason="needs Debian's chromium at /usr/bin/chromium (apt-get install chromium)",
     ),
 ]
+
+
+@contextmanager
+def publisher(endpoint: str) -> Iterator[ZenohTransport]:
+    """A Zenoh session of our own on the router: anyone may publish on the monitor key."""
+    config = build_config(ZenohOptions(connect=(endpoint,)))
+    with ZenohTransport.open(config, retry_for=10) as transport:
+        yield transport
+
+
+def put(transport: ZenohTransport, frame: Frame) -> str:
+    """Publish a monitor frame as a game's coordinator would; its game."""
+    packed = msgpack.packb({**frame, "v": 1}, use_bin_type=True)
+    transport.publish(keys.monitor(frame["game"]), packed)
+    return str(frame["game"])
 
 
 @dataclass

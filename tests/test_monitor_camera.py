@@ -11,9 +11,8 @@ from __future__ import annotations
 import io
 from typing import TYPE_CHECKING
 
-import msgpack
 import pytest
-from monitor_cases import BROWSER, browser_fixture, page_fixture  # noqa: F401 (fixtures)
+from monitor_cases import BROWSER, browser_fixture, page_fixture, publisher, put  # noqa: F401
 from process_cases import router, wait_for
 from synthetic import synthetic_game
 
@@ -23,8 +22,7 @@ from chaincatch.monitor.server import MonitorServer
 from chaincatch.monitor.zenoh_live import open_live_source
 from chaincatch.protocol import keys
 from chaincatch.protocol.messages import CameraImage, ObservedPoses, RobotPose, encode
-from chaincatch.protocol.zconfig import ZenohOptions, build_config
-from chaincatch.protocol.zenoh_transport import ZenohTransport
+from chaincatch.protocol.zconfig import ZenohOptions
 
 if TYPE_CHECKING:
     from playwright.sync_api import Page
@@ -41,13 +39,6 @@ def jpeg(width: int = 64, height: int = 48) -> bytes:
     return out.getvalue()
 
 
-def put(transport: ZenohTransport, frame: Frame) -> str:
-    """Publish a monitor frame; its game."""
-    packed = msgpack.packb({**frame, "v": 1}, use_bin_type=True)
-    transport.publish(keys.monitor(frame["game"]), packed)
-    return str(frame["game"])
-
-
 def poses_of(step: Frame, names: list[str], game: str) -> ObservedPoses:
     """Robot 0 seen where the game says, robot 1 a cell and a half off, robot 2 unseen."""
     robots = {}
@@ -61,37 +52,35 @@ def test_the_page_shows_the_observed_poses_and_the_cameras_frame(page: Page) -> 
     game = f"camera-{free_port()}"
     frames = [{**f, "game": game} for f in synthetic_game(agents=4, width=16, height=16, steps=6)]
     names = [a["name"] for a in frames[0]["agents"]]
-    with router() as endpoint:
-        config = build_config(ZenohOptions(connect=(endpoint,)))
-        with ZenohTransport.open(config, retry_for=10) as camera:
-            source = open_live_source(ZenohOptions(connect=(endpoint,)), game)
-            with MonitorServer(source=source) as server:
-                page.goto(server.url)
-                wait_for(lambda: put(camera, frames[0]) in server.hub.games, "header")
-                for frame in frames[1:4]:
-                    put(camera, frame)
-                page.wait_for_function(
-                    "document.querySelector('#cycle').textContent === '3'", timeout=WAIT_MS
-                )
-                not_a_jpeg = CameraImage(game, 6, 0.2, b"<svg onload=alert(1)>")
-                camera.publish(keys.camera_image(game), encode(not_a_jpeg))
-                camera.publish(keys.camera_poses(game), encode(poses_of(frames[3], names, game)))
-                camera.publish(keys.camera_image(game), encode(CameraImage(game, 7, 0.25, jpeg())))
-                page.wait_for_selector("#camera-card", state="visible", timeout=WAIT_MS)
-                page.wait_for_function(
-                    "document.querySelector('#camera').naturalWidth === 64", timeout=WAIT_MS
-                )
-                assert "frame 7" in (page.text_content("#camera-caption") or "")
-                page.wait_for_function(
-                    "document.querySelector('#robots tr[data-agent-id=\"0\"] td.seen')"
-                    ".textContent !== ''",
-                    timeout=WAIT_MS,
-                )
-                seen = page.eval_on_selector_all(
-                    "#robots td.seen", "cells => cells.map(c => [c.textContent, c.className])"
-                )
-                x0, y0 = frames[3]["positions"][0]
-                assert seen[0] == [f"{x0 + 0.5:.1f}, {y0 + 0.5:.1f}", "seen "]
-                assert seen[1][1] == "seen stray" and seen[2] == ["not seen", "seen unseen"]
-                assert server.hub.rejected_frames + source.rejected == 1  # the one not a JPEG
-                assert page.locator("#robots th.seen").is_visible()
+    with router() as endpoint, publisher(endpoint) as camera:
+        source = open_live_source(ZenohOptions(connect=(endpoint,)), game)
+        with MonitorServer(source=source) as server:
+            page.goto(server.url)
+            wait_for(lambda: put(camera, frames[0]) in server.hub.games, "header")
+            for frame in frames[1:4]:
+                put(camera, frame)
+            page.wait_for_function(
+                "document.querySelector('#cycle').textContent === '3'", timeout=WAIT_MS
+            )
+            not_a_jpeg = CameraImage(game, 6, 0.2, b"<svg onload=alert(1)>")
+            camera.publish(keys.camera_image(game), encode(not_a_jpeg))
+            camera.publish(keys.camera_poses(game), encode(poses_of(frames[3], names, game)))
+            camera.publish(keys.camera_image(game), encode(CameraImage(game, 7, 0.25, jpeg())))
+            page.wait_for_selector("#camera-card", state="visible", timeout=WAIT_MS)
+            page.wait_for_function(
+                "document.querySelector('#camera').naturalWidth === 64", timeout=WAIT_MS
+            )
+            assert "frame 7" in (page.text_content("#camera-caption") or "")
+            page.wait_for_function(
+                "document.querySelector('#robots tr[data-agent-id=\"0\"] td.seen')"
+                ".textContent !== ''",
+                timeout=WAIT_MS,
+            )
+            seen = page.eval_on_selector_all(
+                "#robots td.seen", "cells => cells.map(c => [c.textContent, c.className])"
+            )
+            x0, y0 = frames[3]["positions"][0]
+            assert seen[0] == [f"{x0 + 0.5:.1f}, {y0 + 0.5:.1f}", "seen "]
+            assert seen[1][1] == "seen stray" and seen[2] == ["not seen", "seen unseen"]
+            assert server.hub.rejected_frames + source.rejected == 1  # the one not a JPEG
+            assert page.locator("#robots th.seen").is_visible()

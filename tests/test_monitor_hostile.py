@@ -10,14 +10,11 @@ from __future__ import annotations
 
 import copy
 import json
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import msgpack
 import pytest
-from monitor_cases import BROWSER, browser_fixture, page_fixture  # noqa: F401 (fixtures)
+from monitor_cases import BROWSER, browser_fixture, page_fixture, publisher, put  # noqa: F401
 from process_cases import router, run_cli, wait_for
 from synthetic import synthetic_game, write_trace
 
@@ -26,9 +23,7 @@ from chaincatch.monitor.frames import Frame
 from chaincatch.monitor.replay import Trace, TraceError, compact_trace, read_trace
 from chaincatch.monitor.server import MonitorServer
 from chaincatch.monitor.zenoh_live import open_live_source
-from chaincatch.protocol import keys
-from chaincatch.protocol.zconfig import ZenohOptions, build_config
-from chaincatch.protocol.zenoh_transport import ZenohTransport
+from chaincatch.protocol.zconfig import ZenohOptions
 
 if TYPE_CHECKING:
     from playwright.sync_api import Page
@@ -103,24 +98,6 @@ def test_markup_in_a_trace_is_shown_as_text(page: Page, tmp_path: Path) -> None:
 # --- live, over a real router without access rules ----------------------------------------
 
 
-@contextmanager
-def publisher(endpoint: str) -> Iterator[ZenohTransport]:
-    """A Zenoh session of our own on the router: anyone may publish on the monitor key."""
-    config = build_config(ZenohOptions(connect=(endpoint,)))
-    with ZenohTransport.open(config, retry_for=10) as transport:
-        yield transport
-
-
-def put(transport: ZenohTransport, frame: Frame) -> None:
-    wire = {**frame, "v": 1}
-    transport.publish(keys.monitor(frame["game"]), msgpack.packb(wire, use_bin_type=True))
-
-
-def announced(transport: ZenohTransport, header: Frame) -> str:
-    put(transport, header)
-    return str(header["game"])
-
-
 def cycle_shown(page: Page, cycle: int) -> None:
     page.wait_for_function(
         f"document.querySelector('#cycle').textContent === '{cycle}'", timeout=WAIT_MS
@@ -145,7 +122,7 @@ def test_a_forged_result_live_runs_no_script_and_freezes_nothing(page: Page) -> 
         with MonitorServer(source=source) as server:
             page.goto(server.url)
             # the header again until the monitor has it (it subscribes as it starts)
-            wait_for(lambda: announced(forger, header) in server.hub.games, "the header")
+            wait_for(lambda: put(forger, header) in server.hub.games, "the header")
             for frame in steps[:10]:
                 put(forger, frame)
             cycle_shown(page, 10)
