@@ -12,6 +12,7 @@ robot ends on its game cell; the game is `simulate`'s.
 
 from __future__ import annotations
 
+import queue
 import re
 import signal
 import subprocess
@@ -19,11 +20,15 @@ import time
 from pathlib import Path
 
 import pytest
-from process_cases import expected_trace
+from process_cases import expected_trace, wait_for
 from test_hardware_faults import NAMES, Lab, drained, reports, robots_stand, trace_lines
 
 from chaincatch.deploy.hardware_play import read_url
 from chaincatch.deploy.processes import Process, chaincatch_argv, free_port, spawn
+from chaincatch.protocol import keys
+from chaincatch.protocol.messages import CycleGoal, decode
+from chaincatch.protocol.transport import Inbox, Received, next_event
+from chaincatch.protocol.zenoh_transport import ZenohTransport
 
 pytestmark = pytest.mark.integration
 
@@ -64,6 +69,25 @@ class RadioLab(Lab):
         return gateway, coordinator
 
 
+def goals(transport: ZenohTransport, game: str) -> Inbox:
+    """The coordinator's goals to the gateway, in an inbox as they come."""
+    inbox: Inbox = queue.SimpleQueue()
+    transport.subscribe(keys.gateway_goal(game), inbox)
+    return inbox
+
+
+def wait_for_goal(goals: Inbox, game: str, cycle: int) -> None:
+    """Until the coordinator's goal of `cycle` is out: that cycle's moves are on their way."""
+
+    def out() -> bool:
+        while (event := next_event(goals, 0)) is not None:
+            if isinstance(event, Received) and decode(CycleGoal, event.payload, game).step >= cycle:
+                return True
+        return False
+
+    wait_for(out, f"the goal of cycle {cycle}", 30)
+
+
 def test_a_radio_killed_mid_game_and_started_again_brings_every_robot_to_its_game_cell(
     tmp_path: Path,
 ) -> None:
@@ -71,10 +95,11 @@ def test_a_radio_killed_mid_game_and_started_again_brings_every_robot_to_its_gam
     try:
         lab.router()
         transport, inbox = reports(lab.endpoint, lab.game)
+        moves = goals(transport, lab.game)
         first = lab.radio("radio-1")
         gateway, coordinator = lab.rest()
         seen = drained(inbox, lab.game, until=KILL_AFTER, wait=60)
-        time.sleep(0.02)  # the next cycle's moves are on their way
+        wait_for_goal(moves, lab.game, KILL_AFTER + 1)
         lab.kill(first)
         time.sleep(RADIO_GONE_S)
         second = lab.radio("radio-2")
