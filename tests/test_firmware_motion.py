@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import math
 import random
-import time
 from collections.abc import Iterator
 
 import pytest
@@ -149,11 +148,13 @@ def test_at_rest_the_mcu_sleeps_but_to_feed_its_watchdog() -> None:
         assert len(read_exactly(sim, 4, 5.0)) == 4
         sim.write(encode_grid(GridStart(1, 10, 10, "chain", 0)))
         assert read_exactly(sim, 8, 5.0) == encode_grid(GridStarted(1, 10, 10))
-        before = after = sim.ask_stats()
-        deadline = time.monotonic() + 10.0
-        while after.sim_s < before.sim_s + 2.0 and time.monotonic() < deadline:
-            after = sim.ask_stats()
-        assert after.sim_s >= before.sim_s + 2.0, after
+        before = sim.ask_stats()
+
+        def two_simulated_seconds_on() -> SimStats | None:
+            stats = sim.ask_stats()
+            return stats if stats.sim_s >= before.sim_s + 2.0 else None
+
+        after = wait_for(two_simulated_seconds_on, "2 s of simulated time at rest", 10.0)
         idle = idle_between(before, after)
         print(f"idle at rest: {idle:.4%}")
         assert idle > 0.999, idle

@@ -274,11 +274,18 @@ def test_agents_that_stay_play_game_after_game_even_past_a_coordinator_lost(
 
         lost = CoordinatorThread(bus, params, crash_at_cycle_2)
         lost.thread.join(30)
-        deadline, said = time.monotonic() + 10, ""  # past the grace: they wait for the next
-        while said.count("waiting for the next game") < 2 * len(names):
-            assert time.monotonic() < deadline, said
-            time.sleep(0.05)
-            said += capsys.readouterr().err
+        said: list[str] = []  # each read of capsys gives what came since the last one
+
+        def every_agent_waits_for_the_next_game() -> bool:  # past the grace: they wait on
+            said.append(capsys.readouterr().err)
+            return "".join(said).count("waiting for the next game") >= 2 * len(names)
+
+        wait_for(
+            every_agent_waits_for_the_next_game,
+            lambda: f"every agent to wait for the next game; they said: {''.join(said)}",
+            10,
+            every=0.05,
+        )
         third = CoordinatorThread(bus, params)
         third.thread.join(30)
     finally:
