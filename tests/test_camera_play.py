@@ -21,7 +21,7 @@ from typing import Any
 
 import pytest
 from camera_cases import pose_errors
-from process_cases import expected_trace
+from process_cases import expected_trace, wait_for
 from test_bad_input import GUARD
 from test_hardware_faults import final_positions
 
@@ -177,13 +177,17 @@ def observed_steps(trace: Path) -> int:
 @pytest.mark.integration
 def test_a_camera_killed_mid_game_is_a_warning_and_the_game_goes_on(tmp_path: Path) -> None:
     play = spawn(play_argv(tmp_path, "--camera", "synthetic"), tmp_path / "play.log")
+
+    def camera_seen() -> int | None:
+        if observed_steps(tmp_path / "trace.jsonl") < 2:  # the camera has not been seen yet
+            return None
+        return camera_pid(play.pid)
+
+    def awaited() -> str:
+        return f"the camera, seen in the trace ({(tmp_path / 'play.log').read_text()[-3000:]})"
+
     try:
-        deadline, pid = time.monotonic() + 120, None
-        while pid is None and time.monotonic() < deadline and play.poll() is None:
-            if observed_steps(tmp_path / "trace.jsonl") >= 2:  # the camera has been seen
-                pid = camera_pid(play.pid)
-            time.sleep(0.05)
-        assert pid is not None, (tmp_path / "play.log").read_text()[-3000:]
+        pid = wait_for(camera_seen, awaited, 120, every=0.05, while_running=play)
         os.kill(pid, signal.SIGKILL)
         assert play.wait(timeout=180) == 0, (tmp_path / "play.log").read_text()[-3000:]
     finally:
