@@ -1,6 +1,6 @@
 """Helpers of the monitor tests: a real `chaincatch play` game to follow, a Zenoh session
-of our own that publishes monitor frames (`publisher`, `put`), and the headless Chromium
-fixtures (`browser`, `page`: a page that fails its test if it raised, or if anything opened
+of our own that publishes monitor frames (`publisher`, `put`) to a monitor that follows
+them live (`live_monitor`), and the headless Chromium fixtures (`browser`, `page`: a page that fails its test if it raised, or if anything opened
 a dialog on it)."""
 
 from __future__ import annotations
@@ -15,10 +15,13 @@ from typing import TYPE_CHECKING
 
 import msgpack
 import pytest
+from process_cases import router, wait_for
 
 from chaincatch.deploy.processes import chaincatch_argv
 from chaincatch.monitor.browser import CHROMIUM, launch
 from chaincatch.monitor.frames import Frame
+from chaincatch.monitor.server import MonitorServer
+from chaincatch.monitor.zenoh_live import LiveSource, open_live_source
 from chaincatch.protocol import keys
 from chaincatch.protocol.zconfig import ZenohOptions, build_config
 from chaincatch.protocol.zenoh_transport import ZenohTransport
@@ -49,6 +52,22 @@ def put(transport: ZenohTransport, frame: Frame) -> str:
     packed = msgpack.packb({**frame, "v": 1}, use_bin_type=True)
     transport.publish(keys.monitor(frame["game"]), packed)
     return str(frame["game"])
+
+
+@contextmanager
+def live_monitor(
+    page: Page, header: Frame
+) -> Iterator[tuple[ZenohTransport, MonitorServer, LiveSource]]:
+    """A router; a monitor server that follows the game of `header` live, `page` on it; and
+    a `publisher` of that game's frames, whose header the monitor has: (publisher, server,
+    the server's live source)."""
+    with router() as endpoint, publisher(endpoint) as transport:
+        source = open_live_source(ZenohOptions(connect=(endpoint,)), str(header["game"]))
+        with MonitorServer(source=source) as server:
+            page.goto(server.url)
+            # the header again until the monitor has it (it subscribes as it starts)
+            wait_for(lambda: put(transport, header) in server.hub.games, "the header")
+            yield transport, server, source
 
 
 @dataclass

@@ -12,17 +12,13 @@ import io
 from typing import TYPE_CHECKING
 
 import pytest
-from monitor_cases import BROWSER, browser_fixture, page_fixture, publisher, put  # noqa: F401
-from process_cases import router, wait_for
+from monitor_cases import BROWSER, browser_fixture, live_monitor, page_fixture, put  # noqa: F401
 from synthetic import synthetic_game
 
 from chaincatch.deploy.processes import free_port
 from chaincatch.monitor.frames import Frame
-from chaincatch.monitor.server import MonitorServer
-from chaincatch.monitor.zenoh_live import open_live_source
 from chaincatch.protocol import keys
 from chaincatch.protocol.messages import CameraImage, ObservedPoses, RobotPose, encode
-from chaincatch.protocol.zconfig import ZenohOptions
 
 if TYPE_CHECKING:
     from playwright.sync_api import Page
@@ -52,35 +48,31 @@ def test_the_page_shows_the_observed_poses_and_the_cameras_frame(page: Page) -> 
     game = f"camera-{free_port()}"
     frames = [{**f, "game": game} for f in synthetic_game(agents=4, width=16, height=16, steps=6)]
     names = [a["name"] for a in frames[0]["agents"]]
-    with router() as endpoint, publisher(endpoint) as camera:
-        source = open_live_source(ZenohOptions(connect=(endpoint,)), game)
-        with MonitorServer(source=source) as server:
-            page.goto(server.url)
-            wait_for(lambda: put(camera, frames[0]) in server.hub.games, "header")
-            for frame in frames[1:4]:
-                put(camera, frame)
-            page.wait_for_function(
-                "document.querySelector('#cycle').textContent === '3'", timeout=WAIT_MS
-            )
-            not_a_jpeg = CameraImage(game, 6, 0.2, b"<svg onload=alert(1)>")
-            camera.publish(keys.camera_image(game), encode(not_a_jpeg))
-            camera.publish(keys.camera_poses(game), encode(poses_of(frames[3], names, game)))
-            camera.publish(keys.camera_image(game), encode(CameraImage(game, 7, 0.25, jpeg())))
-            page.wait_for_selector("#camera-card", state="visible", timeout=WAIT_MS)
-            page.wait_for_function(
-                "document.querySelector('#camera').naturalWidth === 64", timeout=WAIT_MS
-            )
-            assert "frame 7" in (page.text_content("#camera-caption") or "")
-            page.wait_for_function(
-                "document.querySelector('#robots tr[data-agent-id=\"0\"] td.seen')"
-                ".textContent !== ''",
-                timeout=WAIT_MS,
-            )
-            seen = page.eval_on_selector_all(
-                "#robots td.seen", "cells => cells.map(c => [c.textContent, c.className])"
-            )
-            x0, y0 = frames[3]["positions"][0]
-            assert seen[0] == [f"{x0 + 0.5:.1f}, {y0 + 0.5:.1f}", "seen "]
-            assert seen[1][1] == "seen stray" and seen[2] == ["not seen", "seen unseen"]
-            assert server.hub.rejected_frames + source.rejected == 1  # the one not a JPEG
-            assert page.locator("#robots th.seen").is_visible()
+    with live_monitor(page, frames[0]) as (camera, server, source):
+        for frame in frames[1:4]:
+            put(camera, frame)
+        page.wait_for_function(
+            "document.querySelector('#cycle').textContent === '3'", timeout=WAIT_MS
+        )
+        not_a_jpeg = CameraImage(game, 6, 0.2, b"<svg onload=alert(1)>")
+        camera.publish(keys.camera_image(game), encode(not_a_jpeg))
+        camera.publish(keys.camera_poses(game), encode(poses_of(frames[3], names, game)))
+        camera.publish(keys.camera_image(game), encode(CameraImage(game, 7, 0.25, jpeg())))
+        page.wait_for_selector("#camera-card", state="visible", timeout=WAIT_MS)
+        page.wait_for_function(
+            "document.querySelector('#camera').naturalWidth === 64", timeout=WAIT_MS
+        )
+        assert "frame 7" in (page.text_content("#camera-caption") or "")
+        page.wait_for_function(
+            "document.querySelector('#robots tr[data-agent-id=\"0\"] td.seen')"
+            ".textContent !== ''",
+            timeout=WAIT_MS,
+        )
+        seen = page.eval_on_selector_all(
+            "#robots td.seen", "cells => cells.map(c => [c.textContent, c.className])"
+        )
+        x0, y0 = frames[3]["positions"][0]
+        assert seen[0] == [f"{x0 + 0.5:.1f}, {y0 + 0.5:.1f}", "seen "]
+        assert seen[1][1] == "seen stray" and seen[2] == ["not seen", "seen unseen"]
+        assert server.hub.rejected_frames + source.rejected == 1  # the one not a JPEG
+        assert page.locator("#robots th.seen").is_visible()

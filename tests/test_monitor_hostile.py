@@ -14,16 +14,14 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import pytest
-from monitor_cases import BROWSER, browser_fixture, page_fixture, publisher, put  # noqa: F401
-from process_cases import router, run_cli, wait_for
+from monitor_cases import BROWSER, browser_fixture, live_monitor, page_fixture, put  # noqa: F401
+from process_cases import run_cli, wait_for
 from synthetic import synthetic_game, write_trace
 
 from chaincatch.deploy.processes import free_port
 from chaincatch.monitor.frames import Frame
 from chaincatch.monitor.replay import Trace, TraceError, compact_trace, read_trace
 from chaincatch.monitor.server import MonitorServer
-from chaincatch.monitor.zenoh_live import open_live_source
-from chaincatch.protocol.zconfig import ZenohOptions
 
 if TYPE_CHECKING:
     from playwright.sync_api import Page
@@ -117,24 +115,19 @@ def test_a_forged_result_live_runs_no_script_and_freezes_nothing(page: Page) -> 
     game_id = f"forged-{free_port()}"
     frames = game(game_id, steps=30)
     header, steps, result = frames[0], frames[1:-1], frames[-1]
-    with router() as endpoint, publisher(endpoint) as forger:
-        source = open_live_source(ZenohOptions(connect=(endpoint,)), game_id)
-        with MonitorServer(source=source) as server:
-            page.goto(server.url)
-            # the header again until the monitor has it (it subscribes as it starts)
-            wait_for(lambda: put(forger, header) in server.hub.games, "the header")
-            for frame in steps[:10]:
-                put(forger, frame)
-            cycle_shown(page, 10)
-            for forged in forged_results(result, 10):
-                put(forger, forged)
-            wait_for(lambda: server.hub.rejected_frames >= 1, "the markup result refused")
-            for frame in steps[10:]:
-                put(forger, frame)
-            cycle_shown(page, steps[-1]["step"])  # every real step after the forgery drawn
-            assert page.locator("#result").is_hidden()
-            put(forger, result)
-            page.wait_for_selector("#result", state="visible", timeout=WAIT_MS)
-            assert json.dumps(result["steps"]) in page.inner_text("#result")
-            ran_no_script(page)
-            assert server.hub.games[game_id].result == result
+    with live_monitor(page, header) as (forger, server, _):
+        for frame in steps[:10]:
+            put(forger, frame)
+        cycle_shown(page, 10)
+        for forged in forged_results(result, 10):
+            put(forger, forged)
+        wait_for(lambda: server.hub.rejected_frames >= 1, "the markup result refused")
+        for frame in steps[10:]:
+            put(forger, frame)
+        cycle_shown(page, steps[-1]["step"])  # every real step after the forgery drawn
+        assert page.locator("#result").is_hidden()
+        put(forger, result)
+        page.wait_for_selector("#result", state="visible", timeout=WAIT_MS)
+        assert json.dumps(result["steps"]) in page.inner_text("#result")
+        ran_no_script(page)
+        assert server.hub.games[game_id].result == result
