@@ -120,3 +120,13 @@ def pose_errors(
         (x, y), centre = poses[name], (final[i][0] + 0.5, final[i][1] + 0.5)
         errors[name] = (math.dist((x, y), centre), max(abs(x - centre[0]), abs(y - centre[1])))
     return errors
+
+
+def said_of(errors: dict[str, tuple[float, float]]) -> str:
+    """`pose_errors` in a line for the test's report: their mean and worst, each robot's."""
+    straight = [e for e, _ in errors.values()]
+    return (
+        f"final pose error mean {sum(straight) / len(straight):.3f} cell, worst "
+        f"{max(straight):.3f}, worst along an axis {max(a for _, a in errors.values()):.3f} "
+        f"({ {n: round(e, 3) for n, (e, _) in errors.items()} })"
+    )

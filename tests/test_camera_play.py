@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from camera_cases import pose_errors
+from camera_cases import pose_errors, said_of
 from process_cases import expected_trace, wait_for
 from test_bad_input import GUARD
 from test_hardware_faults import final_positions
@@ -108,10 +108,7 @@ def errors_at_the_end(tmp: Path) -> dict[str, tuple[float, float]]:
 
 
 def report(what: str, errors: dict[str, tuple[float, float]], seconds: float) -> None:
-    straight = [e for e, _ in errors.values()]
-    print(f"\n{what}: final pose error mean {sum(straight) / len(straight):.3f} cell, worst "
-          f"{max(straight):.3f} (along an axis {max(a for _, a in errors.values()):.3f}); "
-          f"play took {seconds:.1f} s")  # fmt: skip
+    print(f"\n{what}: {said_of(errors)}; play took {seconds:.1f} s")
 
 
 def played(tmp: Path, *extra: str) -> tuple[subprocess.CompletedProcess[str], float]:

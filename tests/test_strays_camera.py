@@ -25,7 +25,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
-from camera_cases import pose_errors
+from camera_cases import pose_errors, said_of
 from process_cases import expected_trace
 from test_hardware_faults import NAMES, Lab, final_positions
 
@@ -141,10 +141,7 @@ def _nothing() -> Iterator[list[int]]:
 
 
 def report(what: str, errors: dict[str, tuple[float, float]], strays: str) -> None:
-    straight = [e for e, _ in errors.values()]
-    print(f"\n{what}: final pose error mean {sum(straight) / len(straight):.3f} cell, worst "
-          f"{max(straight):.3f}, worst along an axis {max(a for _, a in errors.values()):.3f} "
-          f"({ {n: round(e, 3) for n, (e, _) in errors.items()} }); {strays}")  # fmt: skip
+    print(f"\n{what}: {said_of(errors)}; {strays}")
 
 
 def test_drifting_firebirds_drift_off_their_cells_without_a_camera(tmp_path: Path) -> None:
