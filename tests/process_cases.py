@@ -3,7 +3,7 @@
 They start and stop processes through `chaincatch.deploy.processes` (the one place that
 does: `chaincatch_argv`, `stop`'s SIGINT then SIGKILL after a grace), adding only what a
 test needs on top, such as the output in pipes (`run_cli`, `started`) or the game a test
-expects (`expected_trace`, `simulate`'s). `wait_for` is the tests' one poller: every wait
+expects (`expected_game`, `simulate`'s). `wait_for` is the tests' one poller: every wait
 for a condition, with a deadline, goes through it.
 """
 
@@ -18,7 +18,7 @@ import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager, suppress
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, NamedTuple, TypeVar
 
 from chaincatch.deploy.processes import (
     GRACE,
@@ -87,13 +87,36 @@ def run_cli(
     )
 
 
-def expected_trace(folder: Path, *options: str, name: str = "simulated.jsonl") -> Path:
-    """`chaincatch simulate OPTIONS... --trace folder/name` run to its end: that trace, the
-    game a test's processes must play (byte for byte: the same options give the same game)."""
+class Simulated(NamedTuple):
+    """The game `simulate` plays: its trace, and its result as `--json` prints it."""
+
+    trace: Path
+    result: str
+
+
+def expected_game(folder: Path, *options: str, name: str = "simulated.jsonl") -> Simulated:
+    """`chaincatch simulate OPTIONS... --json --trace folder/name` run to its end: the game a
+    test's processes must play (byte for byte: the same options give the same game)."""
     trace = folder / name
-    done = run_cli("simulate", *options, "--trace", str(trace), timeout=120)
+    done = run_cli("simulate", *options, "--json", "--trace", str(trace), timeout=120)
     assert done.returncode == 0, done.stderr[-3000:]
-    return trace
+    return Simulated(trace, done.stdout)
+
+
+def expected_trace(folder: Path, *options: str, name: str = "simulated.jsonl") -> Path:
+    """`expected_game`'s trace."""
+    return expected_game(folder, *options, name=name).trace
+
+
+def same_game_as_simulate(
+    played: subprocess.CompletedProcess[str], trace: Path, *options: str
+) -> None:
+    """`played` (`chaincatch play OPTIONS... --json --trace TRACE`, or the like, run to its
+    end) played simulate's game: the same trace, byte for byte, and the same result line."""
+    assert played.returncode == 0, played.stderr[-3000:]
+    expected = expected_game(trace.parent, *options, name=f"simulated-{trace.name}")
+    assert trace.read_bytes() == expected.trace.read_bytes()
+    assert played.stdout == expected.result
 
 
 @contextmanager

@@ -8,7 +8,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from process_cases import run_cli
+from process_cases import expected_game
 
 from chaincatch.deploy.hardware_play import read_url, robots_toml
 from chaincatch.deploy.processes import Process, chaincatch_argv, free_port, spawn, stop
@@ -66,10 +66,8 @@ def test_a_coordinator_in_hardware_mode_waits_for_the_robots_and_plays_simulates
                     pipe.close()
     assert coordinator.returncode == 0, err.decode()[-2000:]
     assert all(code == 0 for code in codes[:-1] if code is not None), codes
-    simulated = run_cli(
-        "simulate", *GAME, "--json", "--trace", str(tmp_path / "sim.jsonl"), timeout=120, check=True
-    )
-    assert json.loads(out) == json.loads(simulated.stdout)
-    assert (tmp_path / "hw.jsonl").read_bytes() == (tmp_path / "sim.jsonl").read_bytes()
+    simulated = expected_game(tmp_path, *GAME)
+    assert json.loads(out) == json.loads(simulated.result)
+    assert (tmp_path / "hw.jsonl").read_bytes() == simulated.trace.read_bytes()
     steps = json.loads(out)["steps"]
     assert f"hardware: {steps} cycle(s), {steps} reported, 0 without a report" in err.decode()

@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from process_cases import run_cli, wait_for
+from process_cases import expected_game, wait_for
 
 from chaincatch.coordinator.journal import read_journal
 from chaincatch.deploy.hardware_play import read_url, robots_toml
@@ -163,9 +163,8 @@ def drained(
 
 
 def simulated(tmp: Path) -> tuple[dict[str, Any], str]:
-    expected = tmp / "simulated.jsonl"
-    done = run_cli("simulate", *GAME, "--json", "--trace", str(expected), timeout=120, check=True)
-    return json.loads(done.stdout), expected.read_text()
+    game = expected_game(tmp, *GAME)
+    return json.loads(game.result), game.trace.read_text()
 
 
 def trace_lines(trace: Path) -> dict[int, dict[str, Any]]:

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 from mcap_cases import check_against_trace, on, read_mcap, trace_lines
-from process_cases import interrupt_after_steps, run_cli
+from process_cases import interrupt_after_steps, run_cli, same_game_as_simulate
 
 from chaincatch.deploy.processes import chaincatch_argv
 
@@ -52,11 +52,7 @@ def test_a_hardware_game_is_the_game_simulate_plays(tmp_path: Path, game: list[s
         "--mcap",
         str(mcap),
     )
-    assert played.returncode == 0, played.stderr
-    simulated = run_cli("simulate", *game, "--json", "--trace", str(tmp_path / "sim.jsonl"))
-    assert simulated.returncode == 0, simulated.stderr
-    assert (tmp_path / "hw.jsonl").read_bytes() == (tmp_path / "sim.jsonl").read_bytes()
-    assert played.stdout == simulated.stdout
+    same_game_as_simulate(played, tmp_path / "hw.jsonl", *game)
     assert json.loads(played.stdout)["finished"]
     barrier = next(line for line in played.stderr.splitlines() if line.startswith("hardware:"))
     steps = json.loads(played.stdout)["steps"]

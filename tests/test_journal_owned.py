@@ -19,7 +19,7 @@ from typing import Any
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from process_cases import run_cli, wait_for
+from process_cases import expected_trace, run_cli, wait_for
 
 from chaincatch.coordinator.engine import cycles, start_game
 from chaincatch.coordinator.journal import JournalError, JournalFile
@@ -279,9 +279,8 @@ def test_a_game_over_whose_trace_lacks_its_result_gets_it_from_the_journal(
     same_game = ["--agents", "3", "--seed", "5", "--width", "20", "--height", "20",
                  "--max-steps", "60"]  # fmt: skip
     assert " ".join(same_game) in " ".join(argv)
-    simulated = run_cli("simulate", *same_game, "--trace", str(tmp_path / "whole.jsonl"))
-    assert simulated.returncode == 0, simulated.stderr
-    whole = (tmp_path / "whole.jsonl").read_text().splitlines(keepends=True)
+    simulated = expected_trace(tmp_path, *same_game, name="whole.jsonl")
+    whole = simulated.read_text().splitlines(keepends=True)
     kept = "".join(whole[: -math.ceil(lost)])
     torn = whole[-1][: int(len(whole[-1]) * (1 - lost))] if lost < 1 else ""
     (tmp_path / "game.jsonl").write_text(kept + torn)

@@ -9,7 +9,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from process_cases import run_cli
+from process_cases import expected_game, run_cli
 
 from chaincatch.deploy.hardware_play import robots_toml
 from chaincatch.deploy.processes import chaincatch_argv, free_port
@@ -68,12 +68,9 @@ def test_a_deployment_with_an_emulated_radio_plays_simulates_game_through_the_ga
     launched = launch_one_game(plan)
     assert launched.returncode == 0, launched.stderr[-3000:]
     options = [f"--{key}={value}" for key, value in GAME.items()]
-    simulated = run_cli(
-        "simulate", "--agents", "4", *options, "--json", "--trace", str(tmp_path / "sim.jsonl"),
-        timeout=120, check=True,
-    )  # fmt: skip
-    assert json.loads(launched.stdout) == json.loads(simulated.stdout)
-    assert (tmp_path / "launch.1.jsonl").read_bytes() == (tmp_path / "sim.jsonl").read_bytes()
+    simulated = expected_game(tmp_path, "--agents", "4", *options)
+    assert json.loads(launched.stdout) == json.loads(simulated.result)
+    assert (tmp_path / "launch.1.jsonl").read_bytes() == simulated.trace.read_bytes()
     steps = json.loads(launched.stdout)["steps"]
     # the coordinator waited for the gateway's report of every cycle
     assert f"hardware: {steps} cycle(s), {steps} reported, 0 without a report" in launched.stderr

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 from mcap_cases import read_mcap
-from process_cases import run_cli
+from process_cases import run_cli, same_game_as_simulate
 
 from chaincatch.cli import build_parser
 from chaincatch.deploy.play_cli import pace
@@ -26,16 +26,12 @@ RATE = 20.0
 def test_a_paced_game_is_the_same_game_with_cycles_at_least_one_period_apart(
     tmp_path: Path,
 ) -> None:
-    paced, plain = tmp_path / "paced.jsonl", tmp_path / "simulate.jsonl"
+    paced = tmp_path / "paced.jsonl"
     mcap = tmp_path / "paced.mcap"
     played = run_cli(
         "play", *GAME, "--rate", f"{RATE:g}", "--trace", str(paced), "--mcap", str(mcap), "--json"
     )
-    assert played.returncode == 0, played.stderr
-    simulated = run_cli("simulate", *GAME, "--trace", str(plain), "--json")
-    assert simulated.returncode == 0, simulated.stderr
-    assert played.stdout == simulated.stdout
-    assert paced.read_bytes() == plain.read_bytes()
+    same_game_as_simulate(played, paced, *GAME)
     times = [m.log_time for m in read_mcap(mcap) if m.topic == "/state"][1:]  # cycles 1..30
     assert len(times) == 30
     period = 1e9 / RATE

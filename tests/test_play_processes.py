@@ -13,7 +13,13 @@ import time
 from pathlib import Path
 
 import pytest
-from process_cases import interrupt_after_steps, run_cli, started
+from process_cases import (
+    expected_trace,
+    interrupt_after_steps,
+    run_cli,
+    same_game_as_simulate,
+    started,
+)
 
 from chaincatch.deploy.processes import chaincatch_argv
 
@@ -70,12 +76,7 @@ CASES = [
 @pytest.mark.parametrize("game", CASES, ids=lambda g: "-".join(g[1::2][:4]))
 def test_play_writes_the_trace_and_result_of_simulate(tmp_path: Path, game: list[str]) -> None:
     played = run_cli("play", *game, "--json", "--trace", str(tmp_path / "play.jsonl"))
-    assert played.returncode == 0, played.stderr
-    simulated = run_cli("simulate", *game, "--json", "--trace", str(tmp_path / "sim.jsonl"))
-    assert simulated.returncode == 0, simulated.stderr
-    assert (tmp_path / "play.jsonl").read_bytes() == (tmp_path / "sim.jsonl").read_bytes()
-    assert json.loads(played.stdout) == json.loads(simulated.stdout)
-    assert played.stdout == simulated.stdout
+    same_game_as_simulate(played, tmp_path / "play.jsonl", *game)
 
 
 def test_play_stops_cleanly_on_sigint(tmp_path: Path) -> None:
@@ -98,9 +99,7 @@ def test_play_runs_100_agents_on_this_machine(tmp_path: Path) -> None:
     game = ["--agents", "100", "--seed", "7", "--max-steps", "30"]
     played = run_cli("play", *game, "--json", "--trace", str(tmp_path / "p.jsonl"), timeout=400)
     assert played.returncode == 0, played.stderr[-2000:]
-    simulated = run_cli("simulate", *game, "--trace", str(tmp_path / "s.jsonl"))
-    assert simulated.returncode == 0, simulated.stderr
-    assert (tmp_path / "p.jsonl").read_bytes() == (tmp_path / "s.jsonl").read_bytes()
+    assert (tmp_path / "p.jsonl").read_bytes() == expected_trace(tmp_path, *game).read_bytes()
 
 
 def test_play_with_monitor_serves_the_game_until_sigint() -> None:

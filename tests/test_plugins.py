@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 import pytest
 from gamecases import state
-from process_cases import run_cli, wait_for
+from process_cases import run_cli, same_game_as_simulate, wait_for
 
 from chaincatch.agent import plugins
 from chaincatch.agent import strategies as S
@@ -126,10 +126,7 @@ def test_play_with_a_plugin_that_does_not_load_stops_before_starting(tmp_path: P
 def test_play_with_a_plugin_is_the_game_of_simulate(tmp_path: Path) -> None:
     game = ["--agents", "5", "--seed", "2", "--max-steps", "60", "--escapee", sample("naive_terms")]
     played = run_cli("play", *game, "--json", "--trace", str(tmp_path / "play.jsonl"))
-    assert played.returncode == 0, played.stderr
-    simulated = run_cli("simulate", *game, "--json", "--trace", str(tmp_path / "sim.jsonl"))
-    assert (tmp_path / "play.jsonl").read_bytes() == (tmp_path / "sim.jsonl").read_bytes()
-    assert played.stdout == simulated.stdout
+    same_game_as_simulate(played, tmp_path / "play.jsonl", *game)
 
 
 @pytest.mark.integration

@@ -1,15 +1,17 @@
 """The tests' one poller, `process_cases.wait_for`: it gives back what it waited for, and
 fails saying what that was, at its deadline or as soon as the process it watches is gone.
-And `one_error_line`, the check of a bad input's one line."""
+And `one_error_line`, the check of a bad input's one line; `same_game_as_simulate`, the
+check that a game played is simulate's."""
 
 from __future__ import annotations
 
 import subprocess
 import sys
 from itertools import count
+from pathlib import Path
 
 import pytest
-from process_cases import one_error_line, wait_for
+from process_cases import expected_game, one_error_line, same_game_as_simulate, wait_for
 
 
 def test_it_returns_the_first_true_value_of_the_condition() -> None:
@@ -81,3 +83,19 @@ def test_one_error_line_fails_on_anything_else(
 ) -> None:
     with pytest.raises(AssertionError):
         one_error_line(stderr, *words, among=among)
+
+
+@pytest.mark.process
+def test_same_game_as_simulate_holds_for_simulates_game_and_for_no_other(tmp_path: Path) -> None:
+    game = ["--agents", "3", "--max-steps", "4", "--seed", "2"]
+    simulated = expected_game(tmp_path, *game, name="played.jsonl")
+    played = subprocess.CompletedProcess(["play"], 0, simulated.result, "")
+    same_game_as_simulate(played, simulated.trace, *game)
+    said_otherwise = subprocess.CompletedProcess(["play"], 0, simulated.result + " ", "")
+    with pytest.raises(AssertionError):  # the same trace, another result line
+        same_game_as_simulate(said_otherwise, simulated.trace, *game)
+    with pytest.raises(AssertionError):  # a game that did not end well
+        same_game_as_simulate(subprocess.CompletedProcess(["play"], 1, "", ""), simulated.trace)
+    simulated.trace.write_bytes(simulated.trace.read_bytes().replace(b"}", b" }", 1))
+    with pytest.raises(AssertionError):  # a byte off in the trace
+        same_game_as_simulate(played, simulated.trace, *game)

@@ -22,7 +22,14 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from process_cases import run_cli, step_lines, wait_for, wait_for_port
+from process_cases import (
+    expected_game,
+    run_cli,
+    same_game_as_simulate,
+    step_lines,
+    wait_for,
+    wait_for_port,
+)
 
 from chaincatch.deploy.processes import chaincatch_argv, free_port
 from chaincatch.protocol import keys
@@ -273,13 +280,8 @@ def test_the_secured_game_equals_simulate_while_robot_b_attacks(lab: Lab, tmp_pa
 
 def test_play_secure_is_the_simulated_game_over_tls_and_the_access_rules(tmp_path: Path) -> None:
     game = ["--agents", "5", "--seed", "8", "--width", "24", "--height", "24", "--max-steps", "80"]
-    simulate = run_cli(
-        "simulate", *game, "--json", "--trace", str(tmp_path / "sim.jsonl"), check=True
-    )
     played = run_cli("play", "--secure", *game, "--json", "--trace", str(tmp_path / "play.jsonl"))
-    assert played.returncode == 0, played.stderr
-    assert played.stdout == simulate.stdout
-    assert (tmp_path / "play.jsonl").read_bytes() == (tmp_path / "sim.jsonl").read_bytes()
+    same_game_as_simulate(played, tmp_path / "play.jsonl", *game)
     assert " on tls/127.0.0.1:" in played.stderr
 
 
@@ -287,9 +289,7 @@ def test_play_secure_with_robots_and_the_monitor_is_the_simulated_game(tmp_path:
     """`play --secure --hardware emulated --monitor`: the gateway joins with the gateway's
     credential, the page with the read-only monitor's, every link TLS through the rules."""
     game = ["--agents", "4", "--seed", "5", "--width", "20", "--height", "20", "--max-steps", "40"]
-    simulate = run_cli(
-        "simulate", *game, "--json", "--trace", str(tmp_path / "sim.jsonl"), check=True
-    )
+    simulate = expected_game(tmp_path, *game)
     argv = ["play", "--secure", "--hardware", "emulated", "--monitor", *game, "--json"]
     proc = subprocess.Popen(
         chaincatch_argv(*argv, "--trace", str(tmp_path / "play.jsonl")),
@@ -315,8 +315,8 @@ def test_play_secure_with_robots_and_the_monitor_is_the_simulated_game(tmp_path:
             proc.communicate()
     log = "".join(lines) + err
     assert proc.returncode == 0, log[-3000:]
-    assert out == simulate.stdout
-    assert (tmp_path / "play.jsonl").read_bytes() == (tmp_path / "sim.jsonl").read_bytes()
+    assert out == simulate.result
+    assert (tmp_path / "play.jsonl").read_bytes() == simulate.trace.read_bytes()
     steps = json.loads(out)["steps"]
     assert f"hardware: {steps} cycle(s), {steps} reported, 0 without a report" in log
     assert " on tls/127.0.0.1:" in log
