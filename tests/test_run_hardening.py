@@ -124,6 +124,16 @@ def cli(cwd: Path, *args: str, timeout: float = 60) -> subprocess.CompletedProce
     return run_cli(*args, timeout=timeout, cwd=cwd)
 
 
+def experiment(
+    plugin: Path, escapee: str, *options: str
+) -> tuple[subprocess.CompletedProcess[str], Path]:
+    """`chaincatch experiment` of GAMES, escapee `plug.py:ESCAPEE`, in the plugin's folder:
+    the run, and the folder of its outputs."""
+    out = plugin.parent / "run"
+    argv = ["experiment", *GAMES, "--escapees", f"plug.py:{escapee}", *options, "--out", str(out)]
+    return cli(plugin.parent, *argv), out
+
+
 # --- a plugin that ends its process is an error: exit code 2, one line naming it -------------
 
 
@@ -248,11 +258,7 @@ def test_an_exit_within_a_plugin_on_a_helper_thread_is_an_error_too() -> None:
 def test_a_worker_killed_as_by_the_oom_killer_is_noticed_and_its_game_played_again(
     plugin: Path,
 ) -> None:
-    out = plugin.parent / "run"
-    done = cli(
-        plugin.parent, "experiment", *GAMES, "--escapees", "plug.py:killed_once",
-        "--chains", "random,tagging-ends", "--jobs", "2", "--out", str(out),
-    )  # fmt: skip
+    done, out = experiment(plugin, "killed_once", "--chains", "random,tagging-ends", "--jobs", "2")
     assert done.returncode == 0, done.stderr
     assert (
         "was killed by SIGKILL (as the out-of-memory killer does) while playing experiment"
@@ -265,11 +271,7 @@ def test_a_worker_killed_as_by_the_oom_killer_is_noticed_and_its_game_played_aga
 def test_a_game_that_kills_its_worker_twice_is_one_line_and_the_rows_done_stay(
     plugin: Path,
 ) -> None:
-    out = plugin.parent / "run"
-    done = cli(
-        plugin.parent, "experiment", *GAMES, "--escapees", "plug.py:kills_at_5",
-        "--chains", "random,tagging-ends", "--jobs", "1", "--out", str(out),
-    )  # fmt: skip
+    done, out = experiment(plugin, "kills_at_5", "--chains", "random,tagging-ends", "--jobs", "1")
     assert done.returncode == 1, done.stderr
     last = done.stderr.splitlines()[-1]
     assert "Traceback" not in done.stderr
@@ -280,11 +282,7 @@ def test_a_game_that_kills_its_worker_twice_is_one_line_and_the_rows_done_stay(
 
 
 def test_a_plugin_error_in_a_worker_keeps_the_rows_and_says_so(plugin: Path) -> None:
-    out = plugin.parent / "run"
-    done = cli(
-        plugin.parent, "experiment", *GAMES, "--escapees", "plug.py:os_exit",
-        "--chains", "random", "--out", str(out),
-    )  # fmt: skip
+    done, _ = experiment(plugin, "os_exit", "--chains", "random")
     assert done.returncode == 2, done
     one_error_line(done.stderr, "called os._exit(0)", "games done are kept in")
 
