@@ -53,6 +53,12 @@ def process(
         yield proc
 
 
+def gateway_args(url: str, robots: Path, game: str, *network: str) -> list[str]:
+    """`chaincatch gateway`'s arguments: the radio at `url`, the robot file, the game, and
+    where its Zenoh session goes (`network`: --connect or --listen, and more)."""
+    return ["gateway", "--port", url, "--robots", str(robots), "--game", game, *network]
+
+
 def listen(endpoint: str, game: str) -> tuple[ZenohTransport, Inbox]:
     """A client session on `endpoint` with the gateway's report and health in one inbox."""
     transport = ZenohTransport.open(
@@ -179,18 +185,7 @@ def test_the_gateway_follows_a_coordinators_game_and_delivers_every_move(tmp_pat
         url = read_url(radio, 30)
         gateway = stack.enter_context(
             process(
-                [
-                    "gateway",
-                    "--port",
-                    url,
-                    "--robots",
-                    str(robots),
-                    "--game",
-                    game,
-                    "--connect",
-                    endpoint,
-                    "--verbose",
-                ],
+                gateway_args(url, robots, game, "--connect", endpoint, "--verbose"),
                 tmp_path / "gateway.log",
             )
         )
@@ -294,17 +289,7 @@ def test_the_gateway_stops_on_sigint_and_gives_up_on_a_game_nobody_plays(tmp_pat
         subprocess.PIPE,
     ) as radio:
         url = read_url(radio, 30)
-        base = [
-            "gateway",
-            "--port",
-            url,
-            "--robots",
-            str(robots),
-            "--game",
-            "nobody",
-            "--listen",
-            endpoint,
-        ]
+        base = gateway_args(url, robots, "nobody", "--listen", endpoint)
         with process(base, tmp_path / "gw1.log") as gateway:
             transport, _ = listen(endpoint, "nobody")
             with transport:  # it is up, asking for the start of a game nobody plays
