@@ -174,6 +174,12 @@ def finish(proc: subprocess.Popen[str], timeout: float = 120) -> tuple[int, str,
     return proc.returncode, out, err
 
 
+def game_id(options: Sequence[str]) -> str:
+    """A test id for the game of `options` (`--agents 5 --seed 2 ...`): its first four
+    values, `5-2-...`."""
+    return "-".join(options[1::2][:4])
+
+
 def trace_steps(trace: Path) -> int:
     """How many step lines a (possibly still growing) trace holds so far."""
     try:

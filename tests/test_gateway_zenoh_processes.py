@@ -141,18 +141,8 @@ def test_the_gateway_follows_a_coordinators_game_and_delivers_every_move(tmp_pat
     )  # the game outruns the robots here
     robots.write_text(text, encoding="utf-8")
     trace = tmp_path / "trace.jsonl"
-    game_args = [
-        "--agents",
-        "4",
-        "--width",
-        "20",
-        "--height",
-        "20",
-        "--seed",
-        "4",
-        "--max-steps",
-        "60",
-    ]
+    game_args = ["--agents", "4", "--width", "20", "--height", "20", "--seed", "4",
+                 "--max-steps", "60"]  # fmt: skip
     with ExitStack() as stack:
         router = stack.enter_context(
             process(["router", "--listen", endpoint], tmp_path / "router.log")

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 from mcap_cases import check_against_trace, on, read_mcap, trace_lines
-from process_cases import interrupt_after_steps, run_cli, same_game_as_simulate
+from process_cases import game_id, interrupt_after_steps, run_cli, same_game_as_simulate
 
 from chaincatch.deploy.processes import chaincatch_argv
 
@@ -19,26 +19,12 @@ pytestmark = pytest.mark.integration
 
 CASES = [
     ["--agents", "5", "--width", "20", "--height", "20", "--seed", "3"],
-    [
-        "--agents",
-        "4",
-        "--width",
-        "20",
-        "--height",
-        "20",
-        "--seed",
-        "2",
-        "--escapee",
-        "naive",
-        "--chain",
-        "variance",
-        "--max-steps",
-        "60",
-    ],
-]
+    ["--agents", "4", "--width", "20", "--height", "20", "--seed", "2", "--escapee", "naive",
+     "--chain", "variance", "--max-steps", "60"],
+]  # fmt: skip
 
 
-@pytest.mark.parametrize("game", CASES, ids=lambda g: "-".join(g[1::2][:4]))
+@pytest.mark.parametrize("game", CASES, ids=game_id)
 def test_a_hardware_game_is_the_game_simulate_plays(tmp_path: Path, game: list[str]) -> None:
     mcap = tmp_path / "hw.mcap"
     played = run_cli(

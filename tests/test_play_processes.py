@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 from process_cases import (
     expected_trace,
+    game_id,
     interrupt_after_steps,
     run_cli,
     same_game_as_simulate,
@@ -28,52 +29,17 @@ pytestmark = pytest.mark.integration
 
 CASES = [
     ["--agents", "6", "--seed", "1", "--max-steps", "150"],
-    [
-        "--agents",
-        "5",
-        "--seed",
-        "2",
-        "--escapee",
-        "naive",
-        "--chain",
-        "variance",
-        "--catch-by",
-        "any",
-        "--max-steps",
-        "120",
-        "--width",
-        "30",
-        "--height",
-        "30",
-    ],
+    ["--agents", "5", "--seed", "2", "--escapee", "naive", "--chain", "variance",
+     "--catch-by", "any", "--max-steps", "120", "--width", "30", "--height", "30"],
     ["--agents", "8", "--seed", "3", "--escapee", "k-circle-rotation", "--max-steps", "100"],
-    [
-        "--agents",
-        "4",
-        "--seed",
-        "4",
-        "--escapee",
-        "random",
-        "--chain",
-        "random",
-        "--max-steps",
-        "80",
-    ],
-    [
-        "--agents",
-        "6",
-        "--seed",
-        "5",
-        "--escapee",
-        "sliding-slope",
-        "--literal",
-        "--max-steps",
-        "100",
-    ],
-]
+    ["--agents", "4", "--seed", "4", "--escapee", "random", "--chain", "random",
+     "--max-steps", "80"],
+    ["--agents", "6", "--seed", "5", "--escapee", "sliding-slope", "--literal",
+     "--max-steps", "100"],
+]  # fmt: skip
 
 
-@pytest.mark.parametrize("game", CASES, ids=lambda g: "-".join(g[1::2][:4]))
+@pytest.mark.parametrize("game", CASES, ids=game_id)
 def test_play_writes_the_trace_and_result_of_simulate(tmp_path: Path, game: list[str]) -> None:
     played = run_cli("play", *game, "--json", "--trace", str(tmp_path / "play.jsonl"))
     same_game_as_simulate(played, tmp_path / "play.jsonl", *game)
