@@ -10,6 +10,7 @@ for a condition, with a deadline, goes through it.
 from __future__ import annotations
 
 import json
+import queue
 import signal
 import socket
 import subprocess
@@ -29,6 +30,7 @@ from chaincatch.deploy.processes import (
     spawn,
     stop,
 )
+from chaincatch.protocol.transport import Event, Inbox, Presence, Transport, next_event
 
 T = TypeVar("T")
 
@@ -62,6 +64,30 @@ def wait_for(
 
 def _said(what: str | Callable[[], str]) -> str:
     return what if isinstance(what, str) else what()
+
+
+def wait_for_event(
+    inbox: Inbox, matches: Callable[[Event], bool], what: str, timeout: float = 30.0
+) -> Event:
+    """`wait_for` an event of `inbox` that `matches` (those before it are read and dropped):
+    that event."""
+
+    def came() -> Event | None:
+        while (event := next_event(inbox, 0)) is not None:
+            if matches(event):
+                return event
+        return None
+
+    return wait_for(came, what, timeout)
+
+
+def wait_for_token(transport: Transport, key: str, timeout: float = 60.0) -> None:
+    """Until a liveliness token on `key` is alive: the process that holds it is up."""
+    presence: Inbox = queue.SimpleQueue()
+    transport.watch(key, presence)
+    wait_for_event(
+        presence, lambda e: isinstance(e, Presence) and e.alive, f"a token on {key}", timeout
+    )
 
 
 def run_cli(

@@ -11,7 +11,7 @@ from contextlib import ExitStack
 from pathlib import Path
 
 import pytest
-from process_cases import running
+from process_cases import running, wait_for_token
 
 from chaincatch.deploy.processes import chaincatch_argv, free_port
 from chaincatch.protocol import keys
@@ -24,7 +24,7 @@ from chaincatch.protocol.messages import (
     encode,
     kind_of,
 )
-from chaincatch.protocol.transport import Inbox, Presence, Received, next_event
+from chaincatch.protocol.transport import Inbox, Received, next_event
 from chaincatch.protocol.zconfig import ZenohOptions, build_config
 from chaincatch.protocol.zenoh_transport import ZenohTransport
 
@@ -45,17 +45,6 @@ def first(inbox: Inbox, wanted: type, timeout: float) -> tuple[object, float]:
             if kind == wanted.KIND:  # type: ignore[attr-defined]
                 return decode(wanted, event.payload, GAME), time.monotonic()
     raise AssertionError(f"no {wanted.__name__} within {timeout} s")
-
-
-def wait_for_token(transport: ZenohTransport, key: str, timeout: float = 60.0) -> None:
-    presence: Inbox = queue.SimpleQueue()
-    transport.watch(key, presence)
-    deadline = time.monotonic() + timeout
-    while (left := deadline - time.monotonic()) > 0:
-        event = next_event(presence, left)
-        if isinstance(event, Presence) and event.alive:
-            return
-    raise AssertionError(f"no token {key} within {timeout} s")
 
 
 def rejoin(transport: ZenohTransport, name: str) -> tuple[JoinReply, float]:

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from process_cases import running
+from process_cases import running, wait_for_token
 
 from chaincatch.coordinator.engine import simulate
 from chaincatch.coordinator.rules import Cycle
@@ -35,7 +35,7 @@ from chaincatch.protocol.keys import gateway_done as done_key
 from chaincatch.protocol.keys import gateway_health as health_key
 from chaincatch.protocol.messages import HealthReport, MovesReport, decode
 from chaincatch.protocol.params import make_params
-from chaincatch.protocol.transport import Inbox, Presence, Received, next_event
+from chaincatch.protocol.transport import Inbox, Received, next_event
 from chaincatch.protocol.zconfig import ZenohOptions, build_config
 from chaincatch.protocol.zenoh_transport import ZenohTransport
 
@@ -99,17 +99,6 @@ def reported(cycles: Iterator[int] | list[int]) -> Callable[[Seen], bool]:
 
 def reports_of(seen: list[MovesReport | HealthReport]) -> dict[int, MovesReport]:
     return {r.cycle: r for r in seen if isinstance(r, MovesReport)}
-
-
-def wait_for_gateway(transport: ZenohTransport, game: str, timeout_s: float = 60.0) -> None:
-    presence: Inbox = queue.SimpleQueue()
-    transport.watch(alive_key(game), presence)
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        event = next_event(presence, deadline - time.monotonic())
-        if isinstance(event, Presence) and event.alive:
-            return
-    raise AssertionError(f"the gateway of {game} did not appear within {timeout_s} s")
 
 
 def wait_exit(proc: subprocess.Popen[bytes], seconds: float) -> int | None:
@@ -179,7 +168,7 @@ def test_the_gateway_follows_a_coordinators_game_and_delivers_every_move(tmp_pat
                 tmp_path / "gateway.log",
             )
         )
-        wait_for_gateway(transport, game)  # else a fast game may be over before it listens
+        wait_for_token(transport, alive_key(game))  # else a fast game may be over before it listens
         agents = [
             stack.enter_context(
                 process(
@@ -283,7 +272,7 @@ def test_the_gateway_stops_on_sigint_and_gives_up_on_a_game_nobody_plays(tmp_pat
         with process(base, tmp_path / "gw1.log") as gateway:
             transport, _ = listen(endpoint, "nobody")
             with transport:  # it is up, asking for the start of a game nobody plays
-                wait_for_gateway(transport, "nobody")
+                wait_for_token(transport, alive_key("nobody"))
             assert gateway.poll() is None
             gateway.send_signal(signal.SIGINT)
             assert wait_exit(gateway, 10) == 0, (tmp_path / "gw1.log").read_text()

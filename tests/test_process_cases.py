@@ -1,17 +1,27 @@
 """The tests' one poller, `process_cases.wait_for`: it gives back what it waited for, and
-fails saying what that was, at its deadline or as soon as the process it watches is gone.
+fails saying what that was, at its deadline or as soon as the process it watches is gone;
+`wait_for_event`, the same over an inbox.
 And `one_error_line`, the check of a bad input's one line; `same_game_as_simulate`, the
 check that a game played is simulate's."""
 
 from __future__ import annotations
 
+import queue
 import subprocess
 import sys
 from itertools import count
 from pathlib import Path
 
 import pytest
-from process_cases import expected_game, one_error_line, same_game_as_simulate, wait_for
+from process_cases import (
+    expected_game,
+    one_error_line,
+    same_game_as_simulate,
+    wait_for,
+    wait_for_event,
+)
+
+from chaincatch.protocol.transport import Inbox, Received
 
 
 def test_it_returns_the_first_true_value_of_the_condition() -> None:
@@ -99,3 +109,14 @@ def test_same_game_as_simulate_holds_for_simulates_game_and_for_no_other(tmp_pat
     simulated.trace.write_bytes(simulated.trace.read_bytes().replace(b"}", b" }", 1))
     with pytest.raises(AssertionError):  # a byte off in the trace
         same_game_as_simulate(played, simulated.trace, *game)
+
+
+def test_wait_for_event_gives_the_first_event_that_matches_and_drops_those_before() -> None:
+    inbox: Inbox = queue.SimpleQueue()
+    for payload in (b"1", b"2", b"3"):
+        inbox.put(Received("k", payload))
+    later = wait_for_event(inbox, lambda e: isinstance(e, Received) and e.payload >= b"2", "2")
+    assert later == Received("k", b"2")
+    assert inbox.get_nowait() == Received("k", b"3")
+    with pytest.raises(AssertionError, match=r"timed out after 0\.05 s waiting for a 4"):
+        wait_for_event(inbox, lambda e: True, "a 4", 0.05)

@@ -20,14 +20,14 @@ import time
 from pathlib import Path
 
 import pytest
-from process_cases import expected_trace, wait_for
+from process_cases import expected_trace, wait_for_event
 from test_hardware_faults import NAMES, Lab, drained, reports, robots_stand, trace_lines
 
 from chaincatch.deploy.hardware_play import read_url
 from chaincatch.deploy.processes import Process, chaincatch_argv, free_port, spawn
 from chaincatch.protocol import keys
 from chaincatch.protocol.messages import CycleGoal, decode
-from chaincatch.protocol.transport import Inbox, Received, next_event
+from chaincatch.protocol.transport import Event, Inbox, Received
 from chaincatch.protocol.zenoh_transport import ZenohTransport
 
 pytestmark = pytest.mark.integration
@@ -79,13 +79,10 @@ def goals(transport: ZenohTransport, game: str) -> Inbox:
 def wait_for_goal(goals: Inbox, game: str, cycle: int) -> None:
     """Until the coordinator's goal of `cycle` is out: that cycle's moves are on their way."""
 
-    def out() -> bool:
-        while (event := next_event(goals, 0)) is not None:
-            if isinstance(event, Received) and decode(CycleGoal, event.payload, game).step >= cycle:
-                return True
-        return False
+    def of_cycle(event: Event) -> bool:
+        return isinstance(event, Received) and decode(CycleGoal, event.payload, game).step >= cycle
 
-    wait_for(out, f"the goal of cycle {cycle}", 30)
+    wait_for_event(goals, of_cycle, f"the goal of cycle {cycle}")
 
 
 def test_a_radio_killed_mid_game_and_started_again_brings_every_robot_to_its_game_cell(
