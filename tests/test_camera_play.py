@@ -21,7 +21,7 @@ from typing import Any
 
 import pytest
 from camera_cases import pose_errors, said_of
-from process_cases import expected_trace, wait_for
+from process_cases import expected_trace, one_error_line, run_cli, wait_for
 from test_bad_input import GUARD
 from test_hardware_faults import final_positions
 
@@ -72,24 +72,22 @@ def test_bad_camera_and_drift_options_are_one_line_and_exit_2(
     (tmp_path / "sitecustomize.py").write_text(GUARD)  # a Zenoh session exits 99
     (tmp_path / "x.elf").write_bytes(b"\x7fELF")
     (tmp_path / "gridbot-sim").write_bytes(b"")
-    run = subprocess.run(
-        chaincatch_argv("play", *(a.format(d=tmp_path) for a in argv)),
-        capture_output=True, text=True, timeout=60, check=False, stdin=subprocess.DEVNULL,
+    run = run_cli(
+        "play", *(a.format(d=tmp_path) for a in argv), timeout=60, stdin=subprocess.DEVNULL,
         env={**os.environ, "PYTHONPATH": str(tmp_path)},
     )  # fmt: skip
     assert run.returncode == 2, run.stderr[-2000:]
-    assert run.stderr.count("\n") == 1 and "Traceback" not in run.stderr, run.stderr
-    assert needle in run.stderr, run.stderr
+    one_error_line(run.stderr, needle)
 
 
 # --- whole games ----------------------------------------------------------------------------
 
 
-def play_argv(tmp: Path, *extra: str) -> list[str]:
-    return chaincatch_argv(
+def play_args(tmp: Path, *extra: str) -> list[str]:
+    return [
         "play", "--hardware", "emulated", "--drift", "0.2", *GAME, *extra,
         "--trace", str(tmp / "trace.jsonl"), "--agent-logs", str(tmp / "logs"),
-    )  # fmt: skip
+    ]  # fmt: skip
 
 
 def same_game_as_simulate(tmp: Path) -> list[dict[str, Any] | None]:
@@ -113,10 +111,7 @@ def report(what: str, errors: dict[str, tuple[float, float]], seconds: float) ->
 
 def played(tmp: Path, *extra: str) -> tuple[subprocess.CompletedProcess[str], float]:
     began = time.monotonic()
-    run = subprocess.run(
-        play_argv(tmp, *extra), capture_output=True, text=True, timeout=240, check=False,
-        stdin=subprocess.DEVNULL,
-    )  # fmt: skip
+    run = run_cli(*play_args(tmp, *extra), timeout=240, stdin=subprocess.DEVNULL)
     return run, time.monotonic() - began
 
 
@@ -173,7 +168,8 @@ def observed_steps(trace: Path) -> int:
 
 @pytest.mark.integration
 def test_a_camera_killed_mid_game_is_a_warning_and_the_game_goes_on(tmp_path: Path) -> None:
-    play = spawn(play_argv(tmp_path, "--camera", "synthetic"), tmp_path / "play.log")
+    argv = chaincatch_argv(*play_args(tmp_path, "--camera", "synthetic"))
+    play = spawn(argv, tmp_path / "play.log")
 
     def camera_seen() -> int | None:
         if observed_steps(tmp_path / "trace.jsonl") < 2:  # the camera has not been seen yet
