@@ -18,7 +18,15 @@ import msgpack
 import pytest
 import zenoh
 from mcap_cases import check_against_trace, read_mcap, trace_lines
-from process_cases import expected_trace, finish, router, started, trace_steps, wait_for
+from process_cases import (
+    expected_trace,
+    finish,
+    router,
+    started,
+    step_lines,
+    trace_steps,
+    wait_for,
+)
 
 from chaincatch.deploy.play_cli import exit_code
 from chaincatch.deploy.processes import free_port
@@ -258,8 +266,8 @@ def test_an_agent_stopped_mid_game_exits_0_and_the_game_goes_on(tmp_path: Path) 
         code, _, err = finish(coord, 120)
     assert code == 0, err
     assert "robot robot-2 (id 2) is missing" in err
-    steps = [line for line in trace.read_text().splitlines() if '"type":"step"' in line]
-    assert len(steps) > 25 and '"missed":[2]' in steps[-1]  # it played on without robot-2
+    steps = step_lines(trace)
+    assert len(steps) > 25 and steps[-1]["missed"] == [2]  # it played on without robot-2
 
 
 def test_an_agent_that_comes_after_the_game_is_over_exits_with_3_and_says_so() -> None:
