@@ -2,13 +2,15 @@
 
 They start and stop processes through `chaincatch.deploy.processes` (the one place that
 does: `chaincatch_argv`, `stop`'s SIGINT then SIGKILL after a grace), adding only what a
-test needs on top, such as the output in pipes (`run_cli`, `started`). `wait_for` is the
-tests' one poller: every wait for a condition, with a deadline, goes through it.
+test needs on top, such as the output in pipes (`run_cli`, `started`) or the game a test
+expects (`expected_game`, `simulate`'s). `wait_for` is the tests' one poller: every wait
+for a condition, with a deadline, goes through it.
 """
 
 from __future__ import annotations
 
 import json
+import queue
 import signal
 import socket
 import subprocess
@@ -17,7 +19,7 @@ import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager, suppress
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, NamedTuple, TypeVar
 
 from chaincatch.deploy.processes import (
     GRACE,
@@ -28,6 +30,7 @@ from chaincatch.deploy.processes import (
     spawn,
     stop,
 )
+from chaincatch.protocol.transport import Event, Inbox, Presence, Transport, next_event
 
 T = TypeVar("T")
 
@@ -63,6 +66,30 @@ def _said(what: str | Callable[[], str]) -> str:
     return what if isinstance(what, str) else what()
 
 
+def wait_for_event(
+    inbox: Inbox, matches: Callable[[Event], bool], what: str, timeout: float = 30.0
+) -> Event:
+    """`wait_for` an event of `inbox` that `matches` (those before it are read and dropped):
+    that event."""
+
+    def came() -> Event | None:
+        while (event := next_event(inbox, 0)) is not None:
+            if matches(event):
+                return event
+        return None
+
+    return wait_for(came, what, timeout)
+
+
+def wait_for_token(transport: Transport, key: str, timeout: float = 60.0) -> None:
+    """Until a liveliness token on `key` is alive: the process that holds it is up."""
+    presence: Inbox = queue.SimpleQueue()
+    transport.watch(key, presence)
+    wait_for_event(
+        presence, lambda e: isinstance(e, Presence) and e.alive, f"a token on {key}", timeout
+    )
+
+
 def run_cli(
     *args: str,
     timeout: float | None = 240,
@@ -84,6 +111,38 @@ def run_cli(
         env=env,
         stdin=stdin,
     )
+
+
+class Simulated(NamedTuple):
+    """The game `simulate` plays: its trace, and its result as `--json` prints it."""
+
+    trace: Path
+    result: str
+
+
+def expected_game(folder: Path, *options: str, name: str = "simulated.jsonl") -> Simulated:
+    """`chaincatch simulate OPTIONS... --json --trace folder/name` run to its end: the game a
+    test's processes must play (byte for byte: the same options give the same game)."""
+    trace = folder / name
+    done = run_cli("simulate", *options, "--json", "--trace", str(trace), timeout=120)
+    assert done.returncode == 0, done.stderr[-3000:]
+    return Simulated(trace, done.stdout)
+
+
+def expected_trace(folder: Path, *options: str, name: str = "simulated.jsonl") -> Path:
+    """`expected_game`'s trace."""
+    return expected_game(folder, *options, name=name).trace
+
+
+def same_game_as_simulate(
+    played: subprocess.CompletedProcess[str], trace: Path, *options: str
+) -> None:
+    """`played` (`chaincatch play OPTIONS... --json --trace TRACE`, or the like, run to its
+    end) played simulate's game: the same trace, byte for byte, and the same result line."""
+    assert played.returncode == 0, played.stderr[-3000:]
+    expected = expected_game(trace.parent, *options, name=f"simulated-{trace.name}")
+    assert trace.read_bytes() == expected.trace.read_bytes()
+    assert played.stdout == expected.result
 
 
 @contextmanager
@@ -141,6 +200,12 @@ def finish(proc: subprocess.Popen[str], timeout: float = 120) -> tuple[int, str,
     return proc.returncode, out, err
 
 
+def game_id(options: Sequence[str]) -> str:
+    """A test id for the game of `options` (`--agents 5 --seed 2 ...`): its first four
+    values, `5-2-...`."""
+    return "-".join(options[1::2][:4])
+
+
 def trace_steps(trace: Path) -> int:
     """How many step lines a (possibly still growing) trace holds so far."""
     try:
@@ -176,6 +241,23 @@ def interrupt_after_steps(
     finally:
         stop(proc)
     return proc.returncode, out, err
+
+
+def one_error_line(stderr: str, *words: str, among: str | None = None) -> str:
+    """The one line of `stderr`, which holds no traceback and every word of `words`. With
+    `among` (such as "error:"), stderr may say more than the error, e.g. a game's progress:
+    the line is then the one line that holds `among`."""
+    assert "Traceback" not in stderr, stderr
+    if among is None:
+        assert stderr.count("\n") == 1, stderr
+        line = stderr
+    else:
+        lines = [line for line in stderr.splitlines() if among in line]
+        assert len(lines) == 1, stderr
+        line = lines[0]
+    for word in words:
+        assert word in line, stderr
+    return line
 
 
 def children_of(pid: int) -> list[int]:

@@ -12,7 +12,6 @@ warning and the game goes on to its end.
 from __future__ import annotations
 
 import json
-import math
 import os
 import signal
 import subprocess
@@ -21,10 +20,10 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from process_cases import run_cli
+from camera_cases import pose_errors, said_of
+from process_cases import expected_trace, one_error_line, run_cli, wait_for
 from test_bad_input import GUARD
-from test_hardware_faults import trace_lines
-from test_strays_camera import true_poses
+from test_hardware_faults import final_positions
 
 from chaincatch.deploy.hardware_play import camera_frame_size, robots_toml
 from chaincatch.deploy.processes import chaincatch_argv, spawn
@@ -73,62 +72,46 @@ def test_bad_camera_and_drift_options_are_one_line_and_exit_2(
     (tmp_path / "sitecustomize.py").write_text(GUARD)  # a Zenoh session exits 99
     (tmp_path / "x.elf").write_bytes(b"\x7fELF")
     (tmp_path / "gridbot-sim").write_bytes(b"")
-    run = subprocess.run(
-        chaincatch_argv("play", *(a.format(d=tmp_path) for a in argv)),
-        capture_output=True, text=True, timeout=60, check=False, stdin=subprocess.DEVNULL,
+    run = run_cli(
+        "play", *(a.format(d=tmp_path) for a in argv), timeout=60, stdin=subprocess.DEVNULL,
         env={**os.environ, "PYTHONPATH": str(tmp_path)},
     )  # fmt: skip
     assert run.returncode == 2, run.stderr[-2000:]
-    assert run.stderr.count("\n") == 1 and "Traceback" not in run.stderr, run.stderr
-    assert needle in run.stderr, run.stderr
+    one_error_line(run.stderr, needle)
 
 
 # --- whole games ----------------------------------------------------------------------------
 
 
-def play_argv(tmp: Path, *extra: str) -> list[str]:
-    return chaincatch_argv(
+def play_args(tmp: Path, *extra: str) -> list[str]:
+    return [
         "play", "--hardware", "emulated", "--drift", "0.2", *GAME, *extra,
         "--trace", str(tmp / "trace.jsonl"), "--agent-logs", str(tmp / "logs"),
-    )  # fmt: skip
+    ]  # fmt: skip
 
 
 def same_game_as_simulate(tmp: Path) -> list[dict[str, Any] | None]:
     """The trace is simulate's but for "observed"; the step lines' "observed"."""
-    run_cli("simulate", *GAME, "--trace", str(tmp / "simulated.jsonl"), timeout=120, check=True)
+    simulated = expected_trace(tmp, *GAME).read_text().splitlines()
     lines = [json.loads(line) for line in (tmp / "trace.jsonl").read_text().splitlines()]
     observed = [line.pop("observed", None) for line in lines if line["type"] == "step"]
-    simulated = (tmp / "simulated.jsonl").read_text().splitlines()
     assert lines == [json.loads(line) for line in simulated]
     return observed
 
 
-def pose_errors(tmp: Path) -> dict[str, tuple[float, float]]:
-    """Each robot's distance from its final game cell's centre, in cells: straight, and
-    along the worse axis (at most 0.5: on its cell), from the radio's last word."""
-    steps = trace_lines(tmp / "trace.jsonl")
-    final = steps[max(steps)]["positions"]
-    poses = true_poses((tmp / "logs" / "emulate-radio.log").read_text())
-    errors = {}
-    for i, name in enumerate(NAMES):
-        (x, y), centre = poses[name], (final[i][0] + 0.5, final[i][1] + 0.5)
-        errors[name] = (math.dist((x, y), centre), max(abs(x - centre[0]), abs(y - centre[1])))
-    return errors
+def errors_at_the_end(tmp: Path) -> dict[str, tuple[float, float]]:
+    """`pose_errors` of the game played in `tmp` (its trace and its radio's log)."""
+    radio_log = (tmp / "logs" / "emulate-radio.log").read_text()
+    return pose_errors(final_positions(tmp / "trace.jsonl"), radio_log, NAMES)
 
 
 def report(what: str, errors: dict[str, tuple[float, float]], seconds: float) -> None:
-    straight = [e for e, _ in errors.values()]
-    print(f"\n{what}: final pose error mean {sum(straight) / len(straight):.3f} cell, worst "
-          f"{max(straight):.3f} (along an axis {max(a for _, a in errors.values()):.3f}); "
-          f"play took {seconds:.1f} s")  # fmt: skip
+    print(f"\n{what}: {said_of(errors)}; play took {seconds:.1f} s")
 
 
 def played(tmp: Path, *extra: str) -> tuple[subprocess.CompletedProcess[str], float]:
     began = time.monotonic()
-    run = subprocess.run(
-        play_argv(tmp, *extra), capture_output=True, text=True, timeout=240, check=False,
-        stdin=subprocess.DEVNULL,
-    )  # fmt: skip
+    run = run_cli(*play_args(tmp, *extra), timeout=240, stdin=subprocess.DEVNULL)
     return run, time.monotonic() - began
 
 
@@ -137,7 +120,7 @@ def test_drifting_fire_birds_end_off_their_cells_without_a_camera(tmp_path: Path
     run, seconds = played(tmp_path)
     assert run.returncode == 0, run.stderr[-3000:]
     assert not any(same_game_as_simulate(tmp_path))  # no camera: nothing observed
-    errors = pose_errors(tmp_path)
+    errors = errors_at_the_end(tmp_path)
     report("without the camera", errors, seconds)
     assert max(a for _, a in errors.values()) > 0.5, errors  # a robot is off its cell
 
@@ -155,7 +138,7 @@ def test_the_synthetic_camera_brings_every_drifting_fire_bird_back_to_its_cell(
     assert run.returncode == 0, run.stderr[-3000:]
     observed = [seen for seen in same_game_as_simulate(tmp_path) if seen]
     assert len(observed) > 6, observed  # the trace says where the camera saw the robots
-    errors = pose_errors(tmp_path)
+    errors = errors_at_the_end(tmp_path)
     report("with the synthetic camera", errors, seconds)
     gateway_log = (tmp_path / "logs" / "gateway.log").read_text()
     assert all(a <= 0.5 for _, a in errors.values()), (errors, gateway_log[-3000:])  # on its cell
@@ -185,14 +168,19 @@ def observed_steps(trace: Path) -> int:
 
 @pytest.mark.integration
 def test_a_camera_killed_mid_game_is_a_warning_and_the_game_goes_on(tmp_path: Path) -> None:
-    play = spawn(play_argv(tmp_path, "--camera", "synthetic"), tmp_path / "play.log")
+    argv = chaincatch_argv(*play_args(tmp_path, "--camera", "synthetic"))
+    play = spawn(argv, tmp_path / "play.log")
+
+    def camera_seen() -> int | None:
+        if observed_steps(tmp_path / "trace.jsonl") < 2:  # the camera has not been seen yet
+            return None
+        return camera_pid(play.pid)
+
+    def awaited() -> str:
+        return f"the camera, seen in the trace ({(tmp_path / 'play.log').read_text()[-3000:]})"
+
     try:
-        deadline, pid = time.monotonic() + 120, None
-        while pid is None and time.monotonic() < deadline and play.poll() is None:
-            if observed_steps(tmp_path / "trace.jsonl") >= 2:  # the camera has been seen
-                pid = camera_pid(play.pid)
-            time.sleep(0.05)
-        assert pid is not None, (tmp_path / "play.log").read_text()[-3000:]
+        pid = wait_for(camera_seen, awaited, 120, every=0.05, while_running=play)
         os.kill(pid, signal.SIGKILL)
         assert play.wait(timeout=180) == 0, (tmp_path / "play.log").read_text()[-3000:]
     finally:

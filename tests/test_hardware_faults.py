@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from process_cases import run_cli, wait_for
+from process_cases import expected_game, wait_for
 
 from chaincatch.coordinator.journal import read_journal
 from chaincatch.deploy.hardware_play import read_url, robots_toml
@@ -163,9 +163,8 @@ def drained(
 
 
 def simulated(tmp: Path) -> tuple[dict[str, Any], str]:
-    expected = tmp / "simulated.jsonl"
-    done = run_cli("simulate", *GAME, "--json", "--trace", str(expected), timeout=120, check=True)
-    return json.loads(done.stdout), expected.read_text()
+    game = expected_game(tmp, *GAME)
+    return json.loads(game.result), game.trace.read_text()
 
 
 def trace_lines(trace: Path) -> dict[int, dict[str, Any]]:
@@ -176,6 +175,12 @@ def trace_lines(trace: Path) -> dict[int, dict[str, Any]]:
                  "roles": [a["role"] for a in agents]}}  # fmt: skip
     steps.update({s["step"]: s for s in lines if s["type"] == "step"})
     return steps
+
+
+def final_positions(trace: Path) -> list[list[int]]:
+    """Every robot's cell (by id) after the trace's last cycle."""
+    steps = trace_lines(trace)
+    return list(steps[max(steps)]["positions"])
 
 
 def check_reports(
@@ -252,8 +257,7 @@ def test_a_coordinator_killed_while_it_waits_for_the_robots_resumes_and_no_robot
     # the cycle under way when the coordinator died was reported to it, then again to the
     # coordinator that resumed it: the robots had moved, and were not moved again
     assert counts[killed_at + 1] >= 2, counts
-    steps = trace_lines(lab.trace)
-    final = steps[max(steps)]["positions"]
+    final = final_positions(lab.trace)
     robots = robot_lines(lab.log("radio").read_text())
     assert {n: cell for n, (cell, _) in robots.items()} == {
         n: final[i] for i, n in enumerate(NAMES)

@@ -10,25 +10,18 @@ from __future__ import annotations
 
 import copy
 import json
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import msgpack
 import pytest
-from monitor_cases import BROWSER, browser_fixture, page_fixture  # noqa: F401 (fixtures)
-from process_cases import router, run_cli, wait_for
+from monitor_cases import BROWSER, browser_fixture, live_monitor, page_fixture, put  # noqa: F401
+from process_cases import run_cli, wait_for
 from synthetic import synthetic_game, write_trace
 
 from chaincatch.deploy.processes import free_port
 from chaincatch.monitor.frames import Frame
 from chaincatch.monitor.replay import Trace, TraceError, compact_trace, read_trace
 from chaincatch.monitor.server import MonitorServer
-from chaincatch.monitor.zenoh_live import open_live_source
-from chaincatch.protocol import keys
-from chaincatch.protocol.zconfig import ZenohOptions, build_config
-from chaincatch.protocol.zenoh_transport import ZenohTransport
 
 if TYPE_CHECKING:
     from playwright.sync_api import Page
@@ -103,24 +96,6 @@ def test_markup_in_a_trace_is_shown_as_text(page: Page, tmp_path: Path) -> None:
 # --- live, over a real router without access rules ----------------------------------------
 
 
-@contextmanager
-def publisher(endpoint: str) -> Iterator[ZenohTransport]:
-    """A Zenoh session of our own on the router: anyone may publish on the monitor key."""
-    config = build_config(ZenohOptions(connect=(endpoint,)))
-    with ZenohTransport.open(config, retry_for=10) as transport:
-        yield transport
-
-
-def put(transport: ZenohTransport, frame: Frame) -> None:
-    wire = {**frame, "v": 1}
-    transport.publish(keys.monitor(frame["game"]), msgpack.packb(wire, use_bin_type=True))
-
-
-def announced(transport: ZenohTransport, header: Frame) -> str:
-    put(transport, header)
-    return str(header["game"])
-
-
 def cycle_shown(page: Page, cycle: int) -> None:
     page.wait_for_function(
         f"document.querySelector('#cycle').textContent === '{cycle}'", timeout=WAIT_MS
@@ -140,24 +115,19 @@ def test_a_forged_result_live_runs_no_script_and_freezes_nothing(page: Page) -> 
     game_id = f"forged-{free_port()}"
     frames = game(game_id, steps=30)
     header, steps, result = frames[0], frames[1:-1], frames[-1]
-    with router() as endpoint, publisher(endpoint) as forger:
-        source = open_live_source(ZenohOptions(connect=(endpoint,)), game_id)
-        with MonitorServer(source=source) as server:
-            page.goto(server.url)
-            # the header again until the monitor has it (it subscribes as it starts)
-            wait_for(lambda: announced(forger, header) in server.hub.games, "the header")
-            for frame in steps[:10]:
-                put(forger, frame)
-            cycle_shown(page, 10)
-            for forged in forged_results(result, 10):
-                put(forger, forged)
-            wait_for(lambda: server.hub.rejected_frames >= 1, "the markup result refused")
-            for frame in steps[10:]:
-                put(forger, frame)
-            cycle_shown(page, steps[-1]["step"])  # every real step after the forgery drawn
-            assert page.locator("#result").is_hidden()
-            put(forger, result)
-            page.wait_for_selector("#result", state="visible", timeout=WAIT_MS)
-            assert json.dumps(result["steps"]) in page.inner_text("#result")
-            ran_no_script(page)
-            assert server.hub.games[game_id].result == result
+    with live_monitor(page, header) as (forger, server, _):
+        for frame in steps[:10]:
+            put(forger, frame)
+        cycle_shown(page, 10)
+        for forged in forged_results(result, 10):
+            put(forger, forged)
+        wait_for(lambda: server.hub.rejected_frames >= 1, "the markup result refused")
+        for frame in steps[10:]:
+            put(forger, frame)
+        cycle_shown(page, steps[-1]["step"])  # every real step after the forgery drawn
+        assert page.locator("#result").is_hidden()
+        put(forger, result)
+        page.wait_for_selector("#result", state="visible", timeout=WAIT_MS)
+        assert json.dumps(result["steps"]) in page.inner_text("#result")
+        ran_no_script(page)
+        assert server.hub.games[game_id].result == result
