@@ -12,6 +12,12 @@ events of both in order, ``skipped`` counting the cycles folded in). A kept step
 lean (without the per-robot maps that only the latest one needs: presence, decision
 times, link health); the latest is kept whole.
 
+Folding is in place: the folded frame's event lists are the history's own and grow by the
+next frame's events only, so a cycle costs the same at cycle 20 000 as at cycle 2 000; and
+they hold at most EVENTS_KEPT events (more than any answer within the budget can carry),
+the oldest dropped and counted in ``dropped`` as below, so the memory of a game of hours
+stays bounded between two requests.
+
 Folded down to one step frame, a long game can still hold more events than the budget
 (thousands of missed moves a cycle, for hours): then the oldest events go, missed moves
 first, then rejected catches, then catches (`drop_oldest`), and the step frame says how many
@@ -47,6 +53,9 @@ KEPT_STEPS = 1000
 # bytes: an answer stays under this, half the largest payload a link takes (zconfig's
 # MAX_PAYLOAD), whatever the robots and the cycles
 HISTORY_BUDGET = 2 << 20
+# events kept folded: an event packs into one byte at least, so no answer within the budget
+# holds more (the memory of a game of hours stays bounded between two monitors' requests)
+EVENTS_KEPT = HISTORY_BUDGET
 
 
 def merge_steps(older: Mapping[str, Any], newer: Mapping[str, Any]) -> Frame:
@@ -56,13 +65,31 @@ def merge_steps(older: Mapping[str, Any], newer: Mapping[str, Any]) -> Frame:
     rejected catches and missed moves of the frames it skipped are carried into the one
     it gets, in order, so its timeline stays complete.
     """
+    return _merged(older, newer, {key: list(older.get(key, [])) for key in EVENT_LISTS})
+
+
+def _merged(older: Mapping[str, Any], newer: Mapping[str, Any], events: Frame) -> Frame:
+    """`newer` with `events` (the older frame's lists, or copies of them) extended by its
+    own events, and the counts of both."""
     merged = dict(newer)
-    for key in EVENT_LISTS:
-        merged[key] = list(older.get(key, [])) + list(newer.get(key, []))
+    for key, kept in events.items():
+        kept.extend(newer.get(key, []))
+        merged[key] = kept
     merged["skipped"] = int(older.get("skipped", 0)) + 1 + int(newer.get("skipped", 0))
     if "dropped" in older or "dropped" in newer:
         merged["dropped"] = int(older.get("dropped", 0)) + int(newer.get("dropped", 0))
     return merged
+
+
+def drop_first(step: Frame, count: int) -> None:
+    """The `count` oldest events of `step` (its own lists) dropped, of the lists of
+    DROP_ORDER in turn, and counted in "dropped"."""
+    left = count
+    for key in DROP_ORDER:
+        take = min(left, len(step[key]))
+        del step[key][:take]
+        left -= take
+    step["dropped"] = int(step.get("dropped", 0)) + count - left
 
 
 def drop_oldest(step: Mapping[str, Any], over: int) -> Frame | None:
@@ -81,12 +108,14 @@ def drop_oldest(step: Mapping[str, Any], over: int) -> Frame | None:
 class FeedHistory:
     """The frames of one game as published so far (a new header starts a new game)."""
 
-    def __init__(self, kept: int = KEPT_STEPS) -> None:
+    def __init__(self, kept: int = KEPT_STEPS, events_kept: int = EVENTS_KEPT) -> None:
         self.kept = max(kept, 1)
+        self.events_kept = events_kept
         self.header: Frame | None = None
         self.steps: deque[Frame] = deque()
         self.latest: Frame | None = None
         self.result: Frame | None = None
+        self._folded: Frame | None = None  # the oldest step frame, made here: its own lists
 
     def add(self, frame: Mapping[str, Any]) -> None:
         """Keep a frame of the feed (header, step or result)."""
@@ -99,10 +128,24 @@ class FeedHistory:
             self.latest = plain
             self.steps.append({k: v for k, v in plain.items() if k not in LIVE_MAPS})
             if len(self.steps) > self.kept:
-                oldest = self.steps.popleft()
-                self.steps[0] = merge_steps(oldest, self.steps[0])
+                self._fold_oldest()
         elif kind == "result":
             self.result = plain
+
+    def _fold_oldest(self) -> None:
+        """The oldest step frame folded into the next (as `merge_steps`), at the cost of the
+        next one's events only: the folded frame's lists are this history's own (made by
+        the first fold) and grow in place, so a long game's cycle does not copy them all."""
+        oldest = self.steps.popleft()
+        newer = self.steps[0]
+        if oldest is self._folded:
+            merged = _merged(oldest, newer, {key: oldest[key] for key in EVENT_LISTS})
+        else:
+            merged = merge_steps(oldest, newer)
+        events = sum(len(merged[key]) for key in EVENT_LISTS)
+        if events > self.events_kept:  # more than an answer holds: down to 3/4, now and then
+            drop_first(merged, events - self.events_kept * 3 // 4)
+        self.steps[0] = self._folded = merged
 
     def frames(self) -> list[Frame]:
         """The header, the step frames so far (the latest whole), the result if any."""
