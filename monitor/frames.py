@@ -42,6 +42,7 @@ from typing import Any
 from chaincatch.defaults import DEFAULT_GAME
 from chaincatch.errors import ProtocolError
 from chaincatch.protocol.feed_history import EVENT_LISTS as EVENT_LISTS
+from chaincatch.protocol.feed_history import fold_into as fold_into
 from chaincatch.protocol.feed_history import merge_steps as merge_steps
 
 Frame = dict[str, Any]

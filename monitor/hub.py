@@ -20,7 +20,14 @@ from functools import cached_property
 from typing import Any
 
 from chaincatch.errors import ProtocolError
-from chaincatch.monitor.frames import CAMERA_TYPES, Frame, frame_type, game_of, merge_steps
+from chaincatch.monitor.frames import (
+    CAMERA_TYPES,
+    Frame,
+    fold_into,
+    frame_type,
+    game_of,
+    merge_steps,
+)
 from chaincatch.monitor.record import GameRecord, start_record
 
 GAMES = "games"  # the kind of the game-list message (not a trace frame)
@@ -34,6 +41,7 @@ class Outgoing:
     kind: str
     game: str | None
     frame: Frame
+    folded: bool = False  # a step frame merged here: its event lists are this mailbox's own
 
     @cached_property
     def data(self) -> bytes:
@@ -108,7 +116,10 @@ class Subscription:
 
 
 def _merged(waiting: Outgoing, message: Outgoing) -> Outgoing:
-    return Outgoing("step", message.game, merge_steps(waiting.frame, message.frame))
+    """The step still waiting and the new one as one; folded in place into a frame this
+    mailbox made already (a viewer that stalls for hours costs each step its own events)."""
+    fold = fold_into if waiting.folded else merge_steps
+    return Outgoing("step", message.game, fold(waiting.frame, message.frame), folded=True)
 
 
 @dataclass

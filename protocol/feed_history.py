@@ -68,6 +68,13 @@ def merge_steps(older: Mapping[str, Any], newer: Mapping[str, Any]) -> Frame:
     return _merged(older, newer, {key: list(older.get(key, [])) for key in EVENT_LISTS})
 
 
+def fold_into(folded: Frame, newer: Mapping[str, Any]) -> Frame:
+    """`merge_steps(folded, newer)` for a `folded` frame that `merge_steps` or `fold_into`
+    made (its event lists are the caller's own): they grow in place by `newer`'s events,
+    so a long run of folds costs the events folded, not the events so far at every fold."""
+    return _merged(folded, newer, {key: folded[key] for key in EVENT_LISTS})
+
+
 def _merged(older: Mapping[str, Any], newer: Mapping[str, Any], events: Frame) -> Frame:
     """`newer` with `events` (the older frame's lists, or copies of them) extended by its
     own events, and the counts of both."""
@@ -138,10 +145,7 @@ class FeedHistory:
         the first fold) and grow in place, so a long game's cycle does not copy them all."""
         oldest = self.steps.popleft()
         newer = self.steps[0]
-        if oldest is self._folded:
-            merged = _merged(oldest, newer, {key: oldest[key] for key in EVENT_LISTS})
-        else:
-            merged = merge_steps(oldest, newer)
+        merged = fold_into(oldest, newer) if oldest is self._folded else merge_steps(oldest, newer)
         events = sum(len(merged[key]) for key in EVENT_LISTS)
         if events > self.events_kept:  # more than an answer holds: down to 3/4, now and then
             drop_first(merged, events - self.events_kept * 3 // 4)

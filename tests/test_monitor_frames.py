@@ -195,6 +195,24 @@ def test_a_slow_viewer_gets_the_latest_cycle_and_every_catch() -> None:
     assert viewer.counters.coalesced >= len(STEPS) - 1
 
 
+
+def test_slow_viewers_fold_in_place_their_own_frames_and_no_published_one() -> None:
+    """Two viewers that stall (one takes halfway): each gets every event once, in order,
+    and the published frames, shared by both, are as they were."""
+    published = copy.deepcopy(GAME)
+    hub = Hub()
+    with hub.subscribe() as first, hub.subscribe() as second:
+        got: list[Any] = []
+        for k, frame in enumerate(published):
+            hub.publish(frame)
+            if k == len(published) // 2:
+                got += first.take(timeout=0) or []
+        got += first.take(timeout=0) or []
+        late = second.take(timeout=0) or []
+    assert _events([m.frame for m in got if m.kind == "step"]) == _events(STEPS)
+    assert _events([m.frame for m in late if m.kind == "step"]) == _events(STEPS)
+    assert published == GAME
+
 def test_a_viewer_who_joins_late_catches_up() -> None:
     hub = Hub()
     for frame in GAME[:20]:
