@@ -41,7 +41,11 @@ def received(sub: zenoh.Session, pub: zenoh.Session) -> list[int]:
     subscriber = sub.declare_subscriber(
         "cc-test/payload", lambda s: got.append(len(s.payload.to_bytes()))
     )
-    publisher = pub.declare_publisher("cc-test/payload")
+    # blocking, not Zenoh's default of dropping when its queue is full: on a loaded machine
+    # the small last payload queued behind the large ones was dropped, and never came
+    publisher = pub.declare_publisher(
+        "cc-test/payload", congestion_control=zenoh.CongestionControl.BLOCK
+    )
     wait_for(lambda: publisher.matching_status.matching, "the subscriber to be known", 20)  # type: ignore[attr-defined]
     for size in SIZES:
         publisher.put(b"x" * size)
