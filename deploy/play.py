@@ -172,14 +172,14 @@ class AgentProcesses:
         self.codes = dict(zip(self.procs, codes, strict=True))
 
 
+INTERRUPTED = (EXIT_INTERRUPTED, -signal.SIGINT)  # by a command; by SIGINT before it began
+
+
 def fine(code: int, stopped: bool = False) -> bool:
     """An exit code of a game's process that is no failure: 0, an agent too late, and in a
     game that was stopped, a process interrupted while it started (the stop's SIGINT, or
     the terminal's Ctrl-C that reaches every process of play at once)."""
     return code in (0, TooLate.exit_code) or (stopped and code in INTERRUPTED)
-
-
-INTERRUPTED = (EXIT_INTERRUPTED, -signal.SIGINT)  # by a command; by SIGINT before it began
 
 
 def agent_argv(
